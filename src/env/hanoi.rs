@@ -1,0 +1,277 @@
+//! Tower of Hanoi (SPEC §1.1): discs 1 (smallest) … n start on peg A, the goal is peg B.
+//!
+//! Each peg is a bit set of discs (bit i = disc i+1), so a move, its validity check and the
+//! observation update are a handful of bit operations.
+
+use super::{Env, EpisodeClock, Reward, Step};
+
+const PEGS: [&str; 3] = ["A", "B", "C"];
+const ACTIONS: [&str; 6] = ["A_to_B", "A_to_C", "B_to_A", "B_to_C", "C_to_A", "C_to_B"];
+/// (source, destination) peg of each action *(paper)*.
+const MOVES: [(usize, usize); 6] = [(0, 1), (0, 2), (1, 0), (1, 2), (2, 0), (2, 1)];
+/// The `top` feature of an empty peg: larger than any disc's `size/n`, so "X can move onto Y"
+/// reads `top_X < top_Y`.
+const EMPTY_TOP: f32 = 2.0;
+
+#[derive(Clone, Debug)]
+pub struct Hanoi {
+    n: usize,
+    pegs: [u16; 3],
+    /// Sub-goals (1) and (2) of SPEC §1.1 already rewarded this episode.
+    reached: [bool; 2],
+    clock: EpisodeClock,
+    inv_n: f32,
+}
+
+impl Hanoi {
+    pub const MAX_DISCS: usize = 12;
+    pub const OBS_DIM: usize = 9;
+
+    /// A tower of `n` discs, 1 ≤ n ≤ 12 (checked by the spec parser).
+    pub fn new(n: usize) -> Self {
+        assert!((1..=Self::MAX_DISCS).contains(&n), "hanoi has 1 to 12 discs");
+        let optimum = (1u32 << n) - 1;
+        let mut env = Self {
+            n,
+            pegs: [0; 3],
+            reached: [false; 2],
+            clock: EpisodeClock::new(500.max(2 * optimum)),
+            inv_n: 1.0 / n as f32,
+        };
+        env.restart();
+        env
+    }
+
+    fn full(&self) -> u16 {
+        ((1u32 << self.n) - 1) as u16
+    }
+
+    fn restart(&mut self) {
+        self.pegs = [self.full(), 0, 0];
+        self.reached = [false; 2];
+        self.clock.restart();
+    }
+
+    /// Discs on each peg, bottom first (for tests and rendering).
+    pub fn pegs(&self) -> [Vec<usize>; 3] {
+        self.pegs.map(|p| (0..self.n).rev().filter(|i| p >> i & 1 == 1).map(|i| i + 1).collect())
+    }
+
+    /// Put the discs on the pegs as given (bottom first); for tests and tools.
+    pub fn set_pegs(&mut self, pegs: [&[usize]; 3]) {
+        self.pegs = pegs.map(|discs| discs.iter().fold(0u16, |m, d| m | 1 << (d - 1)));
+        debug_assert_eq!(self.pegs.iter().fold(0, |a, p| a | p), self.full());
+    }
+
+    #[inline]
+    fn write_peg(&self, peg: usize, obs: &mut [f32]) {
+        let p = self.pegs[peg];
+        let o = &mut obs[3 * peg..3 * peg + 3];
+        if p == 0 {
+            o.copy_from_slice(&[0.0, EMPTY_TOP, 0.0]);
+        } else {
+            let top = p.trailing_zeros() + 1;
+            let bottom = 16 - p.leading_zeros();
+            o[0] = p.count_ones() as f32 * self.inv_n;
+            o[1] = top as f32 * self.inv_n;
+            o[2] = bottom as f32 * self.inv_n;
+        }
+    }
+
+    /// The bonus earned by arriving in the current state.
+    #[inline]
+    fn bonus(&mut self) -> (f32, bool) {
+        let full = self.full();
+        if self.pegs[1] == full {
+            return (Reward::COMPLETION, true);
+        }
+        let largest = 1u16 << (self.n - 1);
+        let rest = full ^ largest;
+        if self.n >= 2 && self.pegs[2] == rest {
+            let goal = if self.pegs[0] == largest { 0 } else if self.pegs[1] == largest { 1 } else { 2 };
+            if goal < 2 && !self.reached[goal] {
+                self.reached[goal] = true;
+                return (Reward::SUBGOAL, false);
+            }
+        }
+        (0.0, false)
+    }
+
+    fn plan(n: usize, from: usize, to: usize, via: usize, out: &mut Vec<usize>) {
+        if n == 0 {
+            return;
+        }
+        Self::plan(n - 1, from, via, to, out);
+        out.push(MOVES.iter().position(|&m| m == (from, to)).expect("every peg pair is an action"));
+        Self::plan(n - 1, via, to, from, out);
+    }
+}
+
+impl Env for Hanoi {
+    fn obs_dim(&self) -> usize {
+        Self::OBS_DIM
+    }
+    fn n_actions(&self) -> usize {
+        ACTIONS.len()
+    }
+    fn action_names(&self) -> &'static [&'static str] {
+        &ACTIONS
+    }
+    fn feature_names(&self) -> Vec<String> {
+        PEGS.iter().flat_map(|p| ["count", "top", "bottom"].map(|f| format!("{f}_{p}"))).collect()
+    }
+    fn obs_bounds(&self) -> Vec<(f32, f32)> {
+        [(0.0, 1.0), (self.inv_n, EMPTY_TOP), (0.0, 1.0)].repeat(3)
+    }
+    fn max_episode_steps(&self) -> u32 {
+        self.clock.max_steps()
+    }
+    fn elapsed_steps(&self) -> u32 {
+        self.clock.elapsed()
+    }
+    fn reset(&mut self, _seed: u64, obs: &mut [f32]) {
+        self.restart();
+        self.write_obs(obs);
+    }
+    #[inline]
+    fn step(&mut self, action: usize, obs: &mut [f32]) -> Step {
+        let Some(&(from, to)) = MOVES.get(action) else {
+            return self.clock.invalid();
+        };
+        let (src, dst) = (self.pegs[from], self.pegs[to]);
+        // Invalid: empty source, or the moving disc is larger than the destination's top.
+        if src == 0 || (dst != 0 && src.trailing_zeros() > dst.trailing_zeros()) {
+            return self.clock.invalid();
+        }
+        let disc = src & src.wrapping_neg();
+        self.pegs[from] ^= disc;
+        self.pegs[to] |= disc;
+        self.write_peg(from, obs);
+        self.write_peg(to, obs);
+        let (bonus, done) = self.bonus();
+        self.clock.moved(bonus, done)
+    }
+    fn write_obs(&self, obs: &mut [f32]) {
+        (0..3).for_each(|p| self.write_peg(p, obs));
+    }
+    fn optimal_steps(&self) -> Option<u32> {
+        Some((1 << self.n) - 1)
+    }
+    fn solve(&self) -> Option<Vec<usize>> {
+        let mut out = Vec::with_capacity((1 << self.n) - 1);
+        Self::plan(self.n, 0, 1, 2, &mut out);
+        Some(out)
+    }
+    fn render(&self) -> String {
+        let pegs = self.pegs();
+        let w = 2 * self.n + 1;
+        let mut s = String::new();
+        for level in (0..=self.n).rev() {
+            for peg in &pegs {
+                let cell = match peg.get(level) {
+                    Some(&d) => {
+                        let half = "=".repeat(d);
+                        format!("{half}{d:>1}{half}")
+                    }
+                    None => "|".to_string(),
+                };
+                s.push_str(&format!(" {cell:^w$} "));
+            }
+            s.push('\n');
+        }
+        for p in PEGS {
+            s.push_str(&format!(" {p:^w$} "));
+        }
+        s.push('\n');
+        s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn play(env: &mut Hanoi, actions: &[usize]) -> (Vec<f32>, Vec<Step>) {
+        let mut obs = vec![0.0; 9];
+        env.reset(0, &mut obs);
+        let steps = actions.iter().map(|&a| env.step(a, &mut obs)).collect();
+        (obs, steps)
+    }
+
+    #[test]
+    fn hanoi3_after_moves_1_0_5() {
+        let mut env = Hanoi::new(3);
+        let (obs, steps) = play(&mut env, &[1, 0, 5]);
+        let t = 1.0 / 3.0;
+        // A = [3], B = [2, 1], C = [].
+        assert_eq!(obs, [t, 3.0 * t, 3.0 * t, 2.0 * t, t, 2.0 * t, 0.0, 2.0, 0.0]);
+        assert!(steps.iter().all(|s| s.reward == -1.0 && !s.done()));
+        assert_eq!(env.pegs(), [vec![3], vec![2, 1], vec![]]);
+    }
+
+    #[test]
+    fn start_observation() {
+        let mut env = Hanoi::new(4);
+        let mut obs = vec![9.0; 9];
+        env.reset(0, &mut obs);
+        assert_eq!(obs, [1.0, 0.25, 1.0, 0.0, 2.0, 0.0, 0.0, 2.0, 0.0]);
+    }
+
+    #[test]
+    fn invalid_moves_cost_two_and_change_nothing() {
+        let mut env = Hanoi::new(3);
+        let (mut obs, _) = play(&mut env, &[1]); // A = [3, 2], C = [1]
+        let before = obs.clone();
+        // B is empty (2, 3 invalid); A's top 2 onto C's top 1 (1) invalid; out of range (6).
+        for a in [2, 3, 1, 6, 99] {
+            let s = env.step(a, &mut obs);
+            assert_eq!(s, Step { reward: -2.0, terminated: false, truncated: false });
+            assert_eq!(obs.iter().map(|x| x.to_bits()).collect::<Vec<_>>(), before.iter().map(|x| x.to_bits()).collect::<Vec<_>>());
+            assert_eq!(env.pegs(), [vec![3, 2], vec![], vec![1]]);
+        }
+        assert_eq!(env.elapsed_steps(), 6);
+    }
+
+    #[test]
+    fn subgoals_fire_once_and_completion_terminates() {
+        let mut env = Hanoi::new(2);
+        // A→C (1 on C), A→B: disc 2 on B, 1 on C = sub-goal (2); but sub-goal (1) is
+        // "1 on C, 2 alone on A", reached after the first move.
+        let (mut obs, steps) = play(&mut env, &[1]);
+        assert_eq!(steps[0].reward, 9.0);
+        // Leave and come back to sub-goal (1): no second bonus.
+        assert_eq!(env.step(4, &mut obs).reward, -1.0); // C→A
+        assert_eq!(env.step(1, &mut obs).reward, -1.0); // A→C again
+        assert_eq!(env.step(0, &mut obs).reward, 9.0); // sub-goal (2)
+        assert_eq!(env.step(5, &mut obs), Step { reward: 99.0, terminated: true, truncated: false });
+    }
+
+    #[test]
+    fn one_disc_completes_in_one_move_without_subgoals() {
+        let mut env = Hanoi::new(1);
+        let (_, steps) = play(&mut env, &[0]);
+        assert_eq!(steps[0], Step { reward: 99.0, terminated: true, truncated: false });
+    }
+
+    #[test]
+    fn step_limit_truncates() {
+        let mut env = Hanoi::new(3);
+        assert_eq!(env.max_episode_steps(), 500);
+        assert_eq!(Hanoi::new(10).max_episode_steps(), 2046);
+        let (mut obs, _) = play(&mut env, &[]);
+        for i in 1..=500 {
+            let s = env.step(2, &mut obs); // B→A, always invalid here
+            assert_eq!(s.truncated, i == 500, "step {i}");
+            assert!(!s.terminated);
+        }
+    }
+
+    #[test]
+    fn render_shows_discs_on_pegs() {
+        let mut env = Hanoi::new(2);
+        play(&mut env, &[1]);
+        let r = env.render();
+        assert!(r.contains("==2=="), "{r}");
+        assert!(r.lines().last().unwrap().contains('A'));
+    }
+}

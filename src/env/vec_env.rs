@@ -1,0 +1,161 @@
+//! N environments stepped together, with auto-reset and one contiguous observation buffer.
+//!
+//! After a step that ends an episode, the slot's observation is already the next episode's
+//! first one; the final observation is kept in `final_obs` so a truncated episode can be
+//! bootstrapped from V(s_final) (Huang et al. 2022, "truncation vs termination").
+//! Nothing here allocates after construction.
+
+use super::Env;
+
+/// Seed of episode `episode` of slot `slot` under `base`: distinct streams per slot and
+/// episode (SplitMix64 finaliser over the combined index).
+pub fn episode_seed(base: u64, slot: usize, episode: u64) -> u64 {
+    let mut z = base ^ (slot as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ episode.wrapping_mul(0xD1B5_4A32_D192_ED03);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+#[derive(Clone, Debug)]
+pub struct VecEnv<E: Env> {
+    envs: Vec<E>,
+    obs_dim: usize,
+    base_seed: u64,
+    episodes: Vec<u64>,
+    obs: Vec<f32>,
+    final_obs: Vec<f32>,
+    rewards: Vec<f32>,
+    terminated: Vec<bool>,
+    truncated: Vec<bool>,
+    running_return: Vec<f32>,
+    running_length: Vec<u32>,
+    final_return: Vec<f32>,
+    final_length: Vec<u32>,
+}
+
+impl<E: Env> VecEnv<E> {
+    /// `n` copies of `env`.
+    pub fn new(env: E, n: usize) -> Self {
+        assert!(n > 0, "a vectorised env needs at least one environment");
+        let obs_dim = env.obs_dim();
+        Self {
+            envs: vec![env; n],
+            obs_dim,
+            base_seed: 0,
+            episodes: vec![0; n],
+            obs: vec![0.0; n * obs_dim],
+            final_obs: vec![0.0; n * obs_dim],
+            rewards: vec![0.0; n],
+            terminated: vec![false; n],
+            truncated: vec![false; n],
+            running_return: vec![0.0; n],
+            running_length: vec![0; n],
+            final_return: vec![0.0; n],
+            final_length: vec![0; n],
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.envs.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.envs.is_empty()
+    }
+    pub fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+    pub fn envs(&self) -> &[E] {
+        &self.envs
+    }
+
+    /// Reset every slot; slot i's episodes are seeded by [`episode_seed`]`(seed, i, ·)`.
+    pub fn reset(&mut self, seed: u64) {
+        self.base_seed = seed;
+        for (i, env) in self.envs.iter_mut().enumerate() {
+            self.episodes[i] = 0;
+            env.reset(episode_seed(seed, i, 0), &mut self.obs[i * self.obs_dim..(i + 1) * self.obs_dim]);
+        }
+        self.running_return.fill(0.0);
+        self.running_length.fill(0);
+    }
+
+    /// Step slot i with `actions[i]`; finished episodes restart at once.
+    pub fn step(&mut self, actions: &[usize]) {
+        assert_eq!(actions.len(), self.envs.len(), "one action per environment");
+        let d = self.obs_dim;
+        for (i, env) in self.envs.iter_mut().enumerate() {
+            let obs = &mut self.obs[i * d..(i + 1) * d];
+            let s = env.step(actions[i], obs);
+            self.rewards[i] = s.reward;
+            self.terminated[i] = s.terminated;
+            self.truncated[i] = s.truncated;
+            self.running_return[i] += s.reward;
+            self.running_length[i] += 1;
+            if s.done() {
+                self.final_obs[i * d..(i + 1) * d].copy_from_slice(obs);
+                self.final_return[i] = self.running_return[i];
+                self.final_length[i] = self.running_length[i];
+                self.running_return[i] = 0.0;
+                self.running_length[i] = 0;
+                self.episodes[i] += 1;
+                env.reset(episode_seed(self.base_seed, i, self.episodes[i]), obs);
+            }
+        }
+    }
+
+    /// All observations, slot after slot (`len() × obs_dim()`).
+    pub fn obs(&self) -> &[f32] {
+        &self.obs
+    }
+    /// The last observation of the episode that slot i just ended (valid where `done(i)`).
+    pub fn final_obs(&self, i: usize) -> &[f32] {
+        &self.final_obs[i * self.obs_dim..(i + 1) * self.obs_dim]
+    }
+    pub fn rewards(&self) -> &[f32] {
+        &self.rewards
+    }
+    pub fn terminated(&self) -> &[bool] {
+        &self.terminated
+    }
+    pub fn truncated(&self) -> &[bool] {
+        &self.truncated
+    }
+    pub fn done(&self, i: usize) -> bool {
+        self.terminated[i] || self.truncated[i]
+    }
+    /// Return and length of the episode slot i just ended (valid where `done(i)`).
+    pub fn finished_episode(&self, i: usize) -> (f32, u32) {
+        (self.final_return[i], self.final_length[i])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::env::{Env, Hanoi};
+
+    #[test]
+    fn auto_reset_keeps_final_observation_and_episode_stats() {
+        let mut v = VecEnv::new(Hanoi::new(1), 3);
+        v.reset(7);
+        // Slot 0 completes (A→B), slot 1 moves A→C, slot 2 makes an invalid move.
+        v.step(&[0, 1, 2]);
+        assert_eq!(v.rewards(), [99.0, -1.0, -2.0]);
+        assert_eq!(v.terminated(), [true, false, false]);
+        // Slot 0 restarted: disc back on A; its final observation has it on B.
+        assert_eq!(&v.obs()[..9], &[1.0, 1.0, 1.0, 0.0, 2.0, 0.0, 0.0, 2.0, 0.0]);
+        assert_eq!(v.final_obs(0), &[0.0, 2.0, 0.0, 1.0, 1.0, 1.0, 0.0, 2.0, 0.0]);
+        assert_eq!(v.finished_episode(0), (99.0, 1));
+        assert_eq!(&v.obs()[9..18], &[0.0, 2.0, 0.0, 0.0, 2.0, 0.0, 1.0, 1.0, 1.0]);
+        assert_eq!(v.envs()[0].elapsed_steps(), 0);
+    }
+
+    #[test]
+    fn seeds_differ_per_slot_and_episode() {
+        let a = episode_seed(1, 0, 0);
+        assert_ne!(a, episode_seed(1, 1, 0));
+        assert_ne!(a, episode_seed(1, 0, 1));
+        assert_ne!(a, episode_seed(2, 0, 0));
+        assert_eq!(a, episode_seed(1, 0, 0));
+    }
+}
