@@ -3,9 +3,7 @@
 //!
 //! The state is kept in `f64` as Gymnasium keeps it; the observation is its `f32` cast.
 
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
-
+use super::vec_env::mix64;
 use super::{Env, Step};
 
 const GRAVITY: f64 = 9.8;
@@ -74,10 +72,14 @@ impl Env for CartPole {
     fn elapsed_steps(&self) -> u32 {
         self.elapsed
     }
-    /// Each state variable uniform in [−0.05, 0.05), as Gymnasium draws it (from our generator).
+    /// Each state variable uniform in [−0.05, 0.05), as Gymnasium draws it, from a SplitMix64
+    /// stream of the seed (a ChaCha generator's setup cost a third of the step rate here).
     fn reset(&mut self, seed: u64, obs: &mut [f32]) {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let state = std::array::from_fn(|_| rng.random_range(-0.05..0.05));
+        let state = std::array::from_fn(|i| {
+            let bits = mix64(seed.wrapping_add((i as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15)));
+            // 53 random bits to a float in [0, 1), then to [−0.05, 0.05).
+            (bits >> 11) as f64 * (1.0 / (1u64 << 53) as f64) * 0.1 - 0.05
+        });
         self.set_state(state, obs);
     }
     /// Gymnasium's explicit Euler step; reward 1 on every step, the terminating one included.

@@ -176,6 +176,8 @@ pub struct Hiking {
     /// Bit c set: a star still lies on cell c.
     remaining: u128,
     clock: EpisodeClock,
+    /// Scratch copy of the reachable cells, shuffled by random layouts without allocating.
+    candidates: Vec<u8>,
 }
 
 impl Hiking {
@@ -191,8 +193,16 @@ impl Hiking {
     pub fn with_map(map: Arc<HikingMap>, m: usize, layout: Layout) -> Self {
         let most = if layout == Layout::Fixed { map.fixed_star_count() } else { Self::MAX_STARS };
         assert!((1..=most).contains(&m), "hiking has 1 to {most} stars on this map");
-        let mut env =
-            Self { pos: map.start, map, m, layout, stars: Vec::with_capacity(m), remaining: 0, clock: EpisodeClock::new(MAX_STEPS) };
+        let mut env = Self {
+            pos: map.start,
+            candidates: map.reachable.clone(),
+            map,
+            m,
+            layout,
+            stars: Vec::with_capacity(m),
+            remaining: 0,
+            clock: EpisodeClock::new(MAX_STEPS),
+        };
         env.restart(0);
         env
     }
@@ -202,8 +212,8 @@ impl Hiking {
         match self.layout {
             Layout::Fixed => self.stars.extend_from_slice(&self.map.fixed_stars[..self.m]),
             Layout::Random => {
-                let mut cells = self.map.reachable.clone();
-                let (chosen, _) = cells.partial_shuffle(&mut ChaCha8Rng::seed_from_u64(seed), self.m);
+                self.candidates.copy_from_slice(&self.map.reachable);
+                let (chosen, _) = self.candidates.partial_shuffle(&mut ChaCha8Rng::seed_from_u64(seed), self.m);
                 self.stars.extend_from_slice(chosen);
             }
         }

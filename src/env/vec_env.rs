@@ -8,9 +8,14 @@
 use super::Env;
 
 /// Seed of episode `episode` of slot `slot` under `base`: distinct streams per slot and
-/// episode (SplitMix64 finaliser over the combined index).
+/// episode ([`mix64`] over the combined index).
 pub fn episode_seed(base: u64, slot: usize, episode: u64) -> u64 {
-    let mut z = base ^ (slot as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ episode.wrapping_mul(0xD1B5_4A32_D192_ED03);
+    mix64(base ^ (slot as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ episode.wrapping_mul(0xD1B5_4A32_D192_ED03))
+}
+
+/// SplitMix64's finaliser: a cheap, well-tested bijective mixer of 64-bit values. Hand-written
+/// because it is a few lines and sits on the reset path (CartPole resets every ~20 steps).
+pub(crate) fn mix64(mut z: u64) -> u64 {
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     z ^ (z >> 31)
@@ -83,20 +88,25 @@ impl<E: Env> VecEnv<E> {
     pub fn step(&mut self, actions: &[usize]) {
         assert_eq!(actions.len(), self.envs.len(), "one action per environment");
         let d = self.obs_dim;
-        for (i, env) in self.envs.iter_mut().enumerate() {
-            let obs = &mut self.obs[i * d..(i + 1) * d];
-            let s = env.step(actions[i], obs);
-            self.rewards[i] = s.reward;
-            self.terminated[i] = s.terminated;
-            self.truncated[i] = s.truncated;
-            self.running_return[i] += s.reward;
-            self.running_length[i] += 1;
+        // Zipped iterators rather than indexing: no bounds checks in the hot loop.
+        let slots = self
+            .envs
+            .iter_mut()
+            .zip(self.obs.chunks_exact_mut(d))
+            .zip(actions)
+            .zip(self.rewards.iter_mut().zip(self.terminated.iter_mut().zip(self.truncated.iter_mut())))
+            .zip(self.running_return.iter_mut().zip(self.running_length.iter_mut()));
+        for (i, ((((env, obs), &action), (reward, (term, trunc))), (ret, len))) in slots.enumerate() {
+            let s = env.step(action, obs);
+            *reward = s.reward;
+            *term = s.terminated;
+            *trunc = s.truncated;
+            *ret += s.reward;
+            *len += 1;
             if s.done() {
                 self.final_obs[i * d..(i + 1) * d].copy_from_slice(obs);
-                self.final_return[i] = self.running_return[i];
-                self.final_length[i] = self.running_length[i];
-                self.running_return[i] = 0.0;
-                self.running_length[i] = 0;
+                self.final_return[i] = std::mem::take(ret);
+                self.final_length[i] = std::mem::take(len);
                 self.episodes[i] += 1;
                 env.reset(episode_seed(self.base_seed, i, self.episodes[i]), obs);
             }

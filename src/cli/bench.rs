@@ -1,0 +1,100 @@
+//! `metaprl bench`: throughput measurements, reported as medians over repeats.
+
+use std::hint::black_box;
+use std::time::Instant;
+
+use anyhow::Result;
+use clap::{Args, Subcommand};
+use metaprl::env::{Env, EnvSpec, VecEnv};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+#[derive(Subcommand)]
+pub enum BenchCommand {
+    /// Environment steps per second per family: one environment, and vectorised.
+    Envs(EnvBench),
+}
+
+#[derive(Args)]
+pub struct EnvBench {
+    /// Variants to measure.
+    #[arg(long, value_delimiter = ',', default_value = "hanoi:7,stacking:8,hiking:8,cartpole")]
+    envs: Vec<String>,
+    /// Environments in the vectorised stepper.
+    #[arg(long, default_value_t = 64)]
+    n: usize,
+    /// Repeats per measurement (the median is reported).
+    #[arg(long, default_value_t = 5)]
+    repeats: usize,
+    /// Steps per repeat, in millions.
+    #[arg(long, default_value_t = 4.0)]
+    million_steps: f64,
+}
+
+pub fn run(cmd: BenchCommand) -> Result<()> {
+    match cmd {
+        BenchCommand::Envs(b) => envs(&b),
+    }
+}
+
+fn median(mut xs: Vec<f64>) -> f64 {
+    xs.sort_by(f64::total_cmp);
+    xs[xs.len() / 2]
+}
+
+/// Uniformly random actions, drawn before timing so the generator is not measured.
+fn random_actions(n_actions: usize, len: usize) -> Vec<usize> {
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    (0..len).map(|_| rng.random_range(0..n_actions)).collect()
+}
+
+const ACTION_POOL: usize = 1 << 16;
+
+fn single<E: Env>(mut env: E, actions: &[usize], steps: usize) -> f64 {
+    let mut obs = vec![0.0; env.obs_dim()];
+    env.reset(0, &mut obs);
+    let mut episodes = 0u64;
+    let mut total = 0.0f32;
+    let t = Instant::now();
+    for i in 0..steps {
+        let s = env.step(actions[i % ACTION_POOL], &mut obs);
+        total += s.reward;
+        if s.done() {
+            episodes += 1;
+            env.reset(episodes, &mut obs);
+        }
+    }
+    black_box((total, &obs));
+    steps as f64 / t.elapsed().as_secs_f64()
+}
+
+fn vectorised<E: Env>(env: E, n: usize, actions: &[usize], steps: usize) -> f64 {
+    let mut v = VecEnv::new(env, n);
+    v.reset(0);
+    let calls = steps.div_ceil(n);
+    let windows = ACTION_POOL / n;
+    let t = Instant::now();
+    for i in 0..calls {
+        let w = i % windows;
+        v.step(&actions[w * n..(w + 1) * n]);
+    }
+    black_box(v.obs());
+    (calls * n) as f64 / t.elapsed().as_secs_f64()
+}
+
+fn envs(b: &EnvBench) -> Result<()> {
+    anyhow::ensure!(b.n > 0 && b.n <= ACTION_POOL, "--n must be between 1 and {ACTION_POOL}");
+    anyhow::ensure!(b.repeats > 0, "--repeats must be at least 1");
+    let steps = (b.million_steps * 1e6) as usize;
+    println!("environment steps per second, median of {} repeats of {} steps, uniformly random actions, one thread", b.repeats, steps);
+    println!("{:<12} {:>14} {:>18}", "variant", "single (M/s)", format!("vec N={} (M/s)", b.n));
+    for spec in &b.envs {
+        let spec = EnvSpec::parse(spec)?;
+        let env = spec.make();
+        let actions = random_actions(env.n_actions(), ACTION_POOL);
+        let s = median((0..b.repeats).map(|_| single(env.clone(), &actions, steps)).collect());
+        let v = median((0..b.repeats).map(|_| vectorised(env.clone(), b.n, &actions, steps)).collect());
+        println!("{:<12} {:>14.1} {:>18.1}", spec.to_string(), s / 1e6, v / 1e6);
+    }
+    Ok(())
+}

@@ -1,0 +1,5 @@
+//! Command implementations behind `main.rs`.
+
+pub mod bench;
+pub mod envs;
+pub mod play;
