@@ -86,14 +86,26 @@ fn envs(b: &EnvBench) -> Result<()> {
     anyhow::ensure!(b.n > 0 && b.n <= ACTION_POOL, "--n must be between 1 and {ACTION_POOL}");
     anyhow::ensure!(b.repeats > 0, "--repeats must be at least 1");
     let steps = (b.million_steps * 1e6) as usize;
-    println!("environment steps per second, median of {} repeats of {} steps, uniformly random actions, one thread", b.repeats, steps);
-    println!("{:<12} {:>14} {:>18}", "variant", "single (M/s)", format!("vec N={} (M/s)", b.n));
+    println!(
+        "environment steps per second, median of {} repeats of {} steps, uniformly random actions, one thread",
+        b.repeats, steps
+    );
+    println!(
+        "{:<12} {:>14} {:>18}",
+        "variant",
+        "single (M/s)",
+        format!("vec N={} (M/s)", b.n)
+    );
     for spec in &b.envs {
         let spec = EnvSpec::parse(spec)?;
         let env = spec.make();
         let actions = random_actions(env.n_actions(), ACTION_POOL);
         let s = median((0..b.repeats).map(|_| single(env.clone(), &actions, steps)).collect());
-        let v = median((0..b.repeats).map(|_| vectorised(env.clone(), b.n, &actions, steps)).collect());
+        let v = median(
+            (0..b.repeats)
+                .map(|_| vectorised(env.clone(), b.n, &actions, steps))
+                .collect(),
+        );
         println!("{:<12} {:>14.1} {:>18.1}", spec.to_string(), s / 1e6, v / 1e6);
     }
     Ok(())

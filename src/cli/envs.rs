@@ -4,10 +4,18 @@ use anyhow::{Context, Result, bail};
 use metaprl::env::{Env, EnvSpec, Family};
 
 pub fn list() -> Result<()> {
-    println!("{:<9} {:<36} {:>7} {:>7} {:>6} {:>6}  actions", "family", "variants", "obs", "actions", "train", "eval");
+    println!(
+        "{:<9} {:<36} {:>7} {:>7} {:>6} {:>6}  actions",
+        "family", "variants", "obs", "actions", "train", "eval"
+    );
     for family in Family::ALL {
         let (lo, _) = family.sizes();
-        let env = EnvSpec { family, size: lo, layout: Default::default() }.make();
+        let env = EnvSpec {
+            family,
+            size: lo,
+            layout: Default::default(),
+        }
+        .make();
         let range = |(a, b): (usize, usize)| if a == 0 { "-".to_string() } else { format!("{a}-{b}") };
         println!(
             "{:<9} {:<36} {:>7} {:>7} {:>6} {:>6}  {}",
@@ -47,21 +55,35 @@ pub fn show(spec: &str, seed: u64) -> Result<()> {
     let width = names.iter().map(|n| n.len()).max().unwrap_or(0);
     let per_line = if obs.len() > 10 { 5 } else { 3 };
     for (chunk_names, chunk_obs) in names.chunks(per_line).zip(obs.chunks(per_line)) {
-        let cells: Vec<String> = chunk_names.iter().zip(chunk_obs).map(|(n, v)| format!("{n:>width$} {v:>7.4}")).collect();
+        let cells: Vec<String> = chunk_names
+            .iter()
+            .zip(chunk_obs)
+            .map(|(n, v)| format!("{n:>width$} {v:>7.4}"))
+            .collect();
         println!("  {}", cells.join("   "));
     }
-    let actions: Vec<String> = env.action_names().iter().enumerate().map(|(i, a)| format!("{i} {a}")).collect();
+    let actions: Vec<String> = env
+        .action_names()
+        .iter()
+        .enumerate()
+        .map(|(i, a)| format!("{i} {a}"))
+        .collect();
     println!("actions: {}", actions.join(", "));
     match env.optimal_steps() {
         Some(n) => println!("optimal steps: {n}"),
-        None => println!("optimal steps: none computed (the best return is the {}-step limit)", env.max_episode_steps()),
+        None => println!(
+            "optimal steps: none computed (the best return is the {}-step limit)",
+            env.max_episode_steps()
+        ),
     }
     Ok(())
 }
 
 pub fn solve(spec: &str, seed: u64, json: bool) -> Result<()> {
     let (spec, mut env, mut obs) = start(spec, seed)?;
-    let plan = env.solve().with_context(|| format!("{spec} has no exact solver (its best return is the step limit)"))?;
+    let plan = env
+        .solve()
+        .with_context(|| format!("{spec} has no exact solver (its best return is the step limit)"))?;
     let optimal = env.optimal_steps().unwrap_or(plan.len() as u32);
     let names = env.action_names();
     let (mut total, mut steps, mut terminated) = (0.0f64, 0u32, false);

@@ -65,8 +65,16 @@ impl Game {
                 let name = self.env.action_names()[a];
                 self.last = format!("{name}: reward {:+}", s.reward);
                 if s.terminated {
-                    let opt = self.env.optimal_steps().map(|o| format!(" (optimum {o})")).unwrap_or_default();
-                    self.last += &format!(" - done in {} steps{opt}, return {}; r restarts", self.env.elapsed_steps(), self.total);
+                    let opt = self
+                        .env
+                        .optimal_steps()
+                        .map(|o| format!(" (optimum {o})"))
+                        .unwrap_or_default();
+                    self.last += &format!(
+                        " - done in {} steps{opt}, return {}; r restarts",
+                        self.env.elapsed_steps(),
+                        self.total
+                    );
                 } else if s.truncated {
                     self.last += " - step limit reached; r restarts";
                 }
@@ -76,7 +84,13 @@ impl Game {
     }
 
     fn screen(&self) -> String {
-        let actions: Vec<String> = self.env.action_names().iter().enumerate().map(|(i, a)| format!("{i} {a}")).collect();
+        let actions: Vec<String> = self
+            .env
+            .action_names()
+            .iter()
+            .enumerate()
+            .map(|(i, a)| format!("{i} {a}"))
+            .collect();
         let keys = match self.spec.family {
             Family::Stacking => "arrows/wasd move, space stacks",
             Family::Hiking => "arrows/wasd move",
@@ -99,9 +113,20 @@ pub fn play(spec: &str, seed: u64) -> Result<()> {
     let spec = EnvSpec::parse(spec)?;
     let env = spec.make();
     let obs = vec![0.0; env.obs_dim()];
-    let mut game = Game { spec, env, obs, seed, total: 0.0, last: String::new() };
+    let mut game = Game {
+        spec,
+        env,
+        obs,
+        seed,
+        total: 0.0,
+        last: String::new(),
+    };
     game.restart();
-    if std::io::stdin().is_terminal() { play_terminal(&mut game) } else { play_lines(&mut game) }
+    if std::io::stdin().is_terminal() {
+        play_terminal(&mut game)
+    } else {
+        play_lines(&mut game)
+    }
 }
 
 fn play_lines(game: &mut Game) -> Result<()> {

@@ -91,12 +91,22 @@ impl Env for CartPole {
         let temp = (force + POLE_MASS_LENGTH * (theta_dot * theta_dot) * sin) / TOTAL_MASS;
         let theta_acc = (GRAVITY * sin - cos * temp) / (LENGTH * (4.0 / 3.0 - MASS_POLE * (cos * cos) / TOTAL_MASS));
         let x_acc = temp - POLE_MASS_LENGTH * theta_acc * cos / TOTAL_MASS;
-        self.state = [x + TAU * x_dot, x_dot + TAU * x_acc, theta + TAU * theta_dot, theta_dot + TAU * theta_acc];
+        self.state = [
+            x + TAU * x_dot,
+            x_dot + TAU * x_acc,
+            theta + TAU * theta_dot,
+            theta_dot + TAU * theta_acc,
+        ];
         self.write_obs(obs);
         self.elapsed += 1;
         let [x, _, theta, _] = self.state;
-        let terminated = !(-X_THRESHOLD..=X_THRESHOLD).contains(&x) || !(-THETA_THRESHOLD..=THETA_THRESHOLD).contains(&theta);
-        Step { reward: 1.0, terminated, truncated: !terminated && self.elapsed >= MAX_STEPS }
+        let terminated =
+            !(-X_THRESHOLD..=X_THRESHOLD).contains(&x) || !(-THETA_THRESHOLD..=THETA_THRESHOLD).contains(&theta);
+        Step {
+            reward: 1.0,
+            terminated,
+            truncated: !terminated && self.elapsed >= MAX_STEPS,
+        }
     }
     fn write_obs(&self, obs: &mut [f32]) {
         for (o, s) in obs.iter_mut().zip(self.state) {
@@ -113,8 +123,16 @@ impl Env for CartPole {
     fn render(&self) -> String {
         const WIDTH: usize = 41;
         let [x, _, theta, _] = self.state;
-        let pos = (((x + X_THRESHOLD) / (2.0 * X_THRESHOLD)) * (WIDTH - 1) as f64).round().clamp(0.0, (WIDTH - 1) as f64) as usize;
-        let lean = if theta > 0.02 { '/' } else if theta < -0.02 { '\\' } else { '|' };
+        let pos = (((x + X_THRESHOLD) / (2.0 * X_THRESHOLD)) * (WIDTH - 1) as f64)
+            .round()
+            .clamp(0.0, (WIDTH - 1) as f64) as usize;
+        let lean = if theta > 0.02 {
+            '/'
+        } else if theta < -0.02 {
+            '\\'
+        } else {
+            '|'
+        };
         let mut pole = vec![' '; WIDTH];
         pole[pos] = lean;
         let mut cart = vec!['-'; WIDTH];

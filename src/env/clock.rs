@@ -51,6 +51,10 @@ impl EpisodeClock {
         self.elapsed += 1;
         // Termination takes precedence: a task completed on the last allowed step is a success.
         let truncated = !terminated && self.elapsed >= self.max_steps;
-        Step { reward, terminated, truncated }
+        Step {
+            reward,
+            terminated,
+            truncated,
+        }
     }
 }

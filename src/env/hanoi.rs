@@ -83,7 +83,8 @@ impl Hanoi {
 
     /// Discs on each peg, bottom first (for tests and rendering).
     pub fn pegs(&self) -> [Vec<usize>; 3] {
-        self.pegs.map(|p| (0..self.n).rev().filter(|i| p >> i & 1 == 1).map(|i| i + 1).collect())
+        self.pegs
+            .map(|p| (0..self.n).rev().filter(|i| p >> i & 1 == 1).map(|i| i + 1).collect())
     }
 
     /// Put the discs on the pegs as given (bottom first); for tests and tools.
@@ -107,7 +108,13 @@ impl Hanoi {
         let largest = 1u16 << (self.n - 1);
         let rest = full ^ largest;
         if self.n >= 2 && self.pegs[2] == rest {
-            let goal = if self.pegs[0] == largest { 0 } else if self.pegs[1] == largest { 1 } else { 2 };
+            let goal = if self.pegs[0] == largest {
+                0
+            } else if self.pegs[1] == largest {
+                1
+            } else {
+                2
+            };
             if goal < 2 && !self.reached[goal] {
                 self.reached[goal] = true;
                 return (Reward::SUBGOAL, false);
@@ -121,7 +128,12 @@ impl Hanoi {
             return;
         }
         Self::plan(n - 1, from, via, to, out);
-        out.push(MOVES.iter().position(|&m| m == (from, to)).expect("every peg pair is an action"));
+        out.push(
+            MOVES
+                .iter()
+                .position(|&m| m == (from, to))
+                .expect("every peg pair is an action"),
+        );
         Self::plan(n - 1, via, to, from, out);
     }
 }
@@ -137,7 +149,9 @@ impl Env for Hanoi {
         &ACTIONS
     }
     fn feature_names(&self) -> Vec<String> {
-        PEGS.iter().flat_map(|p| ["count", "top", "bottom"].map(|f| format!("{f}_{p}"))).collect()
+        PEGS.iter()
+            .flat_map(|p| ["count", "top", "bottom"].map(|f| format!("{f}_{p}")))
+            .collect()
     }
     fn obs_bounds(&self) -> Vec<(f32, f32)> {
         [(0.0, 1.0), (self.inv_n, EMPTY_TOP), (0.0, 1.0)].repeat(3)
@@ -244,8 +258,18 @@ mod tests {
         // B is empty (2, 3 invalid); A's top 2 onto C's top 1 (1) invalid; out of range (6).
         for a in [2, 3, 1, 6, 99] {
             let s = env.step(a, &mut obs);
-            assert_eq!(s, Step { reward: -2.0, terminated: false, truncated: false });
-            assert_eq!(obs.iter().map(|x| x.to_bits()).collect::<Vec<_>>(), before.iter().map(|x| x.to_bits()).collect::<Vec<_>>());
+            assert_eq!(
+                s,
+                Step {
+                    reward: -2.0,
+                    terminated: false,
+                    truncated: false
+                }
+            );
+            assert_eq!(
+                obs.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+                before.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
+            );
             assert_eq!(env.pegs(), [vec![3, 2], vec![], vec![1]]);
         }
         assert_eq!(env.elapsed_steps(), 6);
@@ -262,14 +286,28 @@ mod tests {
         assert_eq!(env.step(4, &mut obs).reward, -1.0); // C→A
         assert_eq!(env.step(1, &mut obs).reward, -1.0); // A→C again
         assert_eq!(env.step(0, &mut obs).reward, 9.0); // sub-goal (2)
-        assert_eq!(env.step(5, &mut obs), Step { reward: 99.0, terminated: true, truncated: false });
+        assert_eq!(
+            env.step(5, &mut obs),
+            Step {
+                reward: 99.0,
+                terminated: true,
+                truncated: false
+            }
+        );
     }
 
     #[test]
     fn one_disc_completes_in_one_move_without_subgoals() {
         let mut env = Hanoi::new(1);
         let (_, steps) = play(&mut env, &[0]);
-        assert_eq!(steps[0], Step { reward: 99.0, terminated: true, truncated: false });
+        assert_eq!(
+            steps[0],
+            Step {
+                reward: 99.0,
+                terminated: true,
+                truncated: false
+            }
+        );
     }
 
     #[test]

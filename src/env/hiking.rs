@@ -96,11 +96,23 @@ impl HikingMap {
                 }
             }
         }
-        let mut map = HikingMap { ground, start, fixed_stars, reachable: Vec::new(), next };
+        let mut map = HikingMap {
+            ground,
+            start,
+            fixed_stars,
+            reachable: Vec::new(),
+            next,
+        };
         let dist = map.distances(start as usize);
-        map.reachable = (0..CELLS as u8).filter(|&c| c != start && dist[c as usize] != u32::MAX).collect();
+        map.reachable = (0..CELLS as u8)
+            .filter(|&c| c != start && dist[c as usize] != u32::MAX)
+            .collect();
         if let Some(&c) = map.fixed_stars.iter().find(|&&c| dist[c as usize] == u32::MAX) {
-            return Err(MapError(format!("star at row {}, column {} cannot be reached", c as usize / SIDE, c as usize % SIDE)));
+            return Err(MapError(format!(
+                "star at row {}, column {} cannot be reached",
+                c as usize / SIDE,
+                c as usize % SIDE
+            )));
         }
         Ok(map)
     }
@@ -108,7 +120,8 @@ impl HikingMap {
     /// The built-in map, parsed once.
     pub fn builtin() -> Arc<HikingMap> {
         static MAP: OnceLock<Arc<HikingMap>> = OnceLock::new();
-        MAP.get_or_init(|| Arc::new(HikingMap::parse(BUILTIN_MAP).expect("the built-in map is valid"))).clone()
+        MAP.get_or_init(|| Arc::new(HikingMap::parse(BUILTIN_MAP).expect("the built-in map is valid")))
+            .clone()
     }
 
     /// Number of stars the fixed layout can place.
@@ -191,7 +204,11 @@ impl Hiking {
 
     /// `m` stars on a given map.
     pub fn with_map(map: Arc<HikingMap>, m: usize, layout: Layout) -> Self {
-        let most = if layout == Layout::Fixed { map.fixed_star_count() } else { Self::MAX_STARS };
+        let most = if layout == Layout::Fixed {
+            map.fixed_star_count()
+        } else {
+            Self::MAX_STARS
+        };
         assert!((1..=most).contains(&m), "hiking has 1 to {most} stars on this map");
         let mut env = Self {
             pos: map.start,
@@ -213,7 +230,9 @@ impl Hiking {
             Layout::Fixed => self.stars.extend_from_slice(&self.map.fixed_stars[..self.m]),
             Layout::Random => {
                 self.candidates.copy_from_slice(&self.map.reachable);
-                let (chosen, _) = self.candidates.partial_shuffle(&mut ChaCha8Rng::seed_from_u64(seed), self.m);
+                let (chosen, _) = self
+                    .candidates
+                    .partial_shuffle(&mut ChaCha8Rng::seed_from_u64(seed), self.m);
                 self.stars.extend_from_slice(chosen);
             }
         }
@@ -278,7 +297,11 @@ impl Env for Hiking {
             return self.clock.moved(0.0, false);
         }
         self.remaining &= !bit;
-        if self.remaining == 0 { self.clock.moved(Reward::COMPLETION, true) } else { self.clock.moved(Reward::SUBGOAL, false) }
+        if self.remaining == 0 {
+            self.clock.moved(Reward::COMPLETION, true)
+        } else {
+            self.clock.moved(Reward::SUBGOAL, false)
+        }
     }
     fn write_obs(&self, obs: &mut [f32]) {
         obs[..CELLS].copy_from_slice(&self.map.ground);
@@ -356,7 +379,11 @@ impl Hiking {
                 }
             }
         }
-        let (mut end, &len) = best[full].iter().enumerate().min_by_key(|&(_, v)| *v).expect("at least one star");
+        let (mut end, &len) = best[full]
+            .iter()
+            .enumerate()
+            .min_by_key(|&(_, v)| *v)
+            .expect("at least one star");
         let mut order = Vec::with_capacity(m);
         let mut mask = full;
         while end != usize::MAX {
@@ -388,7 +415,11 @@ mod tests {
         assert_eq!(map.reachable().len() + 1, walkable);
         assert_eq!(map.fixed_star_count(), 10);
         // A river and a lake: plenty of water, and ground on both sides of it.
-        assert!((20..40).contains(&(CELLS - walkable)), "{} water cells", CELLS - walkable);
+        assert!(
+            (20..40).contains(&(CELLS - walkable)),
+            "{} water cells",
+            CELLS - walkable
+        );
     }
 
     #[test]
@@ -419,7 +450,14 @@ mod tests {
         // Star 0 at (3,2): down, down, right.
         env.step(1, &mut obs);
         env.step(1, &mut obs);
-        assert_eq!(env.step(3, &mut obs), Step { reward: 99.0, terminated: true, truncated: false });
+        assert_eq!(
+            env.step(3, &mut obs),
+            Step {
+                reward: 99.0,
+                terminated: true,
+                truncated: false
+            }
+        );
         assert_eq!(obs, env.observation());
     }
 
@@ -440,6 +478,11 @@ mod tests {
     fn map_errors_are_clear() {
         assert!(HikingMap::parse("S..").unwrap_err().to_string().contains("10 rows"));
         let walled = BUILTIN_MAP.replacen("S..#", "S~~#", 1).replacen(".1.#", "~1.#", 1);
-        assert!(HikingMap::parse(&walled).unwrap_err().to_string().contains("cannot be reached"));
+        assert!(
+            HikingMap::parse(&walled)
+                .unwrap_err()
+                .to_string()
+                .contains("cannot be reached")
+        );
     }
 }

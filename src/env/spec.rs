@@ -111,11 +111,28 @@ pub enum SpecError {
     #[error("unknown environment '{0}'; valid: {valid}", valid = valid_list())]
     UnknownFamily(String),
     #[error("{family} needs a number of {unit}, e.g. {family}:3 ({lo} to {hi} {unit})")]
-    MissingSize { family: &'static str, unit: &'static str, lo: usize, hi: usize },
+    MissingSize {
+        family: &'static str,
+        unit: &'static str,
+        lo: usize,
+        hi: usize,
+    },
     #[error("'{text}' is not a number of {unit} for {family} ({lo} to {hi} {unit})")]
-    BadNumber { family: &'static str, unit: &'static str, text: String, lo: usize, hi: usize },
+    BadNumber {
+        family: &'static str,
+        unit: &'static str,
+        text: String,
+        lo: usize,
+        hi: usize,
+    },
     #[error("{family} has {lo} to {hi} {unit} (got {got})")]
-    OutOfRange { family: &'static str, unit: &'static str, lo: usize, hi: usize, got: usize },
+    OutOfRange {
+        family: &'static str,
+        unit: &'static str,
+        lo: usize,
+        hi: usize,
+        got: usize,
+    },
     #[error("empty range '{0}': the first number must not exceed the second")]
     EmptyRange(String),
     #[error("cartpole has no variants: write just 'cartpole'")]
@@ -183,7 +200,11 @@ pub fn parse_variants(text: &str) -> Result<Vec<EnvSpec>, SpecError> {
     }
     let Some(unit) = family.unit() else {
         return match sizes {
-            None => Ok(vec![EnvSpec { family, size: 0, layout: Layout::Fixed }]),
+            None => Ok(vec![EnvSpec {
+                family,
+                size: 0,
+                layout: Layout::Fixed,
+            }]),
             Some(_) => Err(SpecError::CartPoleVariant),
         };
     };
@@ -193,9 +214,19 @@ pub fn parse_variants(text: &str) -> Result<Vec<EnvSpec>, SpecError> {
         None | Some("fixed") => Layout::Fixed,
         Some("random") if family.has_layouts() => Layout::Random,
         Some("random") => return Err(SpecError::NoLayouts(fam)),
-        Some(other) => return Err(SpecError::BadLayout { family: fam, layout: other.to_string() }),
+        Some(other) => {
+            return Err(SpecError::BadLayout {
+                family: fam,
+                layout: other.to_string(),
+            });
+        }
     };
-    let sizes = sizes.filter(|s| !s.is_empty()).ok_or(SpecError::MissingSize { family: fam, unit, lo, hi })?;
+    let sizes = sizes.filter(|s| !s.is_empty()).ok_or(SpecError::MissingSize {
+        family: fam,
+        unit,
+        lo,
+        hi,
+    })?;
     let number = |t: &str| -> Result<usize, SpecError> {
         let n: usize = t.trim().parse().map_err(|_| SpecError::BadNumber {
             family: fam,
@@ -205,7 +236,13 @@ pub fn parse_variants(text: &str) -> Result<Vec<EnvSpec>, SpecError> {
             hi,
         })?;
         if n < lo || n > hi {
-            return Err(SpecError::OutOfRange { family: fam, unit, lo, hi, got: n });
+            return Err(SpecError::OutOfRange {
+                family: fam,
+                unit,
+                lo,
+                hi,
+                got: n,
+            });
         }
         Ok(n)
     };
@@ -257,7 +294,12 @@ mod tests {
         assert!(err("cartpole:2").contains("no variants"));
         assert!(err("hanoi:3:random").contains("no layouts"));
         assert!(err("hiking:3:spiral").contains("unknown layout 'spiral'"));
-        assert!(EnvSpec::parse("hanoi:1-3").unwrap_err().to_string().contains("names 3 variants"));
+        assert!(
+            EnvSpec::parse("hanoi:1-3")
+                .unwrap_err()
+                .to_string()
+                .contains("names 3 variants")
+        );
         assert!(err("").contains("empty"));
     }
 }

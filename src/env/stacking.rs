@@ -16,8 +16,9 @@ const START: usize = 0;
 /// The fixed layout's ordering of the 24 non-start cells (row-major indices): variant k puts
 /// plate k on the first, plate k−1 on the second, …, so the pile route of variant k+1 extends
 /// that of variant k by one leg.
-const FIXED_ORDER: [u8; CELLS - 1] =
-    [13, 7, 21, 4, 17, 10, 23, 2, 16, 9, 19, 6, 24, 11, 3, 20, 14, 1, 22, 8, 18, 5, 12, 15];
+const FIXED_ORDER: [u8; CELLS - 1] = [
+    13, 7, 21, 4, 17, 10, 23, 2, 16, 9, 19, 6, 24, 11, 3, 20, 14, 1, 22, 8, 18, 5, 12, 15,
+];
 const MAX_STEPS: u32 = 500;
 
 #[derive(Clone, Debug)]
@@ -133,7 +134,10 @@ impl Env for Stacking {
     fn feature_names(&self) -> Vec<String> {
         let cells = (0..CELLS).map(|c| format!("cell_{}_{}", c / SIDE, c % SIDE));
         let pile = (0..PILE).map(|i| format!("pile_{i}"));
-        cells.chain(pile).chain(["gripper_row".into(), "gripper_col".into()]).collect()
+        cells
+            .chain(pile)
+            .chain(["gripper_row".into(), "gripper_col".into()])
+            .collect()
     }
     fn obs_bounds(&self) -> Vec<(f32, f32)> {
         vec![(0.0, 1.0); Self::OBS_DIM]
@@ -183,7 +187,11 @@ impl Env for Stacking {
             *o = p as f32 * self.inv_k;
         }
         for (i, o) in obs[CELLS..CELLS + PILE].iter_mut().enumerate() {
-            *o = if i < self.pile_len { (self.k - i) as f32 * self.inv_k } else { 0.0 };
+            *o = if i < self.pile_len {
+                (self.k - i) as f32 * self.inv_k
+            } else {
+                0.0
+            };
         }
         self.write_gripper(obs);
     }
@@ -288,7 +296,14 @@ mod tests {
             env.step(a, &mut obs);
         }
         let s = env.step(STACK, &mut obs);
-        assert_eq!(s, Step { reward: 99.0, terminated: true, truncated: false });
+        assert_eq!(
+            s,
+            Step {
+                reward: 99.0,
+                terminated: true,
+                truncated: false
+            }
+        );
         let third = 1.0f32 / 3.0;
         assert_eq!(&obs[25..28], &[3.0 * third, 2.0 * third, third]);
         assert_eq!(env.pile(), [3, 2, 1]);

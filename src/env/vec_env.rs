@@ -78,7 +78,10 @@ impl<E: Env> VecEnv<E> {
         self.base_seed = seed;
         for (i, env) in self.envs.iter_mut().enumerate() {
             self.episodes[i] = 0;
-            env.reset(episode_seed(seed, i, 0), &mut self.obs[i * self.obs_dim..(i + 1) * self.obs_dim]);
+            env.reset(
+                episode_seed(seed, i, 0),
+                &mut self.obs[i * self.obs_dim..(i + 1) * self.obs_dim],
+            );
         }
         self.running_return.fill(0.0);
         self.running_length.fill(0);
@@ -94,7 +97,11 @@ impl<E: Env> VecEnv<E> {
             .iter_mut()
             .zip(self.obs.chunks_exact_mut(d))
             .zip(actions)
-            .zip(self.rewards.iter_mut().zip(self.terminated.iter_mut().zip(self.truncated.iter_mut())))
+            .zip(
+                self.rewards
+                    .iter_mut()
+                    .zip(self.terminated.iter_mut().zip(self.truncated.iter_mut())),
+            )
             .zip(self.running_return.iter_mut().zip(self.running_length.iter_mut()));
         for (i, ((((env, obs), &action), (reward, (term, trunc))), (ret, len))) in slots.enumerate() {
             let s = env.step(action, obs);
