@@ -4,3 +4,5 @@
 //! CartPole as a sanity check. See `SPEC.md` §1 for every rule and encoding.
 
 pub mod env;
+pub mod nn;
+pub mod policy;

@@ -1,0 +1,102 @@
+//! Adam over a flat parameter vector, and global-norm gradient clipping.
+//!
+//! Hand-written rather than candle-nn's `AdamW`: that one runs about ten tensor operations per
+//! variable per step, each allocating, where this is one pass over a flat slice; it also gives
+//! Reptile's outer step (Adam on θ − θ_fast) the same code.
+
+use serde::{Deserialize, Serialize};
+
+/// Adam's hyper-parameters besides the learning rate.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AdamConfig {
+    pub beta1: f64,
+    pub beta2: f64,
+    /// 1e-5 as in the paper's PPO (Huang et al. 2022, "Adam epsilon 1e-5"), not torch's 1e-8.
+    pub eps: f64,
+}
+
+impl Default for AdamConfig {
+    fn default() -> Self {
+        Self { beta1: 0.9, beta2: 0.999, eps: 1e-5 }
+    }
+}
+
+#[derive(Clone, Debug)]
+pub struct Adam {
+    cfg: AdamConfig,
+    m: Vec<f64>,
+    v: Vec<f64>,
+    t: i32,
+}
+
+impl Adam {
+    pub fn new(len: usize, cfg: AdamConfig) -> Self {
+        Self { cfg, m: vec![0.0; len], v: vec![0.0; len], t: 0 }
+    }
+
+    /// One descent step: `params -= lr · m̂ / (√v̂ + eps)` with bias-corrected moments.
+    pub fn step(&mut self, params: &mut [f32], grads: &[f32], lr: f64) {
+        assert_eq!(params.len(), self.m.len());
+        assert_eq!(grads.len(), self.m.len());
+        self.t += 1;
+        let AdamConfig { beta1, beta2, eps } = self.cfg;
+        let c1 = 1.0 - beta1.powi(self.t);
+        let c2 = 1.0 - beta2.powi(self.t);
+        // torch's formulation: step = lr / c1, denominator √v / √c2 + eps.
+        let step = lr / c1;
+        let sqrt_c2 = c2.sqrt();
+        for (((p, &g), m), v) in params.iter_mut().zip(grads).zip(&mut self.m).zip(&mut self.v) {
+            let g = f64::from(g);
+            *m = beta1 * *m + (1.0 - beta1) * g;
+            *v = beta2 * *v + (1.0 - beta2) * g * g;
+            *p -= (step * *m / (v.sqrt() / sqrt_c2 + eps)) as f32;
+        }
+    }
+}
+
+/// Scale `grads` so their global L2 norm is at most `max_norm` (Huang et al. 2022, "global
+/// gradient clipping"); returns the norm before clipping.
+pub fn clip_grad_norm(grads: &mut [f32], max_norm: f64) -> f64 {
+    let norm = grads.iter().map(|&g| f64::from(g) * f64::from(g)).sum::<f64>().sqrt();
+    // torch: clip_coef = max_norm / (norm + 1e-6), applied when below 1.
+    let coef = max_norm / (norm + 1e-6);
+    if coef < 1.0 {
+        grads.iter_mut().for_each(|g| *g = (f64::from(*g) * coef) as f32);
+    }
+    norm
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn first_adam_step_moves_each_parameter_by_lr() {
+        // With bias correction the first step is lr · g/|g| (up to eps).
+        let mut adam = Adam::new(3, AdamConfig::default());
+        let mut p = [1.0f32, 2.0, 3.0];
+        adam.step(&mut p, &[0.5, -2.0, 0.0], 0.1);
+        assert!((p[0] - 0.9).abs() < 1e-4 && (p[1] - 2.1).abs() < 1e-4 && p[2] == 3.0, "{p:?}");
+    }
+
+    #[test]
+    fn adam_minimises_a_quadratic() {
+        let mut adam = Adam::new(2, AdamConfig::default());
+        let mut p = [5.0f32, -3.0];
+        for _ in 0..2000 {
+            let g = [2.0 * (p[0] - 1.0), 2.0 * (p[1] + 2.0)];
+            adam.step(&mut p, &g, 0.05);
+        }
+        assert!((p[0] - 1.0).abs() < 1e-2 && (p[1] + 2.0).abs() < 1e-2, "{p:?}");
+    }
+
+    #[test]
+    fn clipping_scales_to_max_norm_only_when_above() {
+        let mut g = [3.0f32, 4.0];
+        assert_eq!(clip_grad_norm(&mut g, 0.5), 5.0);
+        assert!((g[0] - 0.3).abs() < 1e-6 && (g[1] - 0.4).abs() < 1e-6);
+        let mut small = [0.1f32, 0.1];
+        clip_grad_norm(&mut small, 0.5);
+        assert_eq!(small, [0.1, 0.1]);
+    }
+}
