@@ -6,3 +6,5 @@
 pub mod env;
 pub mod nn;
 pub mod policy;
+pub mod algo;
+pub mod experiment;

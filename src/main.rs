@@ -3,9 +3,19 @@
 
 mod cli;
 
+/// candle allocates a fresh buffer for every tensor operation; mimalloc's thread-local free
+/// lists make those small allocations cheaper than glibc's (malloc/free were ~15 % of a PPO
+/// update in a profile).
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 use std::process::ExitCode;
 
-use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
+use metaprl::algo::PpoConfig;
+use metaprl::experiment::config::RunArgs;
 
 /// Meta-reinforcement learning of programmatic policies (Tower of Hanoi, Stacking, Hiking).
 #[derive(Parser)]
@@ -46,6 +56,36 @@ enum Command {
         #[arg(long, default_value_t = 0)]
         seed: u64,
     },
+    /// Train a policy on one variant; writes config.toml, metrics.csv, timing.csv and a checkpoint.
+    Train {
+        #[command(flatten)]
+        run: RunArgs,
+        #[command(flatten)]
+        ppo: PpoConfig,
+        /// TOML file with any of these settings (top level: method, env, steps, seed; [ppo]: the rest).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Output directory (must not already hold a run) [default: runs/METHOD-ENV-sSEED].
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Evaluate a checkpoint greedily on variants, against the optimum.
+    Eval {
+        /// Run directory holding policy.json and policy.safetensors.
+        dir: PathBuf,
+        /// Variants, e.g. hanoi:1-7 [default: the training variant].
+        #[arg(long)]
+        env: Option<String>,
+        /// Episodes per variant.
+        #[arg(long, default_value_t = 10)]
+        episodes: usize,
+        /// Base seed: episode j of variant v uses seed base + v + j (SPEC §4).
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Print one JSON array, an object per variant.
+        #[arg(long)]
+        json: bool,
+    },
     /// Measure throughput.
     Bench {
         #[command(subcommand)]
@@ -53,8 +93,13 @@ enum Command {
     },
 }
 
-fn run(args: Args) -> anyhow::Result<()> {
+fn run(args: Args, matches: &clap::ArgMatches) -> anyhow::Result<()> {
     match args.command {
+        Command::Train { run, ppo, config, out } => {
+            let matches = matches.subcommand_matches("train").expect("train matches");
+            cli::train::train(&run, &ppo, matches, config.as_deref(), out)
+        }
+        Command::Eval { dir, env, episodes, seed, json } => cli::train::eval(&dir, env.as_deref(), episodes, seed, json),
         Command::Envs => cli::envs::list(),
         Command::Show { env, seed } => cli::envs::show(&env, seed),
         Command::Solve { env, seed, json } => cli::envs::solve(&env, seed, json),
@@ -64,8 +109,19 @@ fn run(args: Args) -> anyhow::Result<()> {
 }
 
 fn main() -> ExitCode {
-    match run(Args::parse()) {
+    metaprl::nn::pin_one_thread();
+    metaprl::experiment::train::install_interrupt_handler();
+    let matches = Args::command().get_matches();
+    let args = match Args::from_arg_matches(&matches) {
+        Ok(args) => args,
+        Err(e) => e.exit(),
+    };
+    match run(args, &matches) {
         Ok(()) => ExitCode::SUCCESS,
+        Err(e) if e.is::<metaprl::experiment::train::Interrupted>() => {
+            eprintln!("{e}");
+            ExitCode::from(130)
+        }
         Err(e) => {
             eprintln!("error: {e:#}");
             ExitCode::from(2)

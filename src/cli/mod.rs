@@ -3,3 +3,4 @@
 pub mod bench;
 pub mod envs;
 pub mod play;
+pub mod train;

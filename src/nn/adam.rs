@@ -24,8 +24,8 @@ impl Default for AdamConfig {
 #[derive(Clone, Debug)]
 pub struct Adam {
     cfg: AdamConfig,
-    m: Vec<f64>,
-    v: Vec<f64>,
+    m: Vec<f32>,
+    v: Vec<f32>,
     t: i32,
 }
 
@@ -42,14 +42,14 @@ impl Adam {
         let AdamConfig { beta1, beta2, eps } = self.cfg;
         let c1 = 1.0 - beta1.powi(self.t);
         let c2 = 1.0 - beta2.powi(self.t);
-        // torch's formulation: step = lr / c1, denominator √v / √c2 + eps.
-        let step = lr / c1;
-        let sqrt_c2 = c2.sqrt();
+        // torch's formulation in f32, as torch does: step = lr / c1, denominator √v / √c2 + eps.
+        let step = (lr / c1) as f32;
+        let inv_sqrt_c2 = (1.0 / c2.sqrt()) as f32;
+        let (b1, b2, eps) = (beta1 as f32, beta2 as f32, eps as f32);
         for (((p, &g), m), v) in params.iter_mut().zip(grads).zip(&mut self.m).zip(&mut self.v) {
-            let g = f64::from(g);
-            *m = beta1 * *m + (1.0 - beta1) * g;
-            *v = beta2 * *v + (1.0 - beta2) * g * g;
-            *p -= (step * *m / (v.sqrt() / sqrt_c2 + eps)) as f32;
+            *m = b1 * *m + (1.0 - b1) * g;
+            *v = b2 * *v + (1.0 - b2) * g * g;
+            *p -= step * *m / (v.sqrt() * inv_sqrt_c2 + eps);
         }
     }
 }

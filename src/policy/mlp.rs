@@ -26,7 +26,8 @@ impl Mlp {
             let (inp, out) = (pair[0], pair[1]);
             let gain = if i + 2 == sizes.len() { head_gain } else { 2f64.sqrt() };
             let w = params.add(format!("l{i}.weight"), &orthogonal(out, inp, gain, rng), &[out, inp], dtype)?;
-            let b = params.add(format!("l{i}.bias"), &vec![0.0; out], &[out], dtype)?;
+            // Biases are [1, out] rows, added as ones[batch, 1] · b (see `forward`).
+            let b = params.add(format!("l{i}.bias"), &vec![0.0; out], &[1, out], dtype)?;
             layers.push((w, b));
         }
         let widest = sizes.iter().copied().max().unwrap_or(0);
@@ -48,10 +49,15 @@ impl Mlp {
     }
 
     /// The training graph: `[batch, in] → [batch, out]`.
+    ///
+    /// The bias enters as `ones[batch, 1] · b[1, out]` rather than a broadcast add: the
+    /// broadcast's backward is a strided sum over the batch that took a third of a PPO update
+    /// (profiled), where this one's backward is a small matrix product.
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
         let mut h = x.clone();
+        let ones = Tensor::ones((x.dim(0)?, 1), x.dtype(), x.device())?;
         for (i, (w, b)) in self.layers.iter().enumerate() {
-            h = h.matmul(&w.as_tensor().t()?)?.broadcast_add(b.as_tensor())?;
+            h = (h.matmul(&w.as_tensor().t()?)? + ones.matmul(b.as_tensor())?)?;
             if i + 1 < self.layers.len() {
                 h = tanh(&h)?;
             }
@@ -67,7 +73,7 @@ impl Mlp {
             .map(|(w, b)| -> Result<Dense> {
                 let inputs = w.dims()[1];
                 let w = w.flatten_all()?.to_dtype(DType::F32)?.to_vec1()?;
-                let b = b.to_dtype(DType::F32)?.to_vec1()?;
+                let b = b.flatten_all()?.to_dtype(DType::F32)?.to_vec1()?;
                 Ok(Dense { w, b, inputs })
             })
             .collect::<Result<_>>()?;

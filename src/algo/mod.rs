@@ -1,0 +1,23 @@
+//! Learning algorithms: PPO-Clip (SPEC §3.1) and, built on it, Reptile (SPEC §3.2).
+
+mod buffer;
+mod ppo;
+
+pub use buffer::RolloutBuffer;
+pub use ppo::{Ppo, PpoConfig, RolloutStats, UpdateStats, ppo_loss};
+
+/// A configuration struct's defaults are its clap defaults: one source of truth for the
+/// `--help` text, the TOML documentation and `Default`.
+#[macro_export]
+macro_rules! clap_defaults {
+    ($ty:ty) => {
+        impl Default for $ty {
+            fn default() -> Self {
+                use clap::{Args, FromArgMatches};
+                let cmd = <$ty>::augment_args(clap::Command::new("defaults").no_binary_name(true));
+                let matches = cmd.try_get_matches_from(Vec::<String>::new()).expect("defaults parse");
+                <$ty>::from_arg_matches(&matches).expect("defaults are valid")
+            }
+        }
+    };
+}

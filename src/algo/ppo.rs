@@ -1,0 +1,453 @@
+//! PPO-Clip (Schulman et al. 2017) as SPEC §3.1 fixes it, read top to bottom like CleanRL.
+//! Each implementation detail from Huang et al. (2022), "The 37 Implementation Details of
+//! Proximal Policy Optimization", is named where it happens.
+
+use candle_core::{DType, Device, Result, Tensor};
+use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use super::RolloutBuffer;
+use crate::env::{AnyEnv, Env, VecEnv};
+use crate::nn::{Adam, AdamConfig, ParamSet, clip_grad_norm};
+use crate::policy::{Actor, Mlp};
+
+/// PPO's hyper-parameters (SPEC §3.1; the paper's values are the defaults).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, clap::Args)]
+#[serde(deny_unknown_fields, default)]
+pub struct PpoConfig {
+    /// Steps collected per update: the rollout buffer (paper: 2048; the GRU method 500).
+    #[arg(long, default_value_t = 2048)]
+    pub buffer_size: usize,
+    /// Steps per minibatch of a feed-forward policy (paper: 64).
+    #[arg(long, default_value_t = 64)]
+    pub minibatch_size: usize,
+    /// Chunks the buffer is cut into for a recurrent policy (paper: 16).
+    #[arg(long, default_value_t = 16)]
+    pub chunks: usize,
+    /// Chunks per minibatch for a recurrent policy (paper: 2).
+    #[arg(long, default_value_t = 2)]
+    pub chunks_per_minibatch: usize,
+    /// Passes over the buffer per update (authors' code: 5).
+    #[arg(long, default_value_t = 5)]
+    pub epochs: usize,
+    /// Discount factor γ (paper: 0.99).
+    #[arg(long, default_value_t = 0.99)]
+    pub gamma: f64,
+    /// GAE λ (SPEC: 0.95).
+    #[arg(long, default_value_t = 0.95)]
+    pub gae_lambda: f64,
+    /// Clip range ε of the surrogate objective (paper: 0.2).
+    #[arg(long, default_value_t = 0.2)]
+    pub clip: f64,
+    /// Entropy bonus coefficient (paper: 0.01).
+    #[arg(long, default_value_t = 0.01)]
+    pub ent_coef: f64,
+    /// Value-loss coefficient: the critic minimises vf_coef · mean (V − R)².
+    #[arg(long, default_value_t = 0.5)]
+    pub vf_coef: f64,
+    /// Actor Adam learning rate (paper: 3e-4 for PPO).
+    #[arg(long, default_value_t = 3e-4)]
+    pub actor_lr: f64,
+    /// Critic Adam learning rate (paper: 3e-4 for PPO).
+    #[arg(long, default_value_t = 3e-4)]
+    pub critic_lr: f64,
+    /// Adam epsilon (SPEC: 1e-5).
+    #[arg(long, default_value_t = 1e-5)]
+    pub adam_eps: f64,
+    /// Global gradient-norm clip, per network (paper: 0.5).
+    #[arg(long, default_value_t = 0.5)]
+    pub max_grad_norm: f64,
+    /// Stop the epochs once the approximate KL of a minibatch exceeds this; 0 disables (paper: 0.03).
+    #[arg(long, default_value_t = 0.03)]
+    pub target_kl: f64,
+    /// Decay both learning rates linearly to 0 over the run (SPEC: on).
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
+    pub lr_decay: bool,
+    /// Normalise advantages per minibatch (SPEC: on).
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
+    pub norm_adv: bool,
+    /// Hidden layer widths of the MLP actor and critic (paper: 64,64).
+    #[arg(long, value_delimiter = ',', default_value = "64,64")]
+    pub hidden: Vec<usize>,
+}
+
+crate::clap_defaults!(PpoConfig);
+
+impl PpoConfig {
+    /// A clear message for a configuration PPO cannot run.
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        let checks = [
+            (self.buffer_size > 0, "buffer_size must be at least 1"),
+            (self.minibatch_size > 0, "minibatch_size must be at least 1"),
+            (self.epochs > 0, "epochs must be at least 1"),
+            (self.chunks > 0 && self.chunks <= self.buffer_size, "chunks must be between 1 and buffer_size"),
+            (self.chunks_per_minibatch > 0, "chunks_per_minibatch must be at least 1"),
+            ((0.0..=1.0).contains(&self.gamma), "gamma must be in [0, 1]"),
+            ((0.0..=1.0).contains(&self.gae_lambda), "gae_lambda must be in [0, 1]"),
+            (self.clip > 0.0, "clip must be positive"),
+            (self.actor_lr >= 0.0 && self.critic_lr >= 0.0, "learning rates must not be negative"),
+            (self.max_grad_norm > 0.0, "max_grad_norm must be positive"),
+            (!self.hidden.is_empty() && self.hidden.iter().all(|&h| h > 0), "hidden needs at least one positive width"),
+        ];
+        match checks.iter().find(|(ok, _)| !ok) {
+            Some((_, msg)) => Err(msg.to_string()),
+            None => Ok(()),
+        }
+    }
+}
+
+/// Episodes finished during a rollout.
+#[derive(Clone, Debug, Default)]
+pub struct RolloutStats {
+    pub episodes: usize,
+    pub mean_return: f64,
+    pub mean_length: f64,
+    pub successes: usize,
+}
+
+/// What one update did, averaged over its minibatches.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct UpdateStats {
+    pub policy_loss: f64,
+    pub value_loss: f64,
+    pub entropy: f64,
+    pub approx_kl: f64,
+    pub clip_fraction: f64,
+    pub minibatches: usize,
+    pub stopped_early: bool,
+    pub actor_lr: f64,
+}
+
+/// The minibatch losses, as graph tensors, and their detached diagnostics.
+pub struct Losses {
+    pub actor: Tensor,
+    pub critic: Tensor,
+    pub policy: f64,
+    pub value: f64,
+    pub entropy: f64,
+    pub approx_kl: f64,
+    pub clip_fraction: f64,
+}
+
+/// The PPO losses of one minibatch (SPEC §3.1). `advantages` are used as given (normalise them
+/// before). Exposed for the gradient check.
+#[allow(clippy::too_many_arguments)]
+pub fn ppo_loss(
+    log_probs_all: &Tensor,
+    values: &Tensor,
+    actions: &Tensor,
+    old_log_probs: &Tensor,
+    advantages: &Tensor,
+    returns: &Tensor,
+    cfg: &PpoConfig,
+) -> Result<Losses> {
+    let new_log_probs = log_probs_all.gather(actions, 1)?.squeeze(1)?;
+    let log_ratio = (&new_log_probs - old_log_probs)?;
+    let ratio = log_ratio.exp()?;
+    // Detail "clipped surrogate objective": max of the two negated surrogates.
+    let pg1 = (advantages.neg()? * &ratio)?;
+    let pg2 = (advantages.neg()? * ratio.clamp(1.0 - cfg.clip, 1.0 + cfg.clip)?)?;
+    let policy = pg1.maximum(&pg2)?.mean_all()?;
+    // Detail "entropy bonus": H = −Σ p log p, averaged over the minibatch.
+    let entropy = (log_probs_all.exp()? * log_probs_all)?.sum(1)?.neg()?.mean_all()?;
+    let actor = (&policy - (&entropy * cfg.ent_coef)?)?;
+    // Detail "value loss": plain squared error (no value clipping, as SB3's default).
+    let value = (values - returns)?.sqr()?.mean_all()?;
+    let critic = (&value * cfg.vf_coef)?;
+    // Detail "approximate KL" (Schulman's k3 estimator, as CleanRL): mean((r − 1) − log r).
+    let ratio_v = ratio.to_dtype(DType::F64)?.to_vec1::<f64>()?;
+    let log_ratio_v = log_ratio.to_dtype(DType::F64)?.to_vec1::<f64>()?;
+    let n = ratio_v.len() as f64;
+    let approx_kl = ratio_v.iter().zip(&log_ratio_v).map(|(r, lr)| (r - 1.0) - lr).sum::<f64>() / n;
+    let clip_fraction = ratio_v.iter().filter(|r| (*r - 1.0).abs() > cfg.clip).count() as f64 / n;
+    let scalar = |t: &Tensor| -> Result<f64> { t.to_dtype(DType::F64)?.to_scalar::<f64>() };
+    Ok(Losses {
+        policy: scalar(&policy)?,
+        value: scalar(&value)?,
+        entropy: scalar(&entropy)?,
+        actor,
+        critic,
+        approx_kl,
+        clip_fraction,
+    })
+}
+
+/// An optimiser group: parameters seen flat, and their Adam state.
+struct Group {
+    params: ParamSet,
+    flat: Vec<f32>,
+    grads: Vec<f32>,
+    adam: Adam,
+}
+
+impl Group {
+    fn new(params: ParamSet, eps: f64) -> Result<Self> {
+        let flat = params.to_flat()?;
+        let adam = Adam::new(flat.len(), AdamConfig { eps, ..AdamConfig::default() });
+        Ok(Self { params, grads: Vec::with_capacity(flat.len()), flat, adam })
+    }
+
+    /// Re-read the parameters (they may have been changed outside this optimiser).
+    fn refresh(&mut self) -> Result<()> {
+        self.flat = self.params.to_flat()?;
+        Ok(())
+    }
+
+    /// Clip this group's gradient to `max_norm` and take an Adam step.
+    fn step(&mut self, grads: &candle_core::backprop::GradStore, max_norm: f64, lr: f64) -> Result<()> {
+        self.params.grads_flat(grads, &mut self.grads)?;
+        clip_grad_norm(&mut self.grads, max_norm);
+        self.adam.step(&mut self.flat, &self.grads, lr);
+        self.params.set_flat(&self.flat)
+    }
+}
+
+/// A PPO learner: one environment, an actor, an MLP critic, their optimisers.
+pub struct Ppo<A: Actor> {
+    pub cfg: PpoConfig,
+    pub actor: A,
+    pub critic: Mlp,
+    actor_groups: Vec<Group>,
+    critic_group: Group,
+    env: VecEnv<AnyEnv>,
+    buffer: RolloutBuffer,
+    rng: ChaCha8Rng,
+    /// Updates planned for the whole run (linear learning-rate decay).
+    total_updates: usize,
+    updates_done: usize,
+    steps_done: u64,
+    probs: Vec<f32>,
+    value_out: [f32; 1],
+    final_obs: Vec<f32>,
+}
+
+impl<A: Actor> Ppo<A> {
+    /// A learner on `env` for a run of `total_steps` (which sets the learning-rate schedule).
+    pub fn new(actor: A, critic: Mlp, env: AnyEnv, cfg: PpoConfig, seed: u64, total_steps: u64) -> Result<Self> {
+        if let Err(msg) = cfg.validate() {
+            candle_core::bail!("invalid PPO configuration: {msg}");
+        }
+        let n_actions = env.n_actions();
+        let obs_dim = env.obs_dim();
+        let mut vec_env = VecEnv::new(env, 1);
+        vec_env.reset(seed);
+        let actor_groups = actor.groups().into_iter().map(|g| Group::new(g, cfg.adam_eps)).collect::<Result<_>>()?;
+        let critic_group = Group::new(critic.params().clone(), cfg.adam_eps)?;
+        let state_dim = actor.state().len();
+        Ok(Self {
+            total_updates: (total_steps as usize).div_ceil(cfg.buffer_size).max(1),
+            buffer: RolloutBuffer::new(cfg.buffer_size, obs_dim, state_dim),
+            cfg,
+            actor,
+            critic,
+            actor_groups,
+            critic_group,
+            env: vec_env,
+            rng: ChaCha8Rng::seed_from_u64(seed ^ 0x5EED_0F_99C0),
+            updates_done: 0,
+            steps_done: 0,
+            probs: vec![0.0; n_actions],
+            value_out: [0.0],
+            final_obs: vec![0.0; obs_dim],
+        })
+    }
+
+    pub fn steps_done(&self) -> u64 {
+        self.steps_done
+    }
+    pub fn updates_done(&self) -> usize {
+        self.updates_done
+    }
+    pub fn buffer(&self) -> &RolloutBuffer {
+        &self.buffer
+    }
+    pub fn env(&self) -> &AnyEnv {
+        &self.env.envs()[0]
+    }
+
+    fn value(&mut self, obs: &[f32]) -> f32 {
+        self.critic.forward_fast(obs, &mut self.value_out);
+        self.value_out[0]
+    }
+
+    /// Fill the buffer with `buffer_size` steps of the current policy.
+    pub fn collect(&mut self) -> RolloutStats {
+        self.buffer.clear();
+        let gamma = self.cfg.gamma as f32;
+        let mut stats = RolloutStats::default();
+        let (mut ret_sum, mut len_sum) = (0.0f64, 0.0f64);
+        let mut obs = vec![0.0; self.env.obs_dim()];
+        for _ in 0..self.cfg.buffer_size {
+            obs.copy_from_slice(self.env.obs());
+            let value = self.value(&obs);
+            // The recurrent state before this step, from which a chunk starting here replays.
+            self.buffer.push_state(self.actor.state());
+            self.actor.probs(&obs, &mut self.probs);
+            let action = sample(&self.probs, &mut self.rng);
+            self.buffer.push(&obs, action, self.probs[action].max(1e-30).ln(), value);
+            self.env.step(&[action]);
+            let mut reward = self.env.rewards()[0];
+            let done = self.env.done(0);
+            if self.env.truncated()[0] {
+                // Detail "truncation": bootstrap from the final observation's value.
+                self.final_obs.copy_from_slice(self.env.final_obs(0));
+                self.critic.forward_fast(&self.final_obs, &mut self.value_out);
+                reward += gamma * self.value_out[0];
+            }
+            self.buffer.finish(reward, done);
+            if done {
+                let (r, l) = self.env.finished_episode(0);
+                stats.episodes += 1;
+                // Success: the task completed (CartPole: the episode lasted to the step limit).
+                let cartpole = matches!(self.env.envs()[0], AnyEnv::CartPole(_));
+                stats.successes += usize::from(if cartpole { self.env.truncated()[0] } else { self.env.terminated()[0] });
+                ret_sum += f64::from(r);
+                len_sum += f64::from(l);
+            }
+        }
+        self.steps_done += self.cfg.buffer_size as u64;
+        obs.copy_from_slice(self.env.obs());
+        let last_value = self.value(&obs);
+        self.buffer.compute_gae(last_value, gamma, self.cfg.gae_lambda as f32);
+        if stats.episodes > 0 {
+            stats.mean_return = ret_sum / stats.episodes as f64;
+            stats.mean_length = len_sum / stats.episodes as f64;
+        }
+        stats
+    }
+
+    /// The learning-rate multiplier of the coming update (detail "learning-rate annealing").
+    fn lr_fraction(&self) -> f64 {
+        if self.cfg.lr_decay { 1.0 - self.updates_done as f64 / self.total_updates as f64 } else { 1.0 }
+    }
+
+    /// Epochs of minibatch updates on the collected buffer.
+    pub fn update(&mut self) -> Result<UpdateStats> {
+        let frac = self.lr_fraction().max(0.0);
+        let (actor_lr, critic_lr) = (self.cfg.actor_lr * frac, self.cfg.critic_lr * frac);
+        let n = self.buffer.len();
+        let mb = self.cfg.minibatch_size.min(n);
+        let mut order: Vec<usize> = (0..n).collect();
+        let mut stats = UpdateStats { actor_lr, ..Default::default() };
+        let group = self.actor.active_group();
+        self.actor_groups[group].refresh()?;
+        self.critic_group.refresh()?;
+        let mut batch = Minibatch::default();
+        'epochs: for _ in 0..self.cfg.epochs {
+            // Detail "mini-batch updates": a fresh shuffle each epoch.
+            order.shuffle(&mut self.rng);
+            for idx in order.chunks(mb) {
+                batch.gather(&self.buffer, idx, self.cfg.norm_adv);
+                let t = batch.tensors(self.buffer.obs_dim())?;
+                let log_probs = self.actor.log_probs(&t.obs, None)?;
+                let values = self.critic.forward(&t.obs)?.squeeze(1)?;
+                let l = ppo_loss(&log_probs, &values, &t.actions, &t.old_log_probs, &t.advantages, &t.returns, &self.cfg)?;
+                // Detail "early stopping": stop once the policy moved too far (before stepping).
+                if self.cfg.target_kl > 0.0 && l.approx_kl > self.cfg.target_kl {
+                    stats.stopped_early = true;
+                    stats.approx_kl += l.approx_kl;
+                    stats.minibatches += 1;
+                    break 'epochs;
+                }
+                let grads = (&l.actor + &l.critic)?.backward()?;
+                // Detail "separate actor and critic optimisers", each clipped by its own norm.
+                self.actor_groups[group].step(&grads, self.cfg.max_grad_norm, actor_lr)?;
+                self.critic_group.step(&grads, self.cfg.max_grad_norm, critic_lr)?;
+                stats.policy_loss += l.policy;
+                stats.value_loss += l.value;
+                stats.entropy += l.entropy;
+                stats.approx_kl += l.approx_kl;
+                stats.clip_fraction += l.clip_fraction;
+                stats.minibatches += 1;
+            }
+        }
+        let k = stats.minibatches.max(1) as f64;
+        stats.policy_loss /= k;
+        stats.value_loss /= k;
+        stats.entropy /= k;
+        stats.approx_kl /= k;
+        stats.clip_fraction /= k;
+        self.actor.sync()?;
+        self.critic.sync()?;
+        self.updates_done += 1;
+        Ok(stats)
+    }
+
+    /// One rollout and one update.
+    pub fn iterate(&mut self) -> Result<(RolloutStats, UpdateStats)> {
+        let r = self.collect();
+        let u = self.update()?;
+        Ok((r, u))
+    }
+}
+
+/// Sample an index from a probability vector.
+pub fn sample(probs: &[f32], rng: &mut impl Rng) -> usize {
+    let u: f32 = rng.random();
+    let mut acc = 0.0;
+    for (i, &p) in probs.iter().enumerate() {
+        acc += p;
+        if u < acc {
+            return i;
+        }
+    }
+    // Rounding left the cumulative sum just under 1: take the last action with mass.
+    probs.iter().rposition(|&p| p > 0.0).unwrap_or(0)
+}
+
+/// A minibatch gathered from the buffer into reusable vectors.
+#[derive(Default)]
+struct Minibatch {
+    obs: Vec<f32>,
+    actions: Vec<u32>,
+    old_log_probs: Vec<f32>,
+    advantages: Vec<f32>,
+    returns: Vec<f32>,
+}
+
+struct MinibatchTensors {
+    obs: Tensor,
+    actions: Tensor,
+    old_log_probs: Tensor,
+    advantages: Tensor,
+    returns: Tensor,
+}
+
+impl Minibatch {
+    fn gather(&mut self, buf: &RolloutBuffer, idx: &[usize], norm_adv: bool) {
+        self.obs.clear();
+        self.actions.clear();
+        self.old_log_probs.clear();
+        self.advantages.clear();
+        self.returns.clear();
+        for &i in idx {
+            self.obs.extend_from_slice(buf.obs_row(i));
+            self.actions.push(buf.actions[i]);
+            self.old_log_probs.push(buf.log_probs[i]);
+            self.advantages.push(buf.advantages[i]);
+            self.returns.push(buf.returns[i]);
+        }
+        // Detail "advantage normalisation", per minibatch (SPEC §3.1).
+        if norm_adv && idx.len() > 1 {
+            let n = idx.len() as f64;
+            let mean = self.advantages.iter().map(|&a| f64::from(a)).sum::<f64>() / n;
+            let var = self.advantages.iter().map(|&a| (f64::from(a) - mean).powi(2)).sum::<f64>() / (n - 1.0);
+            let std = var.sqrt();
+            self.advantages.iter_mut().for_each(|a| *a = ((f64::from(*a) - mean) / (std + 1e-8)) as f32);
+        }
+    }
+
+    fn tensors(&self, obs_dim: usize) -> Result<MinibatchTensors> {
+        let dev = Device::Cpu;
+        let b = self.actions.len();
+        Ok(MinibatchTensors {
+            obs: Tensor::from_slice(&self.obs, (b, obs_dim), &dev)?,
+            actions: Tensor::from_slice(&self.actions, (b, 1), &dev)?,
+            old_log_probs: Tensor::from_slice(&self.old_log_probs, b, &dev)?,
+            advantages: Tensor::from_slice(&self.advantages, b, &dev)?,
+            returns: Tensor::from_slice(&self.returns, b, &dev)?,
+        })
+    }
+}

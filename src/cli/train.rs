@@ -1,0 +1,47 @@
+//! `metaprl train` and `metaprl eval`.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Result;
+use metaprl::algo::PpoConfig;
+use metaprl::env::parse_variants;
+use metaprl::experiment::config::{RunArgs, resolve};
+use metaprl::experiment::{checkpoint, eval, train as run, user_error};
+
+pub fn train(args: &RunArgs, ppo: &PpoConfig, matches: &clap::ArgMatches, config: Option<&Path>, out: Option<PathBuf>) -> Result<()> {
+    let cfg = resolve(args, ppo, matches, config)?;
+    let out = out.unwrap_or_else(|| {
+        PathBuf::from("runs").join(format!("{}-{}-s{}", cfg.method.name(), cfg.env.replace(':', ""), cfg.seed))
+    });
+    let summary = run::train(&cfg, &out, true)?;
+    println!(
+        "trained {} on {} for {} steps in {:.1} s ({:.0} steps/s); last mean return {:.2}; saved in {}",
+        cfg.method.name(),
+        cfg.env,
+        summary.steps,
+        summary.seconds,
+        summary.steps as f64 / summary.seconds,
+        summary.last_mean_return,
+        out.display()
+    );
+    Ok(())
+}
+
+pub fn eval(dir: &Path, env: Option<&str>, episodes: usize, seed: u64, json: bool) -> Result<()> {
+    if episodes == 0 {
+        return Err(user_error("--episodes must be at least 1"));
+    }
+    let (meta, mut actor, _) = checkpoint::load(dir)?;
+    let specs = parse_variants(env.unwrap_or(&meta.env)).map_err(|e| user_error(e.to_string()))?;
+    for spec in &specs {
+        meta.check_env(spec, dir)?;
+    }
+    let results: Vec<_> = specs.iter().map(|s| eval::evaluate(&mut actor, s, episodes, seed)).collect();
+    if json {
+        println!("{}", serde_json::to_string(&results)?);
+    } else {
+        println!("{} policy from {} ({} steps on {}), greedy:", meta.method, dir.display(), meta.steps, meta.env);
+        print!("{}", eval::table(&results));
+    }
+    Ok(())
+}

@@ -1,0 +1,77 @@
+//! The policies a run can train, built from a serialisable description so a checkpoint can
+//! rebuild its policy before loading the weights.
+
+use candle_core::{DType, Result, Tensor};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::env::{AnyEnv, Env};
+use crate::nn::ParamSet;
+use crate::policy::{Actor, Mlp, MlpActor, critic};
+
+/// How to build a run's actor and critic.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum PolicySpec {
+    /// The paper's MLP actor (SPEC §2.1).
+    Mlp { hidden: Vec<usize> },
+}
+
+/// Any actor a run can train (dispatch by `match`, so training code is written once).
+#[derive(Clone, Debug)]
+pub enum AnyActor {
+    Mlp(MlpActor),
+}
+
+macro_rules! each {
+    ($self:ident, $a:ident => $body:expr) => {
+        match $self {
+            AnyActor::Mlp($a) => $body,
+        }
+    };
+}
+
+impl Actor for AnyActor {
+    fn params(&self) -> &ParamSet {
+        each!(self, a => a.params())
+    }
+    fn groups(&self) -> Vec<ParamSet> {
+        each!(self, a => a.groups())
+    }
+    fn active_group(&self) -> usize {
+        each!(self, a => a.active_group())
+    }
+    fn log_probs(&self, obs: &Tensor, h0: Option<&Tensor>) -> Result<Tensor> {
+        each!(self, a => a.log_probs(obs, h0))
+    }
+    fn sync(&mut self) -> Result<()> {
+        each!(self, a => a.sync())
+    }
+    #[inline]
+    fn probs(&mut self, obs: &[f32], out: &mut [f32]) {
+        each!(self, a => a.probs(obs, out))
+    }
+    fn state(&self) -> &[f32] {
+        each!(self, a => a.state())
+    }
+    fn set_state(&mut self, state: &[f32]) {
+        each!(self, a => a.set_state(state))
+    }
+    fn reset_state(&mut self) {
+        each!(self, a => a.reset_state())
+    }
+}
+
+/// A freshly initialised actor and critic for `env`, from `seed`. The critic is always the
+/// paper's MLP with the given hidden widths.
+pub fn build(spec: &PolicySpec, env: &AnyEnv, critic_hidden: &[usize], seed: u64) -> Result<(AnyActor, Mlp)> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let actor = match spec {
+        PolicySpec::Mlp { hidden } => {
+            AnyActor::Mlp(MlpActor::new(env.obs_dim(), hidden, env.n_actions(), DType::F32, &mut rng)?)
+        }
+    };
+    let critic = critic(env.obs_dim(), critic_hidden, DType::F32, &mut rng)?;
+    Ok((actor, critic))
+}

@@ -1,0 +1,147 @@
+//! Checkpoints: `policy.safetensors` (every actor and critic variable, by name) and a JSON
+//! sidecar `policy.json` naming the env, method, sizes, step count and how to rebuild the policy.
+//! Files are written to a temporary name and renamed, so an interrupted save never leaves a
+//! half-written checkpoint in place of a good one.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use candle_core::{Device, Tensor};
+use serde::{Deserialize, Serialize};
+
+use super::agent::{AnyActor, PolicySpec, build};
+use super::user_error;
+use crate::env::{Env, EnvSpec};
+use crate::nn::ParamSet;
+use crate::policy::{Actor, Mlp};
+
+pub const WEIGHTS: &str = "policy.safetensors";
+pub const SIDECAR: &str = "policy.json";
+const FORMAT: u32 = 1;
+
+/// What a checkpoint says about itself.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CheckpointMeta {
+    /// Version of this layout.
+    pub format: u32,
+    pub method: String,
+    /// The variant trained on last.
+    pub env: String,
+    pub obs_dim: usize,
+    pub n_actions: usize,
+    /// Environment steps trained.
+    pub steps: u64,
+    pub seed: u64,
+    pub policy: PolicySpec,
+    pub critic_hidden: Vec<usize>,
+}
+
+impl CheckpointMeta {
+    pub fn new(method: &str, env: &EnvSpec, steps: u64, seed: u64, policy: PolicySpec, critic_hidden: &[usize]) -> Self {
+        let e = env.make();
+        Self {
+            format: FORMAT,
+            method: method.to_string(),
+            env: env.to_string(),
+            obs_dim: e.obs_dim(),
+            n_actions: e.n_actions(),
+            steps,
+            seed,
+            policy,
+            critic_hidden: critic_hidden.to_vec(),
+        }
+    }
+
+    /// An error unless `env` has this checkpoint's observation and action sizes.
+    pub fn check_env(&self, env: &EnvSpec, dir: &Path) -> Result<()> {
+        let e = env.make();
+        if (e.obs_dim(), e.n_actions()) != (self.obs_dim, self.n_actions) {
+            return Err(user_error(format!(
+                "{}: the policy was trained on {} (observation {}, {} actions) and cannot act in {env} \
+                 (observation {}, {} actions)",
+                dir.join(SIDECAR).display(),
+                self.env,
+                self.obs_dim,
+                self.n_actions,
+                e.obs_dim(),
+                e.n_actions()
+            )));
+        }
+        Ok(())
+    }
+}
+
+fn tensors(prefix: &str, params: &ParamSet, out: &mut HashMap<String, Tensor>) {
+    for (name, var) in params.named_tensors() {
+        out.insert(format!("{prefix}.{name}"), var.as_tensor().clone());
+    }
+}
+
+fn write_atomically(path: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
+    let tmp = path.with_extension("tmp");
+    write(&tmp).with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))
+}
+
+/// Save actor, critic and sidecar into `dir`.
+pub fn save(dir: &Path, meta: &CheckpointMeta, actor: &impl Actor, critic: &Mlp) -> Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let mut map = HashMap::new();
+    tensors("actor", actor.params(), &mut map);
+    tensors("critic", critic.params(), &mut map);
+    write_atomically(&dir.join(WEIGHTS), |p| Ok(candle_core::safetensors::save(&map, p)?))?;
+    let json = serde_json::to_string_pretty(meta)?;
+    write_atomically(&dir.join(SIDECAR), |p| Ok(std::fs::write(p, json + "\n")?))
+}
+
+/// Whether `dir` holds a checkpoint.
+pub fn exists(dir: &Path) -> bool {
+    dir.join(SIDECAR).exists() || dir.join(WEIGHTS).exists()
+}
+
+fn load_into(params: &ParamSet, prefix: &str, map: &HashMap<String, Tensor>, file: &Path) -> Result<()> {
+    for (name, var) in params.named_tensors() {
+        let key = format!("{prefix}.{name}");
+        let t = map.get(&key).ok_or_else(|| user_error(format!("{}: no tensor '{key}'", file.display())))?;
+        if t.dims() != var.dims() {
+            return Err(user_error(format!(
+                "{}: tensor '{key}' has shape {:?}, the policy described in {SIDECAR} needs {:?}",
+                file.display(),
+                t.dims(),
+                var.dims()
+            )));
+        }
+        var.set(&t.to_dtype(var.dtype())?)?;
+    }
+    Ok(())
+}
+
+/// Read the sidecar of the checkpoint in `dir`.
+pub fn read_meta(dir: &Path) -> Result<CheckpointMeta> {
+    let path: PathBuf = dir.join(SIDECAR);
+    let text = std::fs::read_to_string(&path)
+        .map_err(|e| user_error(format!("{}: cannot read the checkpoint sidecar: {e}", path.display())))?;
+    let meta: CheckpointMeta =
+        serde_json::from_str(&text).map_err(|e| user_error(format!("{}: not a valid checkpoint sidecar: {e}", path.display())))?;
+    if meta.format != FORMAT {
+        return Err(user_error(format!("{}: checkpoint format {} (this metaprl reads {FORMAT})", path.display(), meta.format)));
+    }
+    Ok(meta)
+}
+
+/// Load the checkpoint in `dir`: its sidecar, and actor and critic with their weights.
+pub fn load(dir: &Path) -> Result<(CheckpointMeta, AnyActor, Mlp)> {
+    let meta = read_meta(dir)?;
+    let env = EnvSpec::parse(&meta.env).map_err(|e| user_error(format!("{}: {e}", dir.join(SIDECAR).display())))?;
+    let (mut actor, mut critic) = build(&meta.policy, &env.make(), &meta.critic_hidden, 0)?;
+    let file = dir.join(WEIGHTS);
+    let map = candle_core::safetensors::load(&file, &Device::Cpu)
+        .map_err(|e| user_error(format!("{}: cannot read the weights (missing, truncated or corrupted): {e}", file.display())))?;
+    load_into(actor.params(), "actor", &map, &file)?;
+    load_into(critic.params(), "critic", &map, &file)?;
+    actor.sync()?;
+    critic.sync()?;
+    Ok((meta, actor, critic))
+}

@@ -1,0 +1,87 @@
+//! Greedy evaluation (SPEC §4): episodes with seeds base + variant + j, against the optimum.
+
+use serde::{Deserialize, Serialize};
+
+use crate::env::{Env, EnvSpec, Family};
+use crate::policy::{Actor, argmax};
+
+/// The result of evaluating one policy on one variant.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct VariantResult {
+    /// The family, e.g. "hanoi".
+    pub env: String,
+    /// The variant, e.g. "hanoi:7".
+    pub variant: String,
+    pub episodes: usize,
+    pub mean_steps: f64,
+    /// Fraction of episodes completed (CartPole: that reached the 500-step limit).
+    pub success_rate: f64,
+    pub mean_return: f64,
+    /// The optimum, averaged over the episodes (layouts drawn from seeds differ); none for CartPole.
+    pub optimal_steps: Option<f64>,
+}
+
+impl VariantResult {
+    /// Mean steps over the optimum (1 is optimal).
+    pub fn steps_over_optimal(&self) -> Option<f64> {
+        self.optimal_steps.map(|o| self.mean_steps / o)
+    }
+}
+
+/// Run `episodes` greedy episodes of `actor` on `spec`. A recurrent actor's state is reset once
+/// at the start and carried across the episodes of the variant (SPEC §4).
+pub fn evaluate(actor: &mut impl Actor, spec: &EnvSpec, episodes: usize, base_seed: u64) -> VariantResult {
+    let mut env = spec.make();
+    let mut obs = vec![0.0; env.obs_dim()];
+    let mut probs = vec![0.0; env.n_actions()];
+    actor.reset_state();
+    let (mut steps, mut returns, mut successes, mut optimum) = (0u64, 0.0f64, 0usize, 0.0f64);
+    for j in 0..episodes {
+        env.reset(base_seed + spec.size as u64 + j as u64, &mut obs);
+        optimum += env.optimal_steps().map_or(0.0, f64::from);
+        loop {
+            actor.probs(&obs, &mut probs);
+            let s = env.step(argmax(&probs), &mut obs);
+            steps += 1;
+            returns += f64::from(s.reward);
+            if s.done() {
+                let success = if spec.family == Family::CartPole { s.truncated } else { s.terminated };
+                successes += usize::from(success);
+                break;
+            }
+        }
+    }
+    let n = episodes.max(1) as f64;
+    VariantResult {
+        env: spec.family.name().to_string(),
+        variant: spec.to_string(),
+        episodes,
+        mean_steps: steps as f64 / n,
+        success_rate: successes as f64 / n,
+        mean_return: returns / n,
+        optimal_steps: (spec.family != Family::CartPole).then_some(optimum / n),
+    }
+}
+
+/// A text table of results.
+pub fn table(results: &[VariantResult]) -> String {
+    let mut s = format!(
+        "{:<14} {:>8} {:>11} {:>9} {:>12} {:>9} {:>14}\n",
+        "variant", "episodes", "mean steps", "success", "mean return", "optimal", "steps/optimal"
+    );
+    for r in results {
+        let opt = r.optimal_steps.map_or("-".into(), |o| format!("{o:.1}"));
+        let ratio = r.steps_over_optimal().map_or("-".into(), |x| format!("{x:.3}"));
+        s += &format!(
+            "{:<14} {:>8} {:>11.1} {:>8.0}% {:>12.1} {:>9} {:>14}\n",
+            r.variant,
+            r.episodes,
+            r.mean_steps,
+            100.0 * r.success_rate,
+            r.mean_return,
+            opt,
+            ratio
+        );
+    }
+    s
+}

@@ -1,0 +1,148 @@
+//! A training run: PPO iterations with a progress bar, one `metrics.csv` row per update,
+//! wall-clock figures in `timing.csv` (kept apart so `metrics.csv` is bit-identical across runs
+//! with the same seed), the resolved `config.toml`, and a checkpoint — also on Ctrl-C.
+
+use std::io::Write;
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use indicatif::{ProgressBar, ProgressStyle};
+
+use super::agent::{PolicySpec, build};
+use super::checkpoint::{self, CheckpointMeta};
+use super::config::{Method, TrainConfig};
+use super::user_error;
+use crate::algo::{Ppo, RolloutStats, UpdateStats};
+use crate::env::EnvSpec;
+
+static INTERRUPTED: AtomicBool = AtomicBool::new(false);
+
+/// Route Ctrl-C to a flag that training loops poll, so they can save before exiting.
+pub fn install_interrupt_handler() {
+    let _ = ctrlc::set_handler(|| {
+        if INTERRUPTED.swap(true, Ordering::SeqCst) {
+            // A second Ctrl-C: the user insists.
+            std::process::exit(130);
+        }
+    });
+}
+
+/// Whether Ctrl-C was pressed.
+pub fn interrupted() -> bool {
+    INTERRUPTED.load(Ordering::SeqCst)
+}
+
+/// Training was stopped by Ctrl-C after saving a checkpoint.
+#[derive(Debug, thiserror::Error)]
+#[error("interrupted: checkpoint saved in {dir} after {steps} steps")]
+pub struct Interrupted {
+    pub dir: String,
+    pub steps: u64,
+}
+
+/// A progress bar over environment steps (hidden when stderr is not a terminal).
+pub fn progress_bar(total: u64, label: &str) -> ProgressBar {
+    let bar = ProgressBar::new(total);
+    let style = ProgressStyle::with_template("{prefix} [{bar:30}] {human_pos}/{human_len} steps {per_sec} ETA {eta} {msg}")
+        .expect("valid template")
+        .progress_chars("=> ");
+    bar.set_style(style);
+    bar.set_prefix(label.to_string());
+    bar
+}
+
+pub const METRICS_HEADER: &str =
+    "update,steps,episodes,mean_return,mean_length,success_rate,policy_loss,value_loss,entropy,approx_kl,clip_fraction,actor_lr";
+
+/// One `metrics.csv` row.
+pub fn metrics_row(update: usize, steps: u64, r: &RolloutStats, u: &UpdateStats) -> String {
+    let success = if r.episodes > 0 { r.successes as f64 / r.episodes as f64 } else { 0.0 };
+    format!(
+        "{update},{steps},{},{},{},{success},{},{},{},{},{},{}",
+        r.episodes, r.mean_return, r.mean_length, u.policy_loss, u.value_loss, u.entropy, u.approx_kl, u.clip_fraction, u.actor_lr
+    )
+}
+
+/// What a finished run reports.
+#[derive(Clone, Debug)]
+pub struct TrainSummary {
+    pub steps: u64,
+    pub seconds: f64,
+    pub last_mean_return: f64,
+}
+
+/// Refuse to write into a directory that already holds results.
+pub fn ensure_fresh(out: &Path) -> Result<()> {
+    for f in [checkpoint::SIDECAR, checkpoint::WEIGHTS, "metrics.csv"] {
+        if out.join(f).exists() {
+            return Err(user_error(format!(
+                "{} already holds a run ({f}); choose another --out or remove it",
+                out.display()
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// Train `cfg` into `out`.
+pub fn train(cfg: &TrainConfig, out: &Path, show_progress: bool) -> Result<TrainSummary> {
+    ensure_fresh(out)?;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    std::fs::write(out.join("config.toml"), toml::to_string(cfg)?)?;
+    let spec = EnvSpec::parse(&cfg.env).map_err(|e| user_error(e.to_string()))?;
+    let env = spec.make();
+    let policy = match cfg.method {
+        Method::Ppo => PolicySpec::Mlp { hidden: cfg.ppo.hidden.clone() },
+    };
+    let (actor, critic) = build(&policy, &env, &cfg.ppo.hidden, cfg.seed)?;
+    let mut ppo = Ppo::new(actor, critic, env, cfg.ppo.clone(), cfg.seed, cfg.steps)?;
+
+    let mut metrics = std::io::BufWriter::new(std::fs::File::create(out.join("metrics.csv"))?);
+    let mut timing = std::io::BufWriter::new(std::fs::File::create(out.join("timing.csv"))?);
+    writeln!(metrics, "{METRICS_HEADER}")?;
+    writeln!(timing, "update,steps,seconds,steps_per_s,rollout_s,update_s")?;
+    let bar = if show_progress { progress_bar(cfg.steps, &format!("{} {}", cfg.method.name(), cfg.env)) } else { ProgressBar::hidden() };
+    let start = Instant::now();
+    let mut last_return = f64::NAN;
+    let save = |ppo: &Ppo<_>| {
+        let meta = CheckpointMeta::new(cfg.method.name(), &spec, ppo.steps_done(), cfg.seed, policy.clone(), &cfg.ppo.hidden);
+        checkpoint::save(out, &meta, &ppo.actor, &ppo.critic)
+    };
+    while ppo.steps_done() < cfg.steps {
+        let t0 = Instant::now();
+        let r = ppo.collect();
+        let t1 = Instant::now();
+        let u = ppo.update()?;
+        let t2 = Instant::now();
+        if r.episodes > 0 {
+            last_return = r.mean_return;
+        }
+        let steps = ppo.steps_done();
+        let elapsed = start.elapsed().as_secs_f64();
+        writeln!(metrics, "{}", metrics_row(ppo.updates_done(), steps, &r, &u))?;
+        writeln!(
+            timing,
+            "{},{steps},{elapsed:.3},{:.1},{:.4},{:.4}",
+            ppo.updates_done(),
+            steps as f64 / elapsed,
+            (t1 - t0).as_secs_f64(),
+            (t2 - t1).as_secs_f64()
+        )?;
+        bar.set_position(steps.min(cfg.steps));
+        bar.set_message(format!("return {last_return:.1} length {:.1}", r.mean_length));
+        if interrupted() {
+            metrics.flush()?;
+            timing.flush()?;
+            save(&ppo)?;
+            bar.abandon();
+            return Err(Interrupted { dir: out.display().to_string(), steps }.into());
+        }
+    }
+    metrics.flush()?;
+    timing.flush()?;
+    save(&ppo)?;
+    bar.finish_and_clear();
+    Ok(TrainSummary { steps: ppo.steps_done(), seconds: start.elapsed().as_secs_f64(), last_mean_return: last_return })
+}
