@@ -13,6 +13,66 @@ use rand_chacha::ChaCha8Rng;
 pub enum BenchCommand {
     /// Environment steps per second per family: one environment, and vectorised.
     Envs(EnvBench),
+    /// PPO end to end at the paper's settings (2048/64/5, 64-64 MLP): steps/s, rollout vs update.
+    Ppo(PpoBench),
+}
+
+#[derive(Args)]
+pub struct PpoBench {
+    /// Variant to train on.
+    #[arg(long, default_value = "cartpole")]
+    env: String,
+    /// Environment steps per repeat.
+    #[arg(long, default_value_t = 50_000)]
+    steps: u64,
+    /// Repeats (the median is reported).
+    #[arg(long, default_value_t = 1)]
+    repeats: usize,
+}
+
+/// Peak resident memory of this process in MiB (Linux), for the closing figures.
+pub fn peak_memory_mib() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib / 1024.0)
+}
+
+fn ppo(b: &PpoBench) -> Result<()> {
+    use metaprl::algo::{Ppo, PpoConfig};
+    use metaprl::experiment::agent::{PolicySpec, build};
+    let spec = EnvSpec::parse(&b.env)?;
+    anyhow::ensure!(b.steps > 0 && b.repeats > 0, "--steps and --repeats must be at least 1");
+    let cfg = PpoConfig::default();
+    let mut runs = Vec::new();
+    for seed in 0..b.repeats as u64 {
+        let env = spec.make();
+        let (actor, critic) = build(&PolicySpec::Mlp { hidden: cfg.hidden.clone() }, &env, &cfg.hidden, seed)?;
+        let mut ppo = Ppo::new(actor, critic, env, cfg.clone(), seed, b.steps)?;
+        let (mut rollout, mut update, mut minibatches) = (0.0, 0.0, 0usize);
+        let start = Instant::now();
+        while ppo.steps_done() < b.steps {
+            let t0 = Instant::now();
+            ppo.collect();
+            let t1 = Instant::now();
+            minibatches += ppo.update()?.minibatches;
+            rollout += (t1 - t0).as_secs_f64();
+            update += t1.elapsed().as_secs_f64();
+        }
+        let total = start.elapsed().as_secs_f64();
+        println!(
+            "run {seed}: {} steps in {total:.2} s: rollout {rollout:.2} s ({:.1} us/step), update {update:.2} s ({:.0} us/minibatch, {minibatches} minibatches)",
+            ppo.steps_done(),
+            1e6 * rollout / ppo.steps_done() as f64,
+            1e6 * update / minibatches.max(1) as f64
+        );
+        runs.push(ppo.steps_done() as f64 / total);
+    }
+    if let Some(mib) = peak_memory_mib() {
+        println!("peak memory: {mib:.1} MiB");
+    }
+    println!("metaprl {spec} steps/s: {:.1}", median(runs));
+    Ok(())
 }
 
 #[derive(Args)]
@@ -34,6 +94,7 @@ pub struct EnvBench {
 pub fn run(cmd: BenchCommand) -> Result<()> {
     match cmd {
         BenchCommand::Envs(b) => envs(&b),
+        BenchCommand::Ppo(b) => ppo(&b),
     }
 }
 
