@@ -4,7 +4,7 @@ mod buffer;
 mod ppo;
 
 pub use buffer::RolloutBuffer;
-pub use ppo::{Ppo, PpoConfig, RolloutStats, UpdateStats, ppo_loss};
+pub use ppo::{Ppo, PpoConfig, RolloutStats, UpdateStats, chunk_bounds, ppo_loss, sample};
 
 /// A configuration struct's defaults are its clap defaults: one source of truth for the
 /// `--help` text, the TOML documentation and `Default`.

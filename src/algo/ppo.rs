@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 use super::RolloutBuffer;
 use crate::env::{AnyEnv, Env, VecEnv};
 use crate::nn::{Adam, AdamConfig, ParamSet, clip_grad_norm};
-use crate::policy::{Actor, Mlp};
+use crate::policy::{Actor, Mlp, Sequences};
 
 /// PPO's hyper-parameters (SPEC §3.1; the paper's values are the defaults).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, clap::Args)]
@@ -214,8 +214,8 @@ pub struct Ppo<A: Actor> {
     env: VecEnv<AnyEnv>,
     buffer: RolloutBuffer,
     rng: ChaCha8Rng,
-    /// Updates planned for the whole run (linear learning-rate decay).
-    total_updates: usize,
+    /// Steps planned for the whole run (linear learning-rate decay).
+    total_steps: u64,
     updates_done: usize,
     steps_done: u64,
     probs: Vec<f32>,
@@ -237,7 +237,7 @@ impl<A: Actor> Ppo<A> {
         let critic_group = Group::new(critic.params().clone(), cfg.adam_eps)?;
         let state_dim = actor.state().len();
         Ok(Self {
-            total_updates: (total_steps as usize).div_ceil(cfg.buffer_size).max(1),
+            total_steps: total_steps.max(1),
             buffer: RolloutBuffer::new(cfg.buffer_size, obs_dim, state_dim),
             cfg,
             actor,
@@ -318,9 +318,12 @@ impl<A: Actor> Ppo<A> {
         stats
     }
 
-    /// The learning-rate multiplier of the coming update (detail "learning-rate annealing").
+    /// The learning-rate multiplier of the coming update (detail "learning-rate annealing"):
+    /// 1 − (steps before this rollout) / (steps of the run), so that two updates on one buffer
+    /// (bilevel training) share a rate.
     fn lr_fraction(&self) -> f64 {
-        if self.cfg.lr_decay { 1.0 - self.updates_done as f64 / self.total_updates as f64 } else { 1.0 }
+        let before = self.steps_done.saturating_sub(self.buffer.len() as u64);
+        if self.cfg.lr_decay { 1.0 - before as f64 / self.total_steps as f64 } else { 1.0 }
     }
 
     /// Epochs of minibatch updates on the collected buffer.
@@ -328,8 +331,16 @@ impl<A: Actor> Ppo<A> {
         let frac = self.lr_fraction().max(0.0);
         let (actor_lr, critic_lr) = (self.cfg.actor_lr * frac, self.cfg.critic_lr * frac);
         let n = self.buffer.len();
-        let mb = self.cfg.minibatch_size.min(n);
-        let mut order: Vec<usize> = (0..n).collect();
+        let recurrent = self.buffer.state_dim() > 0;
+        // Feed-forward: minibatches of single steps. Recurrent: minibatches of whole chunks of
+        // consecutive steps, each replayed from the state stored at its start (SPEC §3.1).
+        let pieces: Vec<(usize, usize)> = if recurrent {
+            chunk_bounds(n, self.cfg.chunks)
+        } else {
+            (0..n).map(|i| (i, 1)).collect()
+        };
+        let per_batch = if recurrent { self.cfg.chunks_per_minibatch } else { self.cfg.minibatch_size }.min(pieces.len());
+        let mut order: Vec<usize> = (0..pieces.len()).collect();
         let mut stats = UpdateStats { actor_lr, ..Default::default() };
         let group = self.actor.active_group();
         self.actor_groups[group].refresh()?;
@@ -338,10 +349,11 @@ impl<A: Actor> Ppo<A> {
         'epochs: for _ in 0..self.cfg.epochs {
             // Detail "mini-batch updates": a fresh shuffle each epoch.
             order.shuffle(&mut self.rng);
-            for idx in order.chunks(mb) {
-                batch.gather(&self.buffer, idx, self.cfg.norm_adv);
+            for chosen in order.chunks(per_batch) {
+                batch.gather(&self.buffer, chosen.iter().map(|&p| pieces[p]), self.cfg.norm_adv);
                 let t = batch.tensors(self.buffer.obs_dim())?;
-                let log_probs = self.actor.log_probs(&t.obs, None)?;
+                let seq = recurrent.then(|| batch.sequences(&self.buffer));
+                let log_probs = self.actor.log_probs(&t.obs, seq.as_ref())?;
                 let values = self.critic.forward(&t.obs)?.squeeze(1)?;
                 let l = ppo_loss(&log_probs, &values, &t.actions, &t.old_log_probs, &t.advantages, &t.returns, &self.cfg)?;
                 // Detail "early stopping": stop once the policy moved too far (before stepping).
@@ -405,6 +417,23 @@ struct Minibatch {
     old_log_probs: Vec<f32>,
     advantages: Vec<f32>,
     returns: Vec<f32>,
+    pieces: Vec<(usize, usize)>,
+}
+
+/// Cut `n` steps into `chunks` consecutive pieces (start, length) whose lengths differ by at
+/// most one (500 steps in 16 chunks: four of 32 and twelve of 31).
+pub fn chunk_bounds(n: usize, chunks: usize) -> Vec<(usize, usize)> {
+    let chunks = chunks.clamp(1, n.max(1));
+    let (base, extra) = (n / chunks, n % chunks);
+    let mut start = 0;
+    (0..chunks)
+        .map(|c| {
+            let len = base + usize::from(c < extra);
+            let piece = (start, len);
+            start += len;
+            piece
+        })
+        .collect()
 }
 
 struct MinibatchTensors {
@@ -416,13 +445,16 @@ struct MinibatchTensors {
 }
 
 impl Minibatch {
-    fn gather(&mut self, buf: &RolloutBuffer, idx: &[usize], norm_adv: bool) {
+    /// Gather the steps of `pieces` (start, length) in order.
+    fn gather(&mut self, buf: &RolloutBuffer, pieces: impl Iterator<Item = (usize, usize)>, norm_adv: bool) {
         self.obs.clear();
         self.actions.clear();
         self.old_log_probs.clear();
         self.advantages.clear();
         self.returns.clear();
-        for &i in idx {
+        self.pieces.clear();
+        self.pieces.extend(pieces);
+        for i in self.pieces.iter().flat_map(|&(s, l)| s..s + l) {
             self.obs.extend_from_slice(buf.obs_row(i));
             self.actions.push(buf.actions[i]);
             self.old_log_probs.push(buf.log_probs[i]);
@@ -430,12 +462,20 @@ impl Minibatch {
             self.returns.push(buf.returns[i]);
         }
         // Detail "advantage normalisation", per minibatch (SPEC §3.1).
-        if norm_adv && idx.len() > 1 {
-            let n = idx.len() as f64;
+        if norm_adv && self.advantages.len() > 1 {
+            let n = self.advantages.len() as f64;
             let mean = self.advantages.iter().map(|&a| f64::from(a)).sum::<f64>() / n;
             let var = self.advantages.iter().map(|&a| (f64::from(a) - mean).powi(2)).sum::<f64>() / (n - 1.0);
             let std = var.sqrt();
             self.advantages.iter_mut().for_each(|a| *a = ((f64::from(*a) - mean) / (std + 1e-8)) as f32);
+        }
+    }
+
+    /// The chunk layout and start states of a recurrent minibatch.
+    fn sequences(&self, buf: &RolloutBuffer) -> Sequences {
+        Sequences {
+            lengths: self.pieces.iter().map(|&(_, l)| l).collect(),
+            h0: self.pieces.iter().flat_map(|&(s, _)| buf.state_row(s).iter().copied()).collect(),
         }
     }
 

@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::env::{AnyEnv, Env};
 use crate::nn::ParamSet;
-use crate::policy::{Actor, Mlp, MlpActor, critic};
+use crate::policy::{Actor, Mlp, MlpActor, Sequences, critic};
 
 /// How to build a run's actor and critic.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -42,8 +42,8 @@ impl Actor for AnyActor {
     fn active_group(&self) -> usize {
         each!(self, a => a.active_group())
     }
-    fn log_probs(&self, obs: &Tensor, h0: Option<&Tensor>) -> Result<Tensor> {
-        each!(self, a => a.log_probs(obs, h0))
+    fn log_probs(&self, obs: &Tensor, seq: Option<&Sequences>) -> Result<Tensor> {
+        each!(self, a => a.log_probs(obs, seq))
     }
     fn sync(&mut self) -> Result<()> {
         each!(self, a => a.sync())

@@ -2,6 +2,7 @@
 //! policies. PPO trains any [`Actor`] with an MLP critic.
 
 mod mlp;
+pub mod program;
 
 pub use mlp::Mlp;
 
@@ -25,8 +26,8 @@ pub trait Actor: Send {
         0
     }
     /// Log-probabilities of every action, `[batch, actions]`. A recurrent actor reads `obs` as
-    /// consecutive chunks, one per row of `h0` (`[chunks, state]`), each replayed from its row.
-    fn log_probs(&self, obs: &Tensor, h0: Option<&Tensor>) -> Result<Tensor>;
+    /// the consecutive chunks that `seq` describes, each replayed from its stored state.
+    fn log_probs(&self, obs: &Tensor, seq: Option<&Sequences>) -> Result<Tensor>;
     /// Refresh the rollout forward pass from the variables.
     fn sync(&mut self) -> Result<()>;
     /// Action probabilities for one observation (plain Rust, no allocation); a recurrent actor
@@ -40,6 +41,16 @@ pub trait Actor: Send {
     fn set_state(&mut self, _state: &[f32]) {}
     /// Reset the recurrent state (between tasks).
     fn reset_state(&mut self) {}
+}
+
+/// How a recurrent actor's minibatch is laid out: chunks of consecutive steps, one after the
+/// other in `obs`, with the recurrent state before each chunk's first step.
+#[derive(Clone, Debug)]
+pub struct Sequences {
+    /// Steps in each chunk.
+    pub lengths: Vec<usize>,
+    /// `[chunks, state]`: the state each chunk starts from.
+    pub h0: Vec<f32>,
 }
 
 /// The paper's actor: an MLP whose outputs are action logits.
@@ -64,7 +75,7 @@ impl Actor for MlpActor {
     fn params(&self) -> &ParamSet {
         self.net.params()
     }
-    fn log_probs(&self, obs: &Tensor, _h0: Option<&Tensor>) -> Result<Tensor> {
+    fn log_probs(&self, obs: &Tensor, _seq: Option<&Sequences>) -> Result<Tensor> {
         candle_nn::ops::log_softmax(&self.net.forward(obs)?, 1)
     }
     fn sync(&mut self) -> Result<()> {
