@@ -16,6 +16,7 @@ use std::path::PathBuf;
 use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 use metaprl::algo::PpoConfig;
 use metaprl::experiment::config::RunArgs;
+use metaprl::policy::program::ProgramConfig;
 
 /// Meta-reinforcement learning of programmatic policies (Tower of Hanoi, Stacking, Hiking).
 #[derive(Parser)]
@@ -62,7 +63,9 @@ enum Command {
         run: RunArgs,
         #[command(flatten)]
         ppo: PpoConfig,
-        /// TOML file with any of these settings (top level: method, env, steps, seed; [ppo]: the rest).
+        #[command(flatten)]
+        program: ProgramConfig,
+        /// TOML file with any of these settings (top level: method, env, steps, seed; sections [ppo] and [program]).
         #[arg(long)]
         config: Option<PathBuf>,
         /// Output directory (must not already hold a run) [default: runs/METHOD-ENV-sSEED].
@@ -95,9 +98,10 @@ enum Command {
 
 fn run(args: Args, matches: &clap::ArgMatches) -> anyhow::Result<()> {
     match args.command {
-        Command::Train { run, ppo, config, out } => {
+        Command::Train { run, ppo, program, config, out } => {
             let matches = matches.subcommand_matches("train").expect("train matches");
-            cli::train::train(&run, &ppo, matches, config.as_deref(), out)
+            let cfg = metaprl::experiment::config::resolve(&run, &ppo, &program, matches, config.as_deref())?;
+            cli::train::train(&cfg, out)
         }
         Command::Eval { dir, env, episodes, seed, json } => cli::train::eval(&dir, env.as_deref(), episodes, seed, json),
         Command::Envs => cli::envs::list(),

@@ -225,7 +225,9 @@ pub struct Ppo<A: Actor> {
 
 impl<A: Actor> Ppo<A> {
     /// A learner on `env` for a run of `total_steps` (which sets the learning-rate schedule).
-    pub fn new(actor: A, critic: Mlp, env: AnyEnv, cfg: PpoConfig, seed: u64, total_steps: u64) -> Result<Self> {
+    pub fn new(mut actor: A, critic: Mlp, env: AnyEnv, cfg: PpoConfig, seed: u64, total_steps: u64) -> Result<Self> {
+        // A new task: recurrent state starts from zero (SPEC §2.2).
+        actor.reset_state();
         if let Err(msg) = cfg.validate() {
             candle_core::bail!("invalid PPO configuration: {msg}");
         }
@@ -385,6 +387,16 @@ impl<A: Actor> Ppo<A> {
         self.critic.sync()?;
         self.updates_done += 1;
         Ok(stats)
+    }
+
+    /// Swap in a new actor (a program extracted after the search), with fresh optimiser state
+    /// for it; the critic, environment, sampler and schedule carry on.
+    pub fn replace_actor(&mut self, mut actor: A) -> Result<()> {
+        actor.reset_state();
+        self.actor_groups = actor.groups().into_iter().map(|g| Group::new(g, self.cfg.adam_eps)).collect::<Result<_>>()?;
+        self.buffer = RolloutBuffer::new(self.cfg.buffer_size, self.env.obs_dim(), actor.state().len());
+        self.actor = actor;
+        Ok(())
     }
 
     /// One rollout and one update.

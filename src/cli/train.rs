@@ -3,17 +3,15 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Result;
-use metaprl::algo::PpoConfig;
 use metaprl::env::parse_variants;
-use metaprl::experiment::config::{RunArgs, resolve};
+use metaprl::experiment::config::TrainConfig;
 use metaprl::experiment::{checkpoint, eval, train as run, user_error};
 
-pub fn train(args: &RunArgs, ppo: &PpoConfig, matches: &clap::ArgMatches, config: Option<&Path>, out: Option<PathBuf>) -> Result<()> {
-    let cfg = resolve(args, ppo, matches, config)?;
+pub fn train(cfg: &TrainConfig, out: Option<PathBuf>) -> Result<()> {
     let out = out.unwrap_or_else(|| {
         PathBuf::from("runs").join(format!("{}-{}-s{}", cfg.method.name(), cfg.env.replace(':', ""), cfg.seed))
     });
-    let summary = run::train(&cfg, &out, true)?;
+    let summary = run::train(cfg, &out, true)?;
     println!(
         "trained {} on {} for {} steps in {:.1} s ({:.0} steps/s); last mean return {:.2}; saved in {}",
         cfg.method.name(),

@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::env::{AnyEnv, Env};
 use crate::nn::ParamSet;
+use crate::policy::program::{ProgramActor, ProgramShape};
 use crate::policy::{Actor, Mlp, MlpActor, Sequences, critic};
 
 /// How to build a run's actor and critic.
@@ -16,18 +17,45 @@ use crate::policy::{Actor, Mlp, MlpActor, Sequences, critic};
 pub enum PolicySpec {
     /// The paper's MLP actor (SPEC §2.1).
     Mlp { hidden: Vec<usize> },
+    /// A programmatic policy (SPEC §2.2): the search graph or an extracted program.
+    Program(ProgramShape),
 }
 
 /// Any actor a run can train (dispatch by `match`, so training code is written once).
 #[derive(Clone, Debug)]
 pub enum AnyActor {
     Mlp(MlpActor),
+    Program(ProgramActor),
+}
+
+impl AnyActor {
+    /// The programmatic policy, if this is one.
+    pub fn program(&self) -> Option<&ProgramActor> {
+        match self {
+            AnyActor::Program(p) => Some(p),
+            AnyActor::Mlp(_) => None,
+        }
+    }
+    pub fn program_mut(&mut self) -> Option<&mut ProgramActor> {
+        match self {
+            AnyActor::Program(p) => Some(p),
+            AnyActor::Mlp(_) => None,
+        }
+    }
+    /// How to rebuild this actor.
+    pub fn spec(&self) -> PolicySpec {
+        match self {
+            AnyActor::Mlp(m) => PolicySpec::Mlp { hidden: m.net().hidden() },
+            AnyActor::Program(p) => PolicySpec::Program(p.shape().clone()),
+        }
+    }
 }
 
 macro_rules! each {
     ($self:ident, $a:ident => $body:expr) => {
         match $self {
             AnyActor::Mlp($a) => $body,
+            AnyActor::Program($a) => $body,
         }
     };
 }
@@ -70,6 +98,9 @@ pub fn build(spec: &PolicySpec, env: &AnyEnv, critic_hidden: &[usize], seed: u64
     let actor = match spec {
         PolicySpec::Mlp { hidden } => {
             AnyActor::Mlp(MlpActor::new(env.obs_dim(), hidden, env.n_actions(), DType::F32, &mut rng)?)
+        }
+        PolicySpec::Program(shape) => {
+            AnyActor::Program(ProgramActor::new(shape.clone(), env.obs_dim(), env.n_actions(), &mut rng)?)
         }
     };
     let critic = critic(env.obs_dim(), critic_hidden, DType::F32, &mut rng)?;

@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use super::user_error;
 use crate::algo::PpoConfig;
+use crate::policy::program::{CellKind, ProgramConfig};
 
 /// The training methods.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -17,12 +18,16 @@ use crate::algo::PpoConfig;
 pub enum Method {
     /// PPO with the paper's MLP actor-critic, trained on one variant.
     Ppo,
+    /// A programmatic policy trained with PPO on one variant: bilevel search, extraction,
+    /// fine-tuning ([program] cells = linear | gru).
+    Prl,
 }
 
 impl Method {
     pub fn name(self) -> &'static str {
         match self {
             Method::Ppo => "ppo",
+            Method::Prl => "prl",
         }
     }
 }
@@ -55,6 +60,8 @@ pub struct TrainConfig {
     pub seed: u64,
     #[serde(default)]
     pub ppo: PpoConfig,
+    #[serde(default)]
+    pub program: ProgramConfig,
 }
 
 /// Put `cli`'s values into `table` where the flag was given or the table lacks the key.
@@ -76,26 +83,60 @@ pub fn read_table(path: &Path) -> Result<toml::Table> {
     text.parse::<toml::Table>().map_err(|e| user_error(format!("{}: {e}", path.display())))
 }
 
-/// Resolve defaults ← `file` ← flags into a [`TrainConfig`].
-pub fn resolve(run: &RunArgs, ppo: &PpoConfig, matches: &ArgMatches, file: Option<&Path>) -> Result<TrainConfig> {
+/// Take section `name` out of `table` (empty if absent).
+fn section(table: &mut toml::Table, name: &str, origin: &str) -> Result<toml::Table> {
+    match table.remove(name) {
+        Some(toml::Value::Table(t)) => Ok(t),
+        Some(_) => Err(user_error(format!("{origin}: '{name}' must be a table ([{name}])"))),
+        None => Ok(toml::Table::new()),
+    }
+}
+
+/// A value chosen by a flag, else by the file, else the default.
+fn chosen<T: for<'de> Deserialize<'de>>(flag: Option<T>, file: Option<&toml::Value>, default: T) -> T {
+    flag.or_else(|| file.and_then(|v| v.clone().try_into().ok())).unwrap_or(default)
+}
+
+/// Method presets, applied under the file and the flags: the paper's recurrent buffer for the
+/// GRU method (SPEC §3.1: 500 steps in 16 chunks, 2 chunks a minibatch).
+fn preset(method: Method, cells: CellKind, ppo: &mut toml::Table) {
+    if method == Method::Prl && cells == CellKind::Gru {
+        for (k, v) in [("buffer_size", 500), ("chunks", 16), ("chunks_per_minibatch", 2)] {
+            ppo.entry(k).or_insert(toml::Value::Integer(v));
+        }
+    }
+}
+
+/// Resolve defaults ← method preset ← `file` ← flags into a [`TrainConfig`].
+pub fn resolve(
+    run: &RunArgs,
+    ppo: &PpoConfig,
+    program: &ProgramConfig,
+    matches: &ArgMatches,
+    file: Option<&Path>,
+) -> Result<TrainConfig> {
     let mut table = match file {
         Some(path) => read_table(path)?,
         None => toml::Table::new(),
     };
     let origin = file.map_or("the command line".to_string(), |p| p.display().to_string());
+    let flag = |id: &str| matches!(matches.value_source(id), Some(ValueSource::CommandLine));
+    let mut ppo_table = section(&mut table, "ppo", &origin)?;
+    let mut program_table = section(&mut table, "program", &origin)?;
+    let method = chosen(flag("method").then_some(run.method), table.get("method"), run.method);
+    let cells = chosen(flag("cells").then_some(program.cells), program_table.get("cells"), program.cells);
+    preset(method, cells, &mut ppo_table);
     overlay(run, matches, &mut table)?;
-    let mut section = match table.remove("ppo") {
-        Some(toml::Value::Table(t)) => t,
-        Some(_) => return Err(user_error(format!("{origin}: 'ppo' must be a table ([ppo])"))),
-        None => toml::Table::new(),
-    };
-    overlay(ppo, matches, &mut section)?;
-    table.insert("ppo".into(), toml::Value::Table(section));
+    overlay(ppo, matches, &mut ppo_table)?;
+    overlay(program, matches, &mut program_table)?;
+    table.insert("ppo".into(), toml::Value::Table(ppo_table));
+    table.insert("program".into(), toml::Value::Table(program_table));
     if !table.contains_key("env") {
         return Err(user_error("no environment given: pass --env (e.g. --env hanoi:3) or set env in the config file"));
     }
     let cfg: TrainConfig = table.try_into().map_err(|e| user_error(format!("{origin}: {e}")))?;
     cfg.ppo.validate().map_err(|e| user_error(format!("{origin}: {e}")))?;
+    cfg.program.validate().map_err(|e| user_error(format!("{origin}: {e}")))?;
     crate::env::EnvSpec::parse(&cfg.env).map_err(|e| user_error(e.to_string()))?;
     Ok(cfg)
 }
@@ -111,6 +152,8 @@ mod tests {
         run: RunArgs,
         #[command(flatten)]
         ppo: PpoConfig,
+        #[command(flatten)]
+        program: ProgramConfig,
     }
 
     fn resolve_with(args: &[&str], file: Option<&str>) -> Result<TrainConfig> {
@@ -122,7 +165,7 @@ mod tests {
         if let Some(text) = file {
             std::fs::write(&path, text)?;
         }
-        resolve(&cli.run, &cli.ppo, &matches, file.map(|_| path.as_path()))
+        resolve(&cli.run, &cli.ppo, &cli.program, &matches, file.map(|_| path.as_path()))
     }
 
     #[test]
@@ -134,6 +177,19 @@ mod tests {
         let cfg = resolve_with(&["--env", "stacking:2"], Some(file)).unwrap();
         assert_eq!(cfg.env, "stacking:2");
         assert_eq!(PpoConfig::default().buffer_size, 2048);
+    }
+
+    #[test]
+    fn gru_preset_sits_under_file_and_flags() {
+        let cfg = resolve_with(&["--env", "hanoi:2", "--method", "prl", "--cells", "gru"], None).unwrap();
+        assert_eq!((cfg.ppo.buffer_size, cfg.ppo.chunks, cfg.ppo.chunks_per_minibatch), (500, 16, 2));
+        let cfg = resolve_with(&["--env", "hanoi:2", "--method", "prl", "--cells", "gru", "--buffer-size", "640"], None).unwrap();
+        assert_eq!(cfg.ppo.buffer_size, 640);
+        let file = "env = \"hanoi:2\"\nmethod = \"prl\"\n[program]\ncells = \"gru\"\n[ppo]\nchunks = 8\n";
+        let cfg = resolve_with(&[], Some(file)).unwrap();
+        assert_eq!((cfg.ppo.buffer_size, cfg.ppo.chunks), (500, 8));
+        let cfg = resolve_with(&["--env", "hanoi:2", "--method", "prl"], None).unwrap();
+        assert_eq!(cfg.ppo.buffer_size, 2048, "linear cells keep PPO's buffer");
     }
 
     #[test]

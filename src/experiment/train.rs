@@ -10,12 +10,15 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 
-use super::agent::{PolicySpec, build};
+use rand::SeedableRng;
+
+use super::agent::{AnyActor, PolicySpec, build};
 use super::checkpoint::{self, CheckpointMeta};
 use super::config::{Method, TrainConfig};
 use super::user_error;
 use crate::algo::{Ppo, RolloutStats, UpdateStats};
 use crate::env::EnvSpec;
+use crate::policy::program::{Phase, ProgramShape};
 
 static INTERRUPTED: AtomicBool = AtomicBool::new(false);
 
@@ -53,8 +56,31 @@ pub fn progress_bar(total: u64, label: &str) -> ProgressBar {
     bar
 }
 
-pub const METRICS_HEADER: &str =
-    "update,steps,episodes,mean_return,mean_length,success_rate,policy_loss,value_loss,entropy,approx_kl,clip_fraction,actor_lr";
+pub const METRICS_HEADER: &str = "update,steps,episodes,mean_return,mean_length,success_rate,policy_loss,value_loss,entropy,\
+approx_kl,clip_fraction,actor_lr,depth_distribution";
+
+/// The architecture distribution v of a program policy, space-separated (empty otherwise).
+pub fn format_distribution(actor: &AnyActor) -> String {
+    actor.program().map_or(String::new(), |p| {
+        p.depth_distribution().iter().map(|v| format!("{v:.4}")).collect::<Vec<_>>().join(" ")
+    })
+}
+
+/// One update per rollout buffer, or, while a program graph is searched, the bilevel pair:
+/// cells φ with W frozen, then W with φ frozen (SPEC §2.2). Reports the cells' update.
+pub fn bilevel_update(ppo: &mut Ppo<AnyActor>) -> Result<UpdateStats> {
+    let searching = ppo.actor.program().is_some_and(|p| p.shape().depths.len() > 1);
+    if !searching {
+        return Ok(ppo.update()?);
+    }
+    let set = |ppo: &mut Ppo<AnyActor>, phase| ppo.actor.program_mut().expect("a program").set_phase(phase);
+    set(ppo, Phase::Cells);
+    let cells = ppo.update()?;
+    set(ppo, Phase::Arch);
+    ppo.update()?;
+    set(ppo, Phase::Cells);
+    Ok(cells)
+}
 
 /// One `metrics.csv` row.
 pub fn metrics_row(update: usize, steps: u64, r: &RolloutStats, u: &UpdateStats) -> String {
@@ -95,8 +121,15 @@ pub fn train(cfg: &TrainConfig, out: &Path, show_progress: bool) -> Result<Train
     let env = spec.make();
     let policy = match cfg.method {
         Method::Ppo => PolicySpec::Mlp { hidden: cfg.ppo.hidden.clone() },
+        Method::Prl => PolicySpec::Program(ProgramShape::search(cfg.program.cells, cfg.program.graph_depth)),
     };
     let (actor, critic) = build(&policy, &env, &cfg.ppo.hidden, cfg.seed)?;
+    // Programmatic policies search (bilevel) for this many steps, then extract d* and fine-tune.
+    let search_until = match cfg.method {
+        Method::Prl => (cfg.steps as f64 * cfg.program.search_fraction) as u64,
+        Method::Ppo => 0,
+    };
+    let mut extract_rng = rand_chacha::ChaCha8Rng::seed_from_u64(cfg.seed ^ 0xE7_7AC7);
     let mut ppo = Ppo::new(actor, critic, env, cfg.ppo.clone(), cfg.seed, cfg.steps)?;
 
     let mut metrics = std::io::BufWriter::new(std::fs::File::create(out.join("metrics.csv"))?);
@@ -106,22 +139,32 @@ pub fn train(cfg: &TrainConfig, out: &Path, show_progress: bool) -> Result<Train
     let bar = if show_progress { progress_bar(cfg.steps, &format!("{} {}", cfg.method.name(), cfg.env)) } else { ProgressBar::hidden() };
     let start = Instant::now();
     let mut last_return = f64::NAN;
-    let save = |ppo: &Ppo<_>| {
-        let meta = CheckpointMeta::new(cfg.method.name(), &spec, ppo.steps_done(), cfg.seed, policy.clone(), &cfg.ppo.hidden);
+    let save = |ppo: &Ppo<AnyActor>| {
+        let meta = CheckpointMeta::new(cfg.method.name(), &spec, ppo.steps_done(), cfg.seed, ppo.actor.spec(), &cfg.ppo.hidden);
         checkpoint::save(out, &meta, &ppo.actor, &ppo.critic)
     };
     while ppo.steps_done() < cfg.steps {
         let t0 = Instant::now();
         let r = ppo.collect();
         let t1 = Instant::now();
-        let u = ppo.update()?;
+        let u = bilevel_update(&mut ppo)?;
         let t2 = Instant::now();
+        if ppo.actor.program().is_some_and(|p| p.shape().depths.len() > 1) && ppo.steps_done() >= search_until {
+            let program = ppo.actor.program().expect("a program").extract(None, &mut extract_rng)?;
+            bar.println(format!(
+                "search done after {} steps: v = {}; extracted the depth-{} program",
+                ppo.steps_done(),
+                format_distribution(&ppo.actor),
+                program.shape().depths[0]
+            ));
+            ppo.replace_actor(AnyActor::Program(program))?;
+        }
         if r.episodes > 0 {
             last_return = r.mean_return;
         }
         let steps = ppo.steps_done();
         let elapsed = start.elapsed().as_secs_f64();
-        writeln!(metrics, "{}", metrics_row(ppo.updates_done(), steps, &r, &u))?;
+        writeln!(metrics, "{},{}", metrics_row(ppo.updates_done(), steps, &r, &u), format_distribution(&ppo.actor))?;
         writeln!(
             timing,
             "{},{steps},{elapsed:.3},{:.1},{:.4},{:.4}",

@@ -44,6 +44,11 @@ impl Mlp {
         self.fast[0].inputs
     }
 
+    /// Widths of the hidden layers.
+    pub fn hidden(&self) -> Vec<usize> {
+        self.fast[..self.fast.len() - 1].iter().map(Dense::outputs).collect()
+    }
+
     pub fn outputs(&self) -> usize {
         self.fast.last().map_or(0, Dense::outputs)
     }

@@ -22,6 +22,35 @@ use self::cells::values;
 use crate::nn::{ParamSet, dot};
 use crate::policy::{Actor, Sequences};
 
+/// How a programmatic policy is searched (SPEC §2.2).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, clap::Args)]
+#[serde(deny_unknown_fields, default)]
+pub struct ProgramConfig {
+    /// Condition cells: linear (ReptilePRL) or gru (the paper's method).
+    #[arg(long, value_enum, default_value = "linear")]
+    pub cells: CellKind,
+    /// Depth of the derivation graph: programs of depth 1 … graph_depth − 1 (paper: 6).
+    #[arg(long, default_value_t = 6)]
+    pub graph_depth: usize,
+    /// Fraction of the steps spent on the bilevel search before the program is extracted.
+    #[arg(long, default_value_t = 0.5)]
+    pub search_fraction: f64,
+}
+
+crate::clap_defaults!(ProgramConfig);
+
+impl ProgramConfig {
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        if !(2..=10).contains(&self.graph_depth) {
+            return Err("graph_depth must be between 2 and 10".into());
+        }
+        if !(0.0..=1.0).contains(&self.search_fraction) {
+            return Err("search_fraction must be in [0, 1]".into());
+        }
+        Ok(())
+    }
+}
+
 /// The softmax temperature β of the leaves *(authors' code)*.
 pub const BETA: f32 = 0.5;
 
