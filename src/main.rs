@@ -27,6 +27,8 @@ struct Args {
 }
 
 #[derive(Subcommand)]
+// Parsed once per process: the size of the largest variant does not matter.
+#[allow(clippy::large_enum_variant)]
 enum Command {
     /// List the environment families, their variants, observation and action sizes.
     Envs,
@@ -89,6 +91,14 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Print the program a programmatic policy learned, or export it as a standalone function.
+    Program {
+        /// Run directory of a `--method prl` run.
+        dir: PathBuf,
+        /// text (readable if/else code), rust or python (standalone `act(obs, h)` functions).
+        #[arg(long, value_enum, default_value = "text")]
+        format: metaprl::policy::program::print::Format,
+    },
     /// Measure throughput.
     Bench {
         #[command(subcommand)]
@@ -103,6 +113,7 @@ fn run(args: Args, matches: &clap::ArgMatches) -> anyhow::Result<()> {
             let cfg = metaprl::experiment::config::resolve(&run, &ppo, &program, matches, config.as_deref())?;
             cli::train::train(&cfg, out)
         }
+        Command::Program { dir, format } => cli::train::program(&dir, format),
         Command::Eval { dir, env, episodes, seed, json } => cli::train::eval(&dir, env.as_deref(), episodes, seed, json),
         Command::Envs => cli::envs::list(),
         Command::Show { env, seed } => cli::envs::show(&env, seed),

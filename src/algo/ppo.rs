@@ -247,7 +247,7 @@ impl<A: Actor> Ppo<A> {
             actor_groups,
             critic_group,
             env: vec_env,
-            rng: ChaCha8Rng::seed_from_u64(seed ^ 0x5EED_0F_99C0),
+            rng: ChaCha8Rng::seed_from_u64(seed ^ 0x5EED_0F99_C0DE),
             updates_done: 0,
             steps_done: 0,
             probs: vec![0.0; n_actions],

@@ -155,10 +155,11 @@ fn play_terminal(game: &mut Game) -> Result<()> {
             // Raw mode needs explicit carriage returns.
             write!(out, "{}", game.screen().replace('\n', "\r\n"))?;
             out.flush()?;
-            if let Event::Key(key) = event::read()? {
-                if key.kind == KeyEventKind::Press && !game.apply(key_input(game.spec.family, key.code)) {
-                    return Ok(());
-                }
+            if let Event::Key(key) = event::read()?
+                && key.kind == KeyEventKind::Press
+                && !game.apply(key_input(game.spec.family, key.code))
+            {
+                return Ok(());
             }
         }
     })();

@@ -3,7 +3,8 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Result;
-use metaprl::env::parse_variants;
+use metaprl::env::{Env, EnvSpec, parse_variants};
+use metaprl::policy::program::print::{self, Format};
 use metaprl::experiment::config::TrainConfig;
 use metaprl::experiment::{checkpoint, eval, train as run, user_error};
 
@@ -41,5 +42,26 @@ pub fn eval(dir: &Path, env: Option<&str>, episodes: usize, seed: u64, json: boo
         println!("{} policy from {} ({} steps on {}), greedy:", meta.method, dir.display(), meta.steps, meta.env);
         print!("{}", eval::table(&results));
     }
+    Ok(())
+}
+
+pub fn program(dir: &Path, format: Format) -> Result<()> {
+    let (meta, actor, _) = checkpoint::load(dir)?;
+    let Some(program) = actor.program() else {
+        return Err(user_error(format!("{}: a {} policy is not a program (train with --method prl)", dir.display(), meta.method)));
+    };
+    let env = EnvSpec::parse(&meta.env).map_err(|e| user_error(e.to_string()))?.make();
+    let text = match format {
+        Format::Text => print::text(program, &env.feature_names(), env.action_names())?,
+        Format::Rust | Format::Python if program.shape().depths.len() > 1 => {
+            return Err(user_error(format!(
+                "{}: the run stopped before extraction (a search graph); only extracted programs export",
+                dir.display()
+            )));
+        }
+        Format::Rust => print::rust(program, &meta.env)?,
+        Format::Python => print::python(program, &meta.env)?,
+    };
+    print!("{text}");
     Ok(())
 }

@@ -83,6 +83,8 @@ impl Env for CartPole {
         self.set_state(state, obs);
     }
     /// Gymnasium's explicit Euler step; reward 1 on every step, the terminating one included.
+    /// (Gymnasium's `TimeLimit` also flags truncation when the pole falls on step 500; here
+    /// termination takes precedence, as in the grid worlds.)
     #[inline]
     fn step(&mut self, action: usize, obs: &mut [f32]) -> Step {
         let [x, x_dot, theta, theta_dot] = self.state;

@@ -305,9 +305,9 @@ impl Env for Hiking {
     }
     fn write_obs(&self, obs: &mut [f32]) {
         obs[..CELLS].copy_from_slice(&self.map.ground);
-        for c in 0..CELLS {
+        for (c, o) in obs[..CELLS].iter_mut().enumerate() {
             if self.remaining >> c & 1 == 1 {
-                obs[c] = STAR;
+                *o = STAR;
             }
         }
         obs[self.pos as usize] = CHARACTER;

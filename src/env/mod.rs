@@ -62,7 +62,8 @@ pub trait Env: Clone + Send + Sync {
     /// Start a new episode from `seed` (ignored by fixed layouts) and write the full observation.
     fn reset(&mut self, seed: u64, obs: &mut [f32]);
     /// Apply `action`, updating in `obs` only the entries that change: `obs` must hold this
-    /// environment's current observation. An action index out of range is an invalid action.
+    /// environment's current observation. In the grid worlds an action index out of range is an
+    /// invalid action; CartPole has no invalid actions (anything but 1 pushes left).
     fn step(&mut self, action: usize, obs: &mut [f32]) -> Step;
     /// Write the full observation of the current state.
     fn write_obs(&self, obs: &mut [f32]);

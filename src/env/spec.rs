@@ -143,6 +143,8 @@ pub enum SpecError {
     NoLayouts(&'static str),
     #[error("empty environment spec; valid: {valid}", valid = valid_list())]
     Empty,
+    #[error("'{text}' names {count} variants where one is needed, e.g. '{first}'")]
+    NotSingle { text: String, count: usize, first: String },
 }
 
 fn valid_list() -> String {
@@ -155,11 +157,7 @@ impl EnvSpec {
         let specs = parse_variants(text)?;
         match specs.as_slice() {
             [one] => Ok(*one),
-            _ => Err(SpecError::EmptyRange(format!(
-                "{text}' names {} variants; give a single one, e.g. '{}",
-                specs.len(),
-                specs[0]
-            ))),
+            _ => Err(SpecError::NotSingle { text: text.to_string(), count: specs.len(), first: specs[0].to_string() }),
         }
     }
 

@@ -23,6 +23,8 @@ pub enum PolicySpec {
 
 /// Any actor a run can train (dispatch by `match`, so training code is written once).
 #[derive(Clone, Debug)]
+// One actor lives per run, so the size difference between variants costs nothing.
+#[allow(clippy::large_enum_variant)]
 pub enum AnyActor {
     Mlp(MlpActor),
     Program(ProgramActor),

@@ -1,1 +1,242 @@
-pub mod print {}
+//! Printing an extracted program as readable code, and exporting it as a standalone Rust or
+//! Python function whose greedy action equals the policy's.
+//!
+//! The text is the crisp reading of the program (a condition holds when B(s) > 0.5, i.e. when
+//! its affine argument is positive); the exports compute the policy's own soft chain, so their
+//! actions match the trained policy's exactly, not only where the conditions are crisp.
+
+use std::fmt::Write;
+
+use candle_core::Result;
+
+use super::cells::{Conditions, values};
+use super::{CellKind, ProgramActor};
+
+/// Output formats of `metaprl program`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Format {
+    Text,
+    Rust,
+    Python,
+}
+
+/// Weights below this fraction of a row's largest are dropped from printed expressions.
+const DROP: f32 = 0.01;
+
+/// `w·x + b` over named features, e.g. `3.10·top_A − 2.90·top_C + 0.20`.
+pub fn affine(weights: &[f32], bias: f32, names: &[String]) -> String {
+    let max = weights.iter().chain([&bias]).fold(0.0f32, |m, w| m.max(w.abs()));
+    let mut s = String::new();
+    let mut term = |w: f32, name: Option<&str>| {
+        if w.abs() < DROP * max || w == 0.0 {
+            return;
+        }
+        let sign = if w < 0.0 { "−" } else { "+" };
+        if s.is_empty() {
+            if w < 0.0 {
+                s.push('−');
+            }
+        } else {
+            let _ = write!(s, " {sign} ");
+        }
+        match name {
+            Some(n) => {
+                let _ = write!(s, "{:.2}·{n}", w.abs());
+            }
+            None => {
+                let _ = write!(s, "{:.2}", w.abs());
+            }
+        }
+    };
+    for (w, n) in weights.iter().zip(names) {
+        term(*w, Some(n));
+    }
+    term(bias, None);
+    if s.is_empty() { "0".into() } else { s }
+}
+
+/// The values a program is made of, flat, as f32.
+struct Values {
+    k: usize,
+    a: usize,
+    d: usize,
+    cond: Vec<Vec<f32>>,
+    then_w: Vec<f32>,
+    then_b: Vec<f32>,
+    else_w: Vec<f32>,
+    else_b: Vec<f32>,
+}
+
+fn values_of(p: &ProgramActor) -> Result<Values> {
+    Ok(Values {
+        k: p.shape.conditions(),
+        a: p.n_actions,
+        d: p.obs_dim,
+        cond: p.conditions.vars().into_iter().map(values).collect::<Result<_>>()?,
+        then_w: values(&p.then_w)?,
+        then_b: values(&p.then_b)?,
+        else_w: values(&p.else_w)?,
+        else_b: values(&p.else_b)?,
+    })
+}
+
+fn leaf_text(w: &[f32], b: &[f32], cell: usize, v: &Values, features: &[String], actions: &[&str], indent: &str) -> String {
+    let mut s = format!("{indent}argmax {{\n");
+    for (j, action) in actions.iter().enumerate() {
+        let row = cell * v.a + j;
+        let expr = affine(&w[row * v.d..(row + 1) * v.d], b[row], features);
+        let _ = writeln!(s, "{indent}    {action}: {expr},");
+    }
+    s + indent + "}"
+}
+
+/// The program as readable if / else-if code over feature and action names. A search graph
+/// prints its architecture distribution and its most likely program.
+pub fn text(p: &ProgramActor, features: &[String], actions: &[&str]) -> Result<String> {
+    let mut out = String::new();
+    if p.shape.depths.len() > 1 {
+        let v: Vec<String> =
+            p.shape.depths.iter().zip(p.depth_distribution()).map(|(d, v)| format!("depth {d}: {v:.3}")).collect();
+        let _ = writeln!(out, "// search graph, architecture distribution v = [{}]", v.join(", "));
+        let _ = writeln!(out, "// its most likely program (depth {}):", p.best_depth());
+        let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
+        return Ok(out + &text(&p.extract(None, &mut rng)?, features, actions)?);
+    }
+    let v = values_of(p)?;
+    let cells = match p.shape.cells {
+        CellKind::Linear => "linear",
+        CellKind::Gru => "GRU",
+    };
+    let _ = writeln!(out, "// program of depth {} ({} {cells} conditions); a condition holds when its", v.k + 1, v.k);
+    let _ = writeln!(out, "// expression is positive (B = σ(expression) > 0.5); leaves act by argmax.");
+    let condition = |i: usize| -> String {
+        match &p.conditions {
+            Conditions::Linear { .. } => affine(&v.cond[0][i * v.d..(i + 1) * v.d], v.cond[1][i], features),
+            Conditions::Gru { .. } => affine(&[v.cond[4][i]], v.cond[5][i], &[format!("h{i}")]),
+        }
+    };
+    if let Conditions::Gru { .. } = &p.conditions {
+        let _ = writeln!(out, "// state h0…h{} (one GRU unit per condition, starts at 0, carried across steps", v.k - 1);
+        let _ = writeln!(out, "// and episodes), updated from the observation s before the tests:");
+        let [w_ih, b_ih, w_hh, b_hh] = [&v.cond[0], &v.cond[1], &v.cond[2], &v.cond[3]];
+        for i in 0..v.k {
+            let gate = |g: usize| {
+                let row = g * v.k + i;
+                let x = affine(&w_ih[row * v.d..(row + 1) * v.d], b_ih[row], features);
+                (x, format!("{:.2}·h{i} + {:.2}", w_hh[row], b_hh[row]))
+            };
+            let ((xr, hr), (xz, hz), (xn, hn)) = (gate(0), gate(1), gate(2));
+            let _ = writeln!(out, "//   r = σ({xr} + {hr})");
+            let _ = writeln!(out, "//   z = σ({xz} + {hz})");
+            let _ = writeln!(out, "//   n = tanh({xn} + r·({hn}))");
+            let _ = writeln!(out, "//   h{i} ← (1 − z)·n + z·h{i}");
+        }
+    }
+    for i in 0..v.k {
+        let kw = if i == 0 { "if" } else { "} else if" };
+        let _ = writeln!(out, "{kw} {} > 0 {{", condition(i));
+        let _ = writeln!(out, "{}", leaf_text(&v.then_w, &v.then_b, i, &v, features, actions, "    "));
+    }
+    if v.k > 0 {
+        let _ = writeln!(out, "}} else {{");
+        let _ = writeln!(out, "{}", leaf_text(&v.else_w, &v.else_b, 0, &v, features, actions, "    "));
+        let _ = writeln!(out, "}}");
+    } else {
+        let _ = writeln!(out, "{}", leaf_text(&v.else_w, &v.else_b, 0, &v, features, actions, ""));
+    }
+    Ok(out)
+}
+
+fn list(xs: &[f32]) -> String {
+    xs.iter().map(|x| format!("{x:e}")).collect::<Vec<_>>().join(", ")
+}
+
+/// A standalone Rust function `act(obs, h) -> usize` (no metaprl dependency).
+pub fn rust(p: &ProgramActor, env_name: &str) -> Result<String> {
+    let v = values_of(p)?;
+    let gru = p.shape.cells == CellKind::Gru;
+    let mut s = format!(
+        "/// Greedy action of a metaprl program for {env_name}: `obs` has {d} features, `h` is the GRU\n\
+         /// state ({state} values; start at 0, keep across steps and episodes of one task).\n\
+         pub fn act(obs: &[f32], h: &mut [f32]) -> usize {{\n\
+         \x20   const D: usize = {d};\n    const A: usize = {a};\n    const K: usize = {k};\n",
+        d = v.d,
+        a = v.a,
+        k = v.k,
+        state = if gru { v.k } else { 0 }
+    );
+    let names = if gru { ["W_IH", "B_IH", "W_HH", "B_HH", "READ_A", "READ_B"].as_slice() } else { ["COND_W", "COND_B"].as_slice() };
+    for (name, vals) in names.iter().zip(&v.cond) {
+        let _ = writeln!(s, "    const {name}: [f32; {}] = [{}];", vals.len(), list(vals));
+    }
+    for (name, vals) in [("THEN_W", &v.then_w), ("THEN_B", &v.then_b), ("ELSE_W", &v.else_w), ("ELSE_B", &v.else_b)] {
+        let _ = writeln!(s, "    const {name}: [f32; {}] = [{}];", vals.len(), list(vals));
+    }
+    s += "    let dot = |w: &[f32], x: &[f32]| -> f32 { w.iter().zip(x).map(|(a, b)| a * b).sum() };\n";
+    s += "    let sig = |x: f32| 1.0 / (1.0 + (-x).exp());\n";
+    s += "    let _ = &h;\n    let mut cond = [0.0f32; K];\n    for i in 0..K {\n";
+    if gru {
+        s += "        let xg = |g: usize| dot(&W_IH[(g * K + i) * D..(g * K + i + 1) * D], obs) + B_IH[g * K + i];\n";
+        s += "        let hg = |g: usize| W_HH[g * K + i] * h[i] + B_HH[g * K + i];\n";
+        s += "        let r = sig(xg(0) + hg(0));\n        let z = sig(xg(1) + hg(1));\n";
+        s += "        let n = (xg(2) + r * hg(2)).tanh();\n        h[i] = n + z * (h[i] - n);\n";
+        s += "        cond[i] = sig(READ_A[i] * h[i] + READ_B[i]);\n";
+    } else {
+        s += "        cond[i] = sig(dot(&COND_W[i * D..(i + 1) * D], obs) + COND_B[i]);\n";
+    }
+    s += "    }\n    let mut logits = [0.0f32; A];\n    let mut reach = 1.0f32;\n";
+    s += "    for i in 0..K {\n        for j in 0..A {\n            let r = i * A + j;\n";
+    s += "            logits[j] += reach * cond[i] * (dot(&THEN_W[r * D..(r + 1) * D], obs) + THEN_B[r]);\n";
+    s += "        }\n        reach *= 1.0 - cond[i];\n    }\n";
+    s += "    for j in 0..A {\n        logits[j] += reach * (dot(&ELSE_W[j * D..(j + 1) * D], obs) + ELSE_B[j]);\n    }\n";
+    s += "    let mut best = 0;\n    for j in 1..A {\n        if logits[j] > logits[best] {\n            best = j;\n        }\n    }\n    best\n}\n";
+    Ok(s)
+}
+
+/// A standalone Python function `act(obs, h) -> int` (standard library only).
+pub fn python(p: &ProgramActor, env_name: &str) -> Result<String> {
+    let v = values_of(p)?;
+    let gru = p.shape.cells == CellKind::Gru;
+    let mut s = format!(
+        "import math\n\n\ndef act(obs, h):\n    \"\"\"Greedy action of a metaprl program for {env_name}: obs has {} features, h is the\n    GRU state (a list of {} floats, start at 0, keep across steps and episodes of one task).\"\"\"\n",
+        v.d,
+        if gru { v.k } else { 0 }
+    );
+    let _ = writeln!(s, "    D, A, K = {}, {}, {}", v.d, v.a, v.k);
+    let names = if gru { ["W_IH", "B_IH", "W_HH", "B_HH", "READ_A", "READ_B"].as_slice() } else { ["COND_W", "COND_B"].as_slice() };
+    for (name, vals) in names.iter().zip(&v.cond) {
+        let _ = writeln!(s, "    {name} = [{}]", list(vals));
+    }
+    for (name, vals) in [("THEN_W", &v.then_w), ("THEN_B", &v.then_b), ("ELSE_W", &v.else_w), ("ELSE_B", &v.else_b)] {
+        let _ = writeln!(s, "    {name} = [{}]", list(vals));
+    }
+    s += "\n    def dot(w, start):\n        return sum(w[start + t] * obs[t] for t in range(D))\n\n";
+    s += "    def sig(x):\n        return 1.0 / (1.0 + math.exp(-x)) if x > -80 else 0.0\n\n";
+    s += "    cond = [0.0] * K\n    for i in range(K):\n";
+    if gru {
+        s += "        xg = [dot(W_IH, (g * K + i) * D) + B_IH[g * K + i] for g in range(3)]\n";
+        s += "        hg = [W_HH[g * K + i] * h[i] + B_HH[g * K + i] for g in range(3)]\n";
+        s += "        r = sig(xg[0] + hg[0])\n        z = sig(xg[1] + hg[1])\n        n = math.tanh(xg[2] + r * hg[2])\n";
+        s += "        h[i] = n + z * (h[i] - n)\n        cond[i] = sig(READ_A[i] * h[i] + READ_B[i])\n";
+    } else {
+        s += "        cond[i] = sig(dot(COND_W, i * D) + COND_B[i])\n";
+    }
+    s += "    logits = [0.0] * A\n    reach = 1.0\n    for i in range(K):\n        for j in range(A):\n";
+    s += "            r = i * A + j\n            logits[j] += reach * cond[i] * (dot(THEN_W, r * D) + THEN_B[r])\n";
+    s += "        reach *= 1.0 - cond[i]\n    for j in range(A):\n        logits[j] += reach * (dot(ELSE_W, j * D) + ELSE_B[j])\n";
+    s += "    return max(range(A), key=lambda j: (logits[j], -j))\n";
+    Ok(s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn affine_drops_tiny_weights_and_signs_terms() {
+        let names: Vec<String> = ["top_A", "top_B", "top_C"].map(String::from).to_vec();
+        assert_eq!(affine(&[3.1, 0.001, -2.9], 0.2, &names), "3.10·top_A − 2.90·top_C + 0.20");
+        assert_eq!(affine(&[-1.0, 0.0, 0.0], 0.0, &names), "−1.00·top_A");
+        assert_eq!(affine(&[0.0, 0.0, 0.0], 0.0, &names), "0");
+    }
+}
