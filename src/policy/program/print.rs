@@ -115,7 +115,7 @@ pub fn text(p: &ProgramActor, features: &[String], actions: &[&str]) -> Result<S
             Conditions::Gru { .. } => affine(&[v.cond[4][i]], v.cond[5][i], &[format!("h{i}")]),
         }
     };
-    if let Conditions::Gru { .. } = &p.conditions {
+    if matches!(p.conditions, Conditions::Gru { .. }) && v.k > 0 {
         let _ = writeln!(out, "// state h0…h{} (one GRU unit per condition, starts at 0, carried across steps", v.k - 1);
         let _ = writeln!(out, "// and episodes), updated from the observation s before the tests:");
         let [w_ih, b_ih, w_hh, b_hh] = [&v.cond[0], &v.cond[1], &v.cond[2], &v.cond[3]];
