@@ -67,7 +67,9 @@ enum Command {
         ppo: PpoConfig,
         #[command(flatten)]
         program: ProgramConfig,
-        /// TOML file with any of these settings (top level: method, env, steps, seed; sections [ppo] and [program]).
+        #[command(flatten)]
+        reptile: metaprl::algo::ReptileConfig,
+        /// TOML file with any of these settings (top level: method, env, steps, seed; sections [ppo], [program], [reptile]).
         #[arg(long)]
         config: Option<PathBuf>,
         /// Output directory (must not already hold a run) [default: runs/METHOD-ENV-sSEED].
@@ -108,9 +110,9 @@ enum Command {
 
 fn run(args: Args, matches: &clap::ArgMatches) -> anyhow::Result<()> {
     match args.command {
-        Command::Train { run, ppo, program, config, out } => {
+        Command::Train { run, ppo, program, reptile, config, out } => {
             let matches = matches.subcommand_matches("train").expect("train matches");
-            let cfg = metaprl::experiment::config::resolve(&run, &ppo, &program, matches, config.as_deref())?;
+            let cfg = metaprl::experiment::config::resolve(&run, &ppo, &program, &reptile, matches, config.as_deref())?;
             cli::train::train(&cfg, out)
         }
         Command::Program { dir, format } => cli::train::program(&dir, format),

@@ -2,8 +2,10 @@
 
 mod buffer;
 mod ppo;
+mod reptile;
 
 pub use buffer::RolloutBuffer;
+pub use reptile::{MetaOptimizer, Outer, ReptileConfig, variant_for};
 pub use ppo::{Ppo, PpoConfig, RolloutStats, UpdateStats, chunk_bounds, ppo_loss, sample};
 
 /// A configuration struct's defaults are its clap defaults: one source of truth for the

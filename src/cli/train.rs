@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Result;
-use metaprl::env::{Env, EnvSpec, parse_variants};
+use metaprl::env::{Env, parse_variants};
 use metaprl::policy::program::print::{self, Format};
 use metaprl::experiment::config::TrainConfig;
 use metaprl::experiment::{checkpoint, eval, train as run, user_error};
@@ -12,7 +12,10 @@ pub fn train(cfg: &TrainConfig, out: Option<PathBuf>) -> Result<()> {
     let out = out.unwrap_or_else(|| {
         PathBuf::from("runs").join(format!("{}-{}-s{}", cfg.method.name(), cfg.env.replace(':', ""), cfg.seed))
     });
-    let summary = run::train(cfg, &out, true)?;
+    let bar = run::progress_bar(cfg.steps, &format!("{} {}", cfg.method.name(), cfg.env));
+    let summary = run::train(cfg, &out, &bar);
+    bar.finish_and_clear();
+    let summary = summary?;
     println!(
         "trained {} on {} for {} steps in {:.1} s ({:.0} steps/s); last mean return {:.2}; saved in {}",
         cfg.method.name(),
@@ -50,7 +53,7 @@ pub fn program(dir: &Path, format: Format) -> Result<()> {
     let Some(program) = actor.program() else {
         return Err(user_error(format!("{}: a {} policy is not a program (train with --method prl)", dir.display(), meta.method)));
     };
-    let env = EnvSpec::parse(&meta.env).map_err(|e| user_error(e.to_string()))?.make();
+    let env = parse_variants(&meta.env).map_err(|e| user_error(e.to_string()))?[0].make();
     let text = match format {
         Format::Text => print::text(program, &env.feature_names(), env.action_names())?,
         Format::Rust | Format::Python if program.shape().depths.len() > 1 => {

@@ -161,6 +161,12 @@ impl EnvSpec {
         }
     }
 
+    /// The observation length of this variant's environment.
+    pub fn make_obs_dim(&self) -> usize {
+        use super::Env;
+        self.make().obs_dim()
+    }
+
     /// A fresh environment for this variant (call `reset` before stepping).
     pub fn make(&self) -> AnyEnv {
         match self.family {

@@ -27,7 +27,7 @@ pub struct CheckpointMeta {
     /// Version of this layout.
     pub format: u32,
     pub method: String,
-    /// The variant trained on last.
+    /// The variant(s) trained on.
     pub env: String,
     pub obs_dim: usize,
     pub n_actions: usize,
@@ -39,12 +39,21 @@ pub struct CheckpointMeta {
 }
 
 impl CheckpointMeta {
-    pub fn new(method: &str, env: &EnvSpec, steps: u64, seed: u64, policy: PolicySpec, critic_hidden: &[usize]) -> Self {
+    /// `env_text` names the training variant(s), `env` one of them (for the sizes).
+    pub fn new(
+        method: &str,
+        env_text: &str,
+        env: &EnvSpec,
+        steps: u64,
+        seed: u64,
+        policy: PolicySpec,
+        critic_hidden: &[usize],
+    ) -> Self {
         let e = env.make();
         Self {
             format: FORMAT,
             method: method.to_string(),
-            env: env.to_string(),
+            env: env_text.to_string(),
             obs_dim: e.obs_dim(),
             n_actions: e.n_actions(),
             steps,
@@ -134,8 +143,8 @@ pub fn read_meta(dir: &Path) -> Result<CheckpointMeta> {
 /// Load the checkpoint in `dir`: its sidecar, and actor and critic with their weights.
 pub fn load(dir: &Path) -> Result<(CheckpointMeta, AnyActor, Mlp)> {
     let meta = read_meta(dir)?;
-    let env = EnvSpec::parse(&meta.env).map_err(|e| user_error(format!("{}: {e}", dir.join(SIDECAR).display())))?;
-    let (mut actor, mut critic) = build(&meta.policy, &env.make(), &meta.critic_hidden, 0)?;
+    let env = crate::env::parse_variants(&meta.env).map_err(|e| user_error(format!("{}: {e}", dir.join(SIDECAR).display())))?;
+    let (mut actor, mut critic) = build(&meta.policy, &env[0].make(), &meta.critic_hidden, 0)?;
     let file = dir.join(WEIGHTS);
     let map = candle_core::safetensors::load(&file, &Device::Cpu)
         .map_err(|e| user_error(format!("{}: cannot read the weights (missing, truncated or corrupted): {e}", file.display())))?;

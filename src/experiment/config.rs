@@ -9,7 +9,7 @@ use clap::parser::ValueSource;
 use serde::{Deserialize, Serialize};
 
 use super::user_error;
-use crate::algo::PpoConfig;
+use crate::algo::{PpoConfig, ReptileConfig};
 use crate::policy::program::{CellKind, ProgramConfig};
 
 /// The training methods.
@@ -21,6 +21,13 @@ pub enum Method {
     /// A programmatic policy trained with PPO on one variant: bilevel search, extraction,
     /// fine-tuning ([program] cells = linear | gru).
     Prl,
+    /// Reptile around PPO with the MLP policy over the training variants (inner lr 1e-5).
+    ReptilePpo,
+    /// Reptile around the programmatic policy with linear cells (inner lr 1e-4).
+    ReptilePrl,
+    /// The paper's method: Reptile around the programmatic policy with GRU conditions (inner lr
+    /// 4e-4, buffer 500 in 16 chunks, 2 chunks a minibatch).
+    ReptilePrlGru,
 }
 
 impl Method {
@@ -28,7 +35,22 @@ impl Method {
         match self {
             Method::Ppo => "ppo",
             Method::Prl => "prl",
+            Method::ReptilePpo => "reptile-ppo",
+            Method::ReptilePrl => "reptile-prl",
+            Method::ReptilePrlGru => "reptile-prl-gru",
         }
+    }
+
+    pub const ALL: [Method; 5] = [Method::Ppo, Method::Prl, Method::ReptilePpo, Method::ReptilePrl, Method::ReptilePrlGru];
+
+    /// Whether the method meta-learns over several variants.
+    pub fn is_reptile(self) -> bool {
+        matches!(self, Method::ReptilePpo | Method::ReptilePrl | Method::ReptilePrlGru)
+    }
+
+    /// Whether the policy is a program.
+    pub fn is_program(self) -> bool {
+        matches!(self, Method::Prl | Method::ReptilePrl | Method::ReptilePrlGru)
     }
 }
 
@@ -62,6 +84,8 @@ pub struct TrainConfig {
     pub ppo: PpoConfig,
     #[serde(default)]
     pub program: ProgramConfig,
+    #[serde(default)]
+    pub reptile: ReptileConfig,
 }
 
 /// Put `cli`'s values into `table` where the flag was given or the table lacks the key.
@@ -97,14 +121,30 @@ fn chosen<T: for<'de> Deserialize<'de>>(flag: Option<T>, file: Option<&toml::Val
     flag.or_else(|| file.and_then(|v| v.clone().try_into().ok())).unwrap_or(default)
 }
 
-/// Method presets, applied under the file and the flags: the paper's recurrent buffer for the
-/// GRU method (SPEC §3.1: 500 steps in 16 chunks, 2 chunks a minibatch).
-fn preset(method: Method, cells: CellKind, ppo: &mut toml::Table) {
-    if method == Method::Prl && cells == CellKind::Gru {
-        for (k, v) in [("buffer_size", 500), ("chunks", 16), ("chunks_per_minibatch", 2)] {
-            ppo.entry(k).or_insert(toml::Value::Integer(v));
-        }
+/// Method presets (SPEC §3.3), applied under the file and the flags: for each section, the
+/// keys it sets. The GRU method's recurrent buffer (SPEC §3.1: 500 steps in 16 chunks, 2 chunks
+/// a minibatch) applies wherever GRU cells are used. Reptile's inner runs keep their learning
+/// rate constant: the meta learning rate is what decays *(authors' code)*.
+pub fn preset(method: Method, cells: CellKind) -> Vec<(&'static str, &'static str, toml::Value)> {
+    use toml::Value::{Boolean as B, Float as F, Integer as I, String as S};
+    let mut out = Vec::new();
+    let lr = match method {
+        Method::ReptilePpo => Some(1e-5),
+        Method::ReptilePrl => Some(1e-4),
+        Method::ReptilePrlGru => Some(4e-4),
+        Method::Ppo | Method::Prl => None,
+    };
+    if let Some(lr) = lr {
+        out.extend([("ppo", "actor_lr", F(lr)), ("ppo", "critic_lr", F(lr)), ("ppo", "lr_decay", B(false))]);
     }
+    let cells = if method == Method::ReptilePrlGru { CellKind::Gru } else { cells };
+    if method == Method::ReptilePrlGru {
+        out.push(("program", "cells", S("gru".into())));
+    }
+    if method.is_program() && cells == CellKind::Gru {
+        out.extend([("ppo", "buffer_size", I(500)), ("ppo", "chunks", I(16)), ("ppo", "chunks_per_minibatch", I(2))]);
+    }
+    out
 }
 
 /// Resolve defaults ← method preset ← `file` ← flags into a [`TrainConfig`].
@@ -112,6 +152,7 @@ pub fn resolve(
     run: &RunArgs,
     ppo: &PpoConfig,
     program: &ProgramConfig,
+    reptile: &ReptileConfig,
     matches: &ArgMatches,
     file: Option<&Path>,
 ) -> Result<TrainConfig> {
@@ -123,21 +164,42 @@ pub fn resolve(
     let flag = |id: &str| matches!(matches.value_source(id), Some(ValueSource::CommandLine));
     let mut ppo_table = section(&mut table, "ppo", &origin)?;
     let mut program_table = section(&mut table, "program", &origin)?;
+    let mut reptile_table = section(&mut table, "reptile", &origin)?;
     let method = chosen(flag("method").then_some(run.method), table.get("method"), run.method);
     let cells = chosen(flag("cells").then_some(program.cells), program_table.get("cells"), program.cells);
-    preset(method, cells, &mut ppo_table);
+    for (sec, key, value) in preset(method, cells) {
+        let t = match sec {
+            "ppo" => &mut ppo_table,
+            "program" => &mut program_table,
+            _ => &mut reptile_table,
+        };
+        if !(flag(key) || t.contains_key(key)) {
+            t.insert(key.into(), value);
+        }
+    }
     overlay(run, matches, &mut table)?;
     overlay(ppo, matches, &mut ppo_table)?;
     overlay(program, matches, &mut program_table)?;
+    overlay(reptile, matches, &mut reptile_table)?;
     table.insert("ppo".into(), toml::Value::Table(ppo_table));
     table.insert("program".into(), toml::Value::Table(program_table));
+    table.insert("reptile".into(), toml::Value::Table(reptile_table));
     if !table.contains_key("env") {
         return Err(user_error("no environment given: pass --env (e.g. --env hanoi:3) or set env in the config file"));
     }
     let cfg: TrainConfig = table.try_into().map_err(|e| user_error(format!("{origin}: {e}")))?;
     cfg.ppo.validate().map_err(|e| user_error(format!("{origin}: {e}")))?;
     cfg.program.validate().map_err(|e| user_error(format!("{origin}: {e}")))?;
-    crate::env::EnvSpec::parse(&cfg.env).map_err(|e| user_error(e.to_string()))?;
+    cfg.reptile.validate().map_err(|e| user_error(format!("{origin}: {e}")))?;
+    let variants = crate::env::parse_variants(&cfg.env).map_err(|e| user_error(e.to_string()))?;
+    if !cfg.method.is_reptile() && variants.len() != 1 {
+        return Err(user_error(format!(
+            "{} trains on one variant; '{}' names {} (use a reptile method for several)",
+            cfg.method.name(),
+            cfg.env,
+            variants.len()
+        )));
+    }
     Ok(cfg)
 }
 
@@ -154,6 +216,8 @@ mod tests {
         ppo: PpoConfig,
         #[command(flatten)]
         program: ProgramConfig,
+        #[command(flatten)]
+        reptile: ReptileConfig,
     }
 
     fn resolve_with(args: &[&str], file: Option<&str>) -> Result<TrainConfig> {
@@ -165,7 +229,7 @@ mod tests {
         if let Some(text) = file {
             std::fs::write(&path, text)?;
         }
-        resolve(&cli.run, &cli.ppo, &cli.program, &matches, file.map(|_| path.as_path()))
+        resolve(&cli.run, &cli.ppo, &cli.program, &cli.reptile, &matches, file.map(|_| path.as_path()))
     }
 
     #[test]
@@ -190,6 +254,19 @@ mod tests {
         assert_eq!((cfg.ppo.buffer_size, cfg.ppo.chunks), (500, 8));
         let cfg = resolve_with(&["--env", "hanoi:2", "--method", "prl"], None).unwrap();
         assert_eq!(cfg.ppo.buffer_size, 2048, "linear cells keep PPO's buffer");
+    }
+
+    #[test]
+    fn reptile_presets_follow_the_paper_table() {
+        let cfg = resolve_with(&["--env", "stacking:1-4", "--method", "reptile-prl-gru"], None).unwrap();
+        assert_eq!((cfg.ppo.actor_lr, cfg.ppo.buffer_size, cfg.program.cells), (4e-4, 500, CellKind::Gru));
+        assert_eq!((cfg.reptile.meta_iterations, cfg.reptile.meta_lr), (250, 2e-2));
+        let cfg = resolve_with(&["--env", "stacking:1-4", "--method", "reptile-ppo", "--actor-lr", "0.001"], None).unwrap();
+        assert_eq!((cfg.ppo.actor_lr, cfg.ppo.critic_lr, cfg.ppo.lr_decay), (0.001, 1e-5, false));
+        let cfg = resolve_with(&["--env", "hanoi:1-4", "--method", "reptile-prl"], None).unwrap();
+        assert_eq!((cfg.ppo.actor_lr, cfg.program.cells, cfg.ppo.buffer_size), (1e-4, CellKind::Linear, 2048));
+        let e = resolve_with(&["--env", "hanoi:1-4"], None).unwrap_err().to_string();
+        assert!(e.contains("names 4"), "{e}");
     }
 
     #[test]

@@ -5,6 +5,7 @@ pub mod agent;
 pub mod checkpoint;
 pub mod config;
 pub mod eval;
+pub mod meta;
 pub mod train;
 
 /// An error the user can act on (bad flag, bad file): `metaprl` exits with code 2.

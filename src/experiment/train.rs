@@ -14,10 +14,10 @@ use rand::SeedableRng;
 
 use super::agent::{AnyActor, PolicySpec, build};
 use super::checkpoint::{self, CheckpointMeta};
-use super::config::{Method, TrainConfig};
+use super::config::TrainConfig;
 use super::user_error;
 use crate::algo::{Ppo, RolloutStats, UpdateStats};
-use crate::env::EnvSpec;
+use crate::env::{EnvSpec, parse_variants};
 use crate::policy::program::{Phase, ProgramShape};
 
 static INTERRUPTED: AtomicBool = AtomicBool::new(false);
@@ -112,35 +112,41 @@ pub fn ensure_fresh(out: &Path) -> Result<()> {
     Ok(())
 }
 
-/// Train `cfg` into `out`.
-pub fn train(cfg: &TrainConfig, out: &Path, show_progress: bool) -> Result<TrainSummary> {
+/// The policy a method trains.
+pub fn policy_spec(cfg: &TrainConfig) -> PolicySpec {
+    if cfg.method.is_program() {
+        PolicySpec::Program(ProgramShape::search(cfg.program.cells, cfg.program.graph_depth))
+    } else {
+        PolicySpec::Mlp { hidden: cfg.ppo.hidden.clone() }
+    }
+}
+
+/// Train `cfg` into `out`, advancing `bar` by the environment steps done.
+pub fn train(cfg: &TrainConfig, out: &Path, bar: &ProgressBar) -> Result<TrainSummary> {
     ensure_fresh(out)?;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     std::fs::write(out.join("config.toml"), toml::to_string(cfg)?)?;
+    if cfg.method.is_reptile() { train_reptile(cfg, out, bar) } else { train_single(cfg, out, bar) }
+}
+
+fn train_single(cfg: &TrainConfig, out: &Path, bar: &ProgressBar) -> Result<TrainSummary> {
     let spec = EnvSpec::parse(&cfg.env).map_err(|e| user_error(e.to_string()))?;
     let env = spec.make();
-    let policy = match cfg.method {
-        Method::Ppo => PolicySpec::Mlp { hidden: cfg.ppo.hidden.clone() },
-        Method::Prl => PolicySpec::Program(ProgramShape::search(cfg.program.cells, cfg.program.graph_depth)),
-    };
+    let policy = policy_spec(cfg);
     let (actor, critic) = build(&policy, &env, &cfg.ppo.hidden, cfg.seed)?;
     // Programmatic policies search (bilevel) for this many steps, then extract d* and fine-tune.
-    let search_until = match cfg.method {
-        Method::Prl => (cfg.steps as f64 * cfg.program.search_fraction) as u64,
-        Method::Ppo => 0,
-    };
-    let mut extract_rng = rand_chacha::ChaCha8Rng::seed_from_u64(cfg.seed ^ 0xE7_7AC7);
+    let search_until = if cfg.method.is_program() { (cfg.steps as f64 * cfg.program.search_fraction) as u64 } else { 0 };
+    let mut extract_rng = rand_chacha::ChaCha8Rng::seed_from_u64(cfg.seed ^ 0xE77A_C7);
     let mut ppo = Ppo::new(actor, critic, env, cfg.ppo.clone(), cfg.seed, cfg.steps)?;
 
     let mut metrics = std::io::BufWriter::new(std::fs::File::create(out.join("metrics.csv"))?);
     let mut timing = std::io::BufWriter::new(std::fs::File::create(out.join("timing.csv"))?);
     writeln!(metrics, "{METRICS_HEADER}")?;
     writeln!(timing, "update,steps,seconds,steps_per_s,rollout_s,update_s")?;
-    let bar = if show_progress { progress_bar(cfg.steps, &format!("{} {}", cfg.method.name(), cfg.env)) } else { ProgressBar::hidden() };
     let start = Instant::now();
     let mut last_return = f64::NAN;
     let save = |ppo: &Ppo<AnyActor>| {
-        let meta = CheckpointMeta::new(cfg.method.name(), &spec, ppo.steps_done(), cfg.seed, ppo.actor.spec(), &cfg.ppo.hidden);
+        let meta = CheckpointMeta::new(cfg.method.name(), &cfg.env, &spec, ppo.steps_done(), cfg.seed, ppo.actor.spec(), &cfg.ppo.hidden);
         checkpoint::save(out, &meta, &ppo.actor, &ppo.critic)
     };
     while ppo.steps_done() < cfg.steps {
@@ -173,19 +179,66 @@ pub fn train(cfg: &TrainConfig, out: &Path, show_progress: bool) -> Result<Train
             (t1 - t0).as_secs_f64(),
             (t2 - t1).as_secs_f64()
         )?;
-        bar.set_position(steps.min(cfg.steps));
+        bar.inc(cfg.ppo.buffer_size as u64);
         bar.set_message(format!("return {last_return:.1} length {:.1}", r.mean_length));
         if interrupted() {
             metrics.flush()?;
             timing.flush()?;
             save(&ppo)?;
-            bar.abandon();
             return Err(Interrupted { dir: out.display().to_string(), steps }.into());
         }
     }
     metrics.flush()?;
     timing.flush()?;
     save(&ppo)?;
-    bar.finish_and_clear();
     Ok(TrainSummary { steps: ppo.steps_done(), seconds: start.elapsed().as_secs_f64(), last_mean_return: last_return })
+}
+
+pub const META_HEADER: &str =
+    "meta_iteration,steps,variant,episodes,mean_return,mean_length,success_rate,meta_lr,extracted_depth,depth_distribution";
+
+fn train_reptile(cfg: &TrainConfig, out: &Path, bar: &ProgressBar) -> Result<TrainSummary> {
+    let variants = parse_variants(&cfg.env).map_err(|e| user_error(e.to_string()))?;
+    let mut metrics = std::io::BufWriter::new(std::fs::File::create(out.join("metrics.csv"))?);
+    writeln!(metrics, "{META_HEADER}")?;
+    let start = Instant::now();
+    let mut last = (0u64, f64::NAN);
+    let mut io_error = None;
+    let (actor, critic) = crate::experiment::meta::reptile(
+        &policy_spec(cfg),
+        &variants,
+        cfg.steps,
+        cfg.seed,
+        &cfg.ppo,
+        &cfg.reptile,
+        |it, actor| {
+            let r = &it.last_rollout;
+            let success = if r.episodes > 0 { r.successes as f64 / r.episodes as f64 } else { 0.0 };
+            let depth = it.extracted.map_or(String::new(), |d| d.to_string());
+            let row = format!(
+                "{},{},{},{},{},{},{success},{},{depth},{}",
+                it.index,
+                it.steps,
+                it.variant,
+                r.episodes,
+                r.mean_return,
+                r.mean_length,
+                it.meta_lr,
+                format_distribution(actor)
+            );
+            if let Err(e) = writeln!(metrics, "{row}") {
+                io_error.get_or_insert(e);
+            }
+            last = (it.steps, r.mean_return);
+            bar.set_message(format!("meta-it {} on {}: return {:.1}", it.index, it.variant, r.mean_return));
+        },
+        |steps| bar.inc(steps),
+    )?;
+    if let Some(e) = io_error {
+        return Err(e.into());
+    }
+    metrics.flush()?;
+    let meta = CheckpointMeta::new(cfg.method.name(), &cfg.env, &variants[0], last.0, cfg.seed, actor.spec(), &cfg.ppo.hidden);
+    checkpoint::save(out, &meta, &actor, &critic)?;
+    Ok(TrainSummary { steps: last.0, seconds: start.elapsed().as_secs_f64(), last_mean_return: last.1 })
 }
