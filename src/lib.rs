@@ -8,3 +8,4 @@ pub mod nn;
 pub mod policy;
 pub mod algo;
 pub mod experiment;
+pub mod report;

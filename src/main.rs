@@ -93,6 +93,25 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Train every method on every environment, evaluate zero-shot and few-shot, and write
+    /// eval.csv, the figures, programs/ and report.md (resumes an interrupted reproduction).
+    Reproduce {
+        /// quick: budgets scaled to minutes; paper: the paper's budgets (hours).
+        #[arg(long, value_enum, default_value = "quick")]
+        profile: metaprl::experiment::reproduce::Profile,
+        /// Environment families.
+        #[arg(long, value_delimiter = ',', default_value = "hanoi,stacking,hiking")]
+        envs: Vec<String>,
+        /// Seeds per method.
+        #[arg(long, default_value_t = 1)]
+        seeds: u64,
+        /// Output directory [default: runs/reproduce-PROFILE]; the same one resumes.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Independent runs at once (each on one thread).
+        #[arg(long, default_value_t = 2)]
+        jobs: usize,
+    },
     /// Print the program a programmatic policy learned, or export it as a standalone function.
     Program {
         /// Run directory of a `--method prl` run.
@@ -115,6 +134,7 @@ fn run(args: Args, matches: &clap::ArgMatches) -> anyhow::Result<()> {
             let cfg = metaprl::experiment::config::resolve(&run, &ppo, &program, &reptile, matches, config.as_deref())?;
             cli::train::train(&cfg, out)
         }
+        Command::Reproduce { profile, envs, seeds, out, jobs } => cli::reproduce::reproduce(profile, &envs, seeds, out, jobs),
         Command::Program { dir, format } => cli::train::program(&dir, format),
         Command::Eval { dir, env, episodes, seed, json } => cli::train::eval(&dir, env.as_deref(), episodes, seed, json),
         Command::Envs => cli::envs::list(),

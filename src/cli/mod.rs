@@ -3,4 +3,5 @@
 pub mod bench;
 pub mod envs;
 pub mod play;
+pub mod reproduce;
 pub mod train;

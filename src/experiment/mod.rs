@@ -6,6 +6,7 @@ pub mod checkpoint;
 pub mod config;
 pub mod eval;
 pub mod meta;
+pub mod reproduce;
 pub mod train;
 
 /// An error the user can act on (bad flag, bad file): `metaprl` exits with code 2.

@@ -136,7 +136,7 @@ fn train_single(cfg: &TrainConfig, out: &Path, bar: &ProgressBar) -> Result<Trai
     let (actor, critic) = build(&policy, &env, &cfg.ppo.hidden, cfg.seed)?;
     // Programmatic policies search (bilevel) for this many steps, then extract d* and fine-tune.
     let search_until = if cfg.method.is_program() { (cfg.steps as f64 * cfg.program.search_fraction) as u64 } else { 0 };
-    let mut extract_rng = rand_chacha::ChaCha8Rng::seed_from_u64(cfg.seed ^ 0xE77A_C7);
+    let mut extract_rng = rand_chacha::ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x00E7_7AC7);
     let mut ppo = Ppo::new(actor, critic, env, cfg.ppo.clone(), cfg.seed, cfg.steps)?;
 
     let mut metrics = std::io::BufWriter::new(std::fs::File::create(out.join("metrics.csv"))?);

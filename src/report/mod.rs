@@ -1,0 +1,4 @@
+//! Reporting: figures, tables and the reproduction report.
+
+pub mod markdown;
+pub mod plot;
