@@ -28,6 +28,17 @@ pub struct PpoBench {
     /// Repeats (the median is reported).
     #[arg(long, default_value_t = 1)]
     repeats: usize,
+    /// Policy: the paper's MLP, or the program search graph (depth 6) with linear or GRU cells
+    /// (GRU: buffer 500 in 16 chunks, 2 chunks a minibatch, as the paper's method).
+    #[arg(long, value_enum, default_value = "mlp")]
+    policy: BenchPolicy,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum BenchPolicy {
+    Mlp,
+    ProgramLinear,
+    ProgramGru,
 }
 
 /// Peak resident memory of this process in MiB (Linux), for the closing figures.
@@ -41,13 +52,23 @@ pub fn peak_memory_mib() -> Option<f64> {
 fn ppo(b: &PpoBench) -> Result<()> {
     use metaprl::algo::{Ppo, PpoConfig};
     use metaprl::experiment::agent::{PolicySpec, build};
+    use metaprl::experiment::train::bilevel_update;
+    use metaprl::policy::program::{CellKind, ProgramShape};
     let spec = EnvSpec::parse(&b.env)?;
     anyhow::ensure!(b.steps > 0 && b.repeats > 0, "--steps and --repeats must be at least 1");
-    let cfg = PpoConfig::default();
+    let mut cfg = PpoConfig::default();
+    let policy = match b.policy {
+        BenchPolicy::Mlp => PolicySpec::Mlp { hidden: cfg.hidden.clone() },
+        BenchPolicy::ProgramLinear => PolicySpec::Program(ProgramShape::search(CellKind::Linear, 6)),
+        BenchPolicy::ProgramGru => {
+            cfg.buffer_size = 500;
+            PolicySpec::Program(ProgramShape::search(CellKind::Gru, 6))
+        }
+    };
     let mut runs = Vec::new();
     for seed in 0..b.repeats as u64 {
         let env = spec.make();
-        let (actor, critic) = build(&PolicySpec::Mlp { hidden: cfg.hidden.clone() }, &env, &cfg.hidden, seed)?;
+        let (actor, critic) = build(&policy, &env, &cfg.hidden, seed)?;
         let mut ppo = Ppo::new(actor, critic, env, cfg.clone(), seed, b.steps)?;
         let (mut rollout, mut update, mut minibatches) = (0.0, 0.0, 0usize);
         let start = Instant::now();
@@ -55,7 +76,10 @@ fn ppo(b: &PpoBench) -> Result<()> {
             let t0 = Instant::now();
             ppo.collect();
             let t1 = Instant::now();
-            minibatches += ppo.update()?.minibatches;
+            // Programs: the bilevel pair of updates (cells, then architecture) per buffer.
+            let before = ppo.updates_done();
+            let u = bilevel_update(&mut ppo)?;
+            minibatches += u.minibatches * (ppo.updates_done() - before);
             rollout += (t1 - t0).as_secs_f64();
             update += t1.elapsed().as_secs_f64();
         }
