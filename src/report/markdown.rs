@@ -11,9 +11,12 @@ use crate::env::Family;
 use crate::experiment::eval::VariantResult;
 use crate::experiment::reproduce::{Profile, RunPlan, RunResult, eval_csv};
 
+/// Per variant size: (mean steps, success rate, runs averaged).
+type BySize = BTreeMap<usize, (f64, f64, usize)>;
+
 /// Mean over seeds of (mean steps, success rate) per label and variant size, in plan order.
-fn aggregate(results: &[&RunResult], zero_shot: bool) -> Vec<(String, BTreeMap<usize, (f64, f64, usize)>)> {
-    let mut out: Vec<(String, BTreeMap<usize, (f64, f64, usize)>)> = Vec::new();
+fn aggregate(results: &[&RunResult], zero_shot: bool) -> Vec<(String, BySize)> {
+    let mut out: Vec<(String, BySize)> = Vec::new();
     for r in results {
         let rows: &[VariantResult] = if zero_shot { &r.zero_shot } else { &r.few_shot };
         let pos = out.iter().position(|(l, _)| *l == r.label).unwrap_or_else(|| {
@@ -50,7 +53,7 @@ fn optimum(results: &[&RunResult]) -> BTreeMap<usize, f64> {
     m
 }
 
-fn table(agg: &[(String, BTreeMap<usize, (f64, f64, usize)>)], opt: &BTreeMap<usize, f64>, unit: &str) -> String {
+fn table(agg: &[(String, BySize)], opt: &BTreeMap<usize, f64>, unit: &str) -> String {
     let mut s = format!("| {unit} | optimum |");
     for (label, _) in agg {
         let _ = write!(s, " {label} |");
