@@ -3,9 +3,9 @@
 //! The environments of the paper (Tower of Hanoi, Stacking, Hiking) with exact solvers, and
 //! CartPole as a sanity check. See `SPEC.md` §1 for every rule and encoding.
 
+pub mod algo;
 pub mod env;
+pub mod experiment;
 pub mod nn;
 pub mod policy;
-pub mod algo;
-pub mod experiment;
 pub mod report;

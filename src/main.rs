@@ -129,14 +129,33 @@ enum Command {
 
 fn run(args: Args, matches: &clap::ArgMatches) -> anyhow::Result<()> {
     match args.command {
-        Command::Train { run, ppo, program, reptile, config, out } => {
+        Command::Train {
+            run,
+            ppo,
+            program,
+            reptile,
+            config,
+            out,
+        } => {
             let matches = matches.subcommand_matches("train").expect("train matches");
             let cfg = metaprl::experiment::config::resolve(&run, &ppo, &program, &reptile, matches, config.as_deref())?;
             cli::train::train(&cfg, out)
         }
-        Command::Reproduce { profile, envs, seeds, out, jobs } => cli::reproduce::reproduce(profile, &envs, seeds, out, jobs),
+        Command::Reproduce {
+            profile,
+            envs,
+            seeds,
+            out,
+            jobs,
+        } => cli::reproduce::reproduce(profile, &envs, seeds, out, jobs),
         Command::Program { dir, format } => cli::train::program(&dir, format),
-        Command::Eval { dir, env, episodes, seed, json } => cli::train::eval(&dir, env.as_deref(), episodes, seed, json),
+        Command::Eval {
+            dir,
+            env,
+            episodes,
+            seed,
+            json,
+        } => cli::train::eval(&dir, env.as_deref(), episodes, seed, json),
         Command::Envs => cli::envs::list(),
         Command::Show { env, seed } => cli::envs::show(&env, seed),
         Command::Solve { env, seed, json } => cli::envs::solve(&env, seed, json),

@@ -19,7 +19,13 @@ fn setup(cells: CellKind, env: &str) -> (ProgramActor, Vec<Vec<f32>>, String) {
     let mut e = spec.make();
     let shape = ProgramShape { cells, depths: vec![4] };
     let mut actor = ProgramActor::new(shape, e.obs_dim(), e.n_actions(), &mut rng).unwrap();
-    let flat: Vec<f32> = actor.params().to_flat().unwrap().iter().map(|_| rng.random_range(-2.0..2.0)).collect();
+    let flat: Vec<f32> = actor
+        .params()
+        .to_flat()
+        .unwrap()
+        .iter()
+        .map(|_| rng.random_range(-2.0..2.0))
+        .collect();
     actor.params().set_flat(&flat).unwrap();
     actor.sync().unwrap();
     let mut obs = vec![0.0; e.obs_dim()];
@@ -47,7 +53,10 @@ fn policy_actions(actor: &mut ProgramActor, states: &[Vec<f32>]) -> Vec<usize> {
 }
 
 fn input(states: &[Vec<f32>]) -> String {
-    states.iter().map(|s| s.iter().map(|x| format!("{x:e}")).collect::<Vec<_>>().join(" ") + "\n").collect()
+    states
+        .iter()
+        .map(|s| s.iter().map(|x| format!("{x:e}")).collect::<Vec<_>>().join(" ") + "\n")
+        .collect()
 }
 
 fn run(mut cmd: Command, stdin: &str) -> Vec<usize> {
@@ -55,7 +64,11 @@ fn run(mut cmd: Command, stdin: &str) -> Vec<usize> {
     child.stdin.take().unwrap().write_all(stdin.as_bytes()).unwrap();
     let out = child.wait_with_output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    String::from_utf8(out.stdout).unwrap().lines().map(|l| l.trim().parse().unwrap()).collect()
+    String::from_utf8(out.stdout)
+        .unwrap()
+        .lines()
+        .map(|l| l.trim().parse().unwrap())
+        .collect()
 }
 
 fn scratch(name: &str) -> std::path::PathBuf {

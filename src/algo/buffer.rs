@@ -101,7 +101,8 @@ impl RolloutBuffer {
             self.advantages[t] = gae;
         }
         self.returns.clear();
-        self.returns.extend(self.advantages.iter().zip(&self.values).map(|(a, v)| a + v));
+        self.returns
+            .extend(self.advantages.iter().zip(&self.values).map(|(a, v)| a + v));
     }
 }
 

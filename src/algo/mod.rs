@@ -5,8 +5,8 @@ mod ppo;
 mod reptile;
 
 pub use buffer::RolloutBuffer;
-pub use reptile::{MetaOptimizer, Outer, ReptileConfig, variant_for};
 pub use ppo::{Ppo, PpoConfig, RolloutStats, UpdateStats, chunk_bounds, ppo_loss, sample};
+pub use reptile::{MetaOptimizer, Outer, ReptileConfig, variant_for};
 
 /// A configuration struct's defaults are its clap defaults: one source of truth for the
 /// `--help` text, the TOML documentation and `Default`.
@@ -17,7 +17,9 @@ macro_rules! clap_defaults {
             fn default() -> Self {
                 use clap::{Args, FromArgMatches};
                 let cmd = <$ty>::augment_args(clap::Command::new("defaults").no_binary_name(true));
-                let matches = cmd.try_get_matches_from(Vec::<String>::new()).expect("defaults parse");
+                let matches = cmd
+                    .try_get_matches_from(Vec::<String>::new())
+                    .expect("defaults parse");
                 <$ty>::from_arg_matches(&matches).expect("defaults are valid")
             }
         }

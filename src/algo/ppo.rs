@@ -82,14 +82,23 @@ impl PpoConfig {
             (self.buffer_size > 0, "buffer_size must be at least 1"),
             (self.minibatch_size > 0, "minibatch_size must be at least 1"),
             (self.epochs > 0, "epochs must be at least 1"),
-            (self.chunks > 0 && self.chunks <= self.buffer_size, "chunks must be between 1 and buffer_size"),
+            (
+                self.chunks > 0 && self.chunks <= self.buffer_size,
+                "chunks must be between 1 and buffer_size",
+            ),
             (self.chunks_per_minibatch > 0, "chunks_per_minibatch must be at least 1"),
             ((0.0..=1.0).contains(&self.gamma), "gamma must be in [0, 1]"),
             ((0.0..=1.0).contains(&self.gae_lambda), "gae_lambda must be in [0, 1]"),
             (self.clip > 0.0, "clip must be positive"),
-            (self.actor_lr >= 0.0 && self.critic_lr >= 0.0, "learning rates must not be negative"),
+            (
+                self.actor_lr >= 0.0 && self.critic_lr >= 0.0,
+                "learning rates must not be negative",
+            ),
             (self.max_grad_norm > 0.0, "max_grad_norm must be positive"),
-            (!self.hidden.is_empty() && self.hidden.iter().all(|&h| h > 0), "hidden needs at least one positive width"),
+            (
+                !self.hidden.is_empty() && self.hidden.iter().all(|&h| h > 0),
+                "hidden needs at least one positive width",
+            ),
         ];
         match checks.iter().find(|(ok, _)| !ok) {
             Some((_, msg)) => Err(msg.to_string()),
@@ -160,7 +169,12 @@ pub fn ppo_loss(
     let ratio_v = ratio.to_dtype(DType::F64)?.to_vec1::<f64>()?;
     let log_ratio_v = log_ratio.to_dtype(DType::F64)?.to_vec1::<f64>()?;
     let n = ratio_v.len() as f64;
-    let approx_kl = ratio_v.iter().zip(&log_ratio_v).map(|(r, lr)| (r - 1.0) - lr).sum::<f64>() / n;
+    let approx_kl = ratio_v
+        .iter()
+        .zip(&log_ratio_v)
+        .map(|(r, lr)| (r - 1.0) - lr)
+        .sum::<f64>()
+        / n;
     let clip_fraction = ratio_v.iter().filter(|r| (*r - 1.0).abs() > cfg.clip).count() as f64 / n;
     let scalar = |t: &Tensor| -> Result<f64> { t.to_dtype(DType::F64)?.to_scalar::<f64>() };
     Ok(Losses {
@@ -185,8 +199,19 @@ struct Group {
 impl Group {
     fn new(params: ParamSet, eps: f64) -> Result<Self> {
         let flat = params.to_flat()?;
-        let adam = Adam::new(flat.len(), AdamConfig { eps, ..AdamConfig::default() });
-        Ok(Self { params, grads: Vec::with_capacity(flat.len()), flat, adam })
+        let adam = Adam::new(
+            flat.len(),
+            AdamConfig {
+                eps,
+                ..AdamConfig::default()
+            },
+        );
+        Ok(Self {
+            params,
+            grads: Vec::with_capacity(flat.len()),
+            flat,
+            adam,
+        })
     }
 
     /// Re-read the parameters (they may have been changed outside this optimiser).
@@ -235,7 +260,11 @@ impl<A: Actor> Ppo<A> {
         let obs_dim = env.obs_dim();
         let mut vec_env = VecEnv::new(env, 1);
         vec_env.reset(seed);
-        let actor_groups = actor.groups().into_iter().map(|g| Group::new(g, cfg.adam_eps)).collect::<Result<_>>()?;
+        let actor_groups = actor
+            .groups()
+            .into_iter()
+            .map(|g| Group::new(g, cfg.adam_eps))
+            .collect::<Result<_>>()?;
         let critic_group = Group::new(critic.params().clone(), cfg.adam_eps)?;
         let state_dim = actor.state().len();
         Ok(Self {
@@ -288,7 +317,8 @@ impl<A: Actor> Ppo<A> {
             self.buffer.push_state(self.actor.state());
             self.actor.probs(&obs, &mut self.probs);
             let action = sample(&self.probs, &mut self.rng);
-            self.buffer.push(&obs, action, self.probs[action].max(1e-30).ln(), value);
+            self.buffer
+                .push(&obs, action, self.probs[action].max(1e-30).ln(), value);
             self.env.step(&[action]);
             let mut reward = self.env.rewards()[0];
             let done = self.env.done(0);
@@ -304,7 +334,11 @@ impl<A: Actor> Ppo<A> {
                 stats.episodes += 1;
                 // Success: the task completed (CartPole: the episode lasted to the step limit).
                 let cartpole = matches!(self.env.envs()[0], AnyEnv::CartPole(_));
-                stats.successes += usize::from(if cartpole { self.env.truncated()[0] } else { self.env.terminated()[0] });
+                stats.successes += usize::from(if cartpole {
+                    self.env.truncated()[0]
+                } else {
+                    self.env.terminated()[0]
+                });
                 ret_sum += f64::from(r);
                 len_sum += f64::from(l);
             }
@@ -325,7 +359,11 @@ impl<A: Actor> Ppo<A> {
     /// (bilevel training) share a rate.
     fn lr_fraction(&self) -> f64 {
         let before = self.steps_done.saturating_sub(self.buffer.len() as u64);
-        if self.cfg.lr_decay { 1.0 - before as f64 / self.total_steps as f64 } else { 1.0 }
+        if self.cfg.lr_decay {
+            1.0 - before as f64 / self.total_steps as f64
+        } else {
+            1.0
+        }
     }
 
     /// Epochs of minibatch updates on the collected buffer.
@@ -341,9 +379,17 @@ impl<A: Actor> Ppo<A> {
         } else {
             (0..n).map(|i| (i, 1)).collect()
         };
-        let per_batch = if recurrent { self.cfg.chunks_per_minibatch } else { self.cfg.minibatch_size }.min(pieces.len());
+        let per_batch = if recurrent {
+            self.cfg.chunks_per_minibatch
+        } else {
+            self.cfg.minibatch_size
+        }
+        .min(pieces.len());
         let mut order: Vec<usize> = (0..pieces.len()).collect();
-        let mut stats = UpdateStats { actor_lr, ..Default::default() };
+        let mut stats = UpdateStats {
+            actor_lr,
+            ..Default::default()
+        };
         let group = self.actor.active_group();
         self.actor_groups[group].refresh()?;
         self.critic_group.refresh()?;
@@ -357,7 +403,15 @@ impl<A: Actor> Ppo<A> {
                 let seq = recurrent.then(|| batch.sequences(&self.buffer));
                 let log_probs = self.actor.log_probs(&t.obs, seq.as_ref())?;
                 let values = self.critic.forward(&t.obs)?.squeeze(1)?;
-                let l = ppo_loss(&log_probs, &values, &t.actions, &t.old_log_probs, &t.advantages, &t.returns, &self.cfg)?;
+                let l = ppo_loss(
+                    &log_probs,
+                    &values,
+                    &t.actions,
+                    &t.old_log_probs,
+                    &t.advantages,
+                    &t.returns,
+                    &self.cfg,
+                )?;
                 // Detail "early stopping": stop once the policy moved too far (before stepping).
                 if self.cfg.target_kl > 0.0 && l.approx_kl > self.cfg.target_kl {
                     stats.stopped_early = true;
@@ -393,7 +447,11 @@ impl<A: Actor> Ppo<A> {
     /// for it; the critic, environment, sampler and schedule carry on.
     pub fn replace_actor(&mut self, mut actor: A) -> Result<()> {
         actor.reset_state();
-        self.actor_groups = actor.groups().into_iter().map(|g| Group::new(g, self.cfg.adam_eps)).collect::<Result<_>>()?;
+        self.actor_groups = actor
+            .groups()
+            .into_iter()
+            .map(|g| Group::new(g, self.cfg.adam_eps))
+            .collect::<Result<_>>()?;
         self.buffer = RolloutBuffer::new(self.cfg.buffer_size, self.env.obs_dim(), actor.state().len());
         self.actor = actor;
         Ok(())
@@ -477,9 +535,16 @@ impl Minibatch {
         if norm_adv && self.advantages.len() > 1 {
             let n = self.advantages.len() as f64;
             let mean = self.advantages.iter().map(|&a| f64::from(a)).sum::<f64>() / n;
-            let var = self.advantages.iter().map(|&a| (f64::from(a) - mean).powi(2)).sum::<f64>() / (n - 1.0);
+            let var = self
+                .advantages
+                .iter()
+                .map(|&a| (f64::from(a) - mean).powi(2))
+                .sum::<f64>()
+                / (n - 1.0);
             let std = var.sqrt();
-            self.advantages.iter_mut().for_each(|a| *a = ((f64::from(*a) - mean) / (std + 1e-8)) as f32);
+            self.advantages
+                .iter_mut()
+                .for_each(|a| *a = ((f64::from(*a) - mean) / (std + 1e-8)) as f32);
         }
     }
 
@@ -487,7 +552,11 @@ impl Minibatch {
     fn sequences(&self, buf: &RolloutBuffer) -> Sequences {
         Sequences {
             lengths: self.pieces.iter().map(|&(_, l)| l).collect(),
-            h0: self.pieces.iter().flat_map(|&(s, _)| buf.state_row(s).iter().copied()).collect(),
+            h0: self
+                .pieces
+                .iter()
+                .flat_map(|&(s, _)| buf.state_row(s).iter().copied())
+                .collect(),
         }
     }
 

@@ -73,8 +73,18 @@ pub struct MetaOptimizer {
 impl MetaOptimizer {
     pub fn new(len: usize, outer: Outer) -> Self {
         // Adam's defaults (eps 1e-8 as torch's) for the outer loop.
-        let adam = Adam::new(len, AdamConfig { eps: 1e-8, ..AdamConfig::default() });
-        Self { outer, adam, direction: vec![0.0; len] }
+        let adam = Adam::new(
+            len,
+            AdamConfig {
+                eps: 1e-8,
+                ..AdamConfig::default()
+            },
+        );
+        Self {
+            outer,
+            adam,
+            direction: vec![0.0; len],
+        }
     }
 
     /// Move `theta` toward `fast` with learning rate `lr`.
@@ -85,7 +95,10 @@ impl MetaOptimizer {
         }
         match self.outer {
             Outer::Adam => self.adam.step(theta, &self.direction, lr),
-            Outer::Sgd => theta.iter_mut().zip(&self.direction).for_each(|(t, d)| *t -= (lr as f32) * d),
+            Outer::Sgd => theta
+                .iter_mut()
+                .zip(&self.direction)
+                .for_each(|(t, d)| *t -= (lr as f32) * d),
         }
     }
 }

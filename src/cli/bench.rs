@@ -58,7 +58,9 @@ fn ppo(b: &PpoBench) -> Result<()> {
     anyhow::ensure!(b.steps > 0 && b.repeats > 0, "--steps and --repeats must be at least 1");
     let mut cfg = PpoConfig::default();
     let policy = match b.policy {
-        BenchPolicy::Mlp => PolicySpec::Mlp { hidden: cfg.hidden.clone() },
+        BenchPolicy::Mlp => PolicySpec::Mlp {
+            hidden: cfg.hidden.clone(),
+        },
         BenchPolicy::ProgramLinear => PolicySpec::Program(ProgramShape::search(CellKind::Linear, 6)),
         BenchPolicy::ProgramGru => {
             cfg.buffer_size = 500;

@@ -17,7 +17,11 @@ pub fn reproduce(profile: Profile, envs: &[String], seeds: u64, out: Option<Path
             Family::ALL
                 .into_iter()
                 .find(|f| f.name() == name.trim() && *f != Family::CartPole)
-                .ok_or_else(|| user_error(format!("unknown environment family '{name}': valid are hanoi, stacking, hiking")))
+                .ok_or_else(|| {
+                    user_error(format!(
+                        "unknown environment family '{name}': valid are hanoi, stacking, hiking"
+                    ))
+                })
         })
         .collect::<Result<Vec<_>>>()?;
     if seeds == 0 || jobs == 0 {
@@ -26,7 +30,12 @@ pub fn reproduce(profile: Profile, envs: &[String], seeds: u64, out: Option<Path
     let out = out.unwrap_or_else(|| default_out(profile));
     let plan = plan(profile, &families, seeds);
     let few_shot = profile.budgets().few_shot;
-    eprintln!("reproducing ({profile:?}): {} runs on {} job(s) into {}", plan.len(), jobs, out.display());
+    eprintln!(
+        "reproducing ({profile:?}): {} runs on {} job(s) into {}",
+        plan.len(),
+        jobs,
+        out.display()
+    );
     let bar = progress_bar(total_steps(&plan, few_shot), "reproduce");
     let start = Instant::now();
     let results = run_all(&plan, &out, few_shot, jobs, &bar);
@@ -38,7 +47,11 @@ pub fn reproduce(profile: Profile, envs: &[String], seeds: u64, out: Option<Path
         "done in {wall:.0} s: {}/eval.csv, {}/report.md, figures {}",
         out.display(),
         out.display(),
-        families.iter().map(|f| format!("{}/{}.png", out.display(), f.name())).collect::<Vec<_>>().join(", ")
+        families
+            .iter()
+            .map(|f| format!("{}/{}.png", out.display(), f.name()))
+            .collect::<Vec<_>>()
+            .join(", ")
     );
     Ok(())
 }

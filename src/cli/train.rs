@@ -4,13 +4,18 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Result;
 use metaprl::env::{Env, parse_variants};
-use metaprl::policy::program::print::{self, Format};
 use metaprl::experiment::config::TrainConfig;
 use metaprl::experiment::{checkpoint, eval, train as run, user_error};
+use metaprl::policy::program::print::{self, Format};
 
 pub fn train(cfg: &TrainConfig, out: Option<PathBuf>) -> Result<()> {
     let out = out.unwrap_or_else(|| {
-        PathBuf::from("runs").join(format!("{}-{}-s{}", cfg.method.name(), cfg.env.replace(':', ""), cfg.seed))
+        PathBuf::from("runs").join(format!(
+            "{}-{}-s{}",
+            cfg.method.name(),
+            cfg.env.replace(':', ""),
+            cfg.seed
+        ))
     });
     let bar = run::progress_bar(cfg.steps, &format!("{} {}", cfg.method.name(), cfg.env));
     let summary = run::train(cfg, &out, &bar);
@@ -38,11 +43,20 @@ pub fn eval(dir: &Path, env: Option<&str>, episodes: usize, seed: u64, json: boo
     for spec in &specs {
         meta.check_env(spec, dir)?;
     }
-    let results: Vec<_> = specs.iter().map(|s| eval::evaluate(&mut actor, s, episodes, seed)).collect();
+    let results: Vec<_> = specs
+        .iter()
+        .map(|s| eval::evaluate(&mut actor, s, episodes, seed))
+        .collect();
     if json {
         println!("{}", serde_json::to_string(&results)?);
     } else {
-        println!("{} policy from {} ({} steps on {}), greedy:", meta.method, dir.display(), meta.steps, meta.env);
+        println!(
+            "{} policy from {} ({} steps on {}), greedy:",
+            meta.method,
+            dir.display(),
+            meta.steps,
+            meta.env
+        );
         print!("{}", eval::table(&results));
     }
     Ok(())
@@ -51,7 +65,11 @@ pub fn eval(dir: &Path, env: Option<&str>, episodes: usize, seed: u64, json: boo
 pub fn program(dir: &Path, format: Format) -> Result<()> {
     let (meta, actor, _) = checkpoint::load(dir)?;
     let Some(program) = actor.program() else {
-        return Err(user_error(format!("{}: a {} policy is not a program (train with --method prl)", dir.display(), meta.method)));
+        return Err(user_error(format!(
+            "{}: a {} policy is not a program (train with --method prl)",
+            dir.display(),
+            meta.method
+        )));
     };
     let env = parse_variants(&meta.env).map_err(|e| user_error(e.to_string()))?[0].make();
     let text = match format {

@@ -157,7 +157,11 @@ impl EnvSpec {
         let specs = parse_variants(text)?;
         match specs.as_slice() {
             [one] => Ok(*one),
-            _ => Err(SpecError::NotSingle { text: text.to_string(), count: specs.len(), first: specs[0].to_string() }),
+            _ => Err(SpecError::NotSingle {
+                text: text.to_string(),
+                count: specs.len(),
+                first: specs[0].to_string(),
+            }),
         }
     }
 

@@ -47,7 +47,9 @@ impl AnyActor {
     /// How to rebuild this actor.
     pub fn spec(&self) -> PolicySpec {
         match self {
-            AnyActor::Mlp(m) => PolicySpec::Mlp { hidden: m.net().hidden() },
+            AnyActor::Mlp(m) => PolicySpec::Mlp {
+                hidden: m.net().hidden(),
+            },
             AnyActor::Program(p) => PolicySpec::Program(p.shape().clone()),
         }
     }
@@ -98,12 +100,19 @@ impl Actor for AnyActor {
 pub fn build(spec: &PolicySpec, env: &AnyEnv, critic_hidden: &[usize], seed: u64) -> Result<(AnyActor, Mlp)> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let actor = match spec {
-        PolicySpec::Mlp { hidden } => {
-            AnyActor::Mlp(MlpActor::new(env.obs_dim(), hidden, env.n_actions(), DType::F32, &mut rng)?)
-        }
-        PolicySpec::Program(shape) => {
-            AnyActor::Program(ProgramActor::new(shape.clone(), env.obs_dim(), env.n_actions(), &mut rng)?)
-        }
+        PolicySpec::Mlp { hidden } => AnyActor::Mlp(MlpActor::new(
+            env.obs_dim(),
+            hidden,
+            env.n_actions(),
+            DType::F32,
+            &mut rng,
+        )?),
+        PolicySpec::Program(shape) => AnyActor::Program(ProgramActor::new(
+            shape.clone(),
+            env.obs_dim(),
+            env.n_actions(),
+            &mut rng,
+        )?),
     };
     let critic = critic(env.obs_dim(), critic_hidden, DType::F32, &mut rng)?;
     Ok((actor, critic))

@@ -113,7 +113,9 @@ pub fn exists(dir: &Path) -> bool {
 fn load_into(params: &ParamSet, prefix: &str, map: &HashMap<String, Tensor>, file: &Path) -> Result<()> {
     for (name, var) in params.named_tensors() {
         let key = format!("{prefix}.{name}");
-        let t = map.get(&key).ok_or_else(|| user_error(format!("{}: no tensor '{key}'", file.display())))?;
+        let t = map
+            .get(&key)
+            .ok_or_else(|| user_error(format!("{}: no tensor '{key}'", file.display())))?;
         if t.dims() != var.dims() {
             return Err(user_error(format!(
                 "{}: tensor '{key}' has shape {:?}, the policy described in {SIDECAR} needs {:?}",
@@ -132,10 +134,14 @@ pub fn read_meta(dir: &Path) -> Result<CheckpointMeta> {
     let path: PathBuf = dir.join(SIDECAR);
     let text = std::fs::read_to_string(&path)
         .map_err(|e| user_error(format!("{}: cannot read the checkpoint sidecar: {e}", path.display())))?;
-    let meta: CheckpointMeta =
-        serde_json::from_str(&text).map_err(|e| user_error(format!("{}: not a valid checkpoint sidecar: {e}", path.display())))?;
+    let meta: CheckpointMeta = serde_json::from_str(&text)
+        .map_err(|e| user_error(format!("{}: not a valid checkpoint sidecar: {e}", path.display())))?;
     if meta.format != FORMAT {
-        return Err(user_error(format!("{}: checkpoint format {} (this metaprl reads {FORMAT})", path.display(), meta.format)));
+        return Err(user_error(format!(
+            "{}: checkpoint format {} (this metaprl reads {FORMAT})",
+            path.display(),
+            meta.format
+        )));
     }
     Ok(meta)
 }
@@ -143,11 +149,16 @@ pub fn read_meta(dir: &Path) -> Result<CheckpointMeta> {
 /// Load the checkpoint in `dir`: its sidecar, and actor and critic with their weights.
 pub fn load(dir: &Path) -> Result<(CheckpointMeta, AnyActor, Mlp)> {
     let meta = read_meta(dir)?;
-    let env = crate::env::parse_variants(&meta.env).map_err(|e| user_error(format!("{}: {e}", dir.join(SIDECAR).display())))?;
+    let env = crate::env::parse_variants(&meta.env)
+        .map_err(|e| user_error(format!("{}: {e}", dir.join(SIDECAR).display())))?;
     let (mut actor, mut critic) = build(&meta.policy, &env[0].make(), &meta.critic_hidden, 0)?;
     let file = dir.join(WEIGHTS);
-    let map = candle_core::safetensors::load(&file, &Device::Cpu)
-        .map_err(|e| user_error(format!("{}: cannot read the weights (missing, truncated or corrupted): {e}", file.display())))?;
+    let map = candle_core::safetensors::load(&file, &Device::Cpu).map_err(|e| {
+        user_error(format!(
+            "{}: cannot read the weights (missing, truncated or corrupted): {e}",
+            file.display()
+        ))
+    })?;
     load_into(actor.params(), "actor", &map, &file)?;
     load_into(critic.params(), "critic", &map, &file)?;
     actor.sync()?;

@@ -41,7 +41,13 @@ impl Method {
         }
     }
 
-    pub const ALL: [Method; 5] = [Method::Ppo, Method::Prl, Method::ReptilePpo, Method::ReptilePrl, Method::ReptilePrlGru];
+    pub const ALL: [Method; 5] = [
+        Method::Ppo,
+        Method::Prl,
+        Method::ReptilePpo,
+        Method::ReptilePrl,
+        Method::ReptilePrlGru,
+    ];
 
     /// Whether the method meta-learns over several variants.
     pub fn is_reptile(self) -> bool {
@@ -104,7 +110,8 @@ fn overlay<T: Serialize>(cli: &T, matches: &ArgMatches, table: &mut toml::Table)
 pub fn read_table(path: &Path) -> Result<toml::Table> {
     let text = std::fs::read_to_string(path)
         .map_err(|e| user_error(format!("{}: cannot read the config file: {e}", path.display())))?;
-    text.parse::<toml::Table>().map_err(|e| user_error(format!("{}: {e}", path.display())))
+    text.parse::<toml::Table>()
+        .map_err(|e| user_error(format!("{}: {e}", path.display())))
 }
 
 /// Take section `name` out of `table` (empty if absent).
@@ -118,7 +125,8 @@ fn section(table: &mut toml::Table, name: &str, origin: &str) -> Result<toml::Ta
 
 /// A value chosen by a flag, else by the file, else the default.
 fn chosen<T: for<'de> Deserialize<'de>>(flag: Option<T>, file: Option<&toml::Value>, default: T) -> T {
-    flag.or_else(|| file.and_then(|v| v.clone().try_into().ok())).unwrap_or(default)
+    flag.or_else(|| file.and_then(|v| v.clone().try_into().ok()))
+        .unwrap_or(default)
 }
 
 /// Method presets (SPEC §3.3), applied under the file and the flags: for each section, the
@@ -135,14 +143,26 @@ pub fn preset(method: Method, cells: CellKind) -> Vec<(&'static str, &'static st
         Method::Ppo | Method::Prl => None,
     };
     if let Some(lr) = lr {
-        out.extend([("ppo", "actor_lr", F(lr)), ("ppo", "critic_lr", F(lr)), ("ppo", "lr_decay", B(false))]);
+        out.extend([
+            ("ppo", "actor_lr", F(lr)),
+            ("ppo", "critic_lr", F(lr)),
+            ("ppo", "lr_decay", B(false)),
+        ]);
     }
-    let cells = if method == Method::ReptilePrlGru { CellKind::Gru } else { cells };
+    let cells = if method == Method::ReptilePrlGru {
+        CellKind::Gru
+    } else {
+        cells
+    };
     if method == Method::ReptilePrlGru {
         out.push(("program", "cells", S("gru".into())));
     }
     if method.is_program() && cells == CellKind::Gru {
-        out.extend([("ppo", "buffer_size", I(500)), ("ppo", "chunks", I(16)), ("ppo", "chunks_per_minibatch", I(2))]);
+        out.extend([
+            ("ppo", "buffer_size", I(500)),
+            ("ppo", "chunks", I(16)),
+            ("ppo", "chunks_per_minibatch", I(2)),
+        ]);
     }
     out
 }
@@ -166,7 +186,11 @@ pub fn resolve(
     let mut program_table = section(&mut table, "program", &origin)?;
     let mut reptile_table = section(&mut table, "reptile", &origin)?;
     let method = chosen(flag("method").then_some(run.method), table.get("method"), run.method);
-    let cells = chosen(flag("cells").then_some(program.cells), program_table.get("cells"), program.cells);
+    let cells = chosen(
+        flag("cells").then_some(program.cells),
+        program_table.get("cells"),
+        program.cells,
+    );
     for (sec, key, value) in preset(method, cells) {
         let t = match sec {
             "ppo" => &mut ppo_table,
@@ -185,12 +209,18 @@ pub fn resolve(
     table.insert("program".into(), toml::Value::Table(program_table));
     table.insert("reptile".into(), toml::Value::Table(reptile_table));
     if !table.contains_key("env") {
-        return Err(user_error("no environment given: pass --env (e.g. --env hanoi:3) or set env in the config file"));
+        return Err(user_error(
+            "no environment given: pass --env (e.g. --env hanoi:3) or set env in the config file",
+        ));
     }
     let cfg: TrainConfig = table.try_into().map_err(|e| user_error(format!("{origin}: {e}")))?;
     cfg.ppo.validate().map_err(|e| user_error(format!("{origin}: {e}")))?;
-    cfg.program.validate().map_err(|e| user_error(format!("{origin}: {e}")))?;
-    cfg.reptile.validate().map_err(|e| user_error(format!("{origin}: {e}")))?;
+    cfg.program
+        .validate()
+        .map_err(|e| user_error(format!("{origin}: {e}")))?;
+    cfg.reptile
+        .validate()
+        .map_err(|e| user_error(format!("{origin}: {e}")))?;
     let variants = crate::env::parse_variants(&cfg.env).map_err(|e| user_error(e.to_string()))?;
     if !cfg.method.is_reptile() && variants.len() != 1 {
         return Err(user_error(format!(
@@ -229,14 +259,24 @@ mod tests {
         if let Some(text) = file {
             std::fs::write(&path, text)?;
         }
-        resolve(&cli.run, &cli.ppo, &cli.program, &cli.reptile, &matches, file.map(|_| path.as_path()))
+        resolve(
+            &cli.run,
+            &cli.ppo,
+            &cli.program,
+            &cli.reptile,
+            &matches,
+            file.map(|_| path.as_path()),
+        )
     }
 
     #[test]
     fn flags_override_file_which_overrides_defaults() {
         let file = "env = \"hanoi:3\"\nsteps = 5000\n[ppo]\nepochs = 7\nactor_lr = 0.001\n";
         let cfg = resolve_with(&["--epochs", "3"], Some(file)).unwrap();
-        assert_eq!((cfg.env.as_str(), cfg.steps, cfg.ppo.epochs, cfg.ppo.actor_lr), ("hanoi:3", 5000, 3, 0.001));
+        assert_eq!(
+            (cfg.env.as_str(), cfg.steps, cfg.ppo.epochs, cfg.ppo.actor_lr),
+            ("hanoi:3", 5000, 3, 0.001)
+        );
         assert_eq!(cfg.ppo.minibatch_size, 64, "default kept");
         let cfg = resolve_with(&["--env", "stacking:2"], Some(file)).unwrap();
         assert_eq!(cfg.env, "stacking:2");
@@ -246,8 +286,24 @@ mod tests {
     #[test]
     fn gru_preset_sits_under_file_and_flags() {
         let cfg = resolve_with(&["--env", "hanoi:2", "--method", "prl", "--cells", "gru"], None).unwrap();
-        assert_eq!((cfg.ppo.buffer_size, cfg.ppo.chunks, cfg.ppo.chunks_per_minibatch), (500, 16, 2));
-        let cfg = resolve_with(&["--env", "hanoi:2", "--method", "prl", "--cells", "gru", "--buffer-size", "640"], None).unwrap();
+        assert_eq!(
+            (cfg.ppo.buffer_size, cfg.ppo.chunks, cfg.ppo.chunks_per_minibatch),
+            (500, 16, 2)
+        );
+        let cfg = resolve_with(
+            &[
+                "--env",
+                "hanoi:2",
+                "--method",
+                "prl",
+                "--cells",
+                "gru",
+                "--buffer-size",
+                "640",
+            ],
+            None,
+        )
+        .unwrap();
         assert_eq!(cfg.ppo.buffer_size, 640);
         let file = "env = \"hanoi:2\"\nmethod = \"prl\"\n[program]\ncells = \"gru\"\n[ppo]\nchunks = 8\n";
         let cfg = resolve_with(&[], Some(file)).unwrap();
@@ -259,29 +315,57 @@ mod tests {
     #[test]
     fn reptile_presets_follow_the_paper_table() {
         let cfg = resolve_with(&["--env", "stacking:1-4", "--method", "reptile-prl-gru"], None).unwrap();
-        assert_eq!((cfg.ppo.actor_lr, cfg.ppo.buffer_size, cfg.program.cells), (4e-4, 500, CellKind::Gru));
+        assert_eq!(
+            (cfg.ppo.actor_lr, cfg.ppo.buffer_size, cfg.program.cells),
+            (4e-4, 500, CellKind::Gru)
+        );
         assert_eq!((cfg.reptile.meta_iterations, cfg.reptile.meta_lr), (250, 2e-2));
-        let cfg = resolve_with(&["--env", "stacking:1-4", "--method", "reptile-ppo", "--actor-lr", "0.001"], None).unwrap();
-        assert_eq!((cfg.ppo.actor_lr, cfg.ppo.critic_lr, cfg.ppo.lr_decay), (0.001, 1e-5, false));
+        let cfg = resolve_with(
+            &[
+                "--env",
+                "stacking:1-4",
+                "--method",
+                "reptile-ppo",
+                "--actor-lr",
+                "0.001",
+            ],
+            None,
+        )
+        .unwrap();
+        assert_eq!(
+            (cfg.ppo.actor_lr, cfg.ppo.critic_lr, cfg.ppo.lr_decay),
+            (0.001, 1e-5, false)
+        );
         let cfg = resolve_with(&["--env", "hanoi:1-4", "--method", "reptile-prl"], None).unwrap();
-        assert_eq!((cfg.ppo.actor_lr, cfg.program.cells, cfg.ppo.buffer_size), (1e-4, CellKind::Linear, 2048));
+        assert_eq!(
+            (cfg.ppo.actor_lr, cfg.program.cells, cfg.ppo.buffer_size),
+            (1e-4, CellKind::Linear, 2048)
+        );
         let e = resolve_with(&["--env", "hanoi:1-4"], None).unwrap_err().to_string();
         assert!(e.contains("names 4"), "{e}");
     }
 
     #[test]
     fn bad_files_are_clear_errors() {
-        let e = resolve_with(&[], Some("env = \"hanoi:3\"\n[ppo]\nepoch = 3\n")).unwrap_err().to_string();
+        let e = resolve_with(&[], Some("env = \"hanoi:3\"\n[ppo]\nepoch = 3\n"))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("unknown field `epoch`"), "{e}");
-        let e = resolve_with(&[], Some("env = \"hanoi:3\"\n[ppo]\nepochs = \"five\"\n")).unwrap_err().to_string();
+        let e = resolve_with(&[], Some("env = \"hanoi:3\"\n[ppo]\nepochs = \"five\"\n"))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("epochs") && e.contains(".toml"), "{e}");
-        let e = resolve_with(&[], Some("env = \"hanoi:3\"\nlearning = 1\n")).unwrap_err().to_string();
+        let e = resolve_with(&[], Some("env = \"hanoi:3\"\nlearning = 1\n"))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("unknown field `learning`"), "{e}");
         let e = resolve_with(&[], None).unwrap_err().to_string();
         assert!(e.contains("--env"), "{e}");
         let e = resolve_with(&["--env", "stacking:9"], None).unwrap_err().to_string();
         assert!(e.contains("1 to 8 plates"), "{e}");
-        let e = resolve_with(&["--env", "hanoi:2", "--epochs", "0"], None).unwrap_err().to_string();
+        let e = resolve_with(&["--env", "hanoi:2", "--epochs", "0"], None)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("epochs must be at least 1"), "{e}");
     }
 }

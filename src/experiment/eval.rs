@@ -45,7 +45,11 @@ pub fn evaluate(actor: &mut impl Actor, spec: &EnvSpec, episodes: usize, base_se
             steps += 1;
             returns += f64::from(s.reward);
             if s.done() {
-                let success = if spec.family == Family::CartPole { s.truncated } else { s.terminated };
+                let success = if spec.family == Family::CartPole {
+                    s.truncated
+                } else {
+                    s.terminated
+                };
                 successes += usize::from(success);
                 break;
             }

@@ -100,23 +100,42 @@ pub fn reptile(
             extracted = Some(program.shape().depths[0]);
             actor = AnyActor::Program(program);
             // A fresh critic for the extracted program.
-            critic = crate::policy::critic(variants[0].make_obs_dim(), &ppo.hidden, candle_core::DType::F32, &mut rng)?;
+            critic = crate::policy::critic(
+                variants[0].make_obs_dim(),
+                &ppo.hidden,
+                candle_core::DType::F32,
+                &mut rng,
+            )?;
             theta = self::theta(&actor, &critic)?;
             meta = MetaOptimizer::new(theta.len(), rcfg.outer);
         }
         let v = variant_for(it, n, variants.len(), rcfg.curriculum_fraction, &mut rng);
         let mut last = RolloutStats::default();
-        let (fast_actor, fast_critic) =
-            adapt(&actor, &critic, &variants[v], ppo, episode_seed(seed, v, it as u64), inner, |r, s| {
+        let (fast_actor, fast_critic) = adapt(
+            &actor,
+            &critic,
+            &variants[v],
+            ppo,
+            episode_seed(seed, v, it as u64),
+            inner,
+            |r, s| {
                 last = r.clone();
                 on_update(s);
-            })?;
+            },
+        )?;
         done_steps += inner;
         let fast = self::theta(&fast_actor, &fast_critic)?;
         let lr = rcfg.meta_lr * (1.0 - it as f64 / n as f64);
         meta.step(&mut theta, &fast, lr);
         set_theta(&mut actor, &mut critic, &theta)?;
-        let report = Iteration { index: it, variant: variants[v], steps: done_steps, meta_lr: lr, last_rollout: last, extracted };
+        let report = Iteration {
+            index: it,
+            variant: variants[v],
+            steps: done_steps,
+            meta_lr: lr,
+            last_rollout: last,
+            extracted,
+        };
         on_iteration(&report, &actor);
     }
     Ok((actor, critic))

@@ -57,7 +57,13 @@ impl Profile {
                 meta_iterations: 250,
                 few_shot: 40_000,
             },
-            Profile::Smoke => Budgets { ppo: 2048, reptile: 4096, reptile_gru: 1000, meta_iterations: 2, few_shot: 1000 },
+            Profile::Smoke => Budgets {
+                ppo: 2048,
+                reptile: 4096,
+                reptile_gru: 1000,
+                meta_iterations: 2,
+                few_shot: 1000,
+            },
             Profile::Quick => Budgets {
                 ppo: 100_000,
                 reptile: 200_000,
@@ -122,7 +128,10 @@ fn config(method: Method, env: String, steps: u64, seed: u64, budgets: &Budgets)
         seed,
         ppo: PpoConfig::default(),
         program: ProgramConfig::default(),
-        reptile: ReptileConfig { meta_iterations: budgets.meta_iterations, ..ReptileConfig::default() },
+        reptile: ReptileConfig {
+            meta_iterations: budgets.meta_iterations,
+            ..ReptileConfig::default()
+        },
     };
     let mut table = toml::Table::try_from(&cfg).expect("a config serialises");
     for (section, key, value) in super::config::preset(method, CellKind::Linear) {
@@ -143,7 +152,12 @@ pub fn plan(profile: Profile, families: &[Family], seeds: u64) -> Vec<RunPlan> {
         for seed in 0..seeds {
             let mut add = |method: Method, env: String, steps: u64, size: usize| {
                 let id = format!("{}-{}-s{seed}", env.replace(':', "").replace('-', "to"), method.name());
-                out.push(RunPlan { id, label: label(method, family, size), family, cfg: config(method, env, steps, seed, &b) });
+                out.push(RunPlan {
+                    id,
+                    label: label(method, family, size),
+                    family,
+                    cfg: config(method, env, steps, seed, &b),
+                });
             };
             for size in lo..=hi {
                 add(Method::Ppo, format!("{}:{size}", family.name()), b.ppo, size);
@@ -160,7 +174,13 @@ pub fn plan(profile: Profile, families: &[Family], seeds: u64) -> Vec<RunPlan> {
 /// The evaluation variants of a family (SPEC §4).
 fn eval_variants(family: Family) -> Vec<EnvSpec> {
     let (lo, hi) = family.eval_sizes();
-    (lo..=hi).map(|size| EnvSpec { family, size, layout: Layout::Fixed }).collect()
+    (lo..=hi)
+        .map(|size| EnvSpec {
+            family,
+            size,
+            layout: Layout::Fixed,
+        })
+        .collect()
 }
 
 /// Steps a run will take (training plus few-shot adaptation), for the progress display.
@@ -180,11 +200,22 @@ fn run_one(p: &RunPlan, dir: &Path, few_shot: u64, bar: &ProgressBar) -> Result<
     let (_, mut actor, critic) = checkpoint::load(dir)?;
     let base = 1000 * p.cfg.seed;
     let variants = eval_variants(p.family);
-    let zero_shot = variants.iter().map(|v| evaluate(&mut actor, v, EPISODES, base)).collect();
+    let zero_shot = variants
+        .iter()
+        .map(|v| evaluate(&mut actor, v, EPISODES, base))
+        .collect();
     let start = Instant::now();
     let mut few = Vec::new();
     for v in &variants {
-        let (mut adapted, _) = adapt(&actor, &critic, v, &p.cfg.ppo, base + v.size as u64, few_shot, |_, s| bar.inc(s))?;
+        let (mut adapted, _) = adapt(
+            &actor,
+            &critic,
+            v,
+            &p.cfg.ppo,
+            base + v.size as u64,
+            few_shot,
+            |_, s| bar.inc(s),
+        )?;
         few.push(evaluate(&mut adapted, v, EPISODES, base));
         if interrupted() {
             return Err(user_error("interrupted"));
@@ -232,16 +263,29 @@ pub fn run_all(plan: &[RunPlan], out: &Path, few_shot: u64, jobs: usize, bar: &P
             *slot.lock().expect("no poisoned lock") = Some(r);
         }
     }
+    // Longest runs first, so that the last ones to finish are short (measured relative costs
+    // per step: MLP 1, linear program ~2.5, GRU program ~6); results stay in plan order.
+    let cost = |p: &RunPlan| {
+        let per_step = match p.cfg.method {
+            Method::ReptilePrlGru => 6.0,
+            m if m.is_program() => 2.5,
+            _ => 1.0,
+        };
+        per_step * planned_steps(p, few_shot) as f64
+    };
+    let mut order: Vec<usize> = (0..plan.len()).collect();
+    order.sort_by(|&a, &b| cost(&plan[b]).total_cmp(&cost(&plan[a])).then(a.cmp(&b)));
     let next = AtomicUsize::new(0);
     let errors: Mutex<Vec<String>> = Mutex::new(Vec::new());
     std::thread::scope(|scope| {
         for _ in 0..jobs.max(1) {
             scope.spawn(|| {
                 loop {
-                    let i = next.fetch_add(1, Ordering::SeqCst);
-                    if i >= plan.len() || interrupted() {
+                    let k = next.fetch_add(1, Ordering::SeqCst);
+                    if k >= plan.len() || interrupted() {
                         break;
                     }
+                    let i = order[k];
                     if results[i].lock().expect("no poisoned lock").is_some() {
                         continue;
                     }
@@ -249,7 +293,10 @@ pub fn run_all(plan: &[RunPlan], out: &Path, few_shot: u64, jobs: usize, bar: &P
                     bar.set_message(format!("training {}", p.id));
                     match run_one(p, &runs.join(&p.id), few_shot, bar) {
                         Ok(r) => *results[i].lock().expect("no poisoned lock") = Some(r),
-                        Err(e) => errors.lock().expect("no poisoned lock").push(format!("{}: {e:#}", p.id)),
+                        Err(e) => errors
+                            .lock()
+                            .expect("no poisoned lock")
+                            .push(format!("{}: {e:#}", p.id)),
                     }
                 }
             });
@@ -263,9 +310,16 @@ pub fn run_all(plan: &[RunPlan], out: &Path, few_shot: u64, jobs: usize, bar: &P
         )));
     }
     if !errors.is_empty() {
-        return Err(anyhow::anyhow!("{} run(s) failed:\n  {}", errors.len(), errors.join("\n  ")));
+        return Err(anyhow::anyhow!(
+            "{} run(s) failed:\n  {}",
+            errors.len(),
+            errors.join("\n  ")
+        ));
     }
-    Ok(results.into_iter().map(|m| m.into_inner().expect("no poisoned lock").expect("every run finished")).collect())
+    Ok(results
+        .into_iter()
+        .map(|m| m.into_inner().expect("no poisoned lock").expect("every run finished"))
+        .collect())
 }
 
 /// `eval.csv`: one row per run, variant and mode.
@@ -288,11 +342,14 @@ pub fn eval_csv(results: &[RunResult]) -> String {
 
 /// Where a reproduction writes by default.
 pub fn default_out(profile: Profile) -> PathBuf {
-    PathBuf::from(format!("runs/reproduce-{}", match profile {
-        Profile::Quick => "quick",
-        Profile::Paper => "paper",
-        Profile::Smoke => "smoke",
-    }))
+    PathBuf::from(format!(
+        "runs/reproduce-{}",
+        match profile {
+            Profile::Quick => "quick",
+            Profile::Paper => "paper",
+            Profile::Smoke => "smoke",
+        }
+    ))
 }
 
 /// Total steps of a plan, for the progress bar.

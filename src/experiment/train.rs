@@ -48,9 +48,10 @@ pub struct Interrupted {
 /// A progress bar over environment steps (hidden when stderr is not a terminal).
 pub fn progress_bar(total: u64, label: &str) -> ProgressBar {
     let bar = ProgressBar::new(total);
-    let style = ProgressStyle::with_template("{prefix} [{bar:30}] {human_pos}/{human_len} steps {per_sec} ETA {eta} {msg}")
-        .expect("valid template")
-        .progress_chars("=> ");
+    let style =
+        ProgressStyle::with_template("{prefix} [{bar:30}] {human_pos}/{human_len} steps {per_sec} ETA {eta} {msg}")
+            .expect("valid template")
+            .progress_chars("=> ");
     bar.set_style(style);
     bar.set_prefix(label.to_string());
     bar
@@ -62,7 +63,11 @@ approx_kl,clip_fraction,actor_lr,depth_distribution";
 /// The architecture distribution v of a program policy, space-separated (empty otherwise).
 pub fn format_distribution(actor: &AnyActor) -> String {
     actor.program().map_or(String::new(), |p| {
-        p.depth_distribution().iter().map(|v| format!("{v:.4}")).collect::<Vec<_>>().join(" ")
+        p.depth_distribution()
+            .iter()
+            .map(|v| format!("{v:.4}"))
+            .collect::<Vec<_>>()
+            .join(" ")
     })
 }
 
@@ -84,10 +89,22 @@ pub fn bilevel_update(ppo: &mut Ppo<AnyActor>) -> Result<UpdateStats> {
 
 /// One `metrics.csv` row.
 pub fn metrics_row(update: usize, steps: u64, r: &RolloutStats, u: &UpdateStats) -> String {
-    let success = if r.episodes > 0 { r.successes as f64 / r.episodes as f64 } else { 0.0 };
+    let success = if r.episodes > 0 {
+        r.successes as f64 / r.episodes as f64
+    } else {
+        0.0
+    };
     format!(
         "{update},{steps},{},{},{},{success},{},{},{},{},{},{}",
-        r.episodes, r.mean_return, r.mean_length, u.policy_loss, u.value_loss, u.entropy, u.approx_kl, u.clip_fraction, u.actor_lr
+        r.episodes,
+        r.mean_return,
+        r.mean_length,
+        u.policy_loss,
+        u.value_loss,
+        u.entropy,
+        u.approx_kl,
+        u.clip_fraction,
+        u.actor_lr
     )
 }
 
@@ -117,7 +134,9 @@ pub fn policy_spec(cfg: &TrainConfig) -> PolicySpec {
     if cfg.method.is_program() {
         PolicySpec::Program(ProgramShape::search(cfg.program.cells, cfg.program.graph_depth))
     } else {
-        PolicySpec::Mlp { hidden: cfg.ppo.hidden.clone() }
+        PolicySpec::Mlp {
+            hidden: cfg.ppo.hidden.clone(),
+        }
     }
 }
 
@@ -126,7 +145,11 @@ pub fn train(cfg: &TrainConfig, out: &Path, bar: &ProgressBar) -> Result<TrainSu
     ensure_fresh(out)?;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     std::fs::write(out.join("config.toml"), toml::to_string(cfg)?)?;
-    if cfg.method.is_reptile() { train_reptile(cfg, out, bar) } else { train_single(cfg, out, bar) }
+    if cfg.method.is_reptile() {
+        train_reptile(cfg, out, bar)
+    } else {
+        train_single(cfg, out, bar)
+    }
 }
 
 fn train_single(cfg: &TrainConfig, out: &Path, bar: &ProgressBar) -> Result<TrainSummary> {
@@ -135,7 +158,11 @@ fn train_single(cfg: &TrainConfig, out: &Path, bar: &ProgressBar) -> Result<Trai
     let policy = policy_spec(cfg);
     let (actor, critic) = build(&policy, &env, &cfg.ppo.hidden, cfg.seed)?;
     // Programmatic policies search (bilevel) for this many steps, then extract d* and fine-tune.
-    let search_until = if cfg.method.is_program() { (cfg.steps as f64 * cfg.program.search_fraction) as u64 } else { 0 };
+    let search_until = if cfg.method.is_program() {
+        (cfg.steps as f64 * cfg.program.search_fraction) as u64
+    } else {
+        0
+    };
     let mut extract_rng = rand_chacha::ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x00E7_7AC7);
     let mut ppo = Ppo::new(actor, critic, env, cfg.ppo.clone(), cfg.seed, cfg.steps)?;
 
@@ -146,7 +173,15 @@ fn train_single(cfg: &TrainConfig, out: &Path, bar: &ProgressBar) -> Result<Trai
     let start = Instant::now();
     let mut last_return = f64::NAN;
     let save = |ppo: &Ppo<AnyActor>| {
-        let meta = CheckpointMeta::new(cfg.method.name(), &cfg.env, &spec, ppo.steps_done(), cfg.seed, ppo.actor.spec(), &cfg.ppo.hidden);
+        let meta = CheckpointMeta::new(
+            cfg.method.name(),
+            &cfg.env,
+            &spec,
+            ppo.steps_done(),
+            cfg.seed,
+            ppo.actor.spec(),
+            &cfg.ppo.hidden,
+        );
         checkpoint::save(out, &meta, &ppo.actor, &ppo.critic)
     };
     while ppo.steps_done() < cfg.steps {
@@ -156,7 +191,11 @@ fn train_single(cfg: &TrainConfig, out: &Path, bar: &ProgressBar) -> Result<Trai
         let u = bilevel_update(&mut ppo)?;
         let t2 = Instant::now();
         if ppo.actor.program().is_some_and(|p| p.shape().depths.len() > 1) && ppo.steps_done() >= search_until {
-            let program = ppo.actor.program().expect("a program").extract(None, &mut extract_rng)?;
+            let program = ppo
+                .actor
+                .program()
+                .expect("a program")
+                .extract(None, &mut extract_rng)?;
             bar.println(format!(
                 "search done after {} steps: v = {}; extracted the depth-{} program",
                 ppo.steps_done(),
@@ -170,7 +209,12 @@ fn train_single(cfg: &TrainConfig, out: &Path, bar: &ProgressBar) -> Result<Trai
         }
         let steps = ppo.steps_done();
         let elapsed = start.elapsed().as_secs_f64();
-        writeln!(metrics, "{},{}", metrics_row(ppo.updates_done(), steps, &r, &u), format_distribution(&ppo.actor))?;
+        writeln!(
+            metrics,
+            "{},{}",
+            metrics_row(ppo.updates_done(), steps, &r, &u),
+            format_distribution(&ppo.actor)
+        )?;
         writeln!(
             timing,
             "{},{steps},{elapsed:.3},{:.1},{:.4},{:.4}",
@@ -185,17 +229,24 @@ fn train_single(cfg: &TrainConfig, out: &Path, bar: &ProgressBar) -> Result<Trai
             metrics.flush()?;
             timing.flush()?;
             save(&ppo)?;
-            return Err(Interrupted { dir: out.display().to_string(), steps }.into());
+            return Err(Interrupted {
+                dir: out.display().to_string(),
+                steps,
+            }
+            .into());
         }
     }
     metrics.flush()?;
     timing.flush()?;
     save(&ppo)?;
-    Ok(TrainSummary { steps: ppo.steps_done(), seconds: start.elapsed().as_secs_f64(), last_mean_return: last_return })
+    Ok(TrainSummary {
+        steps: ppo.steps_done(),
+        seconds: start.elapsed().as_secs_f64(),
+        last_mean_return: last_return,
+    })
 }
 
-pub const META_HEADER: &str =
-    "meta_iteration,steps,variant,episodes,mean_return,mean_length,success_rate,meta_lr,extracted_depth,depth_distribution";
+pub const META_HEADER: &str = "meta_iteration,steps,variant,episodes,mean_return,mean_length,success_rate,meta_lr,extracted_depth,depth_distribution";
 
 fn train_reptile(cfg: &TrainConfig, out: &Path, bar: &ProgressBar) -> Result<TrainSummary> {
     let variants = parse_variants(&cfg.env).map_err(|e| user_error(e.to_string()))?;
@@ -213,7 +264,11 @@ fn train_reptile(cfg: &TrainConfig, out: &Path, bar: &ProgressBar) -> Result<Tra
         &cfg.reptile,
         |it, actor| {
             let r = &it.last_rollout;
-            let success = if r.episodes > 0 { r.successes as f64 / r.episodes as f64 } else { 0.0 };
+            let success = if r.episodes > 0 {
+                r.successes as f64 / r.episodes as f64
+            } else {
+                0.0
+            };
             let depth = it.extracted.map_or(String::new(), |d| d.to_string());
             let row = format!(
                 "{},{},{},{},{},{},{success},{},{depth},{}",
@@ -230,7 +285,10 @@ fn train_reptile(cfg: &TrainConfig, out: &Path, bar: &ProgressBar) -> Result<Tra
                 io_error.get_or_insert(e);
             }
             last = (it.steps, r.mean_return);
-            bar.set_message(format!("meta-it {} on {}: return {:.1}", it.index, it.variant, r.mean_return));
+            bar.set_message(format!(
+                "meta-it {} on {}: return {:.1}",
+                it.index, it.variant, r.mean_return
+            ));
         },
         |steps| bar.inc(steps),
     )?;
@@ -238,7 +296,19 @@ fn train_reptile(cfg: &TrainConfig, out: &Path, bar: &ProgressBar) -> Result<Tra
         return Err(e.into());
     }
     metrics.flush()?;
-    let meta = CheckpointMeta::new(cfg.method.name(), &cfg.env, &variants[0], last.0, cfg.seed, actor.spec(), &cfg.ppo.hidden);
+    let meta = CheckpointMeta::new(
+        cfg.method.name(),
+        &cfg.env,
+        &variants[0],
+        last.0,
+        cfg.seed,
+        actor.spec(),
+        &cfg.ppo.hidden,
+    );
     checkpoint::save(out, &meta, &actor, &critic)?;
-    Ok(TrainSummary { steps: last.0, seconds: start.elapsed().as_secs_f64(), last_mean_return: last.1 })
+    Ok(TrainSummary {
+        steps: last.0,
+        seconds: start.elapsed().as_secs_f64(),
+        last_mean_return: last.1,
+    })
 }

@@ -17,7 +17,11 @@ pub struct AdamConfig {
 
 impl Default for AdamConfig {
     fn default() -> Self {
-        Self { beta1: 0.9, beta2: 0.999, eps: 1e-5 }
+        Self {
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-5,
+        }
     }
 }
 
@@ -31,7 +35,12 @@ pub struct Adam {
 
 impl Adam {
     pub fn new(len: usize, cfg: AdamConfig) -> Self {
-        Self { cfg, m: vec![0.0; len], v: vec![0.0; len], t: 0 }
+        Self {
+            cfg,
+            m: vec![0.0; len],
+            v: vec![0.0; len],
+            t: 0,
+        }
     }
 
     /// One descent step: `params -= lr · m̂ / (√v̂ + eps)` with bias-corrected moments.
@@ -76,7 +85,10 @@ mod tests {
         let mut adam = Adam::new(3, AdamConfig::default());
         let mut p = [1.0f32, 2.0, 3.0];
         adam.step(&mut p, &[0.5, -2.0, 0.0], 0.1);
-        assert!((p[0] - 0.9).abs() < 1e-4 && (p[1] - 2.1).abs() < 1e-4 && p[2] == 3.0, "{p:?}");
+        assert!(
+            (p[0] - 0.9).abs() < 1e-4 && (p[1] - 2.1).abs() < 1e-4 && p[2] == 3.0,
+            "{p:?}"
+        );
     }
 
     #[test]

@@ -66,7 +66,11 @@ mod tests {
             for a in 0..k {
                 for b in 0..k {
                     let want = if a == b { 2.0 } else { 0.0 };
-                    assert!((g[a * k + b] - want).abs() < 1e-5, "{rows}x{cols} ({a},{b}) = {}", g[a * k + b]);
+                    assert!(
+                        (g[a * k + b] - want).abs() < 1e-5,
+                        "{rows}x{cols} ({a},{b}) = {}",
+                        g[a * k + b]
+                    );
                 }
             }
         }

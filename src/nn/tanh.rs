@@ -53,7 +53,11 @@ impl CustomOp1 for FastTanh {
 /// tanh for the training graph: the fast op for f32, candle's exact one otherwise (the f64
 /// gradient checks use the exact function, whose derivative is exactly 1 − tanh²).
 pub fn tanh(x: &Tensor) -> Result<Tensor> {
-    if x.dtype() == DType::F32 { x.contiguous()?.apply_op1(FastTanh) } else { x.tanh() }
+    if x.dtype() == DType::F32 {
+        x.contiguous()?.apply_op1(FastTanh)
+    } else {
+        x.tanh()
+    }
 }
 
 #[cfg(test)]
@@ -83,7 +87,12 @@ mod tests {
         let g = grads.get(v.as_tensor()).unwrap().to_vec1::<f32>().unwrap();
         for (i, &x) in xs.iter().enumerate() {
             let t = x.tanh();
-            assert!((g[i] - (1.0 - t * t)).abs() < 1e-5, "x={x}: {} vs {}", g[i], 1.0 - t * t);
+            assert!(
+                (g[i] - (1.0 - t * t)).abs() < 1e-5,
+                "x={x}: {} vs {}",
+                g[i],
+                1.0 - t * t
+            );
         }
         assert!((y.to_vec1::<f32>().unwrap()[3] - 0.7f32.tanh()).abs() < 1e-6);
     }

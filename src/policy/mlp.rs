@@ -25,13 +25,23 @@ impl Mlp {
         for (i, pair) in sizes.windows(2).enumerate() {
             let (inp, out) = (pair[0], pair[1]);
             let gain = if i + 2 == sizes.len() { head_gain } else { 2f64.sqrt() };
-            let w = params.add(format!("l{i}.weight"), &orthogonal(out, inp, gain, rng), &[out, inp], dtype)?;
+            let w = params.add(
+                format!("l{i}.weight"),
+                &orthogonal(out, inp, gain, rng),
+                &[out, inp],
+                dtype,
+            )?;
             // Biases are [1, out] rows, added as ones[batch, 1] · b (see `forward`).
             let b = params.add(format!("l{i}.bias"), &vec![0.0; out], &[1, out], dtype)?;
             layers.push((w, b));
         }
         let widest = sizes.iter().copied().max().unwrap_or(0);
-        let mut mlp = Self { params, layers, fast: Vec::new(), scratch: [vec![0.0; widest], vec![0.0; widest]] };
+        let mut mlp = Self {
+            params,
+            layers,
+            fast: Vec::new(),
+            scratch: [vec![0.0; widest], vec![0.0; widest]],
+        };
         mlp.sync()?;
         Ok(mlp)
     }

@@ -62,8 +62,13 @@ pub struct MlpActor {
 impl MlpActor {
     /// obs → hidden… → actions, actor-head gain 0.01 (SPEC §2.1).
     pub fn new(obs_dim: usize, hidden: &[usize], n_actions: usize, dtype: DType, rng: &mut impl Rng) -> Result<Self> {
-        let sizes: Vec<usize> = std::iter::once(obs_dim).chain(hidden.iter().copied()).chain([n_actions]).collect();
-        Ok(Self { net: Mlp::new(&sizes, 0.01, dtype, rng)? })
+        let sizes: Vec<usize> = std::iter::once(obs_dim)
+            .chain(hidden.iter().copied())
+            .chain([n_actions])
+            .collect();
+        Ok(Self {
+            net: Mlp::new(&sizes, 0.01, dtype, rng)?,
+        })
     }
 
     pub fn net(&self) -> &Mlp {
@@ -89,7 +94,10 @@ impl Actor for MlpActor {
 
 /// The paper's critic: an MLP with one output, head gain 1 (SPEC §2.1).
 pub fn critic(obs_dim: usize, hidden: &[usize], dtype: DType, rng: &mut impl Rng) -> Result<Mlp> {
-    let sizes: Vec<usize> = std::iter::once(obs_dim).chain(hidden.iter().copied()).chain([1]).collect();
+    let sizes: Vec<usize> = std::iter::once(obs_dim)
+        .chain(hidden.iter().copied())
+        .chain([1])
+        .collect();
     Mlp::new(&sizes, 1.0, dtype, rng)
 }
 

@@ -77,8 +77,15 @@ fn table(agg: &[(String, BySize)], opt: &BTreeMap<usize, f64>, unit: &str) -> St
 }
 
 /// Write everything a reproduction produces into `out`.
-pub fn write_report(out: &Path, plan: &[RunPlan], results: &[RunResult], profile: Profile, wall_seconds: f64) -> Result<()> {
-    std::fs::write(out.join("eval.csv"), eval_csv(results)).with_context(|| format!("writing {}/eval.csv", out.display()))?;
+pub fn write_report(
+    out: &Path,
+    plan: &[RunPlan],
+    results: &[RunResult],
+    profile: Profile,
+    wall_seconds: f64,
+) -> Result<()> {
+    std::fs::write(out.join("eval.csv"), eval_csv(results))
+        .with_context(|| format!("writing {}/eval.csv", out.display()))?;
     let programs = out.join("programs");
     std::fs::create_dir_all(&programs)?;
     let mut md = String::from("# metaprl reproduction\n\n");
@@ -91,7 +98,10 @@ pub fn write_report(out: &Path, plan: &[RunPlan], results: &[RunResult], profile
     md += "Cells give mean steps per episode over seeds and 10 greedy episodes (success rate in brackets); an \
            episode that never finishes counts its step limit. Zero-shot: the trained policy as it is. Few-shot: \
            first adapted with PPO on the evaluated variant.\n\n";
-    let families: Vec<Family> = Family::ALL.into_iter().filter(|f| results.iter().any(|r| r.family == f.name())).collect();
+    let families: Vec<Family> = Family::ALL
+        .into_iter()
+        .filter(|f| results.iter().any(|r| r.family == f.name()))
+        .collect();
     for family in families {
         let rs: Vec<&RunResult> = results.iter().filter(|r| r.family == family.name()).collect();
         let unit = format!("number of {}", family.unit().unwrap_or("variants"));
@@ -99,10 +109,19 @@ pub fn write_report(out: &Path, plan: &[RunPlan], results: &[RunResult], profile
         let _ = writeln!(md, "## {}\n", family.name());
         for (zero, suffix, title) in [(true, "", "zero-shot"), (false, "-few-shot", "few-shot")] {
             let agg = aggregate(&rs, zero);
-            let series: Vec<Series> =
-                agg.iter().map(|(l, m)| Series { name: l.clone(), points: m.iter().map(|(s, v)| (*s, v.0)).collect() }).collect();
+            let series: Vec<Series> = agg
+                .iter()
+                .map(|(l, m)| Series {
+                    name: l.clone(),
+                    points: m.iter().map(|(s, v)| (*s, v.0)).collect(),
+                })
+                .collect();
             let stem = format!("{}{suffix}", family.name());
-            let limit = rs.iter().flat_map(|r| r.zero_shot.iter()).map(|v| v.mean_steps).fold(500.0f64, f64::max);
+            let limit = rs
+                .iter()
+                .flat_map(|r| r.zero_shot.iter())
+                .map(|v| v.mean_steps)
+                .fold(500.0f64, f64::max);
             steps_figure(
                 &out.join(&stem),
                 &format!("{} ({title})", family.name()),
@@ -111,7 +130,11 @@ pub fn write_report(out: &Path, plan: &[RunPlan], results: &[RunResult], profile
                 &opt.iter().map(|(s, o)| (*s, *o)).collect::<Vec<_>>(),
                 limit,
             )?;
-            let _ = writeln!(md, "### {title}\n\n![{stem}]({stem}.svg)\n\n{}", table(&agg, &opt, &unit));
+            let _ = writeln!(
+                md,
+                "### {title}\n\n![{stem}]({stem}.svg)\n\n{}",
+                table(&agg, &opt, &unit)
+            );
         }
     }
     md += "## Programs\n\n";
@@ -121,7 +144,8 @@ pub fn write_report(out: &Path, plan: &[RunPlan], results: &[RunResult], profile
             let _ = writeln!(md, "### {} (`programs/{}.txt`)\n\n```\n{p}```\n", r.id, r.id);
         }
     }
-    md += "## Runs\n\n| run | policy | training steps | training s | steps/s | few-shot s |\n|---|---|---|---|---|---|\n";
+    md +=
+        "## Runs\n\n| run | policy | training steps | training s | steps/s | few-shot s |\n|---|---|---|---|---|---|\n";
     for r in results {
         let _ = writeln!(
             md,
@@ -140,7 +164,13 @@ pub fn write_report(out: &Path, plan: &[RunPlan], results: &[RunResult], profile
         let key = (p.cfg.method, p.family);
         if p.cfg.seed == 0 && !seen.contains(&key) {
             seen.push(key);
-            let _ = writeln!(md, "### {} on {}\n\n```toml\n{}```\n", p.label, p.cfg.env, toml::to_string(&p.cfg)?);
+            let _ = writeln!(
+                md,
+                "### {} on {}\n\n```toml\n{}```\n",
+                p.label,
+                p.cfg.env,
+                toml::to_string(&p.cfg)?
+            );
         }
     }
     std::fs::write(out.join("report.md"), md).with_context(|| format!("writing {}/report.md", out.display()))?;

@@ -66,7 +66,12 @@ impl Conditions {
             CellKind::Linear => {
                 let theta = params.add("cond.theta", &gauss(k * d), &[k, d], dt)?;
                 let c = params.add("cond.bias", &vec![0.0; k], &[1, k], dt)?;
-                Self::Linear { theta, c, fast_theta: Vec::new(), fast_c: Vec::new() }
+                Self::Linear {
+                    theta,
+                    c,
+                    fast_theta: Vec::new(),
+                    fast_c: Vec::new(),
+                }
             }
             CellKind::Gru => {
                 let w_ih = params.add("cond.gru.w_ih", &gauss(3 * k * d), &[3 * k, d], dt)?;
@@ -75,7 +80,16 @@ impl Conditions {
                 let b_hh = params.add("cond.gru.b_hh", &vec![0.0; 3 * k], &[1, 3 * k], dt)?;
                 let read_a = params.add("cond.read.a", &vec![1.0; k], &[1, k], dt)?;
                 let read_b = params.add("cond.read.b", &vec![0.0; k], &[1, k], dt)?;
-                Self::Gru { w_ih, b_ih, w_hh, b_hh, read_a, read_b, fast: Default::default(), h: vec![0.0; k] }
+                Self::Gru {
+                    w_ih,
+                    b_ih,
+                    w_hh,
+                    b_hh,
+                    read_a,
+                    read_b,
+                    fast: Default::default(),
+                    h: vec![0.0; k],
+                }
             }
         })
     }
@@ -103,19 +117,48 @@ impl Conditions {
     pub fn vars(&self) -> Vec<&Var> {
         match self {
             Self::Linear { theta, c, .. } => vec![theta, c],
-            Self::Gru { w_ih, b_ih, w_hh, b_hh, read_a, read_b, .. } => vec![w_ih, b_ih, w_hh, b_hh, read_a, read_b],
+            Self::Gru {
+                w_ih,
+                b_ih,
+                w_hh,
+                b_hh,
+                read_a,
+                read_b,
+                ..
+            } => vec![w_ih, b_ih, w_hh, b_hh, read_a, read_b],
         }
     }
 
     /// Copy the variables into the rollout forward pass.
     pub fn sync(&mut self) -> Result<()> {
         match self {
-            Self::Linear { theta, c, fast_theta, fast_c } => {
+            Self::Linear {
+                theta,
+                c,
+                fast_theta,
+                fast_c,
+            } => {
                 *fast_theta = values(theta)?;
                 *fast_c = values(c)?;
             }
-            Self::Gru { w_ih, b_ih, w_hh, b_hh, read_a, read_b, fast, .. } => {
-                *fast = [values(w_ih)?, values(b_ih)?, values(w_hh)?, values(b_hh)?, values(read_a)?, values(read_b)?];
+            Self::Gru {
+                w_ih,
+                b_ih,
+                w_hh,
+                b_hh,
+                read_a,
+                read_b,
+                fast,
+                ..
+            } => {
+                *fast = [
+                    values(w_ih)?,
+                    values(b_ih)?,
+                    values(w_hh)?,
+                    values(b_hh)?,
+                    values(read_a)?,
+                    values(read_b)?,
+                ];
             }
         }
         Ok(())
@@ -125,11 +168,17 @@ impl Conditions {
     pub fn copy_from(&self, src: &Conditions, keep: usize) -> Result<()> {
         let k_src = src.len();
         let idx = |groups: usize| -> Vec<u32> {
-            (0..groups).flat_map(|g| (0..keep).map(move |i| (g * k_src + i) as u32)).collect()
+            (0..groups)
+                .flat_map(|g| (0..keep).map(move |i| (g * k_src + i) as u32))
+                .collect()
         };
         for (dst, s) in self.vars().into_iter().zip(src.vars()) {
             // Rows for [·K, D] matrices, columns for [1, ·K] rows.
-            let (dim, groups) = if s.dims()[0] == 1 { (1, s.dims()[1] / k_src) } else { (0, s.dims()[0] / k_src) };
+            let (dim, groups) = if s.dims()[0] == 1 {
+                (1, s.dims()[1] / k_src)
+            } else {
+                (0, s.dims()[0] / k_src)
+            };
             let ids = Tensor::from_vec(idx(groups), groups * keep, &Device::Cpu)?;
             dst.set(&s.as_tensor().index_select(&ids, dim)?)?;
         }
@@ -143,9 +192,20 @@ impl Conditions {
         let ones = Tensor::ones((n, 1), obs.dtype(), obs.device())?;
         match self {
             Self::Linear { theta, c, .. } => sigmoid(&(obs.matmul(&theta.t()?)? + ones.matmul(c)?)?),
-            Self::Gru { w_ih, b_ih, w_hh, b_hh, read_a, read_b, .. } => {
+            Self::Gru {
+                w_ih,
+                b_ih,
+                w_hh,
+                b_hh,
+                read_a,
+                read_b,
+                ..
+            } => {
                 let k = self.len();
-                let whole = Sequences { lengths: vec![n], h0: vec![0.0; k] };
+                let whole = Sequences {
+                    lengths: vec![n],
+                    h0: vec![0.0; k],
+                };
                 let seq = seq.unwrap_or(&whole);
                 let x = (obs.matmul(&w_ih.t()?)? + ones.matmul(b_ih)?)?;
                 let gate = |t: &Tensor, g: usize| t.narrow(1, g * k, k);
@@ -154,7 +214,8 @@ impl Conditions {
                 let mut hs = Vec::with_capacity(n);
                 let mut start = 0;
                 for (c, &len) in seq.lengths.iter().enumerate() {
-                    let mut h = Tensor::from_slice(&seq.h0[c * k..(c + 1) * k], (1, k), obs.device())?.to_dtype(obs.dtype())?;
+                    let mut h =
+                        Tensor::from_slice(&seq.h0[c * k..(c + 1) * k], (1, k), obs.device())?.to_dtype(obs.dtype())?;
                     for t in start..start + len {
                         let xt = x.narrow(0, t, 1)?;
                         let r = sigmoid(&(gate(&xt, 0)? + h.mul(&whr)?.add(&bhr)?)?)?;

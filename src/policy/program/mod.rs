@@ -74,7 +74,10 @@ pub struct ProgramShape {
 impl ProgramShape {
     /// The search graph of graph depth `graph_depth` (paper: 6, programs of depth 1…5).
     pub fn search(cells: CellKind, graph_depth: usize) -> Self {
-        Self { cells, depths: (1..graph_depth).collect() }
+        Self {
+            cells,
+            depths: (1..graph_depth).collect(),
+        }
     }
     /// Number of condition cells (and then-leaves).
     pub fn conditions(&self) -> usize {
@@ -133,7 +136,11 @@ impl ProgramActor {
         let else_w = cells_params.add("else.weight", &leaf(e * a * d), &[e * a, d], dt)?;
         let else_b = cells_params.add("else.bias", &vec![0.0; e * a], &[1, e * a], dt)?;
         let mut arch_params = ParamSet::new();
-        let arch = if e > 1 { Some(arch_params.add("arch.logits", &vec![0.0; (e - 1) * 2], &[e - 1, 2], dt)?) } else { None };
+        let arch = if e > 1 {
+            Some(arch_params.add("arch.logits", &vec![0.0; (e - 1) * 2], &[e - 1, 2], dt)?)
+        } else {
+            None
+        };
         let mut all = ParamSet::new();
         all.extend("", &cells_params);
         all.extend("", &arch_params);
@@ -198,8 +205,16 @@ impl ProgramActor {
     /// The discrete program of depth `depth` (default d*), with copies of its cells.
     pub fn extract(&self, depth: Option<usize>, rng: &mut impl Rng) -> Result<ProgramActor> {
         let depth = depth.unwrap_or_else(|| self.best_depth());
-        let pos = self.shape.depths.iter().position(|&d| d == depth).expect("depth present in the graph");
-        let shape = ProgramShape { cells: self.shape.cells, depths: vec![depth] };
+        let pos = self
+            .shape
+            .depths
+            .iter()
+            .position(|&d| d == depth)
+            .expect("depth present in the graph");
+        let shape = ProgramShape {
+            cells: self.shape.cells,
+            depths: vec![depth],
+        };
         let mut out = ProgramActor::new(shape, self.obs_dim, self.n_actions, rng)?;
         let keep = depth - 1;
         out.conditions.copy_from(&self.conditions, keep)?;
@@ -363,7 +378,13 @@ mod tests {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
         let actor = ProgramActor::new(ProgramShape::search(cells, 6), 9, 6, &mut rng).unwrap();
         // Spread every parameter so conditions and leaves are far from their start values.
-        let flat: Vec<f32> = actor.params().to_flat().unwrap().iter().map(|_| rng.random_range(-1.5..1.5)).collect();
+        let flat: Vec<f32> = actor
+            .params()
+            .to_flat()
+            .unwrap()
+            .iter()
+            .map(|_| rng.random_range(-1.5..1.5))
+            .collect();
         actor.params().set_flat(&flat).unwrap();
         let mut actor = actor;
         actor.sync().unwrap();
@@ -378,7 +399,10 @@ mod tests {
         let obs: Vec<f32> = (0..n * 9).map(|_| rng.random_range(-1.0..2.0)).collect();
         let k = actor.shape().conditions();
         let h0: Vec<f32> = (0..lengths.len() * k).map(|_| rng.random_range(-0.5..0.5)).collect();
-        let seq = Sequences { lengths: lengths.clone(), h0: h0.clone() };
+        let seq = Sequences {
+            lengths: lengths.clone(),
+            h0: h0.clone(),
+        };
         let t = Tensor::from_slice(&obs, (n, 9), &Device::Cpu).unwrap();
         let lp = actor.log_probs(&t, Some(&seq)).unwrap().to_vec2::<f32>().unwrap();
         let mut probs = [0.0f32; 6];
@@ -416,7 +440,10 @@ mod tests {
         let want = [0.5, 0.25, 0.125, 0.0625, 0.0625];
         assert!(v.iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-6), "{v:?}");
         // Make depth 3 certain: continue at 1, 2; stop at 3.
-        actor.arch_params().set_flat(&[-20.0, 20.0, -20.0, 20.0, 20.0, -20.0, 0.0, 0.0]).unwrap();
+        actor
+            .arch_params()
+            .set_flat(&[-20.0, 20.0, -20.0, 20.0, 20.0, -20.0, 0.0, 0.0])
+            .unwrap();
         actor.sync().unwrap();
         assert_eq!(actor.best_depth(), 3);
         // The extracted depth-3 program acts as the (now pure depth-3) graph does.
@@ -427,6 +454,9 @@ mod tests {
         let (mut p1, mut p2) = ([0.0f32; 6], [0.0f32; 6]);
         actor.probs(&obs, &mut p1);
         program.probs(&obs, &mut p2);
-        assert!(p1.iter().zip(&p2).all(|(a, b)| (a - b).abs() < 1e-5), "{p1:?} vs {p2:?}");
+        assert!(
+            p1.iter().zip(&p2).all(|(a, b)| (a - b).abs() < 1e-5),
+            "{p1:?} vs {p2:?}"
+        );
     }
 }

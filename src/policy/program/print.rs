@@ -80,7 +80,15 @@ fn values_of(p: &ProgramActor) -> Result<Values> {
     })
 }
 
-fn leaf_text(w: &[f32], b: &[f32], cell: usize, v: &Values, features: &[String], actions: &[&str], indent: &str) -> String {
+fn leaf_text(
+    w: &[f32],
+    b: &[f32],
+    cell: usize,
+    v: &Values,
+    features: &[String],
+    actions: &[&str],
+    indent: &str,
+) -> String {
     let mut s = format!("{indent}argmax {{\n");
     for (j, action) in actions.iter().enumerate() {
         let row = cell * v.a + j;
@@ -95,8 +103,13 @@ fn leaf_text(w: &[f32], b: &[f32], cell: usize, v: &Values, features: &[String],
 pub fn text(p: &ProgramActor, features: &[String], actions: &[&str]) -> Result<String> {
     let mut out = String::new();
     if p.shape.depths.len() > 1 {
-        let v: Vec<String> =
-            p.shape.depths.iter().zip(p.depth_distribution()).map(|(d, v)| format!("depth {d}: {v:.3}")).collect();
+        let v: Vec<String> = p
+            .shape
+            .depths
+            .iter()
+            .zip(p.depth_distribution())
+            .map(|(d, v)| format!("depth {d}: {v:.3}"))
+            .collect();
         let _ = writeln!(out, "// search graph, architecture distribution v = [{}]", v.join(", "));
         let _ = writeln!(out, "// its most likely program (depth {}):", p.best_depth());
         let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
@@ -107,8 +120,16 @@ pub fn text(p: &ProgramActor, features: &[String], actions: &[&str]) -> Result<S
         CellKind::Linear => "linear",
         CellKind::Gru => "GRU",
     };
-    let _ = writeln!(out, "// program of depth {} ({} {cells} conditions); a condition holds when its", v.k + 1, v.k);
-    let _ = writeln!(out, "// expression is positive (B = σ(expression) > 0.5); leaves act by argmax.");
+    let _ = writeln!(
+        out,
+        "// program of depth {} ({} {cells} conditions); a condition holds when its",
+        v.k + 1,
+        v.k
+    );
+    let _ = writeln!(
+        out,
+        "// expression is positive (B = σ(expression) > 0.5); leaves act by argmax."
+    );
     let condition = |i: usize| -> String {
         match &p.conditions {
             Conditions::Linear { .. } => affine(&v.cond[0][i * v.d..(i + 1) * v.d], v.cond[1][i], features),
@@ -116,8 +137,15 @@ pub fn text(p: &ProgramActor, features: &[String], actions: &[&str]) -> Result<S
         }
     };
     if matches!(p.conditions, Conditions::Gru { .. }) && v.k > 0 {
-        let _ = writeln!(out, "// state h0…h{} (one GRU unit per condition, starts at 0, carried across steps", v.k - 1);
-        let _ = writeln!(out, "// and episodes), updated from the observation s before the tests:");
+        let _ = writeln!(
+            out,
+            "// state h0…h{} (one GRU unit per condition, starts at 0, carried across steps",
+            v.k - 1
+        );
+        let _ = writeln!(
+            out,
+            "// and episodes), updated from the observation s before the tests:"
+        );
         let [w_ih, b_ih, w_hh, b_hh] = [&v.cond[0], &v.cond[1], &v.cond[2], &v.cond[3]];
         for i in 0..v.k {
             let gate = |g: usize| {
@@ -135,11 +163,19 @@ pub fn text(p: &ProgramActor, features: &[String], actions: &[&str]) -> Result<S
     for i in 0..v.k {
         let kw = if i == 0 { "if" } else { "} else if" };
         let _ = writeln!(out, "{kw} {} > 0 {{", condition(i));
-        let _ = writeln!(out, "{}", leaf_text(&v.then_w, &v.then_b, i, &v, features, actions, "    "));
+        let _ = writeln!(
+            out,
+            "{}",
+            leaf_text(&v.then_w, &v.then_b, i, &v, features, actions, "    ")
+        );
     }
     if v.k > 0 {
         let _ = writeln!(out, "}} else {{");
-        let _ = writeln!(out, "{}", leaf_text(&v.else_w, &v.else_b, 0, &v, features, actions, "    "));
+        let _ = writeln!(
+            out,
+            "{}",
+            leaf_text(&v.else_w, &v.else_b, 0, &v, features, actions, "    ")
+        );
         let _ = writeln!(out, "}}");
     } else {
         let _ = writeln!(out, "{}", leaf_text(&v.else_w, &v.else_b, 0, &v, features, actions, ""));
@@ -165,11 +201,20 @@ pub fn rust(p: &ProgramActor, env_name: &str) -> Result<String> {
         k = v.k,
         state = if gru { v.k } else { 0 }
     );
-    let names = if gru { ["W_IH", "B_IH", "W_HH", "B_HH", "READ_A", "READ_B"].as_slice() } else { ["COND_W", "COND_B"].as_slice() };
+    let names = if gru {
+        ["W_IH", "B_IH", "W_HH", "B_HH", "READ_A", "READ_B"].as_slice()
+    } else {
+        ["COND_W", "COND_B"].as_slice()
+    };
     for (name, vals) in names.iter().zip(&v.cond) {
         let _ = writeln!(s, "    const {name}: [f32; {}] = [{}];", vals.len(), list(vals));
     }
-    for (name, vals) in [("THEN_W", &v.then_w), ("THEN_B", &v.then_b), ("ELSE_W", &v.else_w), ("ELSE_B", &v.else_b)] {
+    for (name, vals) in [
+        ("THEN_W", &v.then_w),
+        ("THEN_B", &v.then_b),
+        ("ELSE_W", &v.else_w),
+        ("ELSE_B", &v.else_b),
+    ] {
         let _ = writeln!(s, "    const {name}: [f32; {}] = [{}];", vals.len(), list(vals));
     }
     s += "    let dot = |w: &[f32], x: &[f32]| -> f32 { w.iter().zip(x).map(|(a, b)| a * b).sum() };\n";
@@ -203,11 +248,20 @@ pub fn python(p: &ProgramActor, env_name: &str) -> Result<String> {
         if gru { v.k } else { 0 }
     );
     let _ = writeln!(s, "    D, A, K = {}, {}, {}", v.d, v.a, v.k);
-    let names = if gru { ["W_IH", "B_IH", "W_HH", "B_HH", "READ_A", "READ_B"].as_slice() } else { ["COND_W", "COND_B"].as_slice() };
+    let names = if gru {
+        ["W_IH", "B_IH", "W_HH", "B_HH", "READ_A", "READ_B"].as_slice()
+    } else {
+        ["COND_W", "COND_B"].as_slice()
+    };
     for (name, vals) in names.iter().zip(&v.cond) {
         let _ = writeln!(s, "    {name} = [{}]", list(vals));
     }
-    for (name, vals) in [("THEN_W", &v.then_w), ("THEN_B", &v.then_b), ("ELSE_W", &v.else_w), ("ELSE_B", &v.else_b)] {
+    for (name, vals) in [
+        ("THEN_W", &v.then_w),
+        ("THEN_B", &v.then_b),
+        ("ELSE_W", &v.else_w),
+        ("ELSE_B", &v.else_b),
+    ] {
         let _ = writeln!(s, "    {name} = [{}]", list(vals));
     }
     s += "\n    def dot(w, start):\n        return sum(w[start + t] * obs[t] for t in range(D))\n\n";
@@ -235,7 +289,10 @@ mod tests {
     #[test]
     fn affine_drops_tiny_weights_and_signs_terms() {
         let names: Vec<String> = ["top_A", "top_B", "top_C"].map(String::from).to_vec();
-        assert_eq!(affine(&[3.1, 0.001, -2.9], 0.2, &names), "3.10·top_A − 2.90·top_C + 0.20");
+        assert_eq!(
+            affine(&[3.1, 0.001, -2.9], 0.2, &names),
+            "3.10·top_A − 2.90·top_C + 0.20"
+        );
         assert_eq!(affine(&[-1.0, 0.0, 0.0], 0.0, &names), "−1.00·top_A");
         assert_eq!(affine(&[0.0, 0.0, 0.0], 0.0, &names), "0");
     }
