@@ -73,7 +73,14 @@ pub fn program(dir: &Path, format: Format) -> Result<()> {
     };
     let env = parse_variants(&meta.env).map_err(|e| user_error(e.to_string()))?[0].make();
     let text = match format {
-        Format::Text => print::text(program, &env.feature_names(), env.action_names())?,
+        Format::Text => {
+            let v = meta
+                .search_distribution
+                .as_deref()
+                .map(print::distribution_line)
+                .unwrap_or_default();
+            v + &print::text(program, &env.feature_names(), env.action_names())?
+        }
         Format::Rust | Format::Python if program.shape().depths.len() > 1 => {
             return Err(user_error(format!(
                 "{}: the run stopped before extraction (a search graph); only extracted programs export",

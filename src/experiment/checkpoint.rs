@@ -36,6 +36,9 @@ pub struct CheckpointMeta {
     pub seed: u64,
     pub policy: PolicySpec,
     pub critic_hidden: Vec<usize>,
+    /// For an extracted program: the architecture distribution v over depths 1… at extraction.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub search_distribution: Option<Vec<f32>>,
 }
 
 impl CheckpointMeta {
@@ -60,6 +63,7 @@ impl CheckpointMeta {
             seed,
             policy,
             critic_hidden: critic_hidden.to_vec(),
+            search_distribution: None,
         }
     }
 

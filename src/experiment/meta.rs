@@ -66,8 +66,9 @@ pub struct Iteration {
     pub meta_lr: f64,
     /// The inner run's last rollout.
     pub last_rollout: RolloutStats,
-    /// Set on the iteration where the program was extracted: its depth.
-    pub extracted: Option<usize>,
+    /// Set on the iteration where the program was extracted: its depth and the architecture
+    /// distribution v it was chosen from.
+    pub extracted: Option<(usize, Vec<f32>)>,
 }
 
 /// Reptile over the training `variants` for `steps` environment steps in all.
@@ -96,8 +97,9 @@ pub fn reptile(
     for it in 0..n {
         let mut extracted = None;
         if it == search_until && searching(&actor) {
-            let program = actor.program().expect("a program").extract(None, &mut rng)?;
-            extracted = Some(program.shape().depths[0]);
+            let graph = actor.program().expect("a program");
+            let program = graph.extract(None, &mut rng)?;
+            extracted = Some((program.shape().depths[0], graph.depth_distribution()));
             actor = AnyActor::Program(program);
             // A fresh critic for the extracted program.
             critic = crate::policy::critic(

@@ -197,7 +197,7 @@ fn run_one(p: &RunPlan, dir: &Path, few_shot: u64, bar: &ProgressBar) -> Result<
         std::fs::remove_dir_all(dir).with_context(|| format!("removing unfinished {}", dir.display()))?;
     }
     let summary = train(&p.cfg, dir, bar)?;
-    let (_, mut actor, critic) = checkpoint::load(dir)?;
+    let (meta, mut actor, critic) = checkpoint::load(dir)?;
     let base = 1000 * p.cfg.seed;
     let variants = eval_variants(p.family);
     let zero_shot = variants
@@ -225,7 +225,12 @@ fn run_one(p: &RunPlan, dir: &Path, few_shot: u64, bar: &ProgressBar) -> Result<
         Some(prog) => {
             let env = variants[0].make();
             use crate::env::Env;
-            Some(print::text(prog, &env.feature_names(), env.action_names())?)
+            let v = meta
+                .search_distribution
+                .as_deref()
+                .map(print::distribution_line)
+                .unwrap_or_default();
+            Some(v + &print::text(prog, &env.feature_names(), env.action_names())?)
         }
         None => None,
     };

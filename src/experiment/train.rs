@@ -172,16 +172,19 @@ fn train_single(cfg: &TrainConfig, out: &Path, bar: &ProgressBar) -> Result<Trai
     writeln!(timing, "update,steps,seconds,steps_per_s,rollout_s,update_s")?;
     let start = Instant::now();
     let mut last_return = f64::NAN;
-    let save = |ppo: &Ppo<AnyActor>| {
-        let meta = CheckpointMeta::new(
+    let mut search_v: Option<Vec<f32>> = None;
+    let save = |ppo: &Ppo<AnyActor>, search_v: &Option<Vec<f32>>| {
+        let spec_now = ppo.actor.spec();
+        let mut meta = CheckpointMeta::new(
             cfg.method.name(),
             &cfg.env,
             &spec,
             ppo.steps_done(),
             cfg.seed,
-            ppo.actor.spec(),
+            spec_now,
             &cfg.ppo.hidden,
         );
+        meta.search_distribution = search_v.clone();
         checkpoint::save(out, &meta, &ppo.actor, &ppo.critic)
     };
     while ppo.steps_done() < cfg.steps {
@@ -191,17 +194,21 @@ fn train_single(cfg: &TrainConfig, out: &Path, bar: &ProgressBar) -> Result<Trai
         let u = bilevel_update(&mut ppo)?;
         let t2 = Instant::now();
         if ppo.actor.program().is_some_and(|p| p.shape().depths.len() > 1) && ppo.steps_done() >= search_until {
-            let program = ppo
-                .actor
-                .program()
-                .expect("a program")
-                .extract(None, &mut extract_rng)?;
-            bar.println(format!(
+            let graph = ppo.actor.program().expect("a program");
+            let program = graph.extract(None, &mut extract_rng)?;
+            search_v = Some(graph.depth_distribution());
+            let msg = format!(
                 "search done after {} steps: v = {}; extracted the depth-{} program",
                 ppo.steps_done(),
                 format_distribution(&ppo.actor),
                 program.shape().depths[0]
-            ));
+            );
+            // A hidden bar (no terminal) drops println: say it on stderr instead.
+            if bar.is_hidden() {
+                eprintln!("{msg}")
+            } else {
+                bar.println(msg)
+            }
             ppo.replace_actor(AnyActor::Program(program))?;
         }
         if r.episodes > 0 {
@@ -228,7 +235,7 @@ fn train_single(cfg: &TrainConfig, out: &Path, bar: &ProgressBar) -> Result<Trai
         if interrupted() {
             metrics.flush()?;
             timing.flush()?;
-            save(&ppo)?;
+            save(&ppo, &search_v)?;
             return Err(Interrupted {
                 dir: out.display().to_string(),
                 steps,
@@ -238,7 +245,7 @@ fn train_single(cfg: &TrainConfig, out: &Path, bar: &ProgressBar) -> Result<Trai
     }
     metrics.flush()?;
     timing.flush()?;
-    save(&ppo)?;
+    save(&ppo, &search_v)?;
     Ok(TrainSummary {
         steps: ppo.steps_done(),
         seconds: start.elapsed().as_secs_f64(),
@@ -255,6 +262,7 @@ fn train_reptile(cfg: &TrainConfig, out: &Path, bar: &ProgressBar) -> Result<Tra
     let start = Instant::now();
     let mut last = (0u64, f64::NAN);
     let mut io_error = None;
+    let mut search_v = None;
     let (actor, critic) = crate::experiment::meta::reptile(
         &policy_spec(cfg),
         &variants,
@@ -269,7 +277,10 @@ fn train_reptile(cfg: &TrainConfig, out: &Path, bar: &ProgressBar) -> Result<Tra
             } else {
                 0.0
             };
-            let depth = it.extracted.map_or(String::new(), |d| d.to_string());
+            let depth = it.extracted.as_ref().map_or(String::new(), |(d, _)| d.to_string());
+            if let Some((_, v)) = &it.extracted {
+                search_v = Some(v.clone());
+            }
             let row = format!(
                 "{},{},{},{},{},{},{success},{},{depth},{}",
                 it.index,
@@ -281,7 +292,8 @@ fn train_reptile(cfg: &TrainConfig, out: &Path, bar: &ProgressBar) -> Result<Tra
                 it.meta_lr,
                 format_distribution(actor)
             );
-            if let Err(e) = writeln!(metrics, "{row}") {
+            // Flushed per meta-iteration: one line every inner run, so a long run can be watched.
+            if let Err(e) = writeln!(metrics, "{row}").and_then(|_| metrics.flush()) {
                 io_error.get_or_insert(e);
             }
             last = (it.steps, r.mean_return);

@@ -183,6 +183,16 @@ pub fn text(p: &ProgramActor, features: &[String], actions: &[&str]) -> Result<S
     Ok(out)
 }
 
+/// The comment line naming the architecture distribution v a program was extracted from.
+pub fn distribution_line(v: &[f32]) -> String {
+    let v: Vec<String> = v
+        .iter()
+        .enumerate()
+        .map(|(d, p)| format!("depth {}: {p:.3}", d + 1))
+        .collect();
+    format!("// architecture distribution v at extraction: [{}]\n", v.join(", "))
+}
+
 fn list(xs: &[f32]) -> String {
     xs.iter().map(|x| format!("{x:e}")).collect::<Vec<_>>().join(", ")
 }
