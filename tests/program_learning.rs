@@ -106,7 +106,11 @@ fn assert_prl_solves(env: &'static str, steps: u64, seeds: &[u64], extra: &[&str
             .and_then(|l| l.split(',').nth(2).map(|s| s.parse().unwrap()))
             .unwrap();
         let text = output(&["program", dir]);
-        let header = text.lines().next().unwrap_or_default().to_string();
+        // The first line names v at extraction; the program's own header follows.
+        let mut lines = text.lines();
+        let v_line = lines.next().unwrap_or_default().to_string();
+        assert!(v_line.starts_with("// architecture distribution v at extraction: [depth 1: "), "{v_line}");
+        let header = lines.next().unwrap_or_default().to_string();
         eprintln!(
             "{env} seed {}: greedy mean steps {steps_taken}, success {success} ({seconds:.1} s); {header}",
             r.seed
