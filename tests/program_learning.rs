@@ -109,7 +109,10 @@ fn assert_prl_solves(env: &'static str, steps: u64, seeds: &[u64], extra: &[&str
         // The first line names v at extraction; the program's own header follows.
         let mut lines = text.lines();
         let v_line = lines.next().unwrap_or_default().to_string();
-        assert!(v_line.starts_with("// architecture distribution v at extraction: [depth 1: "), "{v_line}");
+        assert!(
+            v_line.starts_with("// architecture distribution v at extraction: [depth 1: "),
+            "{v_line}"
+        );
         let header = lines.next().unwrap_or_default().to_string();
         eprintln!(
             "{env} seed {}: greedy mean steps {steps_taken}, success {success} ({seconds:.1} s); {header}",
