@@ -80,6 +80,7 @@ pub fn reptile(
     seed: u64,
     ppo: &PpoConfig,
     rcfg: &ReptileConfig,
+    uniform_depth_prior: bool,
     mut on_iteration: impl FnMut(&Iteration, &AnyActor),
     mut on_update: impl FnMut(u64),
 ) -> Result<(AnyActor, Mlp)> {
@@ -87,6 +88,9 @@ pub fn reptile(
     let n = rcfg.meta_iterations;
     let inner = (steps / n as u64).max(ppo.buffer_size as u64);
     let (mut actor, mut critic) = build(policy, &variants[0].make(), &ppo.hidden, seed)?;
+    if uniform_depth_prior && let Some(p) = actor.program_mut() {
+        p.set_uniform_depth_prior()?;
+    }
     let searching = |a: &AnyActor| a.program().is_some_and(|p| p.shape().depths.len() > 1);
     // Programs: the first half of the meta-iterations is the search (SPEC §3.2).
     let search_until = if searching(&actor) { n.div_ceil(2) } else { 0 };

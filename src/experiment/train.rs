@@ -156,7 +156,12 @@ fn train_single(cfg: &TrainConfig, out: &Path, bar: &ProgressBar) -> Result<Trai
     let spec = EnvSpec::parse(&cfg.env).map_err(|e| user_error(e.to_string()))?;
     let env = spec.make();
     let policy = policy_spec(cfg);
-    let (actor, critic) = build(&policy, &env, &cfg.ppo.hidden, cfg.seed)?;
+    let (mut actor, critic) = build(&policy, &env, &cfg.ppo.hidden, cfg.seed)?;
+    if cfg.program.uniform_depth_prior
+        && let Some(p) = actor.program_mut()
+    {
+        p.set_uniform_depth_prior()?;
+    }
     // Programmatic policies search (bilevel) for this many steps, then extract d* and fine-tune.
     let search_until = if cfg.method.is_program() {
         (cfg.steps as f64 * cfg.program.search_fraction) as u64
@@ -270,6 +275,7 @@ fn train_reptile(cfg: &TrainConfig, out: &Path, bar: &ProgressBar) -> Result<Tra
         cfg.seed,
         &cfg.ppo,
         &cfg.reptile,
+        cfg.program.uniform_depth_prior,
         |it, actor| {
             let r = &it.last_rollout;
             let success = if r.episodes > 0 {

@@ -35,6 +35,10 @@ pub struct ProgramConfig {
     /// Fraction of the steps spent on the bilevel search before the program is extracted.
     #[arg(long, default_value_t = 0.5)]
     pub search_fraction: f64,
+    /// Start the search from a uniform v over depths instead of SPEC's all-zero stop/continue
+    /// logits (v = ½, ¼, ⅛, …), which favour the shallowest program.
+    #[arg(long, default_value_t = false, action = clap::ArgAction::Set)]
+    pub uniform_depth_prior: bool,
 }
 
 crate::clap_defaults!(ProgramConfig);
@@ -194,6 +198,21 @@ impl ProgramActor {
     /// The architecture distribution v over [`ProgramShape::depths`].
     pub fn depth_distribution(&self) -> Vec<f32> {
         self.fast.log_v.iter().map(|l| l.exp()).collect()
+    }
+
+    /// Set the stop/continue logits so that v is uniform over the depths: stop at the d-th of
+    /// the E depths with probability 1/(E − d + 1).
+    pub fn set_uniform_depth_prior(&mut self) -> Result<()> {
+        let Some(arch) = &self.arch else { return Ok(()) };
+        let e = self.shape.depths.len();
+        let logits: Vec<f32> = (0..e - 1)
+            .flat_map(|d| {
+                let stop = 1.0 / (e - d) as f32;
+                [stop.ln(), (1.0 - stop).ln()]
+            })
+            .collect();
+        arch.set(&Tensor::from_slice(&logits, (e - 1, 2), arch.device())?)?;
+        self.sync()
     }
 
     /// The most likely depth d* = argmax v.
@@ -439,6 +458,12 @@ mod tests {
         // All logits 0: stop with probability 1/2 at each of depths 1…4, depth 5 takes the rest.
         let want = [0.5, 0.25, 0.125, 0.0625, 0.0625];
         assert!(v.iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-6), "{v:?}");
+        actor.set_uniform_depth_prior().unwrap();
+        assert!(
+            actor.depth_distribution().iter().all(|v| (v - 0.2).abs() < 1e-6),
+            "{:?}",
+            actor.depth_distribution()
+        );
         // Make depth 3 certain: continue at 1, 2; stop at 3.
         actor
             .arch_params()
