@@ -193,6 +193,27 @@ pub fn distribution_line(v: &[f32]) -> String {
     format!("// architecture distribution v at extraction: [{}]\n", v.join(", "))
 }
 
+/// The named constant arrays an export embeds, in the order its code reads them.
+fn constants(v: &Values, gru: bool) -> Vec<(&'static str, &[f32])> {
+    let cond_names: &[&'static str] = if gru {
+        &["W_IH", "B_IH", "W_HH", "B_HH", "READ_A", "READ_B"]
+    } else {
+        &["COND_W", "COND_B"]
+    };
+    let mut out: Vec<(&'static str, &[f32])> = cond_names
+        .iter()
+        .copied()
+        .zip(v.cond.iter().map(Vec::as_slice))
+        .collect();
+    out.extend([
+        ("THEN_W", &v.then_w[..]),
+        ("THEN_B", &v.then_b[..]),
+        ("ELSE_W", &v.else_w[..]),
+        ("ELSE_B", &v.else_b[..]),
+    ]);
+    out
+}
+
 fn list(xs: &[f32]) -> String {
     xs.iter().map(|x| format!("{x:e}")).collect::<Vec<_>>().join(", ")
 }
@@ -211,20 +232,7 @@ pub fn rust(p: &ProgramActor, env_name: &str) -> Result<String> {
         k = v.k,
         state = if gru { v.k } else { 0 }
     );
-    let names = if gru {
-        ["W_IH", "B_IH", "W_HH", "B_HH", "READ_A", "READ_B"].as_slice()
-    } else {
-        ["COND_W", "COND_B"].as_slice()
-    };
-    for (name, vals) in names.iter().zip(&v.cond) {
-        let _ = writeln!(s, "    const {name}: [f32; {}] = [{}];", vals.len(), list(vals));
-    }
-    for (name, vals) in [
-        ("THEN_W", &v.then_w),
-        ("THEN_B", &v.then_b),
-        ("ELSE_W", &v.else_w),
-        ("ELSE_B", &v.else_b),
-    ] {
+    for (name, vals) in constants(&v, gru) {
         let _ = writeln!(s, "    const {name}: [f32; {}] = [{}];", vals.len(), list(vals));
     }
     s += "    let dot = |w: &[f32], x: &[f32]| -> f32 { w.iter().zip(x).map(|(a, b)| a * b).sum() };\n";
@@ -258,20 +266,7 @@ pub fn python(p: &ProgramActor, env_name: &str) -> Result<String> {
         if gru { v.k } else { 0 }
     );
     let _ = writeln!(s, "    D, A, K = {}, {}, {}", v.d, v.a, v.k);
-    let names = if gru {
-        ["W_IH", "B_IH", "W_HH", "B_HH", "READ_A", "READ_B"].as_slice()
-    } else {
-        ["COND_W", "COND_B"].as_slice()
-    };
-    for (name, vals) in names.iter().zip(&v.cond) {
-        let _ = writeln!(s, "    {name} = [{}]", list(vals));
-    }
-    for (name, vals) in [
-        ("THEN_W", &v.then_w),
-        ("THEN_B", &v.then_b),
-        ("ELSE_W", &v.else_w),
-        ("ELSE_B", &v.else_b),
-    ] {
+    for (name, vals) in constants(&v, gru) {
         let _ = writeln!(s, "    {name} = [{}]", list(vals));
     }
     s += "\n    def dot(w, start):\n        return sum(w[start + t] * obs[t] for t in range(D))\n\n";
