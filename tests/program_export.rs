@@ -71,10 +71,9 @@ fn run(mut cmd: Command, stdin: &str) -> Vec<usize> {
         .collect()
 }
 
-fn scratch(name: &str) -> std::path::PathBuf {
-    let dir = std::env::temp_dir().join(format!("metaprl-export-{}-{name}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+/// A directory of the calling test's own (removed when the guard drops).
+fn scratch() -> tempfile::TempDir {
+    tempfile::Builder::new().prefix("metaprl-export-").tempdir().unwrap()
 }
 
 fn check_rust(cells: CellKind, env: &str) {
@@ -88,7 +87,8 @@ fn check_rust(cells: CellKind, env: &str) {
          println!(\"{{}}\", act(&obs, &mut h));\n    }}\n}}\n",
         print::rust(&actor, &env).unwrap()
     );
-    let dir = scratch(&format!("rs-{cells:?}"));
+    let tmp = scratch();
+    let dir = tmp.path();
     std::fs::write(dir.join("act.rs"), main).unwrap();
     let status = Command::new("rustc")
         .args(["-O", "--edition", "2021", "-o"])
@@ -110,7 +110,8 @@ fn check_python(cells: CellKind, env: &str) {
         "{}\nimport sys\nh = [0.0] * {k}\nfor line in sys.stdin:\n    print(act([float(x) for x in line.split()], h))\n",
         print::python(&actor, &env).unwrap()
     );
-    let dir = scratch(&format!("py-{cells:?}"));
+    let tmp = scratch();
+    let dir = tmp.path();
     std::fs::write(dir.join("act.py"), script).unwrap();
     let mut cmd = Command::new("python3");
     cmd.arg(dir.join("act.py"));

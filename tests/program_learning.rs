@@ -7,11 +7,13 @@
 //! DIR`. Runs are separate processes, two at a time (the machine has two cores; each run is
 //! single-threaded).
 
-use std::path::PathBuf;
+mod common;
+
 use std::process::{Child, Command, Stdio};
 use std::sync::Mutex;
 use std::time::Instant;
 
+use common::TempDir;
 use metaprl::env::EnvSpec;
 use metaprl::experiment::{checkpoint, eval::evaluate};
 use metaprl::policy::program::CellKind;
@@ -24,23 +26,12 @@ static CORES: Mutex<()> = Mutex::new(());
 struct Run {
     env: &'static str,
     seed: u64,
-    dir: PathBuf,
-}
-
-fn run_dir(env: &str, seed: u64) -> PathBuf {
-    let name = format!(
-        "metaprl-program-learning-{}-{}-{seed}",
-        std::process::id(),
-        env.replace(':', "-")
-    );
-    let dir = std::env::temp_dir().join(name);
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
+    dir: TempDir,
 }
 
 fn spawn_train(run: &Run, steps: u64, extra: &[&str]) -> Child {
     let (steps, seed) = (steps.to_string(), run.seed.to_string());
-    let dir = run.dir.to_str().unwrap();
+    let dir = run.dir.path().to_str().unwrap();
     let mut args = vec![
         "train", "--method", "prl", "--env", run.env, "--steps", &steps, "--seed", &seed, "--out", dir,
     ];
@@ -74,7 +65,7 @@ fn assert_prl_solves(env: &'static str, steps: u64, seeds: &[u64], extra: &[&str
         .map(|&seed| Run {
             env,
             seed,
-            dir: run_dir(env, seed),
+            dir: TempDir::new(&format!("{}-s{seed}", env.replace(':', "-"))),
         })
         .collect();
     for pair in runs.chunks(2) {
@@ -92,7 +83,7 @@ fn assert_prl_solves(env: &'static str, steps: u64, seeds: &[u64], extra: &[&str
     let mut printed = false;
     let mut failures = Vec::new();
     for r in &runs {
-        let dir = r.dir.to_str().unwrap();
+        let dir = r.dir.path().to_str().unwrap();
         let json: serde_json::Value = serde_json::from_str(&output(&["eval", dir, "--json"])).unwrap();
         let res = &json[0];
         let (steps_taken, success) = (
@@ -126,7 +117,7 @@ fn assert_prl_solves(env: &'static str, steps: u64, seeds: &[u64], extra: &[&str
         }
         // The checkpoint holds the extracted program (one depth, no W), of linear cells, and it
         // plays the same through the library.
-        let (meta, mut actor, _) = checkpoint::load(&r.dir).unwrap();
+        let (meta, mut actor, _) = checkpoint::load(r.dir.path()).unwrap();
         assert_eq!(meta.method, "prl");
         let p = actor.program().expect("a programmatic policy");
         assert_eq!(p.shape().depths.len(), 1, "{env} seed {}: not extracted", r.seed);
@@ -158,9 +149,6 @@ fn assert_prl_solves(env: &'static str, steps: u64, seeds: &[u64], extra: &[&str
         "{env} after {steps} steps, not solved optimally: {}",
         failures.join("; ")
     );
-    for r in &runs {
-        let _ = std::fs::remove_dir_all(&r.dir);
-    }
 }
 
 /// Hanoi-2 (optimum 3 moves) with the paper's defaults (SPEC §3.1) and 100k steps.

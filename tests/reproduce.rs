@@ -1,14 +1,12 @@
 //! `metaprl reproduce`: the same seed gives a byte-identical eval.csv with one or two jobs, and
 //! a second invocation resumes, redoing only unfinished runs.
 
-use std::path::{Path, PathBuf};
+mod common;
+
+use std::path::Path;
 use std::process::Command;
 
-fn out_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("metaprl-reproduce-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
-}
+use common::TempDir;
 
 fn reproduce(out: &Path, jobs: &str) {
     let status = Command::new(env!("CARGO_BIN_EXE_metaprl"))
@@ -30,9 +28,10 @@ fn reproduce(out: &Path, jobs: &str) {
 
 #[test]
 fn deterministic_across_jobs_and_resumable() {
-    let (a, b) = (out_dir("a"), out_dir("b"));
-    reproduce(&a, "1");
-    reproduce(&b, "2");
+    let (a, b) = (TempDir::new("a"), TempDir::new("b"));
+    let (a, b) = (a.path(), b.path());
+    reproduce(a, "1");
+    reproduce(b, "2");
     let csv = std::fs::read_to_string(a.join("eval.csv")).unwrap();
     assert_eq!(
         csv,
@@ -66,7 +65,7 @@ fn deterministic_across_jobs_and_resumable() {
         .modified()
         .unwrap();
     std::thread::sleep(std::time::Duration::from_millis(20));
-    reproduce(&a, "2");
+    reproduce(a, "2");
     assert_eq!(
         std::fs::metadata(&kept).unwrap().modified().unwrap(),
         kept_time,
@@ -84,6 +83,4 @@ fn deterministic_across_jobs_and_resumable() {
         csv,
         "resuming changed the results"
     );
-    let _ = std::fs::remove_dir_all(&a);
-    let _ = std::fs::remove_dir_all(&b);
 }

@@ -253,9 +253,9 @@ mod tests {
     fn resolve_with(args: &[&str], file: Option<&str>) -> Result<TrainConfig> {
         let matches = Cli::command().try_get_matches_from(std::iter::once("x").chain(args.iter().copied()))?;
         let cli = Cli::from_arg_matches(&matches)?;
-        let dir = std::env::temp_dir().join(format!("metaprl-config-{}", std::process::id()));
-        std::fs::create_dir_all(&dir)?;
-        let path = dir.join(format!("c{}.toml", args.len()));
+        // A directory of this call's own: tests run in parallel.
+        let dir = tempfile::tempdir()?;
+        let path = dir.path().join("config.toml");
         if let Some(text) = file {
             std::fs::write(&path, text)?;
         }

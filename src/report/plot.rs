@@ -143,8 +143,8 @@ mod tests {
 
     #[test]
     fn writes_png_and_svg() {
-        let dir = std::env::temp_dir().join(format!("metaprl-plot-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path();
         render(&dir.join("hanoi")).unwrap();
         let png = std::fs::read(dir.join("hanoi.png")).unwrap();
         assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
@@ -159,7 +159,6 @@ mod tests {
         steps_figure(&dir.join("opt"), "t", "number of stars", &[], &optimum, 20.0).unwrap();
         let svg = std::fs::read_to_string(dir.join("opt.svg")).unwrap();
         assert!(svg.contains("optimum"));
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
