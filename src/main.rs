@@ -174,6 +174,8 @@ fn main() -> ExitCode {
     };
     match run(args, &matches) {
         Ok(()) => ExitCode::SUCCESS,
+        // The reader of our output went away (`metaprl solve hanoi:12 | head`): quietly done.
+        Err(e) if e.is::<cli::out::BrokenPipe>() => ExitCode::SUCCESS,
         Err(e) if e.is::<metaprl::experiment::train::Interrupted>() => {
             eprintln!("{e}");
             ExitCode::from(130)

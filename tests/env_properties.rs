@@ -15,7 +15,9 @@
 
 use std::collections::HashSet;
 
-use metaprl::env::{AnyEnv, CartPole, Env, EnvSpec, Hanoi, Hiking, Stacking, Step, episode_seed};
+use metaprl::env::{
+    AnyEnv, CartPole, Env, EnvSpec, Goal, Hanoi, Hiking, Layout, ROUTE, Stacking, Step, TRAIL_SLOTS, episode_seed,
+};
 use proptest::prelude::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -106,16 +108,25 @@ impl Rules for Hanoi {
         let disc = expect[s].pop().expect("source has a disc");
         expect[d].push(disc);
         assert_eq!(a, expect, "hanoi:{n} action {action} from {b:?}");
-        let complete = a[1].len() == n;
+        // Goal any: the tower on B or C; goal b: on B (SPEC §1.1).
+        let any = self.goal() == Goal::Any;
+        let complete = a[1].len() == n || (any && a[2].len() == n);
         let rest: Vec<usize> = (1..n).rev().collect();
-        let subgoal = if n >= 2 && a[2] == rest {
-            if a[0] == [n] {
+        let alone = |p: usize| a[p] == [n];
+        let subgoal = if n < 2 {
+            None
+        } else if any {
+            if alone(0) && (a[1] == rest || a[2] == rest) {
                 Some(0)
-            } else if a[1] == [n] {
+            } else if (alone(1) && a[2] == rest) || (alone(2) && a[1] == rest) {
                 Some(1)
             } else {
                 None
             }
+        } else if a[2] == rest && alone(0) {
+            Some(0)
+        } else if a[2] == rest && alone(1) {
+            Some(1)
         } else {
             None
         };
@@ -132,7 +143,7 @@ impl Rules for Hanoi {
         );
         assert_eq!(
             step.terminated, complete,
-            "hanoi:{n} terminates exactly when every disc is on B"
+            "hanoi:{n} terminates exactly when every disc is on the goal peg(s)"
         );
     }
 }
@@ -154,6 +165,25 @@ impl Rules for Stacking {
             k,
             "{k} plates on the table"
         );
+        // Route layouts: the plates on route cells, largest first along the route; nested on
+        // the first k route cells (SPEC §1.2).
+        let on_route: Vec<u8> = ROUTE
+            .iter()
+            .map(|&c| self.table()[c as usize])
+            .filter(|&p| p > 0)
+            .collect();
+        match self.layout() {
+            Layout::Route => assert_eq!(on_route, (1..=k as u8).rev().collect::<Vec<_>>()),
+            Layout::RouteNested => {
+                let want: Vec<u8> = ROUTE
+                    .iter()
+                    .enumerate()
+                    .map(|(i, _)| (k as u8).saturating_sub(i as u8))
+                    .collect();
+                assert_eq!(ROUTE.map(|c| self.table()[c as usize]).to_vec(), want);
+            }
+            _ => {}
+        }
     }
 
     fn check_state(&self, k: usize, obs: &[f32]) {
@@ -254,6 +284,14 @@ impl Rules for Hiking {
     fn check_reset(&self, m: usize) {
         assert_eq!(self.position(), (0, 0), "the character starts at row 0, column 0");
         assert_eq!(self.stars_left(), m, "hiking:{m} starts with {m} stars");
+        // Trail layouts: the stars on trail slots; nested on the first m (SPEC §1.3).
+        let obs = self.observation();
+        let stars: Vec<u8> = (0..100u8).filter(|&c| obs[c as usize] == 1.0).collect();
+        match self.layout() {
+            Layout::Trail => assert!(stars.iter().all(|c| TRAIL_SLOTS.contains(c)), "{stars:?}"),
+            Layout::TrailNested => assert_eq!(stars, TRAIL_SLOTS[..m]),
+            _ => {}
+        }
     }
 
     fn check_state(&self, m: usize, obs: &[f32]) {
@@ -558,16 +596,24 @@ fn drive<E: Rules>(env: &mut E, size: usize, seed: u64, actions: &[u8], prefixes
     stats
 }
 
-/// Every variant's spec string: hanoi 1–12, stacking 1–8 and hiking 1–10 (fixed and random),
-/// cartpole.
+/// Every variant's spec string: hanoi 1–12 (both goals), stacking 1–8 (every layout), hiking
+/// 1–10 (1–8 on the trail), cartpole.
 fn all_specs() -> Vec<String> {
     let mut specs: Vec<String> = (1..=12).map(|n| format!("hanoi:{n}")).collect();
-    for layout in ["", ":random"] {
+    specs.extend((1..=12).map(|n| format!("hanoi:{n}:b")));
+    for layout in ["", ":route-nested", ":fixed", ":random"] {
         specs.extend((1..=8).map(|k| format!("stacking:{k}{layout}")));
-        specs.extend((1..=10).map(|m| format!("hiking:{m}{layout}")));
+    }
+    for (layout, most) in [("", 8), (":trail-nested", 8), (":fixed", 10), (":random", 10)] {
+        specs.extend((1..=most).map(|m| format!("hiking:{m}{layout}")));
     }
     specs.push("cartpole".into());
     specs
+}
+
+/// Whether a spec's layout is drawn from the episode seed.
+fn seeded(spec: &str) -> bool {
+    EnvSpec::parse(spec).unwrap().layout.from_seed() || spec == "cartpole"
 }
 
 fn make(spec: &str) -> (AnyEnv, usize) {
@@ -592,19 +638,18 @@ proptest! {
     #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
 
     #[test]
-    fn hanoi_random_play(n in 1usize..=12, seed in any::<u64>(), actions in actions(), prefixes in prefixes()) {
-        drive_spec(&format!("hanoi:{n}"), seed, &actions, &prefixes);
+    fn hanoi_random_play(n in 1usize..=12, goal in prop::sample::select(vec!["", ":b"]), seed in any::<u64>(), actions in actions(), prefixes in prefixes()) {
+        drive_spec(&format!("hanoi:{n}{goal}"), seed, &actions, &prefixes);
     }
 
     #[test]
-    fn stacking_random_play(k in 1usize..=8, random in any::<bool>(), seed in any::<u64>(), actions in actions(), prefixes in prefixes()) {
-        let layout = if random { ":random" } else { "" };
+    fn stacking_random_play(k in 1usize..=8, layout in prop::sample::select(vec!["", ":route-nested", ":fixed", ":random"]), seed in any::<u64>(), actions in actions(), prefixes in prefixes()) {
         drive_spec(&format!("stacking:{k}{layout}"), seed, &actions, &prefixes);
     }
 
     #[test]
-    fn hiking_random_play(m in 1usize..=10, random in any::<bool>(), seed in any::<u64>(), actions in actions(), prefixes in prefixes()) {
-        let layout = if random { ":random" } else { "" };
+    fn hiking_random_play(m in 1usize..=10, layout in prop::sample::select(vec!["", ":trail-nested", ":fixed", ":random"]), seed in any::<u64>(), actions in actions(), prefixes in prefixes()) {
+        let layout = if m > 8 && !matches!(layout, ":fixed" | ":random") { ":random" } else { layout };
         drive_spec(&format!("hiking:{m}{layout}"), seed, &actions, &prefixes);
     }
 
@@ -681,22 +726,28 @@ fn layouts_and_seeds() {
         env.reset(0, &mut obs);
         assert_eq!(bits(&obs), starts[0], "{spec}: the same seed gives the same start");
         let distinct = starts.iter().collect::<HashSet<_>>().len();
-        if spec.ends_with(":random") || spec == "cartpole" {
-            assert!(distinct >= 6, "{spec}: only {distinct} distinct starts in 12 seeds");
+        let parsed = EnvSpec::parse(&spec).unwrap();
+        // Route and trail layouts choose a subset of eight cells: C(8, size) starts at most.
+        let subsets = matches!(parsed.layout, Layout::Route | Layout::Trail);
+        let possible = if subsets {
+            (0..parsed.size).fold(1, |c, i| c * (8 - i) / (i + 1))
+        } else {
+            usize::MAX
+        };
+        if seeded(&spec) {
+            let want = 6.min(possible.div_ceil(2));
+            assert!(distinct >= want, "{spec}: only {distinct} distinct starts in 12 seeds");
         } else {
             assert_eq!(distinct, 1, "{spec}: a fixed layout depends on the seed");
         }
     }
 }
 
-/// Fixed layouts nest (SPEC §1.2, §1.3): variant k+1 is variant k plus one plate / star.
+/// Fixed and nested layouts nest (SPEC §1.2, §1.3): variant k+1 is variant k plus one plate / star.
 #[test]
-fn fixed_layouts_nest() {
-    for k in 1..8 {
-        let (a, b) = (
-            Stacking::new(k, Default::default()),
-            Stacking::new(k + 1, Default::default()),
-        );
+fn fixed_and_nested_layouts_nest() {
+    for (k, layout) in (1..8).flat_map(|k| [(k, Layout::Fixed), (k, Layout::RouteNested)]) {
+        let (a, b) = (Stacking::new(k, layout), Stacking::new(k + 1, layout));
         let cells = |e: &Stacking| {
             e.table()
                 .iter()
@@ -712,7 +763,10 @@ fn fixed_layouts_nest() {
             k + 1
         );
     }
-    for m in 1..10 {
+    let cases = (1..10)
+        .map(|m| (m, Layout::Fixed))
+        .chain((1..8).map(|m| (m, Layout::TrailNested)));
+    for (m, layout) in cases {
         let stars = |e: &Hiking| {
             e.observation()
                 .iter()
@@ -721,10 +775,7 @@ fn fixed_layouts_nest() {
                 .map(|(c, _)| c)
                 .collect::<HashSet<_>>()
         };
-        let (a, b) = (
-            stars(&Hiking::new(m, Default::default())),
-            stars(&Hiking::new(m + 1, Default::default())),
-        );
+        let (a, b) = (stars(&Hiking::new(m, layout)), stars(&Hiking::new(m + 1, layout)));
         assert!(a.is_subset(&b) && b.len() == a.len() + 1, "hiking {m} → {}", m + 1);
     }
 }

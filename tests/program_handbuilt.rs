@@ -152,7 +152,7 @@ const STACKING2_THEN: [usize; 5] = [DOWN, RIGHT, STACK, UP, LEFT];
 
 #[test]
 fn handbuilt_stacking1_is_optimal() {
-    let spec = EnvSpec::parse("stacking:1").unwrap();
+    let spec = EnvSpec::parse("stacking:1:fixed").unwrap();
     let mut p = stacking1_program();
     assert_eq!(p.shape().conditions(), 2);
     let r = evaluate(&mut p, &spec, 10, 0);
@@ -164,15 +164,15 @@ fn handbuilt_stacking1_is_optimal() {
 fn handbuilt_stacking2_is_optimal_on_stacking1_and_stacking2() {
     let mut p = stacking_program(&stacking2_conditions(), &STACKING2_THEN, STACK);
     assert_eq!(p.shape().depths, [6]);
-    let r2 = evaluate(&mut p, &EnvSpec::parse("stacking:2").unwrap(), 10, 0);
+    let r2 = evaluate(&mut p, &EnvSpec::parse("stacking:2:fixed").unwrap(), 10, 0);
     assert_eq!(r2.optimal_steps, Some(9.0)); // 5 moves, stack, 2 moves, stack
     assert_optimal(&r2, "depth-6 linear program");
     // Its first phase is the Stacking-1 program: the same weights solve Stacking-1.
-    let r1 = evaluate(&mut p, &EnvSpec::parse("stacking:1").unwrap(), 10, 0);
+    let r1 = evaluate(&mut p, &EnvSpec::parse("stacking:1:fixed").unwrap(), 10, 0);
     assert_optimal(&r1, "depth-6 linear program");
     // The test can fail: swap the last two then-leaves (left where up belongs) and it is not optimal.
     let mut wrong = stacking_program(&stacking2_conditions(), &[DOWN, RIGHT, STACK, LEFT, UP], STACK);
-    let r = evaluate(&mut wrong, &EnvSpec::parse("stacking:2").unwrap(), 1, 0);
+    let r = evaluate(&mut wrong, &EnvSpec::parse("stacking:2:fixed").unwrap(), 1, 0);
     assert!(
         r.success_rate < 1.0 || r.mean_steps > 9.0,
         "a wrong program was optimal: {r:?}"
@@ -230,7 +230,7 @@ fn handbuilt_rule_in_the_search_graph_survives_extraction() {
     let v = graph.depth_distribution();
     assert!(v[5] > 0.999_999, "v = {v:?}");
     assert_eq!(graph.best_depth(), 6);
-    let spec = EnvSpec::parse("stacking:2").unwrap();
+    let spec = EnvSpec::parse("stacking:2:fixed").unwrap();
     assert_optimal(&evaluate(&mut graph, &spec, 10, 0), "search graph");
     let mut program = graph.extract(None, &mut rng).unwrap();
     assert_eq!(program.shape().depths, [6]);

@@ -18,6 +18,25 @@ fn seeds(count: u64) -> impl Iterator<Item = u64> {
     })
 }
 
+/// Every layout of a family with the largest size it allows, and whether it follows the seed.
+const STACKING_LAYOUTS: [(&str, usize, bool); 4] = [
+    ("", 8, true),
+    (":route-nested", 8, false),
+    (":fixed", 8, false),
+    (":random", 8, true),
+];
+const HIKING_LAYOUTS: [(&str, usize, bool); 4] = [
+    ("", 8, true),
+    (":trail-nested", 8, false),
+    (":fixed", 10, false),
+    (":random", 10, true),
+];
+
+/// The seeds to try for a layout: many where the seed places things, one where it does not.
+fn layout_seeds(seeded: bool, count: u64) -> Vec<u64> {
+    if seeded { seeds(count).collect() } else { vec![0] }
+}
+
 fn make(spec: &str) -> AnyEnv {
     EnvSpec::parse(spec).unwrap_or_else(|e| panic!("{spec}: {e}")).make()
 }
@@ -123,45 +142,41 @@ fn bfs_check(spec: &str, seed: u64) -> u32 {
 
 #[test]
 fn hanoi_plans_are_optimal_and_earn_the_predicted_return() {
-    for n in 1..=10 {
-        let subgoals = if n >= 2 { 2 } else { 0 };
-        let opt = replay_plan(&mut make(&format!("hanoi:{n}")), 0, subgoals, &format!("hanoi:{n}"));
-        assert_eq!(opt, (1 << n) - 1, "hanoi:{n}: 2^n − 1");
+    for goal in ["", ":b"] {
+        for n in 1..=10 {
+            let subgoals = if n >= 2 { 2 } else { 0 };
+            let spec = format!("hanoi:{n}{goal}");
+            let opt = replay_plan(&mut make(&spec), 0, subgoals, &spec);
+            assert_eq!(opt, (1 << n) - 1, "{spec}: 2^n − 1");
+        }
     }
 }
 
 #[test]
 fn stacking_plans_are_optimal_and_earn_the_predicted_return() {
-    for k in 1..=8u32 {
-        let subgoals = k.saturating_sub(2);
-        replay_plan(
-            &mut make(&format!("stacking:{k}")),
-            0,
-            subgoals,
-            &format!("stacking:{k}"),
-        );
-        for seed in seeds(20) {
-            replay_plan(
-                &mut make(&format!("stacking:{k}:random")),
-                seed,
-                subgoals,
-                &format!("stacking:{k}:random seed {seed}"),
-            );
+    for (layout, most, seeded) in STACKING_LAYOUTS {
+        for k in 1..=most as u32 {
+            let spec = format!("stacking:{k}{layout}");
+            for seed in layout_seeds(seeded, 20) {
+                replay_plan(
+                    &mut make(&spec),
+                    seed,
+                    k.saturating_sub(2),
+                    &format!("{spec} seed {seed}"),
+                );
+            }
         }
     }
 }
 
 #[test]
 fn hiking_plans_are_optimal_and_earn_the_predicted_return() {
-    for m in 1..=10u32 {
-        replay_plan(&mut make(&format!("hiking:{m}")), 0, m - 1, &format!("hiking:{m}"));
-        for seed in seeds(20) {
-            replay_plan(
-                &mut make(&format!("hiking:{m}:random")),
-                seed,
-                m - 1,
-                &format!("hiking:{m}:random seed {seed}"),
-            );
+    for (layout, most, seeded) in HIKING_LAYOUTS {
+        for m in 1..=most as u32 {
+            let spec = format!("hiking:{m}{layout}");
+            for seed in layout_seeds(seeded, 20) {
+                replay_plan(&mut make(&spec), seed, m - 1, &format!("{spec} seed {seed}"));
+            }
         }
     }
 }
@@ -171,7 +186,11 @@ fn hiking_plans_are_optimal_and_earn_the_predicted_return() {
 #[test]
 fn stacking_optimum_is_the_manhattan_route() {
     for k in 1..=8 {
-        for (layout, seed) in std::iter::once((Layout::Fixed, 0)).chain(seeds(20).map(|s| (Layout::Random, s))) {
+        let layouts = [Layout::Fixed, Layout::RouteNested, Layout::Random, Layout::Route];
+        let cases = layouts
+            .into_iter()
+            .flat_map(|l| layout_seeds(l.from_seed(), 20).into_iter().map(move |s| (l, s)));
+        for (layout, seed) in cases {
             let mut env = Stacking::new(k, layout);
             let mut obs = vec![0.0; env.obs_dim()];
             env.reset(seed, &mut obs);
@@ -199,6 +218,7 @@ fn stacking_optimum_is_the_manhattan_route() {
 fn bfs_confirms_hanoi_optima() {
     for n in 1..=5 {
         assert_eq!(bfs_check(&format!("hanoi:{n}"), 0), (1 << n) - 1);
+        assert_eq!(bfs_check(&format!("hanoi:{n}:b"), 0), (1 << n) - 1);
     }
     // From six discs on, two states can share an observation (see below), which would make an
     // observation-keyed search incomplete: key by the observation and the pegs.
@@ -220,20 +240,22 @@ fn bfs_confirms_hanoi_optima() {
 
 #[test]
 fn bfs_confirms_stacking_optima() {
-    for k in 1..=8 {
-        bfs_check(&format!("stacking:{k}"), 0);
-        for seed in seeds(if k <= 4 { 6 } else { 2 }) {
-            bfs_check(&format!("stacking:{k}:random"), seed);
+    for (layout, _, seeded) in STACKING_LAYOUTS {
+        for k in 1..=8 {
+            for seed in layout_seeds(seeded, if k <= 4 { 6 } else { 2 }) {
+                bfs_check(&format!("stacking:{k}{layout}"), seed);
+            }
         }
     }
 }
 
 #[test]
 fn bfs_confirms_hiking_optima() {
-    for m in 1..=8 {
-        bfs_check(&format!("hiking:{m}"), 0);
-        for seed in seeds(if m <= 4 { 6 } else { 1 }) {
-            bfs_check(&format!("hiking:{m}:random"), seed);
+    for (layout, _, seeded) in HIKING_LAYOUTS {
+        for m in 1..=8 {
+            for seed in layout_seeds(seeded, if m <= 4 { 6 } else { 1 }) {
+                bfs_check(&format!("hiking:{m}{layout}"), seed);
+            }
         }
     }
 }
@@ -281,12 +303,22 @@ fn hand_checked_optima() {
     plan.sort_unstable();
     assert_eq!(plan, [1, 1, 3, 3, 3], "2 down, 3 right");
     // Stacking-2: then plate 1 at row 1, column 2: 2 more moves and a stack.
-    assert_eq!(make("stacking:2").optimal_steps(), Some(9));
+    assert_eq!(make("stacking:2:fixed").optimal_steps(), Some(9));
+    // Route-nested: plate k on (0,1) … plate 1 on the k-th route cell, k steps along the route
+    // and k stacks.
+    for k in 1..=8 {
+        assert_eq!(make(&format!("stacking:{k}:route-nested")).optimal_steps(), Some(2 * k));
+    }
 
     // Hiking-1: star 0 at (3, 2): 5 steps down the west bank; Hiking-2 adds star 1 at (1, 1)
     // on the way: (0,0) → (1,1) 2 steps, → (3,2) 3 steps.
-    assert_eq!(make("hiking:1").optimal_steps(), Some(5));
-    assert_eq!(make("hiking:2").optimal_steps(), Some(5));
+    assert_eq!(make("hiking:1:fixed").optimal_steps(), Some(5));
+    assert_eq!(make("hiking:2:fixed").optimal_steps(), Some(5));
+    // The trail's nested optima (SPEC §1.3).
+    let trail: Vec<u32> = (1..=8)
+        .map(|m| make(&format!("hiking:{m}:trail-nested")).optimal_steps().unwrap())
+        .collect();
+    assert_eq!(trail, [1, 3, 5, 9, 12, 14, 16, 18]);
     let h = Hiking::new(2, Layout::Fixed);
     assert_eq!(h.observation()[11], 1.0, "star 1 at (1, 1)");
     assert_eq!(h.observation()[32], 1.0, "star 0 at (3, 2)");
@@ -298,13 +330,13 @@ fn fixed_optima_grow_with_the_variant() {
     let opt = |spec: String| make(&spec).optimal_steps().unwrap();
     for k in 1..8 {
         assert!(
-            opt(format!("stacking:{k}")) < opt(format!("stacking:{}", k + 1)),
+            opt(format!("stacking:{k}:fixed")) < opt(format!("stacking:{}:fixed", k + 1)),
             "stacking {k}"
         );
     }
     for m in 1..10 {
         assert!(
-            opt(format!("hiking:{m}")) <= opt(format!("hiking:{}", m + 1)),
+            opt(format!("hiking:{m}:fixed")) <= opt(format!("hiking:{}:fixed", m + 1)),
             "hiking {m}"
         );
     }

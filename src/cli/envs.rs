@@ -1,24 +1,27 @@
 //! `metaprl envs`, `show` and `solve`.
 
+use crate::cli::out::outln;
 use anyhow::{Context, Result, bail};
 use metaprl::env::{Env, EnvSpec, Family};
 
 pub fn list() -> Result<()> {
-    println!(
-        "{:<9} {:<36} {:>7} {:>7} {:>6} {:>6}  actions",
-        "family", "variants", "obs", "actions", "train", "eval"
-    );
+    outln!(
+        "{:<9} {:<60} {:>4} {:>7} {:>6} {:>6}  actions",
+        "family",
+        "variants",
+        "obs",
+        "actions",
+        "train",
+        "eval"
+    )?;
     for family in Family::ALL {
         let (lo, _) = family.sizes();
-        let env = EnvSpec {
-            family,
-            size: lo,
-            layout: Default::default(),
-        }
-        .make();
+        let env = EnvSpec::parse(&format!("{}:{lo}", family.name()))
+            .or_else(|_| EnvSpec::parse(family.name()))?
+            .make();
         let range = |(a, b): (usize, usize)| if a == 0 { "-".to_string() } else { format!("{a}-{b}") };
-        println!(
-            "{:<9} {:<36} {:>7} {:>7} {:>6} {:>6}  {}",
+        outln!(
+            "{:<9} {:<60} {:>4} {:>7} {:>6} {:>6}  {}",
             family.name(),
             family.usage(),
             env.obs_dim(),
@@ -26,10 +29,16 @@ pub fn list() -> Result<()> {
             range(family.train_sizes()),
             range(family.eval_sizes()),
             env.action_names().join(" ")
-        );
+        )?;
     }
-    println!("\nA spec names one variant (hanoi:7) or several (stacking:1-4, hiking:1,3,5).");
-    println!("Stacking and hiking take a layout: stacking:5 (fixed, nested) or stacking:5:random.");
+    outln!("\nA spec names one variant (hanoi:7) or several (stacking:1-4, hiking:1,3,5).")?;
+    outln!(
+        "The third part is Hanoi's goal (any: B or C, the default; b: B only) or a layout. Stacking: route \
+         (default; the plates on a random subset of eight route cells), route-nested (the first k route cells), \
+         fixed, random. Hiking: trail (default; the stars on a random subset of eight trail slots, at most 8 \
+         stars), trail-nested, fixed, random. The nested layouts are the figures'; fixed and random are the \
+         turn-1 layouts, on which programs trained on 1-4 cannot be expected to generalise (README)."
+    )?;
     Ok(())
 }
 
@@ -43,14 +52,14 @@ fn start(spec: &str, seed: u64) -> Result<(EnvSpec, metaprl::env::AnyEnv, Vec<f3
 
 pub fn show(spec: &str, seed: u64) -> Result<()> {
     let (spec, env, obs) = start(spec, seed)?;
-    println!(
+    outln!(
         "{spec}: observation 1x{}, {} actions, episodes truncated at {} steps",
         env.obs_dim(),
         env.n_actions(),
         env.max_episode_steps()
-    );
-    println!("\n{}", env.render());
-    println!("observation:");
+    )?;
+    outln!("\n{}", env.render())?;
+    outln!("observation:")?;
     let names = env.feature_names();
     let width = names.iter().map(|n| n.len()).max().unwrap_or(0);
     let per_line = if obs.len() > 10 { 5 } else { 3 };
@@ -60,7 +69,7 @@ pub fn show(spec: &str, seed: u64) -> Result<()> {
             .zip(chunk_obs)
             .map(|(n, v)| format!("{n:>width$} {v:>7.4}"))
             .collect();
-        println!("  {}", cells.join("   "));
+        outln!("  {}", cells.join("   "))?;
     }
     let actions: Vec<String> = env
         .action_names()
@@ -68,13 +77,13 @@ pub fn show(spec: &str, seed: u64) -> Result<()> {
         .enumerate()
         .map(|(i, a)| format!("{i} {a}"))
         .collect();
-    println!("actions: {}", actions.join(", "));
+    outln!("actions: {}", actions.join(", "))?;
     match env.optimal_steps() {
-        Some(n) => println!("optimal steps: {n}"),
-        None => println!(
+        Some(n) => outln!("optimal steps: {n}")?,
+        None => outln!(
             "optimal steps: none computed (the best return is the {}-step limit)",
             env.max_episode_steps()
-        ),
+        )?,
     }
     Ok(())
 }
@@ -93,7 +102,7 @@ pub fn solve(spec: &str, seed: u64, json: bool) -> Result<()> {
         steps += 1;
         terminated = s.terminated;
         if !json {
-            println!("{steps:>5}  {:<8} reward {:+}", names[a], s.reward);
+            outln!("{steps:>5}  {:<8} reward {:+}", names[a], s.reward)?;
         }
         if s.done() {
             break;
@@ -111,10 +120,10 @@ pub fn solve(spec: &str, seed: u64, json: bool) -> Result<()> {
             "optimal_steps": optimal,
             "terminated": terminated,
         });
-        println!("{out}");
+        outln!("{out}")?;
     } else {
-        println!("\n{}", env.render());
-        println!("optimal steps: {optimal}  return: {total}");
+        outln!("\n{}", env.render())?;
+        outln!("optimal steps: {optimal}  return: {total}")?;
     }
     Ok(())
 }

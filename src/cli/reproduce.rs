@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
+use crate::cli::out::outln;
 use anyhow::Result;
 use metaprl::env::Family;
 use metaprl::experiment::reproduce::{Profile, default_out, plan, run_all, total_steps};
@@ -43,7 +44,7 @@ pub fn reproduce(profile: Profile, envs: &[String], seeds: u64, out: Option<Path
     let results = results?;
     let wall = start.elapsed().as_secs_f64();
     write_report(&out, &plan, &results, profile, wall)?;
-    println!(
+    outln!(
         "done in {wall:.0} s: {}/eval.csv, {}/report.md, figures {}",
         out.display(),
         out.display(),
@@ -52,6 +53,6 @@ pub fn reproduce(profile: Profile, envs: &[String], seeds: u64, out: Option<Path
             .map(|f| format!("{}/{}.png", out.display(), f.name()))
             .collect::<Vec<_>>()
             .join(", ")
-    );
+    )?;
     Ok(())
 }

@@ -2,6 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
+use crate::cli::out::{out, outln};
 use anyhow::Result;
 use metaprl::env::{Env, parse_variants};
 use metaprl::experiment::config::TrainConfig;
@@ -21,7 +22,7 @@ pub fn train(cfg: &TrainConfig, out: Option<PathBuf>) -> Result<()> {
     let summary = run::train(cfg, &out, &bar);
     bar.finish_and_clear();
     let summary = summary?;
-    println!(
+    outln!(
         "trained {} on {} for {} steps in {:.1} s ({:.0} steps/s); last mean return {:.2}; saved in {}",
         cfg.method.name(),
         cfg.env,
@@ -30,7 +31,7 @@ pub fn train(cfg: &TrainConfig, out: Option<PathBuf>) -> Result<()> {
         summary.steps as f64 / summary.seconds,
         summary.last_mean_return,
         out.display()
-    );
+    )?;
     Ok(())
 }
 
@@ -48,16 +49,16 @@ pub fn eval(dir: &Path, env: Option<&str>, episodes: usize, seed: u64, json: boo
         .map(|s| eval::evaluate(&mut actor, s, episodes, seed))
         .collect();
     if json {
-        println!("{}", serde_json::to_string(&results)?);
+        outln!("{}", serde_json::to_string(&results)?)?;
     } else {
-        println!(
+        outln!(
             "{} policy from {} ({} steps on {}), greedy:",
             meta.method,
             dir.display(),
             meta.steps,
             meta.env
-        );
-        print!("{}", eval::table(&results));
+        )?;
+        out!("{}", eval::table(&results))?;
     }
     Ok(())
 }
@@ -90,6 +91,6 @@ pub fn program(dir: &Path, format: Format) -> Result<()> {
         Format::Rust => print::rust(program, &meta.env)?,
         Format::Python => print::python(program, &meta.env)?,
     };
-    print!("{text}");
+    out!("{text}")?;
     Ok(())
 }

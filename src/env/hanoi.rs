@@ -1,11 +1,12 @@
-//! Tower of Hanoi (SPEC §1.1): discs 1 (smallest) … n start on peg A, the goal is peg B.
+//! Tower of Hanoi (SPEC §1.1): discs 1 (smallest) … n start on peg A; the goal is the whole
+//! tower on another peg (B or C, the default) or on B only.
 //!
 //! Each peg is a bit set of discs (bit i = disc i+1), so a move, its validity check and the
 //! observation update are a handful of bit operations.
 
 use std::sync::OnceLock;
 
-use super::{Env, EpisodeClock, Reward, Step};
+use super::{Env, EpisodeClock, Goal, Reward, Step};
 
 const PEGS: [&str; 3] = ["A", "B", "C"];
 const ACTIONS: [&str; 6] = ["A_to_B", "A_to_C", "B_to_A", "B_to_C", "C_to_A", "C_to_B"];
@@ -18,6 +19,7 @@ const EMPTY_TOP: f32 = 2.0;
 #[derive(Clone, Debug)]
 pub struct Hanoi {
     n: usize,
+    goal: Goal,
     pegs: [u16; 3],
     /// Sub-goals (1) and (2) of SPEC §1.1 already rewarded this episode.
     reached: [bool; 2],
@@ -55,12 +57,18 @@ impl Hanoi {
     pub const MAX_DISCS: usize = 12;
     pub const OBS_DIM: usize = 9;
 
-    /// A tower of `n` discs, 1 ≤ n ≤ 12 (checked by the spec parser).
+    /// A tower of `n` discs, 1 ≤ n ≤ 12 (checked by the spec parser), goal [`Goal::Any`].
     pub fn new(n: usize) -> Self {
+        Self::with_goal(n, Goal::Any)
+    }
+
+    /// A tower of `n` discs with the given goal.
+    pub fn with_goal(n: usize, goal: Goal) -> Self {
         assert!((1..=Self::MAX_DISCS).contains(&n), "hanoi has 1 to 12 discs");
         let optimum = (1u32 << n) - 1;
         let mut env = Self {
             n,
+            goal,
             pegs: [0; 3],
             reached: [false; 2],
             clock: EpisodeClock::new(500.max(2 * optimum)),
@@ -98,29 +106,41 @@ impl Hanoi {
         obs[3 * peg..3 * peg + 3].copy_from_slice(&self.features[self.pegs[peg] as usize]);
     }
 
-    /// The bonus earned by arriving in the current state.
+    /// The goal this variant is played for.
+    pub fn goal(&self) -> Goal {
+        self.goal
+    }
+
+    /// The bonus earned by arriving in the current state (SPEC §1.1).
     #[inline]
     fn bonus(&mut self) -> (f32, bool) {
         let full = self.full();
-        if self.pegs[1] == full {
+        let [a, b, c] = self.pegs;
+        if b == full || (self.goal == Goal::Any && c == full) {
             return (Reward::COMPLETION, true);
+        }
+        if self.n < 2 {
+            return (0.0, false);
         }
         let largest = 1u16 << (self.n - 1);
         let rest = full ^ largest;
-        if self.n >= 2 && self.pegs[2] == rest {
-            let goal = if self.pegs[0] == largest {
-                0
-            } else if self.pegs[1] == largest {
-                1
-            } else {
-                2
-            };
-            if goal < 2 && !self.reached[goal] {
-                self.reached[goal] = true;
-                return (Reward::SUBGOAL, false);
+        // Sub-goal (1): disc n alone on A, the others together on another peg; (2): disc n
+        // alone on another peg, the others together on the third. Goal B: "another" is C for
+        // the others and B for disc n (the paper's Figure 1 (b), (c)).
+        let reached = match self.goal {
+            Goal::Any if a == largest && (b == rest || c == rest) => Some(0),
+            Goal::Any if (b == largest && c == rest) || (c == largest && b == rest) => Some(1),
+            Goal::B if c == rest && a == largest => Some(0),
+            Goal::B if c == rest && b == largest => Some(1),
+            _ => None,
+        };
+        match reached {
+            Some(i) if !self.reached[i] => {
+                self.reached[i] = true;
+                (Reward::SUBGOAL, false)
             }
+            _ => (0.0, false),
         }
-        (0.0, false)
     }
 
     fn plan(n: usize, from: usize, to: usize, via: usize, out: &mut Vec<usize>) {
@@ -238,6 +258,11 @@ mod tests {
         let t = 1.0 / 3.0;
         // A = [3], B = [2, 1], C = [].
         assert_eq!(obs, [t, 3.0 * t, 3.0 * t, 2.0 * t, t, 2.0 * t, 0.0, 2.0, 0.0]);
+        // Disc 3 alone on A with the others on B: sub-goal (1) for goal any, not for goal B.
+        let rewards: Vec<f32> = steps.iter().map(|s| s.reward).collect();
+        assert_eq!(rewards, [-1.0, -1.0, 9.0]);
+        assert!(steps.iter().all(|s| !s.done()));
+        let (_, steps) = play(&mut Hanoi::with_goal(3, Goal::B), &[1, 0, 5]);
         assert!(steps.iter().all(|s| s.reward == -1.0 && !s.done()));
         assert_eq!(env.pegs(), [vec![3], vec![2, 1], vec![]]);
     }
@@ -294,6 +319,29 @@ mod tests {
                 truncated: false
             }
         );
+    }
+
+    #[test]
+    fn goal_any_completes_on_c_and_rewards_subgoals_on_either_peg() {
+        // Hanoi-2 to C: A→B (sub-goal 1: disc 2 alone on A, disc 1 on B), A→C (sub-goal 2:
+        // disc 2 alone on C, disc 1 on B), B→C completes.
+        let mut env = Hanoi::new(2);
+        let (_, steps) = play(&mut env, &[0, 1, 3]);
+        let rewards: Vec<f32> = steps.iter().map(|s| s.reward).collect();
+        assert_eq!(rewards, [9.0, 9.0, 99.0]);
+        assert!(steps[2].terminated);
+        // Goal B: the same moves earn nothing and the tower on C is not the goal.
+        let mut b = Hanoi::with_goal(2, Goal::B);
+        let (mut obs, steps) = play(&mut b, &[0, 1, 3]);
+        assert!(steps.iter().all(|s| s.reward == -1.0 && !s.done()), "{steps:?}");
+        // C→A, C→B (disc 2 alone on B, disc 1 on A: not a sub-goal for B, which wants 1 on C),
+        // A→B completes.
+        let more: Vec<f32> = [4, 5, 0].iter().map(|&a| b.step(a, &mut obs).reward).collect();
+        assert_eq!(more, [-1.0, -1.0, 99.0]);
+        // Goal any: disc 2 alone on B with disc 1 on A is not sub-goal (2) either.
+        let mut any = Hanoi::new(2);
+        let (_, steps) = play(&mut any, &[1, 0, 4]);
+        assert_eq!(steps.iter().map(|s| s.reward).collect::<Vec<_>>(), [9.0, 9.0, -1.0]);
     }
 
     #[test]

@@ -1,4 +1,9 @@
 //! Hiking (SPEC §1.3): a character on a 10×10 map with water collects m stars.
+//!
+//! Layouts: `trail` (the default) puts the stars on a seeded m-subset of eight slots along one
+//! shortest path of the built-in map, so the optimal tour follows the trail for every subset and
+//! one program can play every variant; `trail-nested` uses the first m slots; `fixed` and
+//! `random` are the turn-1 layouts.
 
 use std::collections::VecDeque;
 use std::sync::{Arc, OnceLock};
@@ -32,6 +37,14 @@ S..#...~..
 .4#~~~.8.#
 ..#####.95
 ";
+
+/// The trail of the built-in map, start to end: (0,0)→(0,2), down column 2 over the (4,2)
+/// bridge to (5,2), along row 5 to (5,7), then (6,7), (6,8), down to (8,8), (9,8), (9,9). It is a
+/// shortest path (18 steps, the Manhattan distance), so every stretch of it is one too.
+pub const TRAIL: [u8; 19] = [0, 1, 2, 12, 22, 32, 42, 52, 53, 54, 55, 56, 57, 67, 68, 78, 88, 98, 99];
+/// The trail's eight star slots (0,1), (1,2), (3,2), (5,4), (5,7), (6,8), (8,8), (9,9), in trail
+/// order: the nested optima are 1, 3, 5, 9, 12, 14, 16, 18 steps.
+pub const TRAIL_SLOTS: [u8; 8] = [1, 12, 32, 54, 57, 68, 88, 99];
 
 /// A map: the terrain of every cell, the start, the fixed star ordering and the moves.
 #[derive(Debug)]
@@ -196,20 +209,23 @@ pub struct Hiking {
 impl Hiking {
     pub const MAX_STARS: usize = 10;
     pub const OBS_DIM: usize = CELLS;
+    /// Stars the trail layouts can place.
+    pub const TRAIL_SLOTS: usize = TRAIL_SLOTS.len();
 
-    /// `m` stars (1 ≤ m ≤ 10, checked by the spec parser) on the built-in map.
+    /// `m` stars (1 ≤ m ≤ 10, ≤ 8 on the trail; checked by the spec parser) on the built-in map.
     pub fn new(m: usize, layout: Layout) -> Self {
         Self::with_map(HikingMap::builtin(), m, layout)
     }
 
-    /// `m` stars on a given map.
+    /// `m` stars on a given map (the trail layouts are defined on the built-in map).
     pub fn with_map(map: Arc<HikingMap>, m: usize, layout: Layout) -> Self {
-        let most = if layout == Layout::Fixed {
-            map.fixed_star_count()
-        } else {
-            Self::MAX_STARS
+        let most = match layout {
+            Layout::Fixed => map.fixed_star_count(),
+            Layout::Trail | Layout::TrailNested => Self::TRAIL_SLOTS,
+            Layout::Random => Self::MAX_STARS,
+            Layout::Route | Layout::RouteNested => panic!("route layouts are Stacking's"),
         };
-        assert!((1..=most).contains(&m), "hiking has 1 to {most} stars on this map");
+        assert!((1..=most).contains(&m), "hiking has 1 to {most} stars in this layout");
         let mut env = Self {
             pos: map.start,
             candidates: map.reachable.clone(),
@@ -235,10 +251,24 @@ impl Hiking {
                     .partial_shuffle(&mut ChaCha8Rng::seed_from_u64(seed), self.m);
                 self.stars.extend_from_slice(chosen);
             }
+            Layout::TrailNested => self.stars.extend_from_slice(&TRAIL_SLOTS[..self.m]),
+            Layout::Trail => {
+                let mut slots = TRAIL_SLOTS;
+                let (chosen, _) = slots.partial_shuffle(&mut ChaCha8Rng::seed_from_u64(seed), self.m);
+                // In trail order, the order they are collected in.
+                chosen.sort_unstable();
+                self.stars.extend_from_slice(chosen);
+            }
+            Layout::Route | Layout::RouteNested => unreachable!("checked in Hiking::with_map"),
         }
         self.remaining = self.stars.iter().fold(0, |m, &c| m | 1u128 << c);
         self.pos = self.map.start;
         self.clock.restart();
+    }
+
+    /// Where this variant puts its stars.
+    pub fn layout(&self) -> Layout {
+        self.layout
     }
 
     /// The character's (row, column).
@@ -472,6 +502,36 @@ mod tests {
         let before = obs.clone();
         assert_eq!(env.step(1, &mut obs).reward, -2.0);
         assert_eq!(obs, before);
+    }
+
+    #[test]
+    fn trail_is_a_walkable_shortest_path_through_the_slots() {
+        let map = HikingMap::builtin();
+        let from_start = map.distances(0);
+        for (i, pair) in TRAIL.windows(2).enumerate() {
+            let (a, b) = (pair[0] as usize, pair[1] as usize);
+            assert!(map.walkable(b), "trail cell {b}");
+            assert!(b == a + 1 || b == a + SIDE, "trail steps right or down ({a} → {b})");
+            assert_eq!(from_start[b], i as u32 + 1, "trail cell {b} is at its BFS distance");
+        }
+        let nested: Vec<u32> = (1..=8)
+            .map(|m| {
+                let mut env = Hiking::new(m, Layout::TrailNested);
+                env.reset(3, &mut [0.0; CELLS]);
+                env.optimal_steps().unwrap()
+            })
+            .collect();
+        assert_eq!(nested, [1, 3, 5, 9, 12, 14, 16, 18]);
+        // Subsets: the optimum is the trail position of the last star.
+        for seed in 0..50 {
+            let mut env = Hiking::new(3, Layout::Trail);
+            let mut obs = [0.0; CELLS];
+            env.reset(seed, &mut obs);
+            let last = TRAIL_SLOTS.iter().rposition(|&c| obs[c as usize] == STAR).unwrap();
+            let pos = TRAIL.iter().position(|&c| c == TRAIL_SLOTS[last]).unwrap();
+            assert_eq!(env.optimal_steps(), Some(pos as u32), "seed {seed}");
+            assert_eq!(obs.iter().filter(|&&x| x == STAR).count(), 3);
+        }
     }
 
     #[test]

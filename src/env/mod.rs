@@ -20,9 +20,9 @@ mod vec_env;
 pub use cartpole::{CartPole, CartPoleState};
 pub use clock::{EpisodeClock, Reward};
 pub use hanoi::Hanoi;
-pub use hiking::{Hiking, HikingMap};
-pub use spec::{EnvSpec, Family, Layout, SpecError, parse_variants};
-pub use stacking::Stacking;
+pub use hiking::{Hiking, HikingMap, TRAIL, TRAIL_SLOTS};
+pub use spec::{EnvSpec, Family, Goal, Layout, SpecError, parse_variants};
+pub use stacking::{ROUTE, Stacking};
 pub use vec_env::{VecEnv, episode_seed};
 
 /// What one call to [`Env::step`] returns besides the observation.

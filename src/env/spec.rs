@@ -64,36 +64,108 @@ impl Family {
         }
     }
 
-    /// Whether plates or stars can be placed from the episode seed.
-    pub fn has_layouts(self) -> bool {
-        matches!(self, Family::Stacking | Family::Hiking)
+    /// The layouts (Stacking, Hiking) or goals (Hanoi) a variant of this family can name in the
+    /// third part of its spec, the default first.
+    pub fn options(self) -> &'static [&'static str] {
+        match self {
+            Family::Hanoi => &["any", "b"],
+            Family::Stacking => &["route", "route-nested", "fixed", "random"],
+            Family::Hiking => &["trail", "trail-nested", "fixed", "random"],
+            Family::CartPole => &[],
+        }
     }
 
     fn from_name(name: &str) -> Option<Family> {
         Family::ALL.into_iter().find(|f| f.name() == name)
     }
 
-    /// "hanoi:N (1 to 12 discs)" — used in error messages and `metaprl envs`.
+    /// "hanoi:N[:any|b] (1 to 12 discs)" — used in error messages and `metaprl envs`.
     pub fn usage(self) -> String {
         match self.unit() {
             Some(unit) => {
                 let (lo, hi) = self.sizes();
-                let layout = if self.has_layouts() { "[:random]" } else { "" };
-                format!("{}:N{layout} ({lo} to {hi} {unit})", self.name())
+                format!("{}:N[:{}] ({lo} to {hi} {unit})", self.name(), self.options().join("|"))
             }
             None => self.name().to_string(),
         }
     }
 }
 
-/// Where plates (Stacking) or stars (Hiking) are placed.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+/// Where plates (Stacking) or stars (Hiking) are placed (SPEC §1.2, §1.3). Hanoi and CartPole
+/// have one start state and always read [`Layout::Fixed`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Layout {
-    /// The first N cells of one fixed ordering, so layouts nest (SPEC §1.2, §1.3).
-    #[default]
+    /// Stacking's default: the k plates on a k-subset of the eight route cells, drawn from the
+    /// episode seed, largest first along the route.
+    Route,
+    /// The plates on the first k route cells: variant k+1 extends variant k (the figure).
+    RouteNested,
+    /// Hiking's default: the m stars on an m-subset of the eight trail slots, from the seed.
+    Trail,
+    /// The stars on the first m trail slots (the figure).
+    TrailNested,
+    /// The first N cells of one fixed ordering, nested (the turn-1 layout: ill-posed for
+    /// generalisation from 1–4, kept as the harder option).
     Fixed,
-    /// Drawn from the episode seed.
+    /// Any cells, drawn from the episode seed.
     Random,
+}
+
+impl Layout {
+    /// The family's default layout.
+    pub fn default_for(family: Family) -> Layout {
+        match family {
+            Family::Stacking => Layout::Route,
+            Family::Hiking => Layout::Trail,
+            Family::Hanoi | Family::CartPole => Layout::Fixed,
+        }
+    }
+
+    /// The name in spec strings.
+    pub fn name(self) -> &'static str {
+        match self {
+            Layout::Route => "route",
+            Layout::RouteNested => "route-nested",
+            Layout::Trail => "trail",
+            Layout::TrailNested => "trail-nested",
+            Layout::Fixed => "fixed",
+            Layout::Random => "random",
+        }
+    }
+
+    /// Whether the layout is drawn from the episode seed.
+    pub fn from_seed(self) -> bool {
+        matches!(self, Layout::Route | Layout::Trail | Layout::Random)
+    }
+
+    /// The layout evaluation plays for the paper's figure (SPEC §4): the nested version of a
+    /// subset layout; nested layouts are their own.
+    pub fn nested(self) -> Layout {
+        match self {
+            Layout::Route => Layout::RouteNested,
+            Layout::Trail => Layout::TrailNested,
+            other => other,
+        }
+    }
+
+    /// The seeded version of a nested layout (random subsets for evaluation, SPEC §4).
+    pub fn subsets(self) -> Layout {
+        match self {
+            Layout::RouteNested => Layout::Route,
+            Layout::TrailNested => Layout::Trail,
+            other => other,
+        }
+    }
+}
+
+/// Hanoi's goal (SPEC §1.1).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum Goal {
+    /// The whole tower on B or on C ("another pillar", the paper): the default.
+    #[default]
+    Any,
+    /// The whole tower on B only.
+    B,
 }
 
 /// One environment variant.
@@ -103,6 +175,8 @@ pub struct EnvSpec {
     /// Number of discs / plates / stars (0 for CartPole).
     pub size: usize,
     pub layout: Layout,
+    /// Hanoi's goal ([`Goal::Any`] for every other family).
+    pub goal: Goal,
 }
 
 /// A spec string that names no valid variant; the message lists what is valid.
@@ -137,10 +211,15 @@ pub enum SpecError {
     EmptyRange(String),
     #[error("cartpole has no variants: write just 'cartpole'")]
     CartPoleVariant,
-    #[error("unknown layout '{layout}' for {family}: valid are 'fixed' and 'random'")]
-    BadLayout { family: &'static str, layout: String },
-    #[error("{0} has no layouts: only stacking and hiking take ':random'")]
-    NoLayouts(&'static str),
+    #[error("unknown {what} '{layout}' for {family}: valid are {valid}")]
+    BadLayout {
+        family: &'static str,
+        what: &'static str,
+        layout: String,
+        valid: String,
+    },
+    #[error("hiking's {layout} layout has 1 to 8 stars (got {got}); 9 or 10 stars need ':fixed' or ':random'")]
+    TrailTooSmall { layout: &'static str, got: usize },
     #[error("empty environment spec; valid: {valid}", valid = valid_list())]
     Empty,
     #[error("'{text}' names {count} variants where one is needed, e.g. '{first}'")]
@@ -174,7 +253,7 @@ impl EnvSpec {
     /// A fresh environment for this variant (call `reset` before stepping).
     pub fn make(&self) -> AnyEnv {
         match self.family {
-            Family::Hanoi => AnyEnv::Hanoi(Hanoi::new(self.size)),
+            Family::Hanoi => AnyEnv::Hanoi(Hanoi::with_goal(self.size, self.goal)),
             Family::Stacking => AnyEnv::Stacking(Stacking::new(self.size, self.layout)),
             Family::Hiking => AnyEnv::Hiking(Hiking::new(self.size, self.layout)),
             Family::CartPole => AnyEnv::CartPole(CartPole::new()),
@@ -182,12 +261,30 @@ impl EnvSpec {
     }
 }
 
+impl EnvSpec {
+    /// The same variant with another layout.
+    pub fn with_layout(self, layout: Layout) -> EnvSpec {
+        EnvSpec { layout, ..self }
+    }
+
+    /// The name of the third part of the spec ("route", "b", …), `None` where it is the default.
+    fn option(&self) -> Option<&'static str> {
+        match self.family {
+            Family::CartPole => None,
+            Family::Hanoi => (self.goal == Goal::B).then_some("b"),
+            family => (self.layout != Layout::default_for(family)).then(|| self.layout.name()),
+        }
+    }
+}
+
+/// The canonical spec string: the default layout or goal is left out (`stacking:5` is the route
+/// layout), every other one named (`stacking:5:fixed`, `hanoi:7:b`).
 impl fmt::Display for EnvSpec {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match (self.family, self.layout) {
+        match (self.family, self.option()) {
             (Family::CartPole, _) => write!(f, "cartpole"),
-            (family, Layout::Fixed) => write!(f, "{}:{}", family.name(), self.size),
-            (family, Layout::Random) => write!(f, "{}:{}:random", family.name(), self.size),
+            (family, None) => write!(f, "{}:{}", family.name(), self.size),
+            (family, Some(opt)) => write!(f, "{}:{}:{opt}", family.name(), self.size),
         }
     }
 }
@@ -212,23 +309,14 @@ pub fn parse_variants(text: &str) -> Result<Vec<EnvSpec>, SpecError> {
                 family,
                 size: 0,
                 layout: Layout::Fixed,
+                goal: Goal::Any,
             }]),
             Some(_) => Err(SpecError::CartPoleVariant),
         };
     };
     let (lo, hi) = family.sizes();
     let fam = family.name();
-    let layout = match layout {
-        None | Some("fixed") => Layout::Fixed,
-        Some("random") if family.has_layouts() => Layout::Random,
-        Some("random") => return Err(SpecError::NoLayouts(fam)),
-        Some(other) => {
-            return Err(SpecError::BadLayout {
-                family: fam,
-                layout: other.to_string(),
-            });
-        }
-    };
+    let (layout, goal) = parse_option(family, layout)?;
     let sizes = sizes.filter(|s| !s.is_empty()).ok_or(SpecError::MissingSize {
         family: fam,
         unit,
@@ -266,9 +354,49 @@ pub fn parse_variants(text: &str) -> Result<Vec<EnvSpec>, SpecError> {
         if a > b {
             return Err(SpecError::EmptyRange(item.to_string()));
         }
-        out.extend((a..=b).map(|size| EnvSpec { family, size, layout }));
+        if matches!(layout, Layout::Trail | Layout::TrailNested) && b > Hiking::TRAIL_SLOTS {
+            return Err(SpecError::TrailTooSmall {
+                layout: layout.name(),
+                got: b,
+            });
+        }
+        out.extend((a..=b).map(|size| EnvSpec {
+            family,
+            size,
+            layout,
+            goal,
+        }));
     }
     Ok(out)
+}
+
+/// The third part of a spec: a layout (Stacking, Hiking) or a goal (Hanoi).
+fn parse_option(family: Family, text: Option<&str>) -> Result<(Layout, Goal), SpecError> {
+    let default = (Layout::default_for(family), Goal::Any);
+    let Some(text) = text else { return Ok(default) };
+    let text = text.trim().to_ascii_lowercase();
+    let parsed = match (family, text.as_str()) {
+        (Family::Hanoi, "any") => Some(default),
+        (Family::Hanoi, "b") => Some((Layout::Fixed, Goal::B)),
+        (Family::Stacking, "route") => Some((Layout::Route, Goal::Any)),
+        (Family::Stacking, "route-nested") => Some((Layout::RouteNested, Goal::Any)),
+        (Family::Hiking, "trail") => Some((Layout::Trail, Goal::Any)),
+        (Family::Hiking, "trail-nested") => Some((Layout::TrailNested, Goal::Any)),
+        (Family::Stacking | Family::Hiking, "fixed") => Some((Layout::Fixed, Goal::Any)),
+        (Family::Stacking | Family::Hiking, "random") => Some((Layout::Random, Goal::Any)),
+        _ => None,
+    };
+    parsed.ok_or_else(|| SpecError::BadLayout {
+        family: family.name(),
+        what: if family == Family::Hanoi { "goal" } else { "layout" },
+        layout: text.clone(),
+        valid: family
+            .options()
+            .iter()
+            .map(|o| format!("'{o}'"))
+            .collect::<Vec<_>>()
+            .join(", "),
+    })
 }
 
 #[cfg(test)]
@@ -292,16 +420,55 @@ mod tests {
     }
 
     #[test]
+    fn defaults_and_options_round_trip() {
+        let s = EnvSpec::parse("stacking:5").unwrap();
+        assert_eq!((s.layout, s.goal), (Layout::Route, Goal::Any));
+        let h = EnvSpec::parse("hiking:4").unwrap();
+        assert_eq!(h.layout, Layout::Trail);
+        let g = EnvSpec::parse("hanoi:7:b").unwrap();
+        assert_eq!((g.goal, g.to_string().as_str()), (Goal::B, "hanoi:7:b"));
+        assert_eq!(EnvSpec::parse("hanoi:7:any").unwrap().to_string(), "hanoi:7");
+        for text in [
+            "stacking:3:route-nested",
+            "stacking:3:fixed",
+            "stacking:3:random",
+            "hiking:3:trail-nested",
+            "hiking:10:fixed",
+            "hiking:10:random",
+            "stacking:3",
+            "hiking:8",
+            "cartpole",
+        ] {
+            assert_eq!(EnvSpec::parse(text).unwrap().to_string(), text);
+        }
+        assert_eq!(EnvSpec::parse("stacking:2:route").unwrap().to_string(), "stacking:2");
+        let n = EnvSpec::parse("stacking:5")
+            .unwrap()
+            .with_layout(Layout::Route.nested());
+        assert_eq!(n.to_string(), "stacking:5:route-nested");
+        assert_eq!(Layout::TrailNested.subsets(), Layout::Trail);
+    }
+
+    #[test]
     fn invalid_specs_name_the_valid_range() {
         assert_eq!(err("stacking:9"), "stacking has 1 to 8 plates (got 9)");
         assert_eq!(err("hanoi:0"), "hanoi has 1 to 12 discs (got 0)");
-        assert!(err("maze:2").starts_with("unknown environment 'maze'; valid: hanoi:N (1 to 12 discs)"));
+        assert!(err("maze:2").starts_with("unknown environment 'maze'; valid: hanoi:N[:any|b] (1 to 12 discs)"));
         assert!(err("hanoi").contains("hanoi needs a number of discs"));
         assert!(err("hanoi:x").contains("'x' is not a number of discs"));
         assert!(err("hanoi:5-3").contains("empty range"));
         assert!(err("cartpole:2").contains("no variants"));
-        assert!(err("hanoi:3:random").contains("no layouts"));
-        assert!(err("hiking:3:spiral").contains("unknown layout 'spiral'"));
+        assert_eq!(
+            err("hanoi:3:random"),
+            "unknown goal 'random' for hanoi: valid are 'any', 'b'"
+        );
+        assert_eq!(
+            err("hiking:3:spiral"),
+            "unknown layout 'spiral' for hiking: valid are 'trail', 'trail-nested', 'fixed', 'random'"
+        );
+        assert!(err("stacking:3:trail").contains("unknown layout 'trail' for stacking"));
+        assert!(err("hiking:9").contains("trail layout has 1 to 8 stars (got 9)"));
+        assert!(err("hiking:7-10:trail-nested").contains("got 10"));
         assert!(
             EnvSpec::parse("hanoi:1-3")
                 .unwrap_err()

@@ -1,4 +1,9 @@
 //! Stacking (SPEC §1.2): a gripper on a 5×5 table collects k plates, largest first.
+//!
+//! Layouts: `route` (the default) puts the plates on a seeded k-subset of the eight route cells,
+//! a staircase from the gripper's start, so every route cell holds a plate in some training
+//! episode of variants 1–4 and one program can play every variant; `route-nested` uses the first
+//! k route cells; `fixed` and `random` are the turn-1 layouts.
 
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
@@ -20,6 +25,9 @@ const FIXED_ORDER: [u8; CELLS - 1] = [
     13, 7, 21, 4, 17, 10, 23, 2, 16, 9, 19, 6, 24, 11, 3, 20, 14, 1, 22, 8, 18, 5, 12, 15,
 ];
 const MAX_STEPS: u32 = 500;
+/// The route cells P1…P8 = (0,1), (1,1), (1,2), (2,2), (2,3), (3,3), (3,4), (4,4) (row-major
+/// indices): a staircase from the start, right and down in turn.
+pub const ROUTE: [u8; PILE] = [1, 6, 7, 12, 13, 18, 19, 24];
 
 #[derive(Clone, Debug)]
 pub struct Stacking {
@@ -65,6 +73,10 @@ impl Stacking {
     /// `k` plates (1 ≤ k ≤ 8, checked by the spec parser) placed by `layout`.
     pub fn new(k: usize, layout: Layout) -> Self {
         assert!((1..=PILE).contains(&k), "stacking has 1 to 8 plates");
+        assert!(
+            !matches!(layout, Layout::Trail | Layout::TrailNested),
+            "trail layouts are Hiking's"
+        );
         let mut env = Self {
             k,
             layout,
@@ -80,9 +92,26 @@ impl Stacking {
     }
 
     fn restart(&mut self, seed: u64) {
-        let mut order = FIXED_ORDER;
-        if self.layout == Layout::Random {
-            order.shuffle(&mut ChaCha8Rng::seed_from_u64(seed));
+        // The plate cells in stacking order (largest first), without allocating.
+        let mut order = [0u8; PILE];
+        match self.layout {
+            Layout::Fixed => order.copy_from_slice(&FIXED_ORDER[..PILE]),
+            Layout::Random => {
+                let mut cells = FIXED_ORDER;
+                cells.shuffle(&mut ChaCha8Rng::seed_from_u64(seed));
+                order.copy_from_slice(&cells[..PILE]);
+            }
+            Layout::RouteNested => order = ROUTE,
+            Layout::Route => {
+                let mut slots = [0u8, 1, 2, 3, 4, 5, 6, 7];
+                let (chosen, _) = slots.partial_shuffle(&mut ChaCha8Rng::seed_from_u64(seed), self.k);
+                // Largest first along the route.
+                chosen.sort_unstable();
+                for (o, &slot) in order.iter_mut().zip(chosen.iter()) {
+                    *o = ROUTE[slot as usize];
+                }
+            }
+            Layout::Trail | Layout::TrailNested => unreachable!("checked in Stacking::new"),
         }
         self.table = [0; CELLS];
         self.route = [0; PILE];
@@ -93,6 +122,11 @@ impl Stacking {
         self.pile_len = 0;
         self.gripper = START;
         self.clock.restart();
+    }
+
+    /// Where this variant puts its plates.
+    pub fn layout(&self) -> Layout {
+        self.layout
     }
 
     /// The gripper's (row, column).
@@ -315,6 +349,31 @@ mod tests {
         for i in 1..=500 {
             assert_eq!(env.step(0, &mut obs).truncated, i == 500);
         }
+    }
+
+    #[test]
+    fn route_layouts_put_plates_on_route_cells_largest_first() {
+        let mut obs = vec![0.0; Stacking::OBS_DIM];
+        // Nested: plate k on P1 = (0,1), plate 1 on Pk; optimum = moves to Pk + k stacks.
+        let mut env = Stacking::new(3, Layout::RouteNested);
+        env.reset(5, &mut obs);
+        let third = 1.0f32 / 3.0;
+        assert_eq!((obs[1], obs[6], obs[7]), (3.0 * third, 2.0 * third, third));
+        assert_eq!(obs.iter().filter(|&&x| x > 0.0).count(), 3);
+        assert_eq!(env.optimal_steps(), Some(3 + 3));
+        // Subsets: every seed puts the k plates on route cells, sizes falling along the route,
+        // and the optimum is the route distance to the last plate plus k.
+        let mut seen = std::collections::HashSet::new();
+        for seed in 0..1000 {
+            let mut env = Stacking::new(4, Layout::Route);
+            env.reset(seed, &mut obs);
+            let sizes: Vec<f32> = ROUTE.iter().map(|&c| obs[c as usize]).filter(|&x| x > 0.0).collect();
+            assert_eq!(sizes, [1.0, 0.75, 0.5, 0.25], "seed {seed}");
+            let last = ROUTE.iter().rposition(|&c| obs[c as usize] > 0.0).unwrap();
+            assert_eq!(env.optimal_steps(), Some(last as u32 + 1 + 4));
+            seen.insert(env.table());
+        }
+        assert_eq!(seen.len(), 70, "all 8-choose-4 subsets appear in 1000 seeds");
     }
 
     #[test]

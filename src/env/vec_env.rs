@@ -153,7 +153,8 @@ mod tests {
 
     #[test]
     fn auto_reset_keeps_final_observation_and_episode_stats() {
-        let mut v = VecEnv::new(Hanoi::new(1), 3);
+        // Goal B, so that A→C does not complete.
+        let mut v = VecEnv::new(Hanoi::with_goal(1, crate::env::Goal::B), 3);
         v.reset(7);
         // Slot 0 completes (A→B), slot 1 moves A→C, slot 2 makes an invalid move.
         v.step(&[0, 1, 2]);

@@ -21,7 +21,7 @@ use super::meta::adapt;
 use super::train::{interrupted, train};
 use super::{checkpoint, user_error};
 use crate::algo::{PpoConfig, ReptileConfig};
-use crate::env::{EnvSpec, Family, Layout};
+use crate::env::{EnvSpec, Family, Goal, Layout};
 use crate::policy::program::{CellKind, ProgramConfig, print};
 
 /// Budgets of a reproduction.
@@ -178,7 +178,8 @@ fn eval_variants(family: Family) -> Vec<EnvSpec> {
         .map(|size| EnvSpec {
             family,
             size,
-            layout: Layout::Fixed,
+            layout: Layout::default_for(family).nested(),
+            goal: Goal::Any,
         })
         .collect()
 }
