@@ -37,7 +37,7 @@ enum Command {
         /// Variant, e.g. hanoi:3, stacking:5, hiking:3:random, cartpole.
         env: String,
         /// Episode seed (random layouts, CartPole's start state).
-        #[arg(long, default_value_t = 0)]
+        #[arg(long, default_value_t = 0, value_parser = metaprl::experiment::config::seed_parser())]
         seed: u64,
     },
     /// Play the exact solver's plan and print each step and the return.
@@ -45,7 +45,7 @@ enum Command {
         /// Variant, e.g. hanoi:7.
         env: String,
         /// Episode seed (random layouts).
-        #[arg(long, default_value_t = 0)]
+        #[arg(long, default_value_t = 0, value_parser = metaprl::experiment::config::seed_parser())]
         seed: u64,
         /// Print one JSON object (steps, return, optimal_steps, terminated) instead.
         #[arg(long)]
@@ -56,7 +56,7 @@ enum Command {
         /// Variant, e.g. hanoi:3.
         env: String,
         /// Episode seed (random layouts, CartPole's start state).
-        #[arg(long, default_value_t = 0)]
+        #[arg(long, default_value_t = 0, value_parser = metaprl::experiment::config::seed_parser())]
         seed: u64,
     },
     /// Train a policy on one variant; writes config.toml, metrics.csv, timing.csv and a checkpoint.
@@ -87,14 +87,15 @@ enum Command {
         #[arg(long, default_value_t = 10)]
         episodes: usize,
         /// Base seed: episode j of variant v uses seed base + v + j (SPEC §4).
-        #[arg(long, default_value_t = 0)]
+        #[arg(long, default_value_t = 0, value_parser = metaprl::experiment::config::seed_parser())]
         seed: u64,
         /// Print one JSON array, an object per variant.
         #[arg(long)]
         json: bool,
     },
     /// Train every method on every environment, evaluate zero-shot and few-shot, and write
-    /// eval.csv, the figures, programs/ and report.md (resumes an interrupted reproduction).
+    /// eval.csv, the figures, programs/ and report.md (resumes an interrupted reproduction); with
+    /// --set, a study over a grid of settings.
     Reproduce {
         /// quick: budgets scaled to minutes; paper: the paper's budgets (hours).
         #[arg(long, value_enum, default_value = "quick")]
@@ -102,15 +103,34 @@ enum Command {
         /// Environment families.
         #[arg(long, value_delimiter = ',', default_value = "hanoi,stacking,hiking")]
         envs: Vec<String>,
-        /// Seeds per method.
-        #[arg(long, default_value_t = 1)]
+        /// Methods [default: ppo (one per training variant), reptile-ppo, reptile-prl, reptile-prl-gru].
+        #[arg(long, value_enum, value_delimiter = ',')]
+        methods: Vec<metaprl::experiment::config::Method>,
+        /// Seeds per method: first-seed, first-seed + 1, ….
+        #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..=1000))]
         seeds: u64,
+        /// The first seed.
+        #[arg(long, default_value_t = 0, value_parser = metaprl::experiment::config::seed_parser())]
+        first_seed: u64,
+        /// A study: `[method.]section.key=v1,v2,…` (e.g. reptile-prl.ppo.actor_lr=1e-3,3e-3 or
+        /// program.uniform_depth_prior=true,false); several --set make the grid of their values.
+        #[arg(long)]
+        set: Vec<String>,
         /// Output directory [default: runs/reproduce-PROFILE]; the same one resumes.
         #[arg(long)]
         out: Option<PathBuf>,
         /// Independent runs at once (each on one thread).
         #[arg(long, default_value_t = 2)]
         jobs: usize,
+        /// Write plan.json and list the run ids, one per line (to run them elsewhere with --run).
+        #[arg(long, conflicts_with_all = ["run", "collect"])]
+        plan_only: bool,
+        /// Run only this run of the plan (an id from --plan-only).
+        #[arg(long, conflicts_with = "collect")]
+        run: Option<String>,
+        /// Assemble eval.csv, the figures and report.md from the finished runs only.
+        #[arg(long)]
+        collect: bool,
     },
     /// Print the program a programmatic policy learned, or export it as a standalone function.
     Program {
@@ -144,10 +164,28 @@ fn run(args: Args, matches: &clap::ArgMatches) -> anyhow::Result<()> {
         Command::Reproduce {
             profile,
             envs,
+            methods,
             seeds,
+            first_seed,
+            set,
             out,
             jobs,
-        } => cli::reproduce::reproduce(profile, &envs, seeds, out, jobs),
+            plan_only,
+            run,
+            collect,
+        } => cli::reproduce::reproduce(cli::reproduce::Request {
+            profile,
+            envs,
+            methods,
+            seeds,
+            first_seed,
+            sets: set,
+            out,
+            jobs,
+            plan_only,
+            run,
+            collect,
+        }),
         Command::Program { dir, format } => cli::train::program(&dir, format),
         Command::Eval {
             dir,
@@ -166,7 +204,9 @@ fn run(args: Args, matches: &clap::ArgMatches) -> anyhow::Result<()> {
 
 fn main() -> ExitCode {
     metaprl::nn::pin_one_thread();
-    metaprl::experiment::train::install_interrupt_handler();
+    if let Err(e) = metaprl::experiment::interrupt::install_handler() {
+        eprintln!("warning: cannot handle interrupt signals ({e}); Ctrl-C will not save a checkpoint");
+    }
     let matches = Args::command().get_matches();
     let args = match Args::from_arg_matches(&matches) {
         Ok(args) => args,
@@ -176,9 +216,12 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         // The reader of our output went away (`metaprl solve hanoi:12 | head`): quietly done.
         Err(e) if e.is::<cli::out::BrokenPipe>() => ExitCode::SUCCESS,
-        Err(e) if e.is::<metaprl::experiment::train::Interrupted>() => {
-            eprintln!("{e}");
-            ExitCode::from(130)
+        Err(e)
+            if e.is::<metaprl::experiment::interrupt::Interrupted>()
+                || metaprl::experiment::interrupt::interrupted() =>
+        {
+            eprintln!("{e:#}");
+            ExitCode::from(metaprl::experiment::interrupt::exit_code())
         }
         Err(e) => {
             eprintln!("error: {e:#}");

@@ -1,52 +1,63 @@
 //! `metaprl reproduce`: the same seed gives a byte-identical eval.csv with one or two jobs, and
-//! a second invocation resumes, redoing only unfinished runs.
+//! run by run (`--plan-only`, `--run`, `--collect`); a second invocation resumes, redoing only
+//! unfinished runs; a directory made with another plan is refused.
 
 mod common;
 
 use std::path::Path;
-use std::process::Command;
+use std::process::{Command, Output};
 
 use common::TempDir;
 
-fn reproduce(out: &Path, jobs: &str) {
-    let status = Command::new(env!("CARGO_BIN_EXE_metaprl"))
-        .args([
-            "reproduce",
-            "--profile",
-            "smoke",
-            "--envs",
-            "stacking",
-            "--jobs",
-            jobs,
-            "--out",
-        ])
+fn metaprl(args: &[&str], out: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_metaprl"))
+        .args(["reproduce", "--profile", "smoke"])
+        .args(args)
+        .arg("--out")
         .arg(out)
-        .status()
-        .unwrap();
-    assert!(status.success());
+        .output()
+        .unwrap()
+}
+
+fn reproduce(out: &Path, args: &[&str]) -> String {
+    let o = metaprl(args, out);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    String::from_utf8(o.stdout).unwrap()
 }
 
 #[test]
 fn deterministic_across_jobs_and_resumable() {
-    let (a, b) = (TempDir::new("a"), TempDir::new("b"));
-    let (a, b) = (a.path(), b.path());
-    reproduce(a, "1");
-    reproduce(b, "2");
+    let (a, b, c) = (TempDir::new("a"), TempDir::new("b"), TempDir::new("c"));
+    let (a, b, c) = (a.path(), b.path(), c.path());
+    reproduce(a, &["--envs", "stacking", "--jobs", "1"]);
+    reproduce(b, &["--envs", "stacking", "--jobs", "2"]);
     let csv = std::fs::read_to_string(a.join("eval.csv")).unwrap();
     assert_eq!(
         csv,
         std::fs::read_to_string(b.join("eval.csv")).unwrap(),
         "eval.csv differs between --jobs 1 and 2"
     );
-    // 7 runs (PPO on 4 variants and 3 Reptile methods) × 8 variants × 2 modes, plus the header.
-    assert_eq!(csv.lines().count(), 1 + 7 * 8 * 2);
+    // 7 runs (PPO on 4 variants and 3 Reptile methods) × 8 variants × 2 layouts (nested, random
+    // subsets) × 2 modes, plus the header.
+    assert_eq!(csv.lines().count(), 1 + 7 * 8 * 2 * 2);
     assert!(
-        csv.lines()
-            .nth(1)
-            .unwrap()
-            .starts_with("PPO-Stacking1,stacking,1,0,zero-shot,")
+        csv.lines().next().unwrap() == "setting,method,env,variant,layout,seed,mode,mean_steps,success,return,optimal"
     );
-    for f in ["report.md", "stacking.png", "stacking.svg", "stacking-few-shot.png"] {
+    let first = csv.lines().nth(1).unwrap();
+    assert!(
+        first.starts_with("defaults,PPO-Stacking1,stacking,1,nested,0,zero-shot,"),
+        "{first}"
+    );
+    // The nested optimum of Stacking-1 is 2: one step to (0, 1) and a stack.
+    assert!(first.ends_with(",2"), "{first}");
+    assert_eq!(csv.lines().filter(|l| l.contains(",random,")).count(), 7 * 8 * 2);
+    for f in [
+        "report.md",
+        "stacking.png",
+        "stacking.svg",
+        "stacking-few-shot.png",
+        "plan.json",
+    ] {
         assert!(a.join(f).exists(), "{f} missing");
     }
     assert!(
@@ -54,8 +65,27 @@ fn deterministic_across_jobs_and_resumable() {
         "two programmatic policies"
     );
 
+    // Run by run, as a cluster would: the same eval.csv byte for byte.
+    let ids = reproduce(c, &["--envs", "stacking", "--plan-only"]);
+    let ids: Vec<&str> = ids.lines().collect();
+    assert_eq!(ids.len(), 7);
+    assert!(ids.contains(&"stacking1to4-reptile-prl-s0"), "{ids:?}");
+    let o = metaprl(&["--envs", "stacking", "--collect"], c);
+    assert_eq!(o.status.code(), Some(2), "collecting unfinished runs is an error");
+    assert!(String::from_utf8_lossy(&o.stderr).contains("7 of 7 runs are not finished"));
+    for id in &ids {
+        reproduce(c, &["--envs", "stacking", "--run", id]);
+    }
+    reproduce(c, &["--envs", "stacking", "--collect"]);
+    assert_eq!(
+        std::fs::read_to_string(c.join("eval.csv")).unwrap(),
+        csv,
+        "--run + --collect differs"
+    );
+
     // Resume: a finished run is not redone (its files keep their modification time); a run
-    // whose eval.json is gone is redone and the result is the same.
+    // whose eval.json is gone is redone and the result is the same. `--envs` repeated names the
+    // same plan.
     let kept = a.join("runs/stacking1to4-reptile-prl-s0/policy.safetensors");
     let kept_time = std::fs::metadata(&kept).unwrap().modified().unwrap();
     let redo = a.join("runs/stacking2-ppo-s0");
@@ -65,7 +95,7 @@ fn deterministic_across_jobs_and_resumable() {
         .modified()
         .unwrap();
     std::thread::sleep(std::time::Duration::from_millis(20));
-    reproduce(a, "2");
+    reproduce(a, &["--envs", "stacking,stacking", "--jobs", "2"]);
     assert_eq!(
         std::fs::metadata(&kept).unwrap().modified().unwrap(),
         kept_time,
@@ -83,4 +113,13 @@ fn deterministic_across_jobs_and_resumable() {
         csv,
         "resuming changed the results"
     );
+
+    // Another plan into the same directory is refused, and nothing is written.
+    for other in [&["--envs", "stacking", "--seeds", "2"][..], &["--envs", "hanoi"]] {
+        let o = metaprl(other, a);
+        assert_eq!(o.status.code(), Some(2));
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains("holds a reproduction with another plan"), "{err}");
+    }
+    assert_eq!(std::fs::read_to_string(a.join("eval.csv")).unwrap(), csv);
 }

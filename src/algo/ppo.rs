@@ -75,33 +75,79 @@ pub struct PpoConfig {
 
 crate::clap_defaults!(PpoConfig);
 
+/// Upper bounds on sizes, checked before anything is allocated: far above any sensible run
+/// (the paper's buffer is 2048, its networks 64 wide), far below what exhausts memory.
+pub const MAX_BUFFER: usize = 1 << 20;
+pub const MAX_WIDTH: usize = 4096;
+pub const MAX_LAYERS: usize = 8;
+pub const MAX_EPOCHS: usize = 1000;
+
 impl PpoConfig {
-    /// A clear message for a configuration PPO cannot run.
+    /// A clear message for a configuration PPO cannot run: every number finite and in range,
+    /// every size bounded (SPEC §3.1 gives the defaults).
     pub fn validate(&self) -> std::result::Result<(), String> {
+        let finite = |x: f64| x.is_finite();
+        let unit = |x: f64| finite(x) && (0.0..=1.0).contains(&x);
         let checks = [
-            (self.buffer_size > 0, "buffer_size must be at least 1"),
-            (self.minibatch_size > 0, "minibatch_size must be at least 1"),
-            (self.epochs > 0, "epochs must be at least 1"),
             (
-                self.chunks > 0 && self.chunks <= self.buffer_size,
-                "chunks must be between 1 and buffer_size",
+                (1..=MAX_BUFFER).contains(&self.buffer_size),
+                format!("buffer_size must be between 1 and {MAX_BUFFER}"),
             ),
-            (self.chunks_per_minibatch > 0, "chunks_per_minibatch must be at least 1"),
-            ((0.0..=1.0).contains(&self.gamma), "gamma must be in [0, 1]"),
-            ((0.0..=1.0).contains(&self.gae_lambda), "gae_lambda must be in [0, 1]"),
-            (self.clip > 0.0, "clip must be positive"),
             (
-                self.actor_lr >= 0.0 && self.critic_lr >= 0.0,
-                "learning rates must not be negative",
+                (1..=self.buffer_size).contains(&self.minibatch_size),
+                "minibatch_size must be between 1 and buffer_size".into(),
             ),
-            (self.max_grad_norm > 0.0, "max_grad_norm must be positive"),
             (
-                !self.hidden.is_empty() && self.hidden.iter().all(|&h| h > 0),
-                "hidden needs at least one positive width",
+                (1..=MAX_EPOCHS).contains(&self.epochs),
+                format!("epochs must be at least 1 (at most {MAX_EPOCHS})"),
+            ),
+            (
+                (1..=self.buffer_size).contains(&self.chunks),
+                "chunks must be between 1 and buffer_size".into(),
+            ),
+            (
+                (1..=self.chunks).contains(&self.chunks_per_minibatch),
+                "chunks_per_minibatch must be between 1 and chunks".into(),
+            ),
+            (unit(self.gamma), "gamma must be in [0, 1]".into()),
+            (unit(self.gae_lambda), "gae_lambda must be in [0, 1]".into()),
+            (
+                finite(self.clip) && self.clip > 0.0 && self.clip < 1.0,
+                "clip must be in (0, 1)".into(),
+            ),
+            (
+                finite(self.ent_coef) && self.ent_coef >= 0.0,
+                "ent_coef must be a finite number ≥ 0".into(),
+            ),
+            (
+                finite(self.vf_coef) && self.vf_coef >= 0.0,
+                "vf_coef must be a finite number ≥ 0".into(),
+            ),
+            (
+                unit(self.actor_lr) && unit(self.critic_lr),
+                "learning rates must be in [0, 1]".into(),
+            ),
+            (
+                finite(self.adam_eps) && self.adam_eps > 0.0 && self.adam_eps <= 1.0,
+                "adam_eps must be in (0, 1]".into(),
+            ),
+            (
+                finite(self.max_grad_norm) && self.max_grad_norm > 0.0,
+                "max_grad_norm must be a finite number > 0".into(),
+            ),
+            (
+                finite(self.target_kl) && self.target_kl >= 0.0,
+                "target_kl must be a finite number ≥ 0 (0 disables the early stop)".into(),
+            ),
+            (
+                !self.hidden.is_empty()
+                    && self.hidden.len() <= MAX_LAYERS
+                    && self.hidden.iter().all(|&h| (1..=MAX_WIDTH).contains(&h)),
+                format!("hidden needs 1 to {MAX_LAYERS} widths, each between 1 and {MAX_WIDTH}"),
             ),
         ];
-        match checks.iter().find(|(ok, _)| !ok) {
-            Some((_, msg)) => Err(msg.to_string()),
+        match checks.into_iter().find(|(ok, _)| !ok) {
+            Some((_, msg)) => Err(msg),
             None => Ok(()),
         }
     }

@@ -30,18 +30,21 @@ crate::clap_defaults!(ReptileConfig);
 
 impl ReptileConfig {
     pub fn validate(&self) -> std::result::Result<(), String> {
-        if self.meta_iterations == 0 {
-            return Err("meta_iterations must be at least 1".into());
+        if !(1..=MAX_META_ITERATIONS).contains(&self.meta_iterations) {
+            return Err(format!("meta_iterations must be between 1 and {MAX_META_ITERATIONS}"));
         }
-        if !(0.0..=1.0).contains(&self.curriculum_fraction) {
+        if !(self.curriculum_fraction.is_finite() && (0.0..=1.0).contains(&self.curriculum_fraction)) {
             return Err("curriculum_fraction must be in [0, 1]".into());
         }
-        if self.meta_lr < 0.0 {
-            return Err("meta_lr must not be negative".into());
+        if !(self.meta_lr.is_finite() && (0.0..=1.0).contains(&self.meta_lr)) {
+            return Err("meta_lr must be in [0, 1]".into());
         }
         Ok(())
     }
 }
+
+/// An upper bound far above the paper's 250.
+pub const MAX_META_ITERATIONS: usize = 1_000_000;
 
 /// The outer optimiser.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]

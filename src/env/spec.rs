@@ -55,10 +55,11 @@ impl Family {
         }
     }
 
-    /// Evaluation variants (SPEC §4): Hanoi 1–7, Stacking 1–8, Hiking 1–8.
+    /// Evaluation variants (SPEC §4): Hanoi 1–7 in the paper, here 1–10 (the goal `any` makes
+    /// 8–10 a fair test too), Stacking 1–8, Hiking 1–8.
     pub fn eval_sizes(self) -> (usize, usize) {
         match self {
-            Family::Hanoi => (1, 7),
+            Family::Hanoi => (1, 10),
             Family::Stacking | Family::Hiking => (1, 8),
             Family::CartPole => (0, 0),
         }

@@ -8,10 +8,17 @@
 use super::Env;
 
 /// Seed of episode `episode` of slot `slot` under `base`: distinct streams per slot and
-/// episode ([`mix64`] over the combined index).
+/// episode ([`mix64`] over the combined index). Training episodes draw their layouts from these
+/// seeds, which all have the top bit set; evaluation seeds (SPEC §4: base + variant + j, at most
+/// 2⁶³ − 1 like every seed a command takes) never do, so no evaluation layout of a random subset
+/// is one a training episode drew from the same seed.
 pub fn episode_seed(base: u64, slot: usize, episode: u64) -> u64 {
-    mix64(base ^ (slot as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ episode.wrapping_mul(0xD1B5_4A32_D192_ED03))
+    TRAINING_SEED_BIT
+        | mix64(base ^ (slot as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ episode.wrapping_mul(0xD1B5_4A32_D192_ED03))
 }
+
+/// The bit every training episode seed has and no evaluation seed has.
+pub const TRAINING_SEED_BIT: u64 = 1 << 63;
 
 /// SplitMix64's finaliser: a cheap, well-tested bijective mixer of 64-bit values. Hand-written
 /// because it is a few lines and sits on the reset path (CartPole resets every ~20 steps).
@@ -175,5 +182,6 @@ mod tests {
         assert_ne!(a, episode_seed(1, 0, 1));
         assert_ne!(a, episode_seed(2, 0, 0));
         assert_eq!(a, episode_seed(1, 0, 0));
+        assert!((0..1000).all(|e| episode_seed(e, 3, e) & TRAINING_SEED_BIT != 0));
     }
 }

@@ -71,11 +71,16 @@ pub struct RunArgs {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub env: Option<String>,
     /// Environment steps to train for.
-    #[arg(long, default_value_t = 200_000)]
+    #[arg(long, default_value_t = 200_000, value_parser = clap::value_parser!(u64).range(1..=MAX_STEPS))]
     pub steps: u64,
-    /// Seed of the weights, the sampling and the episodes.
-    #[arg(long, default_value_t = 0)]
+    /// Seed of the weights, the sampling and the episodes (at most 2⁶³ − 1, as everywhere).
+    #[arg(long, default_value_t = 0, value_parser = seed_parser())]
     pub seed: u64,
+}
+
+/// The parser of every seed flag (`train`, `eval`, `show`, …): 0 to 2⁶³ − 1.
+pub fn seed_parser() -> clap::builder::RangedU64ValueParser<u64> {
+    clap::value_parser!(u64).range(0..=MAX_U64_SETTING)
 }
 
 /// The resolved configuration of a training run (`config.toml`).
@@ -214,23 +219,55 @@ pub fn resolve(
         ));
     }
     let cfg: TrainConfig = table.try_into().map_err(|e| user_error(format!("{origin}: {e}")))?;
-    cfg.ppo.validate().map_err(|e| user_error(format!("{origin}: {e}")))?;
-    cfg.program
-        .validate()
-        .map_err(|e| user_error(format!("{origin}: {e}")))?;
-    cfg.reptile
-        .validate()
-        .map_err(|e| user_error(format!("{origin}: {e}")))?;
-    let variants = crate::env::parse_variants(&cfg.env).map_err(|e| user_error(e.to_string()))?;
-    if !cfg.method.is_reptile() && variants.len() != 1 {
-        return Err(user_error(format!(
-            "{} trains on one variant; '{}' names {} (use a reptile method for several)",
-            cfg.method.name(),
-            cfg.env,
-            variants.len()
-        )));
-    }
+    cfg.validate().map_err(|e| user_error(format!("{origin}: {e}")))?;
     Ok(cfg)
+}
+
+/// Steps and seeds are at most 2⁶³ − 1 in every command: TOML integers are i64, and one rule
+/// everywhere means a seed reads the same in `train`, `eval` and a config file.
+pub const MAX_U64_SETTING: u64 = i64::MAX as u64;
+/// An upper bound on a run's steps, far beyond any budget (the paper's largest is 5e6).
+pub const MAX_STEPS: u64 = 1_000_000_000_000;
+
+impl TrainConfig {
+    /// Every setting checked in one place before anything is built: each section's own ranges
+    /// (finite numbers, bounded sizes) and what depends on several (Reptile's budget).
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        self.ppo.validate()?;
+        self.program.validate()?;
+        self.reptile.validate()?;
+        if !(1..=MAX_STEPS).contains(&self.steps) {
+            return Err(format!("steps must be between 1 and {MAX_STEPS}"));
+        }
+        if self.seed > MAX_U64_SETTING {
+            return Err(format!("seed must be at most {MAX_U64_SETTING}"));
+        }
+        let variants = crate::env::parse_variants(&self.env).map_err(|e| e.to_string())?;
+        if !self.method.is_reptile() && variants.len() != 1 {
+            return Err(format!(
+                "{} trains on one variant; '{}' names {} (use a reptile method for several)",
+                self.method.name(),
+                self.env,
+                variants.len()
+            ));
+        }
+        if self.method.is_reptile() {
+            // Each meta-iteration's inner run collects whole buffers: fewer steps than one
+            // buffer per meta-iteration cannot be honoured (SPEC §3.2: steps / meta-iterations).
+            let need = self.reptile.meta_iterations as u64 * self.ppo.buffer_size as u64;
+            if self.steps < need {
+                return Err(format!(
+                    "{} with {} meta-iterations of at least one {}-step buffer needs steps ≥ {need} (got {}); \
+                     lower --meta-iterations or raise --steps",
+                    self.method.name(),
+                    self.reptile.meta_iterations,
+                    self.ppo.buffer_size,
+                    self.steps
+                ));
+            }
+        }
+        Ok(())
+    }
 }
 
 #[cfg(test)]

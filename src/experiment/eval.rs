@@ -37,7 +37,9 @@ pub fn evaluate(actor: &mut impl Actor, spec: &EnvSpec, episodes: usize, base_se
     actor.reset_state();
     let (mut steps, mut returns, mut successes, mut optimum) = (0u64, 0.0f64, 0usize, 0.0f64);
     for j in 0..episodes {
-        env.reset(base_seed + spec.size as u64 + j as u64, &mut obs);
+        // Evaluation seeds never have the training seeds' top bit (see `episode_seed`).
+        let seed = base_seed.wrapping_add(spec.size as u64 + j as u64) & !crate::env::TRAINING_SEED_BIT;
+        env.reset(seed, &mut obs);
         optimum += env.optimal_steps().map_or(0.0, f64::from);
         loop {
             actor.probs(&obs, &mut probs);

@@ -5,6 +5,7 @@ pub mod agent;
 pub mod checkpoint;
 pub mod config;
 pub mod eval;
+pub mod interrupt;
 pub mod meta;
 pub mod reproduce;
 pub mod train;

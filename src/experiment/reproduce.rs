@@ -1,10 +1,13 @@
 //! `metaprl reproduce`: every method of SPEC §3.3 on every environment, evaluated zero-shot and
-//! few-shot on the evaluation variants (SPEC §4), with the paper's figures and a report.
+//! few-shot on the evaluation variants (SPEC §4), with the paper's figures and a report; with
+//! `--set`, a study over a grid of settings.
 //!
-//! Each training run lives in `OUT/runs/<id>/` and is finished when its `eval.json` exists; a
-//! second invocation with the same `--out` skips finished runs and redoes unfinished ones, so
-//! an interrupted reproduction loses nothing it had finished. Runs are independent and seeded,
-//! so `eval.csv` (assembled in plan order) is the same whatever `--jobs` is.
+//! A reproduction is a [`Plan`], stored as `plan.json` in its directory. Each run lives in
+//! `OUT/runs/<id>/` and is finished when its `eval.json` exists; invoking the same plan again
+//! skips finished runs and redoes unfinished ones, and a directory made with another plan is
+//! refused. Runs are independent and seeded, so `eval.csv` (assembled in plan order) is the same
+//! whatever `--jobs` is, and every run can also be run alone (`--run ID`) on any machine that
+//! shares the directory, then `--collect`ed.
 
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
@@ -17,8 +20,9 @@ use serde::{Deserialize, Serialize};
 
 use super::config::{Method, TrainConfig};
 use super::eval::{VariantResult, evaluate};
+use super::interrupt::interrupted;
 use super::meta::adapt;
-use super::train::{interrupted, train};
+use super::train::train;
 use super::{checkpoint, user_error};
 use crate::algo::{PpoConfig, ReptileConfig};
 use crate::env::{EnvSpec, Family, Goal, Layout};
@@ -48,6 +52,14 @@ pub struct Budgets {
 }
 
 impl Profile {
+    pub fn name(self) -> &'static str {
+        match self {
+            Profile::Quick => "quick",
+            Profile::Paper => "paper",
+            Profile::Smoke => "smoke",
+        }
+    }
+
     pub fn budgets(self) -> Budgets {
         match self {
             Profile::Paper => Budgets {
@@ -75,14 +87,34 @@ impl Profile {
     }
 }
 
+/// What defines a reproduction; `plan.json` holds it, so a directory is only ever resumed with
+/// the plan that made it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlanSpec {
+    pub profile: Profile,
+    /// Environment families, in the order given (duplicates removed).
+    pub families: Vec<String>,
+    /// Methods trained (all five by default but `prl`, as the paper).
+    pub methods: Vec<Method>,
+    pub seeds: Vec<u64>,
+    /// The study's settings, each a list of `[method.]section.key=value` overrides; one empty
+    /// setting (the defaults) without `--set`.
+    pub settings: Vec<Vec<String>>,
+}
+
 /// One training run of the plan.
 #[derive(Clone, Debug)]
 pub struct RunPlan {
-    /// Directory name under `runs/`, e.g. `hanoi-reptile-prl-s0`.
+    /// Directory name under `runs/`, e.g. `hanoi1to4-reptile-prl-s0`; runs with a setting that
+    /// changes their configuration get a suffix from it (`…-s0-x3f2a…`).
     pub id: String,
     /// The policy's name in tables and figures, e.g. `PPO-Hanoi2`, `ReptilePRL`.
     pub label: String,
     pub family: Family,
+    /// Index into [`PlanSpec::settings`] of every setting this run belongs to (a run that no
+    /// override changes is shared by all settings).
+    pub settings: Vec<usize>,
     pub cfg: TrainConfig,
 }
 
@@ -119,9 +151,9 @@ fn label(method: Method, family: Family, size: usize) -> String {
 }
 
 /// The resolved configuration of `method` on `env` under a profile, through the same presets
-/// as `metaprl train`.
-fn config(method: Method, env: String, steps: u64, seed: u64, budgets: &Budgets) -> TrainConfig {
-    let mut cfg = TrainConfig {
+/// as `metaprl train`, as a TOML table (settings apply to it before it is read).
+fn base_config(method: Method, env: String, steps: u64, seed: u64, budgets: &Budgets) -> toml::Table {
+    let cfg = TrainConfig {
         method,
         env,
         steps,
@@ -139,46 +171,229 @@ fn config(method: Method, env: String, steps: u64, seed: u64, budgets: &Budgets)
             t.insert(key.into(), value);
         }
     }
-    cfg = table.try_into().expect("presets are valid");
-    cfg
+    table
 }
 
-/// Every run of a reproduction, in a fixed order.
-pub fn plan(profile: Profile, families: &[Family], seeds: u64) -> Vec<RunPlan> {
-    let b = profile.budgets();
-    let mut out = Vec::new();
-    for &family in families {
-        let (lo, hi) = family.train_sizes();
-        for seed in 0..seeds {
-            let mut add = |method: Method, env: String, steps: u64, size: usize| {
-                let id = format!("{}-{}-s{seed}", env.replace(':', "").replace('-', "to"), method.name());
-                out.push(RunPlan {
-                    id,
-                    label: label(method, family, size),
-                    family,
-                    cfg: config(method, env, steps, seed, &b),
-                });
+/// One override of a setting: `[method.]section.key=value` (or `key=value` at the top level).
+struct Override {
+    method: Option<Method>,
+    path: Vec<String>,
+    value: toml::Value,
+}
+
+impl Override {
+    fn parse(text: &str) -> Result<Override> {
+        let bad = |why: &str| user_error(format!("--set '{text}': {why} (e.g. reptile-prl.ppo.actor_lr=1e-3)"));
+        let (key, value) = text.split_once('=').ok_or_else(|| bad("no '='"))?;
+        let mut path: Vec<String> = key.trim().split('.').map(str::to_string).collect();
+        let method = Method::ALL.into_iter().find(|m| m.name() == path[0]);
+        if method.is_some() {
+            path.remove(0);
+        }
+        if path.is_empty() || path.iter().any(String::is_empty) {
+            return Err(bad("an empty key"));
+        }
+        // A TOML value if it is one (numbers, booleans, quoted strings, arrays), else a string.
+        let value = format!("v = {}", value.trim())
+            .parse::<toml::Table>()
+            .ok()
+            .and_then(|mut t| t.remove("v"))
+            .unwrap_or_else(|| toml::Value::String(value.trim().to_string()));
+        Ok(Override { method, path, value })
+    }
+
+    /// Apply to `table` if it configures this override's method, and only to sections the
+    /// method reads (a program setting leaves PPO's runs as they are, so they are shared).
+    fn apply(&self, method: Method, table: &mut toml::Table) -> Result<()> {
+        let reads = match self.path[0].as_str() {
+            "program" => method.is_program(),
+            "reptile" => method.is_reptile(),
+            _ => true,
+        };
+        if self.method.is_some_and(|m| m != method) || !reads {
+            return Ok(());
+        }
+        let (last, sections) = self.path.split_last().expect("a non-empty path");
+        let mut t = table;
+        for s in sections {
+            t = match t
+                .entry(s.clone())
+                .or_insert_with(|| toml::Value::Table(Default::default()))
+            {
+                toml::Value::Table(inner) => inner,
+                _ => return Err(user_error(format!("--set: '{s}' is not a section"))),
             };
-            for size in lo..=hi {
-                add(Method::Ppo, format!("{}:{size}", family.name()), b.ppo, size);
-            }
-            let train = format!("{}:{lo}-{hi}", family.name());
-            add(Method::ReptilePpo, train.clone(), b.reptile, 0);
-            add(Method::ReptilePrl, train.clone(), b.reptile, 0);
-            add(Method::ReptilePrlGru, train, b.reptile_gru, 0);
+        }
+        t.insert(last.clone(), self.value.clone());
+        Ok(())
+    }
+}
+
+/// Expand `--set` flags (each `key=v1,v2,…`) into the grid of their combinations.
+pub fn settings_grid(sets: &[String]) -> Result<Vec<Vec<String>>> {
+    let mut grid: Vec<Vec<String>> = vec![Vec::new()];
+    for set in sets {
+        let (key, values) = set.split_once('=').ok_or_else(|| {
+            user_error(format!(
+                "--set '{set}': no '=' (e.g. program.uniform_depth_prior=true,false)"
+            ))
+        })?;
+        let values: Vec<&str> = split_values(values);
+        if values.is_empty() {
+            return Err(user_error(format!("--set '{set}': no values")));
+        }
+        grid = grid
+            .into_iter()
+            .flat_map(|g| {
+                values.iter().map(move |v| {
+                    let mut g = g.clone();
+                    g.push(format!("{}={}", key.trim(), v.trim()));
+                    g
+                })
+            })
+            .collect();
+    }
+    for g in &grid {
+        for o in g {
+            Override::parse(o)?;
         }
     }
-    out
+    Ok(grid)
 }
 
-/// The evaluation variants of a family (SPEC §4).
-fn eval_variants(family: Family) -> Vec<EnvSpec> {
+/// Split `v1,v2` at top-level commas (a TOML array `[64,64]` stays one value).
+fn split_values(text: &str) -> Vec<&str> {
+    let (mut out, mut depth, mut start) = (Vec::new(), 0i32, 0);
+    for (i, c) in text.char_indices() {
+        match c {
+            '[' => depth += 1,
+            ']' => depth -= 1,
+            ',' if depth == 0 => {
+                out.push(&text[start..i]);
+                start = i + 1;
+            }
+            _ => {}
+        }
+    }
+    out.push(&text[start..]);
+    out.into_iter().filter(|v| !v.trim().is_empty()).collect()
+}
+
+/// A short stable hash of a configuration (FNV-1a over its TOML), naming runs a setting changes.
+fn config_hash(cfg: &TrainConfig) -> String {
+    let text = toml::to_string(cfg).expect("a config serialises");
+    let h = text.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+    });
+    format!("{:08x}", h >> 32)
+}
+
+/// The methods of the paper's figures (SPEC §3.3): PPO per variant and the three Reptile methods.
+pub const PAPER_METHODS: [Method; 4] = [
+    Method::Ppo,
+    Method::ReptilePpo,
+    Method::ReptilePrl,
+    Method::ReptilePrlGru,
+];
+
+/// A family by name (`hanoi`, `stacking`, `hiking`).
+pub fn family_named(name: &str) -> Result<Family> {
+    Family::ALL
+        .into_iter()
+        .find(|f| f.name() == name.trim() && *f != Family::CartPole)
+        .ok_or_else(|| {
+            user_error(format!(
+                "unknown environment family '{name}': valid are hanoi, stacking, hiking"
+            ))
+        })
+}
+
+/// Every run of a reproduction, in a fixed order: family, setting, seed, method.
+pub fn plan(spec: &PlanSpec) -> Result<Vec<RunPlan>> {
+    let b = spec.profile.budgets();
+    let mut out: Vec<RunPlan> = Vec::new();
+    for name in &spec.families {
+        let family = family_named(name)?;
+        let (lo, hi) = family.train_sizes();
+        for (si, setting) in spec.settings.iter().enumerate() {
+            let overrides: Vec<Override> = setting.iter().map(|o| Override::parse(o)).collect::<Result<_>>()?;
+            for &seed in &spec.seeds {
+                let mut runs: Vec<(Method, String, u64, usize)> = Vec::new();
+                for &method in &spec.methods {
+                    match method {
+                        Method::Ppo | Method::Prl => runs
+                            .extend((lo..=hi).map(|size| (method, format!("{}:{size}", family.name()), b.ppo, size))),
+                        Method::ReptilePrlGru => {
+                            runs.push((method, format!("{}:{lo}-{hi}", family.name()), b.reptile_gru, 0))
+                        }
+                        _ => runs.push((method, format!("{}:{lo}-{hi}", family.name()), b.reptile, 0)),
+                    }
+                }
+                for (method, env, steps, size) in runs {
+                    let base_id = format!("{}-{}-s{seed}", env.replace(':', "").replace('-', "to"), method.name());
+                    let base = base_config(method, env, steps, seed, &b);
+                    let mut table = base.clone();
+                    for o in &overrides {
+                        o.apply(method, &mut table)?;
+                    }
+                    let cfg: TrainConfig = table
+                        .clone()
+                        .try_into()
+                        .map_err(|e| user_error(format!("setting {setting:?}: {e}")))?;
+                    cfg.validate()
+                        .map_err(|e| user_error(format!("setting {setting:?} for {base_id}: {e}")))?;
+                    let id = if table == base {
+                        base_id
+                    } else {
+                        format!("{base_id}-x{}", config_hash(&cfg))
+                    };
+                    // A run no override changed, or that another setting also makes, is shared.
+                    match out.iter_mut().find(|p| p.id == id) {
+                        Some(p) => p.settings.push(si),
+                        None => out.push(RunPlan {
+                            id,
+                            label: label(method, family, size),
+                            family,
+                            settings: vec![si],
+                            cfg,
+                        }),
+                    }
+                }
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// The evaluation of a family (SPEC §4): every evaluation variant in the nested layout (the
+/// figure), and, where layouts are drawn from the seed, the same variants on random subsets
+/// (from evaluation seeds, which no training episode uses: see [`crate::env::episode_seed`]).
+pub fn eval_specs(family: Family) -> Vec<EnvSpec> {
+    let (lo, hi) = family.eval_sizes();
+    let default = Layout::default_for(family);
+    let nested = (lo..=hi).map(|size| EnvSpec {
+        family,
+        size,
+        layout: default.nested(),
+        goal: Goal::Any,
+    });
+    let subsets = (lo..=hi).filter(|_| default.from_seed()).map(|size| EnvSpec {
+        family,
+        size,
+        layout: default,
+        goal: Goal::Any,
+    });
+    nested.chain(subsets).collect()
+}
+
+/// The variants few-shot adaptation trains on: each evaluation size in the training layout.
+fn adapt_specs(family: Family) -> Vec<EnvSpec> {
     let (lo, hi) = family.eval_sizes();
     (lo..=hi)
         .map(|size| EnvSpec {
             family,
             size,
-            layout: Layout::default_for(family).nested(),
+            layout: Layout::default_for(family),
             goal: Goal::Any,
         })
         .collect()
@@ -186,10 +401,30 @@ fn eval_variants(family: Family) -> Vec<EnvSpec> {
 
 /// Steps a run will take (training plus few-shot adaptation), for the progress display.
 fn planned_steps(p: &RunPlan, few_shot: u64) -> u64 {
-    p.cfg.steps + few_shot * eval_variants(p.family).len() as u64
+    p.cfg.steps + few_shot * adapt_specs(p.family).len() as u64
 }
 
-const EPISODES: usize = 10;
+/// Greedy episodes per evaluated variant *(authors' code: 10)*.
+pub const EPISODES: usize = 10;
+
+/// The base of a run's evaluation seeds: episode j of variant v uses base + v + j (SPEC §4).
+pub fn eval_base(seed: u64) -> u64 {
+    seed.wrapping_mul(1000)
+}
+
+/// Evaluate on every variant of `specs` that has `size`.
+fn evaluate_size(
+    actor: &mut impl crate::policy::Actor,
+    specs: &[EnvSpec],
+    size: usize,
+    base: u64,
+) -> Vec<VariantResult> {
+    specs
+        .iter()
+        .filter(|s| s.size == size)
+        .map(|s| evaluate(actor, s, EPISODES, base))
+        .collect()
+}
 
 /// Train, evaluate zero-shot, adapt and evaluate few-shot; write `eval.json` last.
 fn run_one(p: &RunPlan, dir: &Path, few_shot: u64, bar: &ProgressBar) -> Result<RunResult> {
@@ -199,32 +434,29 @@ fn run_one(p: &RunPlan, dir: &Path, few_shot: u64, bar: &ProgressBar) -> Result<
     }
     let summary = train(&p.cfg, dir, bar)?;
     let (meta, mut actor, critic) = checkpoint::load(dir)?;
-    let base = 1000 * p.cfg.seed;
-    let variants = eval_variants(p.family);
-    let zero_shot = variants
-        .iter()
-        .map(|v| evaluate(&mut actor, v, EPISODES, base))
-        .collect();
+    let base = eval_base(p.cfg.seed);
+    let specs = eval_specs(p.family);
+    let zero_shot = specs.iter().map(|v| evaluate(&mut actor, v, EPISODES, base)).collect();
     let start = Instant::now();
     let mut few = Vec::new();
-    for v in &variants {
+    for v in adapt_specs(p.family) {
         let (mut adapted, _) = adapt(
             &actor,
             &critic,
-            v,
+            &v,
             &p.cfg.ppo,
             base + v.size as u64,
             few_shot,
             |_, s| bar.inc(s),
         )?;
-        few.push(evaluate(&mut adapted, v, EPISODES, base));
+        few.extend(evaluate_size(&mut adapted, &specs, v.size, base));
         if interrupted() {
             return Err(user_error("interrupted"));
         }
     }
     let program = match actor.program() {
         Some(prog) => {
-            let env = variants[0].make();
+            let env = specs[0].make();
             use crate::env::Env;
             let v = meta
                 .search_distribution
@@ -254,23 +486,73 @@ fn run_one(p: &RunPlan, dir: &Path, few_shot: u64, bar: &ProgressBar) -> Result<
     Ok(result)
 }
 
-fn read_result(dir: &Path) -> Option<RunResult> {
-    serde_json::from_str(&std::fs::read_to_string(dir.join("eval.json")).ok()?).ok()
+/// The finished result of run `id` in `out`, if any.
+pub fn read_result(out: &Path, id: &str) -> Option<RunResult> {
+    serde_json::from_str(&std::fs::read_to_string(out.join("runs").join(id).join("eval.json")).ok()?).ok()
 }
 
-/// Run the plan with `jobs` independent workers; returns the results in plan order.
-pub fn run_all(plan: &[RunPlan], out: &Path, few_shot: u64, jobs: usize, bar: &ProgressBar) -> Result<Vec<RunResult>> {
+/// Write `plan.json` into `out`, or check that the one there is the same plan.
+pub fn claim(out: &Path, spec: &PlanSpec) -> Result<()> {
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let path = out.join("plan.json");
+    match std::fs::read_to_string(&path) {
+        Ok(text) => {
+            let theirs: PlanSpec = serde_json::from_str(&text)
+                .map_err(|e| user_error(format!("{}: not a reproduction plan: {e}", path.display())))?;
+            if &theirs != spec {
+                return Err(user_error(format!(
+                    "{} holds a reproduction with another plan ({}); choose another --out, or run the \
+                     same command as before to resume it",
+                    out.display(),
+                    describe(&theirs)
+                )));
+            }
+            Ok(())
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            if out.join("runs").exists() {
+                return Err(user_error(format!(
+                    "{} holds runs but no plan.json (made by an older metaprl?); choose another --out",
+                    out.display()
+                )));
+            }
+            let tmp = out.join("plan.json.tmp");
+            std::fs::write(&tmp, serde_json::to_string_pretty(spec)? + "\n")?;
+            std::fs::rename(&tmp, &path)?;
+            Ok(())
+        }
+        Err(e) => Err(anyhow::Error::new(e).context(format!("reading {}", path.display()))),
+    }
+}
+
+/// A one-line description of a plan, for messages.
+pub fn describe(spec: &PlanSpec) -> String {
+    format!(
+        "profile {}, envs {}, methods {}, seeds {:?}, {} setting(s)",
+        spec.profile.name(),
+        spec.families.join(","),
+        spec.methods.iter().map(|m| m.name()).collect::<Vec<_>>().join(","),
+        spec.seeds,
+        spec.settings.len()
+    )
+}
+
+/// Run the plan's unfinished runs with `jobs` independent workers.
+pub fn run_all(plan: &[RunPlan], out: &Path, few_shot: u64, jobs: usize, bar: &ProgressBar) -> Result<()> {
     let runs = out.join("runs");
     std::fs::create_dir_all(&runs).with_context(|| format!("creating {}", runs.display()))?;
-    let results: Vec<Mutex<Option<RunResult>>> = plan.iter().map(|_| Mutex::new(None)).collect();
-    for (p, slot) in plan.iter().zip(&results) {
-        if let Some(r) = read_result(&runs.join(&p.id)) {
-            bar.inc(planned_steps(p, few_shot));
-            *slot.lock().expect("no poisoned lock") = Some(r);
-        }
-    }
+    let todo: Vec<&RunPlan> = plan
+        .iter()
+        .filter(|p| {
+            let done = read_result(out, &p.id).is_some();
+            if done {
+                bar.inc(planned_steps(p, few_shot));
+            }
+            !done
+        })
+        .collect();
     // Longest runs first, so that the last ones to finish are short (measured relative costs
-    // per step: MLP 1, linear program ~2.5, GRU program ~6); results stay in plan order.
+    // per step: MLP 1, linear program ~2.5, GRU program ~6).
     let cost = |p: &RunPlan| {
         let per_step = match p.cfg.method {
             Method::ReptilePrlGru => 6.0,
@@ -279,8 +561,8 @@ pub fn run_all(plan: &[RunPlan], out: &Path, few_shot: u64, jobs: usize, bar: &P
         };
         per_step * planned_steps(p, few_shot) as f64
     };
-    let mut order: Vec<usize> = (0..plan.len()).collect();
-    order.sort_by(|&a, &b| cost(&plan[b]).total_cmp(&cost(&plan[a])).then(a.cmp(&b)));
+    let mut order = todo;
+    order.sort_by(|a, b| cost(b).total_cmp(&cost(a)));
     let next = AtomicUsize::new(0);
     let errors: Mutex<Vec<String>> = Mutex::new(Vec::new());
     std::thread::scope(|scope| {
@@ -288,21 +570,16 @@ pub fn run_all(plan: &[RunPlan], out: &Path, few_shot: u64, jobs: usize, bar: &P
             scope.spawn(|| {
                 loop {
                     let k = next.fetch_add(1, Ordering::SeqCst);
-                    if k >= plan.len() || interrupted() {
+                    if k >= order.len() || interrupted() {
                         break;
                     }
-                    let i = order[k];
-                    if results[i].lock().expect("no poisoned lock").is_some() {
-                        continue;
-                    }
-                    let p = &plan[i];
+                    let p = order[k];
                     bar.set_message(format!("training {}", p.id));
-                    match run_one(p, &runs.join(&p.id), few_shot, bar) {
-                        Ok(r) => *results[i].lock().expect("no poisoned lock") = Some(r),
-                        Err(e) => errors
+                    if let Err(e) = run_one(p, &runs.join(&p.id), few_shot, bar) {
+                        errors
                             .lock()
                             .expect("no poisoned lock")
-                            .push(format!("{}: {e:#}", p.id)),
+                            .push(format!("{}: {e:#}", p.id));
                     }
                 }
             });
@@ -322,43 +599,150 @@ pub fn run_all(plan: &[RunPlan], out: &Path, few_shot: u64, jobs: usize, bar: &P
             errors.join("\n  ")
         ));
     }
-    Ok(results
-        .into_iter()
-        .map(|m| m.into_inner().expect("no poisoned lock").expect("every run finished"))
-        .collect())
+    Ok(())
 }
 
-/// `eval.csv`: one row per run, variant and mode.
-pub fn eval_csv(results: &[RunResult]) -> String {
-    let mut s = String::from("method,env,variant,seed,mode,mean_steps,success,return,optimal\n");
-    for r in results {
-        for (mode, rows) in [("zero-shot", &r.zero_shot), ("few-shot", &r.few_shot)] {
-            for v in rows {
-                let size = v.variant.rsplit(':').next().unwrap_or("");
-                let opt = v.optimal_steps.map_or(String::new(), |o| o.to_string());
-                s += &format!(
-                    "{},{},{size},{},{mode},{},{},{},{opt}\n",
-                    r.label, r.family, r.seed, v.mean_steps, v.success_rate, v.mean_return
-                );
-            }
+/// Run one run of the plan (`--run ID`), unless it is finished.
+pub fn run_single(plan: &[RunPlan], id: &str, out: &Path, few_shot: u64, bar: &ProgressBar) -> Result<()> {
+    let p = plan.iter().find(|p| p.id == id).ok_or_else(|| {
+        user_error(format!(
+            "no run '{id}' in this plan; `--plan-only` lists them ({} runs, e.g. {})",
+            plan.len(),
+            plan.first().map_or("-", |p| p.id.as_str())
+        ))
+    })?;
+    if read_result(out, id).is_some() {
+        return Ok(());
+    }
+    std::fs::create_dir_all(out.join("runs"))?;
+    run_one(p, &out.join("runs").join(id), few_shot, bar).map(|_| ())
+}
+
+/// The results of every run of the plan, in plan order; an error lists unfinished runs.
+pub fn collect(plan: &[RunPlan], out: &Path) -> Result<Vec<RunResult>> {
+    let mut results = Vec::with_capacity(plan.len());
+    let mut missing = Vec::new();
+    for p in plan {
+        match read_result(out, &p.id) {
+            Some(r) => results.push(r),
+            None => missing.push(p.id.as_str()),
         }
     }
-    s
+    if !missing.is_empty() {
+        return Err(user_error(format!(
+            "{} of {} runs are not finished: {}",
+            missing.len(),
+            plan.len(),
+            missing.join(", ")
+        )));
+    }
+    Ok(results)
 }
 
 /// Where a reproduction writes by default.
 pub fn default_out(profile: Profile) -> PathBuf {
-    PathBuf::from(format!(
-        "runs/reproduce-{}",
-        match profile {
-            Profile::Quick => "quick",
-            Profile::Paper => "paper",
-            Profile::Smoke => "smoke",
-        }
-    ))
+    PathBuf::from(format!("runs/reproduce-{}", profile.name()))
 }
 
 /// Total steps of a plan, for the progress bar.
 pub fn total_steps(plan: &[RunPlan], few_shot: u64) -> u64 {
     plan.iter().map(|p| planned_steps(p, few_shot)).sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec(families: &[&str], sets: &[&str]) -> PlanSpec {
+        PlanSpec {
+            profile: Profile::Smoke,
+            families: families.iter().map(|s| s.to_string()).collect(),
+            methods: PAPER_METHODS.to_vec(),
+            seeds: vec![0, 1],
+            settings: settings_grid(&sets.iter().map(|s| s.to_string()).collect::<Vec<_>>()).unwrap(),
+        }
+    }
+
+    #[test]
+    fn the_default_plan_has_the_papers_runs() {
+        let p = plan(&spec(&["hanoi"], &[])).unwrap();
+        // Per seed: PPO on 1–4 and three Reptile methods.
+        assert_eq!(p.len(), 2 * 7);
+        assert_eq!(p[0].id, "hanoi1-ppo-s0");
+        assert_eq!(p[4].id, "hanoi1to4-reptile-ppo-s0");
+        assert_eq!(p[6].label, "ReptilePRL-GRU (ours)");
+        assert_eq!((p[6].cfg.ppo.buffer_size, p[6].cfg.ppo.actor_lr), (500, 4e-4));
+    }
+
+    #[test]
+    fn a_grid_of_settings_shares_the_runs_it_does_not_change() {
+        let sets = [
+            "reptile-prl.ppo.actor_lr=1e-3,3e-3",
+            "program.uniform_depth_prior=true,false",
+        ];
+        let s = spec(&["stacking"], &sets);
+        assert_eq!(s.settings.len(), 4);
+        let p = plan(&s).unwrap();
+        let prl: Vec<&RunPlan> = p.iter().filter(|r| r.cfg.method == Method::ReptilePrl).collect();
+        // Four distinct ReptilePRL configurations per seed.
+        assert_eq!(prl.len(), 2 * 4);
+        assert!(prl.iter().all(|r| r.id.contains("-x")));
+        let lrs: Vec<f64> = prl
+            .iter()
+            .filter(|r| r.cfg.seed == 0)
+            .map(|r| r.cfg.ppo.actor_lr)
+            .collect();
+        assert_eq!(lrs, [1e-3, 1e-3, 3e-3, 3e-3]);
+        // PPO reads neither the program section nor ReptilePRL's learning rate: its runs are
+        // the same in every setting, so there is one of each, shared by all four.
+        let ppo: Vec<&RunPlan> = p
+            .iter()
+            .filter(|r| r.cfg.method == Method::Ppo && r.cfg.seed == 0)
+            .collect();
+        assert_eq!(ppo.len(), 4, "one per variant");
+        assert!(ppo.iter().all(|r| r.settings == [0, 1, 2, 3] && !r.id.contains("-x")));
+        // ReptilePPO reads the prior's section? No: it is not a program. Shared too.
+        let rppo = p.iter().filter(|r| r.cfg.method == Method::ReptilePpo).count();
+        assert_eq!(rppo, 2, "one per seed");
+        // Ids are unique.
+        let mut ids: Vec<&str> = p.iter().map(|r| r.id.as_str()).collect();
+        ids.sort();
+        ids.dedup();
+        assert_eq!(ids.len(), p.len());
+    }
+
+    #[test]
+    fn bad_settings_are_clear_errors() {
+        let e = settings_grid(&["ppo.actor_lr".into()]).unwrap_err().to_string();
+        assert!(e.contains("no '='"), "{e}");
+        let e = plan(&spec(&["hanoi"], &["ppo.actor_lr=-1"])).unwrap_err().to_string();
+        assert!(e.contains("learning rates must be in [0, 1]"), "{e}");
+        let e = plan(&spec(&["hanoi"], &["ppo.epoch=3"])).unwrap_err().to_string();
+        assert!(e.contains("unknown field `epoch`"), "{e}");
+        assert!(family_named("maze").is_err());
+        assert_eq!(split_values("[64,64],[32]"), ["[64,64]", "[32]"]);
+    }
+
+    #[test]
+    fn evaluation_covers_nested_and_random_subsets() {
+        let s = eval_specs(Family::Stacking);
+        assert_eq!(s.len(), 16);
+        assert_eq!(s[0].to_string(), "stacking:1:route-nested");
+        assert_eq!(s[15].to_string(), "stacking:8");
+        let h = eval_specs(Family::Hanoi);
+        assert_eq!(h.len(), 10);
+        assert_eq!(h[9].to_string(), "hanoi:10");
+    }
+
+    #[test]
+    fn a_directory_is_resumed_only_with_its_own_plan() {
+        let dir = tempfile::tempdir().unwrap();
+        let a = spec(&["hanoi"], &[]);
+        claim(dir.path(), &a).unwrap();
+        claim(dir.path(), &a).unwrap();
+        let mut b = a.clone();
+        b.profile = Profile::Quick;
+        let e = claim(dir.path(), &b).unwrap_err().to_string();
+        assert!(e.contains("another plan (profile smoke"), "{e}");
+    }
 }

@@ -4,7 +4,6 @@
 
 use std::io::Write;
 use std::path::Path;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use anyhow::{Context, Result};
@@ -20,30 +19,7 @@ use crate::algo::{Ppo, RolloutStats, UpdateStats};
 use crate::env::{EnvSpec, parse_variants};
 use crate::policy::program::{Phase, ProgramShape};
 
-static INTERRUPTED: AtomicBool = AtomicBool::new(false);
-
-/// Route Ctrl-C to a flag that training loops poll, so they can save before exiting.
-pub fn install_interrupt_handler() {
-    let _ = ctrlc::set_handler(|| {
-        if INTERRUPTED.swap(true, Ordering::SeqCst) {
-            // A second Ctrl-C: the user insists.
-            std::process::exit(130);
-        }
-    });
-}
-
-/// Whether Ctrl-C was pressed.
-pub fn interrupted() -> bool {
-    INTERRUPTED.load(Ordering::SeqCst)
-}
-
-/// Training was stopped by Ctrl-C after saving a checkpoint.
-#[derive(Debug, thiserror::Error)]
-#[error("interrupted: checkpoint saved in {dir} after {steps} steps")]
-pub struct Interrupted {
-    pub dir: String,
-    pub steps: u64,
-}
+pub use super::interrupt::{Interrupted, interrupted};
 
 /// A progress bar over environment steps (hidden when stderr is not a terminal).
 pub fn progress_bar(total: u64, label: &str) -> ProgressBar {

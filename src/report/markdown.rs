@@ -1,59 +1,17 @@
 //! The reproduction's written outputs: `eval.csv`, the figures, `programs/` and `report.md`.
 
-use std::collections::BTreeMap;
 use std::fmt::Write;
 use std::path::Path;
 
 use anyhow::{Context, Result};
 
-use super::plot::{Series, steps_figure};
+use super::plot::{Point, Series, steps_figure};
+use super::summary::{BySize, EvalRow, Mode, eval_csv, generalisation, optimum, rows, setting_name};
 use crate::env::Family;
-use crate::experiment::eval::VariantResult;
-use crate::experiment::reproduce::{Profile, RunPlan, RunResult, eval_csv};
+use crate::experiment::reproduce::{PlanSpec, RunPlan, RunResult};
 
-/// Per variant size: (mean steps, success rate, runs averaged).
-type BySize = BTreeMap<usize, (f64, f64, usize)>;
-
-/// Mean over seeds of (mean steps, success rate) per label and variant size, in plan order.
-fn aggregate(results: &[&RunResult], zero_shot: bool) -> Vec<(String, BySize)> {
-    let mut out: Vec<(String, BySize)> = Vec::new();
-    for r in results {
-        let rows: &[VariantResult] = if zero_shot { &r.zero_shot } else { &r.few_shot };
-        let pos = out.iter().position(|(l, _)| *l == r.label).unwrap_or_else(|| {
-            out.push((r.label.clone(), BTreeMap::new()));
-            out.len() - 1
-        });
-        for v in rows {
-            let size: usize = v.variant.rsplit(':').next().and_then(|s| s.parse().ok()).unwrap_or(0);
-            let e = out[pos].1.entry(size).or_insert((0.0, 0.0, 0));
-            e.0 += v.mean_steps;
-            e.1 += v.success_rate;
-            e.2 += 1;
-        }
-    }
-    for (_, m) in &mut out {
-        for e in m.values_mut() {
-            e.0 /= e.2 as f64;
-            e.1 /= e.2 as f64;
-        }
-    }
-    out
-}
-
-fn optimum(results: &[&RunResult]) -> BTreeMap<usize, f64> {
-    let mut m = BTreeMap::new();
-    if let Some(r) = results.first() {
-        for v in &r.zero_shot {
-            let size: usize = v.variant.rsplit(':').next().and_then(|s| s.parse().ok()).unwrap_or(0);
-            if let Some(o) = v.optimal_steps {
-                m.insert(size, o);
-            }
-        }
-    }
-    m
-}
-
-fn table(agg: &[(String, BySize)], opt: &BTreeMap<usize, f64>, unit: &str) -> String {
+/// A markdown table of mean steps (min–max over seeds) and success per label and size.
+fn table(agg: &BySize, opt: &std::collections::BTreeMap<usize, f64>, unit: &str) -> String {
     let mut s = format!("| {unit} | optimum |");
     for (label, _) in agg {
         let _ = write!(s, " {label} |");
@@ -62,11 +20,11 @@ fn table(agg: &[(String, BySize)], opt: &BTreeMap<usize, f64>, unit: &str) -> St
     s += &"---|".repeat(agg.len());
     s += "\n";
     for (size, o) in opt {
-        let _ = write!(s, "| {size} | {o:.0} |");
+        let _ = write!(s, "| {size} | {o:.1} |");
         for (_, m) in agg {
             match m.get(size) {
-                Some((steps, success, _)) => {
-                    let _ = write!(s, " {steps:.1} ({:.0} %) |", 100.0 * success);
+                Some((steps, success)) => {
+                    let _ = write!(s, " {} ({:.0} %) |", steps.show(1), 100.0 * success.mean);
                 }
                 None => s += " - |",
             }
@@ -76,65 +34,154 @@ fn table(agg: &[(String, BySize)], opt: &BTreeMap<usize, f64>, unit: &str) -> St
     s
 }
 
+/// The figure of one family, setting and mode: nested layout, mean over seeds with min–max
+/// bands, the optimum dashed (SPEC §4).
+fn figure(
+    out: &Path,
+    stem: &str,
+    title: &str,
+    unit: &str,
+    agg: &BySize,
+    opt: &[(usize, f64)],
+    limit: f64,
+) -> Result<()> {
+    let series: Vec<Series> = agg
+        .iter()
+        .map(|(l, m)| Series {
+            name: l.clone(),
+            points: m
+                .iter()
+                .map(|(&x, (steps, _))| Point {
+                    x,
+                    mean: steps.mean,
+                    min: steps.min,
+                    max: steps.max,
+                })
+                .collect(),
+        })
+        .collect();
+    steps_figure(&out.join(stem), title, unit, &series, opt, limit)?;
+    Ok(())
+}
+
+/// The sizes generalisation is judged on: the unseen evaluation variants (5 and up).
+fn unseen(family: Family) -> (usize, usize) {
+    (family.train_sizes().1 + 1, family.eval_sizes().1)
+}
+
+/// The study table: per setting, family and label, zero-shot steps/optimal and success on the
+/// unseen variants, nested and random layouts, mean (min–max) over seeds.
+fn study_table(spec: &PlanSpec, rows: &[EvalRow], families: &[Family]) -> String {
+    let mut s = String::from(
+        "| setting | env | policy | steps/optimal, nested | success, nested | steps/optimal, random | success, random |\n\
+         |---|---|---|---|---|---|---|\n",
+    );
+    for setting in 0..spec.settings.len() {
+        for &family in families {
+            let mut labels: Vec<&str> = Vec::new();
+            for r in rows.iter().filter(|r| r.setting == setting && r.family == family) {
+                if !labels.contains(&r.label.as_str()) {
+                    labels.push(&r.label);
+                }
+            }
+            for label in labels {
+                let cell = |layout: &str| match generalisation(rows, setting, family, label, layout, unseen(family)) {
+                    Some((ratio, success)) => (ratio.show(3), success.show(2)),
+                    None => ("-".into(), "-".into()),
+                };
+                let ((rn, sn), (rr, sr)) = (cell("nested"), cell("random"));
+                let _ = writeln!(
+                    s,
+                    "| {} | {} {}–{} | {label} | {rn} | {sn} | {rr} | {sr} |",
+                    setting_name(spec, setting),
+                    family.name(),
+                    unseen(family).0,
+                    unseen(family).1
+                );
+            }
+        }
+    }
+    s
+}
+
 /// Write everything a reproduction produces into `out`.
 pub fn write_report(
     out: &Path,
+    spec: &PlanSpec,
     plan: &[RunPlan],
     results: &[RunResult],
-    profile: Profile,
-    wall_seconds: f64,
+    wall_seconds: Option<f64>,
 ) -> Result<()> {
-    std::fs::write(out.join("eval.csv"), eval_csv(results))
+    let rows = rows(plan, results);
+    std::fs::write(out.join("eval.csv"), eval_csv(spec, &rows))
         .with_context(|| format!("writing {}/eval.csv", out.display()))?;
     let programs = out.join("programs");
     std::fs::create_dir_all(&programs)?;
     let mut md = String::from("# metaprl reproduction\n\n");
     let total_steps: u64 = results.iter().map(|r| r.train_steps).sum();
+    let wall = wall_seconds.map_or(String::new(), |w| format!("; wall time {w:.0} s (this invocation)"));
     let _ = writeln!(
         md,
-        "Profile `{profile:?}`; {} runs; {total_steps} training steps; wall time {wall_seconds:.0} s (this invocation).\n",
+        "Plan: {}. {} runs; {total_steps} training steps{wall}.\n",
+        crate::experiment::reproduce::describe(spec),
         results.len()
     );
-    md += "Cells give mean steps per episode over seeds and 10 greedy episodes (success rate in brackets); an \
-           episode that never finishes counts its step limit. Zero-shot: the trained policy as it is. Few-shot: \
-           first adapted with PPO on the evaluated variant.\n\n";
+    md += "Cells give mean steps per episode over 10 greedy episodes, as the mean over seeds with the min–max \
+           range over seeds in brackets, and the mean success rate; an episode that never finishes counts its \
+           step limit. Zero-shot: the trained policy as it is. Few-shot: first adapted with PPO on the evaluated \
+           variant. Nested: the figure's layout (variant k+1 extends variant k); random: random subsets from \
+           evaluation seeds that no training episode uses (SPEC §4). Per-seed numbers are in `eval.csv`.\n\n";
     let families: Vec<Family> = Family::ALL
         .into_iter()
         .filter(|f| results.iter().any(|r| r.family == f.name()))
         .collect();
-    for family in families {
-        let rs: Vec<&RunResult> = results.iter().filter(|r| r.family == family.name()).collect();
-        let unit = format!("number of {}", family.unit().unwrap_or("variants"));
-        let opt = optimum(&rs);
-        let _ = writeln!(md, "## {}\n", family.name());
-        for (zero, suffix, title) in [(true, "", "zero-shot"), (false, "-few-shot", "few-shot")] {
-            let agg = aggregate(&rs, zero);
-            let series: Vec<Series> = agg
+    if spec.settings.len() > 1 {
+        md += "## Study: zero-shot on the unseen variants\n\n";
+        md += &study_table(spec, &rows, &families);
+        md += "\n";
+    }
+    for setting in 0..spec.settings.len() {
+        let tag = if spec.settings.len() > 1 {
+            format!(" — setting {setting}: {}", setting_name(spec, setting))
+        } else {
+            String::new()
+        };
+        for &family in &families {
+            let unit = format!("number of {}", family.unit().unwrap_or("variants"));
+            let _ = writeln!(md, "## {}{tag}\n", family.name());
+            let limit = rows
                 .iter()
-                .map(|(l, m)| Series {
-                    name: l.clone(),
-                    points: m.iter().map(|(s, v)| (*s, v.0)).collect(),
-                })
-                .collect();
-            let stem = format!("{}{suffix}", family.name());
-            let limit = rs
-                .iter()
-                .flat_map(|r| r.zero_shot.iter())
-                .map(|v| v.mean_steps)
+                .filter(|r| r.family == family)
+                .map(|r| r.mean_steps)
                 .fold(500.0f64, f64::max);
-            steps_figure(
-                &out.join(&stem),
-                &format!("{} ({title})", family.name()),
-                &unit,
-                &series,
-                &opt.iter().map(|(s, o)| (*s, *o)).collect::<Vec<_>>(),
-                limit,
-            )?;
-            let _ = writeln!(
-                md,
-                "### {title}\n\n![{stem}]({stem}.svg)\n\n{}",
-                table(&agg, &opt, &unit)
-            );
+            for layout in ["nested", "random"] {
+                let opt = optimum(&rows, family, layout);
+                if opt.is_empty() {
+                    continue;
+                }
+                let opt_points: Vec<(usize, f64)> = opt.iter().map(|(s, o)| (*s, *o)).collect();
+                for mode in [Mode::ZeroShot, Mode::FewShot] {
+                    let agg = super::summary::by_size(&rows, setting, family, layout, mode);
+                    if agg.is_empty() {
+                        continue;
+                    }
+                    let title = format!("{} ({}, {layout})", family.name(), mode.name());
+                    let _ = writeln!(md, "### {title}\n");
+                    if layout == "nested" {
+                        let suffix = if mode == Mode::FewShot { "-few-shot" } else { "" };
+                        let setting_suffix = if spec.settings.len() > 1 {
+                            format!("-setting{setting}")
+                        } else {
+                            String::new()
+                        };
+                        let stem = format!("{}{suffix}{setting_suffix}", family.name());
+                        figure(out, &stem, &title, &unit, &agg, &opt_points, limit)?;
+                        let _ = writeln!(md, "![{stem}]({stem}.svg)\n");
+                    }
+                    md += &table(&agg, &opt, &unit);
+                    md += "\n";
+                }
+            }
         }
     }
     md += "## Programs\n\n";
@@ -158,17 +205,19 @@ pub fn write_report(
             r.adapt_seconds
         );
     }
-    md += "\n## Configurations\n\nThe resolved configuration of each method (first seed), as `metaprl train --config` reads it.\n\n";
+    md += "\n## Configurations\n\nThe resolved configuration of each method (first seed, each setting), as \
+           `metaprl train --config` reads it.\n\n";
     let mut seen = Vec::new();
     for p in plan {
-        let key = (p.cfg.method, p.family);
-        if p.cfg.seed == 0 && !seen.contains(&key) {
+        let key = (p.cfg.method, p.family, p.id.split("-x").nth(1).map(str::to_string));
+        if p.cfg.seed == spec.seeds[0] && !seen.contains(&key) {
             seen.push(key);
             let _ = writeln!(
                 md,
-                "### {} on {}\n\n```toml\n{}```\n",
+                "### {} on {} (`{}`)\n\n```toml\n{}```\n",
                 p.label,
                 p.cfg.env,
+                p.id,
                 toml::to_string(&p.cfg)?
             );
         }

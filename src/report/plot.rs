@@ -9,15 +9,36 @@ use std::path::Path;
 
 use anyhow::{Result, anyhow, bail};
 use plotters::coord::Shift;
-use plotters::coord::ranged1d::{DefaultFormatting, KeyPointHint};
+use plotters::coord::ranged1d::{AsRangedCoord, DefaultFormatting, KeyPointHint, ValueFormatter};
 use plotters::coord::types::RangedCoordf64;
 use plotters::element::DashedPathElement;
 use plotters::prelude::*;
 
-/// One line of a figure: a policy's mean steps per variant size.
+/// One point of a line: the mean over seeds and the range (min, max) it was averaged from.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Point {
+    pub x: usize,
+    pub mean: f64,
+    pub min: f64,
+    pub max: f64,
+}
+
+impl Point {
+    /// A point with no spread (one seed).
+    pub fn single(x: usize, y: f64) -> Point {
+        Point {
+            x,
+            mean: y,
+            min: y,
+            max: y,
+        }
+    }
+}
+
+/// One line of a figure: a policy's mean steps per variant size, with its min–max band.
 pub struct Series {
     pub name: String,
-    pub points: Vec<(usize, f64)>,
+    pub points: Vec<Point>,
 }
 
 /// Figure size in pixels (both files).
@@ -28,9 +49,13 @@ const COLOURS: [u32; 8] = [
     0x0072B2, 0xD55E00, 0x009E73, 0xCC79A7, 0xE69F00, 0x56B4E9, 0x8C564B, 0x7F7F7F,
 ];
 
-/// Draw `series` and the dashed optimum into `<stem>.png` and `<stem>.svg`.
-/// x: variant size (integer ticks), y: mean steps per episode (linear scale, 0 to y_max;
-/// episodes that never finish count as the step limit, so y_max is typically the step limit).
+/// A log-scale y axis once the values span more than this ratio (Hanoi: 1 to 1023 steps).
+const LOG_SPAN: f64 = 30.0;
+
+/// Draw `series` (mean lines with min–max bands) and the dashed optimum into `<stem>.png` and
+/// `<stem>.svg`. x: variant size (integer ticks); y: mean steps per episode up to `y_max`
+/// (episodes that never finish count as the step limit, so y_max is typically the step limit),
+/// on a log scale where the values span orders of magnitude. Returns whether the scale is log.
 pub fn steps_figure(
     stem: &Path,
     title: &str,
@@ -38,29 +63,58 @@ pub fn steps_figure(
     series: &[Series],
     optimum: &[(usize, f64)],
     y_max: f64,
-) -> Result<()> {
+) -> Result<bool> {
     if !(y_max.is_finite() && y_max > 0.0) {
         bail!("figure {}: y_max {y_max} is not positive", stem.display());
     }
-    let sizes = series.iter().flat_map(|s| &s.points).chain(optimum);
-    let sizes: Vec<usize> = sizes.map(|p| p.0).collect();
-    let (Some(&lo), Some(&hi)) = (sizes.iter().min(), sizes.iter().max()) else {
+    let xs: Vec<usize> = series
+        .iter()
+        .flat_map(|s| s.points.iter().map(|p| p.x))
+        .chain(optimum.iter().map(|p| p.0))
+        .collect();
+    let (Some(&lo), Some(&hi)) = (xs.iter().min(), xs.iter().max()) else {
         bail!("figure {}: no points to draw", stem.display());
     };
+    let ys = series
+        .iter()
+        .flat_map(|s| s.points.iter().map(|p| p.min))
+        .chain(optimum.iter().map(|p| p.1));
+    let y_min = ys.filter(|&y| y > 0.0).fold(y_max, f64::min);
+    let log = y_max / y_min > LOG_SPAN;
     let fig = (title, x_label, series, optimum, SizeAxis(lo, hi), y_max);
     let png = stem.with_extension("png");
-    draw(BitMapBackend::new(&png, SIZE).into_drawing_area(), &fig)
-        .map_err(|e| anyhow!("writing figure {}: {e}", png.display()))?;
     let svg = stem.with_extension("svg");
-    draw(SVGBackend::new(&svg, SIZE).into_drawing_area(), &fig)
-        .map_err(|e| anyhow!("writing figure {}: {e}", svg.display()))
+    let (png_result, svg_result) = if log {
+        let y = (y_min * 0.8)..(y_max * 1.25);
+        (
+            draw(
+                BitMapBackend::new(&png, SIZE).into_drawing_area(),
+                &fig,
+                y.clone().log_scale(),
+            ),
+            draw(SVGBackend::new(&svg, SIZE).into_drawing_area(), &fig, y.log_scale()),
+        )
+    } else {
+        (
+            draw(BitMapBackend::new(&png, SIZE).into_drawing_area(), &fig, 0.0..y_max),
+            draw(SVGBackend::new(&svg, SIZE).into_drawing_area(), &fig, 0.0..y_max),
+        )
+    };
+    png_result.map_err(|e| anyhow!("writing figure {}: {e}", png.display()))?;
+    svg_result.map_err(|e| anyhow!("writing figure {}: {e}", svg.display()))?;
+    Ok(log)
 }
 
 /// `steps_figure`'s arguments, bundled so the PNG and SVG passes get exactly the same input.
 type Figure<'a> = (&'a str, &'a str, &'a [Series], &'a [(usize, f64)], SizeAxis, f64);
 
-/// Draws one chart; errors become strings because each backend has its own error type.
-fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, fig: &Figure) -> Result<(), String> {
+/// Draws one chart on the y axis `y` (linear or log); errors become strings because each
+/// backend has its own error type.
+fn draw<DB: DrawingBackend, Y>(root: DrawingArea<DB, Shift>, fig: &Figure, y: Y) -> Result<(), String>
+where
+    Y: AsRangedCoord<Value = f64>,
+    Y::CoordDescType: ValueFormatter<f64>,
+{
     let &(title, x_label, series, optimum, SizeAxis(lo, hi), y_max) = fig;
     let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
     root.fill(&WHITE).map_err(err)?;
@@ -69,7 +123,7 @@ fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, fig: &Figure) -> Resul
         .margin(12)
         .x_label_area_size(45)
         .y_label_area_size(70)
-        .build_cartesian_2d(SizeAxis(lo, hi), 0.0..y_max)
+        .build_cartesian_2d(SizeAxis(lo, hi), y)
         .map_err(err)?;
     chart
         .configure_mesh()
@@ -84,10 +138,23 @@ fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, fig: &Figure) -> Resul
         .map_err(err)?;
 
     // Unfinished episodes were scored at the step limit; clamp anything above y_max onto the top edge.
-    let clamp = |pts: &[(usize, f64)]| pts.iter().map(|&(x, y)| (x as f64, y.min(y_max))).collect::<Vec<_>>();
+    let at = |x: usize, y: f64| (x as f64, y.min(y_max));
     for (s, &c) in series.iter().zip(COLOURS.iter().cycle()) {
-        let colour = RGBColor((c >> 16) as u8, (c >> 8) as u8, c as u8).stroke_width(2);
-        let pts = clamp(&s.points);
+        let rgb = RGBColor((c >> 16) as u8, (c >> 8) as u8, c as u8);
+        let colour = rgb.stroke_width(2);
+        // The min–max band over seeds, under the mean line.
+        if s.points.iter().any(|p| p.max > p.min) {
+            let band: Vec<(f64, f64)> = s
+                .points
+                .iter()
+                .map(|p| at(p.x, p.max))
+                .chain(s.points.iter().rev().map(|p| at(p.x, p.min)))
+                .collect();
+            chart
+                .draw_series(std::iter::once(Polygon::new(band, rgb.mix(0.15).filled())))
+                .map_err(err)?;
+        }
+        let pts: Vec<(f64, f64)> = s.points.iter().map(|p| at(p.x, p.mean)).collect();
         chart.draw_series(LineSeries::new(pts.clone(), colour)).map_err(err)?;
         let markers = pts.into_iter().map(|p| Circle::new(p, 4, colour.filled()));
         let key = move |p| {
@@ -95,7 +162,7 @@ fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, fig: &Figure) -> Resul
         };
         chart.draw_series(markers).map_err(err)?.label(&s.name).legend(key);
     }
-    let opt = clamp(optimum);
+    let opt: Vec<(f64, f64)> = optimum.iter().map(|&(x, y)| at(x, y)).collect();
     let dashed = DashedLineSeries::new(opt.clone(), 8, 5, BLACK.stroke_width(2));
     let key = |(x, y)| DashedPathElement::new([(x - 2, y), (x + 20, y)], 6, 3, BLACK.stroke_width(2));
     chart.draw_series(dashed).map_err(err)?.label("optimum").legend(key);
@@ -135,10 +202,22 @@ mod tests {
     fn render(stem: &Path) -> Result<()> {
         let series = [("PLANS", 1.2), ("DQN", 3.0), ("random", 9.0)].map(|(n, k)| Series {
             name: n.into(),
-            points: (3..=8).map(|d| (d, k * (1 << d) as f64)).collect(),
+            points: (3..=8)
+                .map(|d| {
+                    let y = k * (1 << d) as f64;
+                    Point {
+                        x: d,
+                        mean: y,
+                        min: 0.8 * y,
+                        max: 1.2 * y,
+                    }
+                })
+                .collect(),
         });
         let optimum: Vec<_> = (3..=8).map(|d| (d, ((1 << d) - 1) as f64)).collect();
-        steps_figure(stem, "Towers of Hanoi", "number of discs", &series, &optimum, 1000.0)
+        let log = steps_figure(stem, "Towers of Hanoi", "number of discs", &series, &optimum, 3000.0)?;
+        assert!(log, "7 to 2765 steps span more than 30×: a log axis");
+        Ok(())
     }
 
     #[test]
@@ -154,9 +233,11 @@ mod tests {
         for name in ["PLANS", "DQN", "random", "optimum"] {
             assert!(svg.contains(name), "svg lacks {name}");
         }
+        assert_eq!(svg.matches("<polygon").count(), 3, "one min–max band per series");
         // No series at all still draws the optimum.
         let optimum = [(2, 5.0), (4, 9.0)];
-        steps_figure(&dir.join("opt"), "t", "number of stars", &[], &optimum, 20.0).unwrap();
+        let log = steps_figure(&dir.join("opt"), "t", "number of stars", &[], &optimum, 20.0).unwrap();
+        assert!(!log, "5 to 20 steps: a linear axis");
         let svg = std::fs::read_to_string(dir.join("opt.svg")).unwrap();
         assert!(svg.contains("optimum"));
     }

@@ -48,7 +48,7 @@ impl ProgramConfig {
         if !(2..=10).contains(&self.graph_depth) {
             return Err("graph_depth must be between 2 and 10".into());
         }
-        if !(0.0..=1.0).contains(&self.search_fraction) {
+        if !(self.search_fraction.is_finite() && (0.0..=1.0).contains(&self.search_fraction)) {
             return Err("search_fraction must be in [0, 1]".into());
         }
         Ok(())
