@@ -140,6 +140,15 @@ enum Command {
         #[arg(long, value_enum, default_value = "text")]
         format: metaprl::policy::program::print::Format,
     },
+    /// Write a family's hand-built reference program (optimal on every evaluation variant of
+    /// the default layout) as a checkpoint, for `metaprl program` and `metaprl eval`.
+    Reference {
+        /// hanoi, stacking or hiking.
+        family: String,
+        /// Output directory (must not already hold a run).
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Measure throughput.
     Bench {
         #[command(subcommand)]
@@ -187,6 +196,7 @@ fn run(args: Args, matches: &clap::ArgMatches) -> anyhow::Result<()> {
             collect,
         }),
         Command::Program { dir, format } => cli::train::program(&dir, format),
+        Command::Reference { family, out } => cli::train::reference(&family, &out),
         Command::Eval {
             dir,
             env,

@@ -94,3 +94,41 @@ pub fn program(dir: &Path, format: Format) -> Result<()> {
     out!("{text}")?;
     Ok(())
 }
+
+/// `metaprl reference FAMILY --out DIR`: the family's reference program as a checkpoint whose
+/// training variants are its evaluation variants (nested layout), so `eval DIR` plays them all.
+pub fn reference(family: &str, out: &Path) -> Result<()> {
+    use metaprl::experiment::agent::{AnyActor, PolicySpec};
+    use rand::SeedableRng;
+    let family = metaprl::experiment::reproduce::family_named(family)?;
+    let program = metaprl::policy::program::reference::for_family(family)?;
+    let spec = metaprl::experiment::reproduce::eval_specs(family)[0];
+    let (lo, hi) = family.eval_sizes();
+    let layout = spec
+        .to_string()
+        .split(':')
+        .nth(2)
+        .map_or(String::new(), |l| format!(":{l}"));
+    let env_text = format!("{}:{lo}-{hi}{layout}", family.name());
+    run::ensure_fresh(out)?;
+    let hidden = metaprl::algo::PpoConfig::default().hidden;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+    let critic = metaprl::policy::critic(spec.make_obs_dim(), &hidden, candle_core::DType::F32, &mut rng)?;
+    let meta = checkpoint::CheckpointMeta::new(
+        "reference",
+        &env_text,
+        &spec,
+        0,
+        0,
+        PolicySpec::Program(program.shape().clone()),
+        &hidden,
+    );
+    checkpoint::save(out, &meta, &AnyActor::Program(program), &critic)?;
+    outln!(
+        "the {} reference program is in {}: `metaprl program {}` prints it, `metaprl eval {}` plays {env_text}",
+        family.name(),
+        out.display(),
+        out.display(),
+        out.display()
+    )
+}

@@ -142,6 +142,11 @@ impl HikingMap {
         self.fixed_stars.len()
     }
 
+    /// The observation value of a cell's ground: water −1, green 0, grey 0.25.
+    pub fn ground(&self, cell: usize) -> f32 {
+        self.ground[cell]
+    }
+
     /// Whether a cell is walkable ground.
     pub fn walkable(&self, cell: usize) -> bool {
         self.ground[cell] >= 0.0

@@ -134,8 +134,9 @@ fn chosen<T: for<'de> Deserialize<'de>>(flag: Option<T>, file: Option<&toml::Val
         .unwrap_or(default)
 }
 
-/// Method presets (SPEC §3.3), applied under the file and the flags: for each section, the
-/// keys it sets. The GRU method's recurrent buffer (SPEC §3.1: 500 steps in 16 chunks, 2 chunks
+/// Method presets (SPEC §3.3), applied under the file and the flags: for each section (`""`
+/// for the top level), the keys it sets. Reptile methods train for the paper's 5e6 steps unless
+/// told otherwise: their 250 meta-iterations need at least 250 buffers. The GRU method's recurrent buffer (SPEC §3.1: 500 steps in 16 chunks, 2 chunks
 /// a minibatch) applies wherever GRU cells are used. Reptile's inner runs keep their learning
 /// rate constant: the meta learning rate is what decays *(authors' code)*.
 pub fn preset(method: Method, cells: CellKind) -> Vec<(&'static str, &'static str, toml::Value)> {
@@ -147,6 +148,9 @@ pub fn preset(method: Method, cells: CellKind) -> Vec<(&'static str, &'static st
         Method::ReptilePrlGru => Some(4e-4),
         Method::Ppo | Method::Prl => None,
     };
+    if method.is_reptile() {
+        out.push(("", "steps", I(5_000_000)));
+    }
     if let Some(lr) = lr {
         out.extend([
             ("ppo", "actor_lr", F(lr)),
@@ -198,6 +202,7 @@ pub fn resolve(
     );
     for (sec, key, value) in preset(method, cells) {
         let t = match sec {
+            "" => &mut table,
             "ppo" => &mut ppo_table,
             "program" => &mut program_table,
             _ => &mut reptile_table,

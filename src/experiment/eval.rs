@@ -71,15 +71,16 @@ pub fn evaluate(actor: &mut impl Actor, spec: &EnvSpec, episodes: usize, base_se
 
 /// A text table of results.
 pub fn table(results: &[VariantResult]) -> String {
+    let w = results.iter().map(|r| r.variant.len()).max().unwrap_or(0).max(14);
     let mut s = format!(
-        "{:<14} {:>8} {:>11} {:>9} {:>12} {:>9} {:>14}\n",
+        "{:<w$} {:>8} {:>11} {:>9} {:>12} {:>9} {:>14}\n",
         "variant", "episodes", "mean steps", "success", "mean return", "optimal", "steps/optimal"
     );
     for r in results {
         let opt = r.optimal_steps.map_or("-".into(), |o| format!("{o:.1}"));
         let ratio = r.steps_over_optimal().map_or("-".into(), |x| format!("{x:.3}"));
         s += &format!(
-            "{:<14} {:>8} {:>11.1} {:>8.0}% {:>12.1} {:>9} {:>14}\n",
+            "{:<w$} {:>8} {:>11.1} {:>8.0}% {:>12.1} {:>9} {:>14}\n",
             r.variant,
             r.episodes,
             r.mean_steps,

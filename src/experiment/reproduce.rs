@@ -186,7 +186,13 @@ impl Override {
         let bad = |why: &str| user_error(format!("--set '{text}': {why} (e.g. reptile-prl.ppo.actor_lr=1e-3)"));
         let (key, value) = text.split_once('=').ok_or_else(|| bad("no '='"))?;
         let mut path: Vec<String> = key.trim().split('.').map(str::to_string).collect();
-        let method = Method::ALL.into_iter().find(|m| m.name() == path[0]);
+        // A method prefix, unless the first part is the section of the same name:
+        // `ppo.actor_lr` is PPO's section for every method, `ppo.ppo.actor_lr` the ppo method's.
+        let top_level = |k: &str| ["steps", "seed", "env"].contains(&k);
+        let method = Method::ALL
+            .into_iter()
+            .find(|m| m.name() == path[0])
+            .filter(|_| path.len() >= 3 || (path.len() == 2 && top_level(&path[1])));
         if method.is_some() {
             path.remove(0);
         }

@@ -10,6 +10,7 @@
 
 mod cells;
 pub mod print;
+pub mod reference;
 
 pub use cells::{CellKind, Conditions};
 

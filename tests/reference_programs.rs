@@ -1,0 +1,156 @@
+//! The hand-built reference programs (SPEC §1, issue "well-posed generalisation"): one program
+//! per family, of the paper's class, optimal on every evaluation variant of the default layouts
+//! — Hanoi goal `any` on 1–10 discs, Stacking on all 255 subsets of the route and on
+//! `route-nested` 1–8, Hiking on all 255 subsets of the trail and on `trail-nested` 1–8 — and
+//! the layouts where one program cannot be optimal everywhere, as controls.
+
+use std::collections::BTreeMap;
+
+use metaprl::env::{Env, EnvSpec, Family};
+use metaprl::experiment::eval::evaluate;
+use metaprl::policy::program::{ProgramActor, print, reference};
+use metaprl::policy::{Actor, argmax};
+
+/// Play one greedy episode from `seed`: (steps, completed, optimum).
+fn play(p: &mut ProgramActor, spec: &EnvSpec, seed: u64) -> (u32, bool, u32) {
+    let mut env = spec.make();
+    let mut obs = vec![0.0; env.obs_dim()];
+    let mut probs = vec![0.0; env.n_actions()];
+    env.reset(seed, &mut obs);
+    let optimum = env.optimal_steps().unwrap();
+    p.reset_state();
+    let mut steps = 0;
+    loop {
+        p.probs(&obs, &mut probs);
+        let s = env.step(argmax(&probs), &mut obs);
+        steps += 1;
+        if s.done() {
+            return (steps, s.terminated, optimum);
+        }
+    }
+}
+
+/// For every subset of the eight route / trail cells, a seed whose episode draws it (found by
+/// trying seeds in order: the layouts come from the episode seed).
+fn seeds_for_every_subset(family: &str) -> BTreeMap<Vec<u32>, (usize, u64)> {
+    let mut found = BTreeMap::new();
+    for size in 1..=8 {
+        let spec = EnvSpec::parse(&format!("{family}:{size}")).unwrap();
+        let mut env = spec.make();
+        let mut obs = vec![0.0; env.obs_dim()];
+        let want = (0..size).fold(1, |c, i| c * (8 - i) / (i + 1));
+        let mut seen = 0;
+        for seed in 0..200_000u64 {
+            env.reset(seed, &mut obs);
+            let key: Vec<u32> = obs.iter().map(|x| x.to_bits()).collect();
+            if let std::collections::btree_map::Entry::Vacant(e) = found.entry(key) {
+                e.insert((size, seed));
+                seen += 1;
+                if seen == want {
+                    break;
+                }
+            }
+        }
+        assert_eq!(seen, want, "{family}:{size}: found {seen} of {want} subsets");
+    }
+    assert_eq!(found.len(), 255);
+    found
+}
+
+fn optimal_on_every_subset(family: &str, mut p: ProgramActor) {
+    for (size, seed) in seeds_for_every_subset(family).into_values() {
+        let spec = EnvSpec::parse(&format!("{family}:{size}")).unwrap();
+        let (steps, done, optimum) = play(&mut p, &spec, seed);
+        assert!(
+            done && steps == optimum,
+            "{spec} seed {seed}: {steps} steps (optimum {optimum}), done {done}"
+        );
+    }
+    for size in 1..=8 {
+        let layout = if family == "stacking" {
+            "route-nested"
+        } else {
+            "trail-nested"
+        };
+        let spec = EnvSpec::parse(&format!("{family}:{size}:{layout}")).unwrap();
+        let r = evaluate(&mut p, &spec, 10, 0);
+        assert_eq!(
+            (r.success_rate, Some(r.mean_steps)),
+            (1.0, r.optimal_steps),
+            "{spec}: {r:?}"
+        );
+    }
+}
+
+#[test]
+fn stacking_reference_is_optimal_on_every_route_subset() {
+    let p = reference::stacking().unwrap();
+    assert_eq!(p.shape().depths, [5]);
+    optimal_on_every_subset("stacking", p);
+}
+
+#[test]
+fn hiking_reference_is_optimal_on_every_trail_subset() {
+    let p = reference::hiking().unwrap();
+    assert_eq!(p.shape().depths, [1], "a single leaf");
+    optimal_on_every_subset("hiking", p);
+}
+
+#[test]
+fn hanoi_reference_is_optimal_for_1_to_10_discs_with_the_state_carried() {
+    let mut p = reference::hanoi().unwrap();
+    assert_eq!(p.shape().depths, [4]);
+    for n in 1..=10 {
+        let spec = EnvSpec::parse(&format!("hanoi:{n}")).unwrap();
+        // Ten episodes in a row, the GRU state carried across them (SPEC §4).
+        let r = evaluate(&mut p, &spec, 10, 0);
+        assert_eq!(r.optimal_steps, Some(f64::from((1u32 << n) - 1)));
+        assert_eq!(
+            (r.success_rate, Some(r.mean_steps)),
+            (1.0, r.optimal_steps),
+            "{spec}: {r:?}"
+        );
+    }
+}
+
+/// Controls: the same programs on the layouts the references are not made for. Goal `b` needs
+/// the tower on B, which the fixed cycle direction gives only for odd n; the turn-1 `fixed`
+/// layouts put plates and stars off the route and trail.
+#[test]
+fn references_are_not_optimal_off_their_layouts() {
+    let mut hanoi = reference::hanoi().unwrap();
+    let even = evaluate(&mut hanoi, &EnvSpec::parse("hanoi:4:b").unwrap(), 1, 0);
+    assert!(even.success_rate < 1.0 || even.mean_steps > 15.0, "{even:?}");
+    let odd = evaluate(&mut hanoi, &EnvSpec::parse("hanoi:5:b").unwrap(), 1, 0);
+    assert_eq!(
+        (odd.success_rate, odd.mean_steps),
+        (1.0, 31.0),
+        "odd n ends on B: {odd:?}"
+    );
+    for (p, spec) in [
+        (reference::stacking().unwrap(), "stacking:3:fixed"),
+        (reference::hiking().unwrap(), "hiking:3:fixed"),
+    ] {
+        let mut p = p;
+        let r = evaluate(&mut p, &EnvSpec::parse(spec).unwrap(), 1, 0);
+        assert!(r.success_rate < 1.0, "{spec}: {r:?}");
+    }
+}
+
+#[test]
+fn references_print_as_readable_programs() {
+    for family in [Family::Hanoi, Family::Stacking, Family::Hiking] {
+        let p = reference::for_family(family).unwrap();
+        let env = EnvSpec::parse(&format!("{}:3", family.name())).unwrap().make();
+        let text = print::text(&p, &env.feature_names(), env.action_names()).unwrap();
+        eprintln!("{}:\n{text}", family.name());
+        match family {
+            Family::Hiking => assert!(!text.contains("if ") && text.contains("cell_5_4"), "{text}"),
+            Family::Stacking => assert_eq!(text.matches("if ").count(), 4, "{text}"),
+            _ => assert!(
+                text.contains("gru") || text.contains("GRU") || text.contains("h0"),
+                "{text}"
+            ),
+        }
+    }
+}
