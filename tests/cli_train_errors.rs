@@ -5,38 +5,9 @@
 //! `config.toml` reproduces its run.
 
 use std::path::Path;
-use std::process::{Command, Output};
 
 mod common;
-use common::TempDir;
-
-fn metaprl(args: &[&str], paths: &[&Path]) -> Output {
-    let mut cmd = Command::new(env!("CARGO_BIN_EXE_metaprl"));
-    cmd.args(args).args(paths).env("RAYON_NUM_THREADS", "1");
-    cmd.output().unwrap()
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
-fn stdout(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
-
-/// Assert `o` is a clean user error: exit code 2, no panic; returns stderr.
-fn user_error(o: &Output, what: &str) -> String {
-    let err = stderr(o);
-    assert_eq!(
-        o.status.code(),
-        Some(2),
-        "{what}: expected exit code 2, got {:?}; stderr: {err}",
-        o.status
-    );
-    assert!(!err.contains("panicked"), "{what}: panicked: {err}");
-    assert!(err.trim_start().starts_with("error:"), "{what}: {err}");
-    err
-}
+use common::{TempDir, metaprl, stderr, stdout, user_error};
 
 /// `metaprl train --env ENV --steps 2048 --seed SEED [extra] --out DIR`, which must succeed.
 fn train(dir: &Path, env: &str, seed: u64, extra: &[&str]) {

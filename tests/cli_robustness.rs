@@ -1,0 +1,149 @@
+//! Issue 8 (reliability), through the binary: a closed or full standard output, numbers out of
+//! range and settings that cannot be honoured are clear errors (exit 2, the setting named) or,
+//! for a closed pipe, a quiet exit — never a panic, an abort or a silently different run.
+
+use std::process::{Command, Stdio};
+
+mod common;
+use common::{TempDir, metaprl, user_error};
+
+/// Run with stdout a pipe whose reader is already gone: every write fails with EPIPE.
+fn into_closed_pipe(args: &[&str]) -> std::process::Output {
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    Command::new(env!("CARGO_BIN_EXE_metaprl"))
+        .args(args)
+        .stdout(writer)
+        .stderr(Stdio::piped())
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn a_closed_pipe_ends_quietly_and_a_full_disk_is_an_error() {
+    let run = TempDir::new("ref");
+    let dir = run.path().to_str().unwrap().to_string();
+    let o = metaprl(&["reference", "hanoi", "--out", &dir], &[]);
+    assert!(o.status.success());
+    let cases: [&[&str]; 6] = [
+        &["solve", "hanoi:12"],
+        &["show", "hiking:3"],
+        &["envs"],
+        &["eval", &dir],
+        &["program", &dir],
+        &["solve", "stacking:8", "--json"],
+    ];
+    for args in cases {
+        let o = into_closed_pipe(args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(0), "{args:?} into a closed pipe: {err}");
+        assert!(err.is_empty(), "{args:?}: quiet, not {err}");
+        let full = Command::new(env!("CARGO_BIN_EXE_metaprl"))
+            .args(args)
+            .stdout(std::fs::File::create("/dev/full").unwrap())
+            .output()
+            .unwrap();
+        let err = user_error(&full, &format!("{args:?} > /dev/full"));
+        assert!(
+            err.contains("writing to standard output: No space left on device"),
+            "{err}"
+        );
+    }
+}
+
+#[test]
+fn numbers_out_of_range_are_clear_errors_naming_the_setting() {
+    let run = TempDir::new("never");
+    let out = run.path().to_str().unwrap();
+    let cases: [(&[&str], &str); 17] = [
+        (&["--actor-lr", "inf"], "learning rates must be in [0, 1]"),
+        (&["--actor-lr", "1e300"], "learning rates must be in [0, 1]"),
+        (&["--actor-lr", "nan"], "learning rates must be in [0, 1]"),
+        (&["--critic-lr=-1e-3"], "learning rates must be in [0, 1]"),
+        (&["--ent-coef", "nan"], "ent_coef must be a finite number ≥ 0"),
+        (&["--ent-coef=-0.1"], "ent_coef must be a finite number ≥ 0"),
+        (&["--vf-coef", "nan"], "vf_coef must be a finite number ≥ 0"),
+        (&["--vf-coef=-1"], "vf_coef must be a finite number ≥ 0"),
+        (&["--adam-eps", "0"], "adam_eps must be in (0, 1]"),
+        (&["--adam-eps=-1"], "adam_eps must be in (0, 1]"),
+        (&["--target-kl=-1"], "target_kl must be a finite number ≥ 0"),
+        (
+            &["--hidden", "1000000000"],
+            "hidden needs 1 to 8 widths, each between 1 and 4096",
+        ),
+        (
+            &["--buffer-size", "4294967296"],
+            "buffer_size must be between 1 and 1048576",
+        ),
+        (
+            &["--minibatch-size", "4096"],
+            "minibatch_size must be between 1 and buffer_size",
+        ),
+        (&["--search-fraction", "nan"], "search_fraction must be in [0, 1]"),
+        (&["--steps", "0"], "--steps"),
+        (&["--seed", "9223372036854775808"], "--seed"),
+    ];
+    for (extra, want) in cases {
+        let mut args = vec!["train", "--env", "hanoi:2", "--method", "prl", "--out", out];
+        args.extend_from_slice(extra);
+        let err = user_error(&metaprl(&args, &[]), &format!("{extra:?}"));
+        assert!(err.contains(want), "{extra:?}: {err}");
+        assert!(!run.path().exists(), "{extra:?}: a refused run left a directory");
+    }
+    // The same rule for seeds in every command.
+    for args in [
+        &["eval", "x", "--seed", "18446744073709551615"][..],
+        &["show", "hanoi:2", "--seed", "9223372036854775808"],
+        &["solve", "hanoi:2", "--seed=-1"],
+    ] {
+        let err = user_error(&metaprl(args, &[]), &format!("{args:?}"));
+        assert!(err.contains("--seed"), "{args:?}: {err}");
+    }
+    let o = metaprl(&["show", "hanoi:2", "--seed", "9223372036854775807"], &[]);
+    assert!(o.status.success(), "the largest seed is accepted");
+}
+
+#[test]
+fn reptile_refuses_a_budget_it_cannot_honour() {
+    let run = TempDir::new("reptile");
+    let out = run.path().to_str().unwrap();
+    let o = metaprl(
+        &[
+            "train",
+            "--method",
+            "reptile-ppo",
+            "--env",
+            "hanoi:1-4",
+            "--steps",
+            "2048",
+            "--out",
+            out,
+        ],
+        &[],
+    );
+    let err = user_error(&o, "reptile with 2048 steps");
+    assert!(
+        err.contains("250 meta-iterations of at least one 2048-step buffer needs steps ≥ 512000 (got 2048)"),
+        "{err}"
+    );
+    assert!(!run.path().exists());
+}
+
+#[test]
+fn reproduce_rejects_bad_requests() {
+    let run = TempDir::new("rep");
+    let out = run.path().to_str().unwrap();
+    for (args, want) in [
+        (&["--envs", "maze"][..], "unknown environment family 'maze'"),
+        (&["--jobs", "0"], "--jobs must be between 1 and 256"),
+        (&["--set", "ppo.actor_lr"], "no '='"),
+        (&["--set", "ppo.actor_lr=7"], "learning rates must be in [0, 1]"),
+        (&["--seeds", "0"], "--seeds"),
+        (&["--run", "nope"], "no run 'nope' in this plan"),
+    ] {
+        let mut a = vec!["reproduce", "--profile", "smoke", "--out", out];
+        a.extend_from_slice(args);
+        let err = user_error(&metaprl(&a, &[]), &format!("{args:?}"));
+        assert!(err.contains(want), "{args:?}: {err}");
+    }
+}
