@@ -4,6 +4,12 @@
 //! first one; the final observation is kept in `final_obs` so a truncated episode can be
 //! bootstrapped from V(s_final) (Huang et al. 2022, "truncation vs termination").
 //! Nothing here allocates after construction.
+//!
+//! [`VecEnv::snapshot`] and [`VecEnv::restore`] carry the environments across a process restart
+//! (`train --resume`) without any environment having to serialise itself: each slot's episode
+//! is its seed and the actions taken since, and replaying them rebuilds the state exactly.
+
+use serde::{Deserialize, Serialize};
 
 use super::Env;
 
@@ -43,6 +49,19 @@ pub struct VecEnv<E: Env> {
     running_length: Vec<u32>,
     final_return: Vec<f32>,
     final_length: Vec<u32>,
+    /// The actions of each slot's current episode (capacity: the step limit, so recording
+    /// never allocates).
+    actions: Vec<Vec<u32>>,
+}
+
+/// Where every slot of a [`VecEnv`] is: its episode and the actions taken in it so far.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct VecEnvState {
+    pub base_seed: u64,
+    pub episodes: Vec<u64>,
+    pub running_return: Vec<f32>,
+    pub running_length: Vec<u32>,
+    pub actions: Vec<Vec<u32>>,
 }
 
 impl<E: Env> VecEnv<E> {
@@ -50,6 +69,7 @@ impl<E: Env> VecEnv<E> {
     pub fn new(env: E, n: usize) -> Self {
         assert!(n > 0, "a vectorised env needs at least one environment");
         let obs_dim = env.obs_dim();
+        let limit = env.max_episode_steps() as usize;
         Self {
             envs: vec![env; n],
             obs_dim,
@@ -64,6 +84,7 @@ impl<E: Env> VecEnv<E> {
             running_length: vec![0; n],
             final_return: vec![0.0; n],
             final_length: vec![0; n],
+            actions: (0..n).map(|_| Vec::with_capacity(limit)).collect(),
         }
     }
 
@@ -92,6 +113,57 @@ impl<E: Env> VecEnv<E> {
         }
         self.running_return.fill(0.0);
         self.running_length.fill(0);
+        self.actions.iter_mut().for_each(Vec::clear);
+    }
+
+    /// Where every slot is, to continue exactly from here in another process.
+    pub fn snapshot(&self) -> VecEnvState {
+        VecEnvState {
+            base_seed: self.base_seed,
+            episodes: self.episodes.clone(),
+            running_return: self.running_return.clone(),
+            running_length: self.running_length.clone(),
+            actions: self.actions.clone(),
+        }
+    }
+
+    /// Put every slot where `state` says, by resetting to its episode's seed and replaying its
+    /// actions; the observations are then bit-identical to the snapshotted ones.
+    pub fn restore(&mut self, state: &VecEnvState) -> Result<(), String> {
+        let n = self.envs.len();
+        if [
+            state.episodes.len(),
+            state.running_return.len(),
+            state.running_length.len(),
+            state.actions.len(),
+        ]
+        .iter()
+        .any(|&l| l != n)
+        {
+            return Err(format!(
+                "the saved environment state has the wrong number of slots (need {n})"
+            ));
+        }
+        let d = self.obs_dim;
+        for (i, env) in self.envs.iter_mut().enumerate() {
+            let obs = &mut self.obs[i * d..(i + 1) * d];
+            env.reset(episode_seed(state.base_seed, i, state.episodes[i]), obs);
+            if state.actions[i].len() >= env.max_episode_steps() as usize {
+                return Err("the saved episode is longer than the step limit".into());
+            }
+            for &a in &state.actions[i] {
+                if env.step(a as usize, obs).done() {
+                    return Err("the saved actions end the episode early (another environment?)".into());
+                }
+            }
+            self.actions[i].clear();
+            self.actions[i].extend_from_slice(&state.actions[i]);
+        }
+        self.base_seed = state.base_seed;
+        self.episodes.clone_from(&state.episodes);
+        self.running_return.clone_from(&state.running_return);
+        self.running_length.clone_from(&state.running_length);
+        Ok(())
     }
 
     /// Step slot i with `actions[i]`; finished episodes restart at once.
@@ -109,9 +181,11 @@ impl<E: Env> VecEnv<E> {
                     .iter_mut()
                     .zip(self.terminated.iter_mut().zip(self.truncated.iter_mut())),
             )
-            .zip(self.running_return.iter_mut().zip(self.running_length.iter_mut()));
-        for (i, ((((env, obs), &action), (reward, (term, trunc))), (ret, len))) in slots.enumerate() {
+            .zip(self.running_return.iter_mut().zip(self.running_length.iter_mut()))
+            .zip(self.actions.iter_mut());
+        for (i, (((((env, obs), &action), (reward, (term, trunc))), (ret, len)), taken)) in slots.enumerate() {
             let s = env.step(action, obs);
+            taken.push(action as u32);
             *reward = s.reward;
             *term = s.terminated;
             *trunc = s.truncated;
@@ -122,6 +196,7 @@ impl<E: Env> VecEnv<E> {
                 self.final_return[i] = std::mem::take(ret);
                 self.final_length[i] = std::mem::take(len);
                 self.episodes[i] += 1;
+                taken.clear();
                 env.reset(episode_seed(self.base_seed, i, self.episodes[i]), obs);
             }
         }
@@ -173,6 +248,44 @@ mod tests {
         assert_eq!(v.finished_episode(0), (99.0, 1));
         assert_eq!(&v.obs()[9..18], &[0.0, 2.0, 0.0, 0.0, 2.0, 0.0, 1.0, 1.0, 1.0]);
         assert_eq!(v.envs()[0].elapsed_steps(), 0);
+    }
+
+    #[test]
+    fn restore_replays_to_the_same_state_and_continues_identically() {
+        use crate::env::EnvSpec;
+        for spec in ["hanoi:3", "stacking:4", "hiking:3", "cartpole", "stacking:3:random"] {
+            let env = EnvSpec::parse(spec).unwrap().make();
+            let mut a = VecEnv::new(env.clone(), 3);
+            a.reset(11);
+            let actions = |t: usize| -> Vec<usize> { (0..3).map(|i| (t * 7 + i * 3) % env.n_actions()).collect() };
+            for t in 0..137 {
+                a.step(&actions(t));
+            }
+            let state = a.snapshot();
+            let json = serde_json::to_string(&state).unwrap();
+            let mut b = VecEnv::new(env.clone(), 3);
+            b.restore(&serde_json::from_str(&json).unwrap()).unwrap();
+            assert_eq!(a.obs(), b.obs(), "{spec}: observations after restore");
+            for t in 137..400 {
+                a.step(&actions(t));
+                b.step(&actions(t));
+                assert_eq!(
+                    (a.obs(), a.rewards(), a.terminated()),
+                    (b.obs(), b.rewards(), b.terminated()),
+                    "{spec} step {t}"
+                );
+                assert_eq!(a.truncated(), b.truncated());
+                for i in (0..3).filter(|&i| a.done(i)) {
+                    assert_eq!(
+                        a.finished_episode(i),
+                        b.finished_episode(i),
+                        "{spec} step {t}: episode stats"
+                    );
+                }
+            }
+            let mut wrong = VecEnv::new(env, 2);
+            assert!(wrong.restore(&state).is_err());
+        }
     }
 
     #[test]
