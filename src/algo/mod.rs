@@ -1,11 +1,13 @@
 //! Learning algorithms: PPO-Clip (SPEC §3.1) and, built on it, Reptile (SPEC §3.2).
 
 mod buffer;
+mod loss;
 mod ppo;
 mod reptile;
 
 pub use buffer::RolloutBuffer;
-pub use ppo::{Ppo, PpoConfig, RolloutStats, UpdateStats, chunk_bounds, ppo_loss, sample};
+pub use loss::{LossInputs, Losses, ppo_loss};
+pub use ppo::{Group, Ppo, PpoConfig, RolloutStats, UpdateStats, chunk_bounds, sample};
 pub use reptile::{MetaOptimizer, Outer, ReptileConfig, variant_for};
 
 /// A configuration struct's defaults are its clap defaults: one source of truth for the

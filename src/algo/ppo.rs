@@ -2,15 +2,18 @@
 //! Each implementation detail from Huang et al. (2022), "The 37 Implementation Details of
 //! Proximal Policy Optimization", is named where it happens.
 
-use candle_core::{DType, Device, Result, Tensor};
+use std::ops::Range;
+
+use anyhow::Result;
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::RolloutBuffer;
+use super::loss::{LossInputs, ppo_loss};
 use crate::env::{AnyEnv, Env, VecEnv};
-use crate::nn::{Adam, AdamConfig, ParamSet, clip_grad_norm};
+use crate::nn::{Adam, AdamConfig, clip_grad_norm};
 use crate::policy::{Actor, Mlp, Sequences};
 
 /// PPO's hyper-parameters (SPEC §3.1; the paper's values are the defaults).
@@ -129,103 +132,31 @@ pub struct UpdateStats {
     pub actor_lr: f64,
 }
 
-/// The minibatch losses, as graph tensors, and their detached diagnostics.
-pub struct Losses {
-    pub actor: Tensor,
-    pub critic: Tensor,
-    pub policy: f64,
-    pub value: f64,
-    pub entropy: f64,
-    pub approx_kl: f64,
-    pub clip_fraction: f64,
-}
-
-/// The PPO losses of one minibatch (SPEC §3.1). `advantages` are used as given (normalise them
-/// before). Exposed for the gradient check.
-#[allow(clippy::too_many_arguments)]
-pub fn ppo_loss(
-    log_probs_all: &Tensor,
-    values: &Tensor,
-    actions: &Tensor,
-    old_log_probs: &Tensor,
-    advantages: &Tensor,
-    returns: &Tensor,
-    cfg: &PpoConfig,
-) -> Result<Losses> {
-    let new_log_probs = log_probs_all.gather(actions, 1)?.squeeze(1)?;
-    let log_ratio = (&new_log_probs - old_log_probs)?;
-    let ratio = log_ratio.exp()?;
-    // Detail "clipped surrogate objective": max of the two negated surrogates.
-    let pg1 = (advantages.neg()? * &ratio)?;
-    let pg2 = (advantages.neg()? * ratio.clamp(1.0 - cfg.clip, 1.0 + cfg.clip)?)?;
-    let policy = pg1.maximum(&pg2)?.mean_all()?;
-    // Detail "entropy bonus": H = −Σ p log p, averaged over the minibatch.
-    let entropy = (log_probs_all.exp()? * log_probs_all)?.sum(1)?.neg()?.mean_all()?;
-    let actor = (&policy - (&entropy * cfg.ent_coef)?)?;
-    // Detail "value loss": plain squared error (no value clipping, as SB3's default).
-    let value = (values - returns)?.sqr()?.mean_all()?;
-    let critic = (&value * cfg.vf_coef)?;
-    // Detail "approximate KL" (Schulman's k3 estimator, as CleanRL): mean((r − 1) − log r).
-    let ratio_v = ratio.to_dtype(DType::F64)?.to_vec1::<f64>()?;
-    let log_ratio_v = log_ratio.to_dtype(DType::F64)?.to_vec1::<f64>()?;
-    let n = ratio_v.len() as f64;
-    let approx_kl = ratio_v
-        .iter()
-        .zip(&log_ratio_v)
-        .map(|(r, lr)| (r - 1.0) - lr)
-        .sum::<f64>()
-        / n;
-    let clip_fraction = ratio_v.iter().filter(|r| (*r - 1.0).abs() > cfg.clip).count() as f64 / n;
-    let scalar = |t: &Tensor| -> Result<f64> { t.to_dtype(DType::F64)?.to_scalar::<f64>() };
-    Ok(Losses {
-        policy: scalar(&policy)?,
-        value: scalar(&value)?,
-        entropy: scalar(&entropy)?,
-        actor,
-        critic,
-        approx_kl,
-        clip_fraction,
-    })
-}
-
-/// An optimiser group: parameters seen flat, and their Adam state.
-struct Group {
-    params: ParamSet,
-    flat: Vec<f32>,
-    grads: Vec<f32>,
-    adam: Adam,
+/// An optimiser group: a range of a network's flat parameters and its Adam state.
+#[derive(Clone, Debug)]
+pub struct Group {
+    pub range: Range<usize>,
+    pub adam: Adam,
 }
 
 impl Group {
-    fn new(params: ParamSet, eps: f64) -> Result<Self> {
-        let flat = params.to_flat()?;
+    fn new(range: Range<usize>, eps: f64) -> Self {
         let adam = Adam::new(
-            flat.len(),
+            range.len(),
             AdamConfig {
                 eps,
                 ..AdamConfig::default()
             },
         );
-        Ok(Self {
-            params,
-            grads: Vec::with_capacity(flat.len()),
-            flat,
-            adam,
-        })
+        Self { range, adam }
     }
 
-    /// Re-read the parameters (they may have been changed outside this optimiser).
-    fn refresh(&mut self) -> Result<()> {
-        self.flat = self.params.to_flat()?;
-        Ok(())
-    }
-
-    /// Clip this group's gradient to `max_norm` and take an Adam step.
-    fn step(&mut self, grads: &candle_core::backprop::GradStore, max_norm: f64, lr: f64) -> Result<()> {
-        self.params.grads_flat(grads, &mut self.grads)?;
-        clip_grad_norm(&mut self.grads, max_norm);
-        self.adam.step(&mut self.flat, &self.grads, lr);
-        self.params.set_flat(&self.flat)
+    /// Clip this group's part of `grads` to `max_norm` and take an Adam step on its part of
+    /// `params`.
+    fn step(&mut self, params: &mut [f32], grads: &mut [f32], max_norm: f64, lr: f64) {
+        let g = &mut grads[self.range.clone()];
+        clip_grad_norm(g, max_norm);
+        self.adam.step(&mut params[self.range.clone()], g, lr);
     }
 }
 
@@ -236,6 +167,14 @@ pub struct Ppo<A: Actor> {
     pub critic: Mlp,
     actor_groups: Vec<Group>,
     critic_group: Group,
+    /// Gradient buffers laid out as the actor's and the critic's parameters.
+    actor_grad: Vec<f32>,
+    critic_grad: Vec<f32>,
+    /// The loss's gradients with respect to the log-probabilities and the values.
+    d_log_probs: Vec<f32>,
+    d_values: Vec<f32>,
+    batch: Minibatch,
+    seq: Sequences,
     env: VecEnv<AnyEnv>,
     buffer: RolloutBuffer,
     rng: ChaCha8Rng,
@@ -254,23 +193,25 @@ impl<A: Actor> Ppo<A> {
         // A new task: recurrent state starts from zero (SPEC §2.2).
         actor.reset_state();
         if let Err(msg) = cfg.validate() {
-            candle_core::bail!("invalid PPO configuration: {msg}");
+            anyhow::bail!("invalid PPO configuration: {msg}");
         }
         let n_actions = env.n_actions();
         let obs_dim = env.obs_dim();
         let mut vec_env = VecEnv::new(env, 1);
         vec_env.reset(seed);
-        let actor_groups = actor
-            .groups()
-            .into_iter()
-            .map(|g| Group::new(g, cfg.adam_eps))
-            .collect::<Result<_>>()?;
-        let critic_group = Group::new(critic.params().clone(), cfg.adam_eps)?;
+        let actor_groups = actor.groups().into_iter().map(|g| Group::new(g, cfg.adam_eps)).collect();
+        let critic_group = Group::new(0..critic.params().len(), cfg.adam_eps);
         let state_dim = actor.state().len();
         Ok(Self {
             total_steps: total_steps.max(1),
             buffer: RolloutBuffer::new(cfg.buffer_size, obs_dim, state_dim),
             cfg,
+            actor_grad: vec![0.0; actor.params().len()],
+            critic_grad: vec![0.0; critic.params().len()],
+            d_log_probs: Vec::new(),
+            d_values: Vec::new(),
+            batch: Minibatch::default(),
+            seq: Sequences::default(),
             actor,
             critic,
             actor_groups,
@@ -296,6 +237,21 @@ impl<A: Actor> Ppo<A> {
     }
     pub fn env(&self) -> &AnyEnv {
         &self.env.envs()[0]
+    }
+    /// The actor's optimiser groups (see [`Actor::groups`]) and the critic's, with their Adam
+    /// state.
+    pub fn optimizers(&self) -> (&[Group], &Group) {
+        (&self.actor_groups, &self.critic_group)
+    }
+    pub fn optimizers_mut(&mut self) -> (&mut [Group], &mut Group) {
+        (&mut self.actor_groups, &mut self.critic_group)
+    }
+    /// The generator of action sampling and minibatch shuffles.
+    pub fn rng(&self) -> &ChaCha8Rng {
+        &self.rng
+    }
+    pub fn rng_mut(&mut self) -> &mut ChaCha8Rng {
+        &mut self.rng
     }
 
     fn value(&mut self, obs: &[f32]) -> f32 {
@@ -391,27 +347,31 @@ impl<A: Actor> Ppo<A> {
             ..Default::default()
         };
         let group = self.actor.active_group();
-        self.actor_groups[group].refresh()?;
-        self.critic_group.refresh()?;
-        let mut batch = Minibatch::default();
+        let n_actions = self.probs.len();
         'epochs: for _ in 0..self.cfg.epochs {
             // Detail "mini-batch updates": a fresh shuffle each epoch.
             order.shuffle(&mut self.rng);
             for chosen in order.chunks(per_batch) {
+                let batch = &mut self.batch;
                 batch.gather(&self.buffer, chosen.iter().map(|&p| pieces[p]), self.cfg.norm_adv);
-                let t = batch.tensors(self.buffer.obs_dim())?;
-                let seq = recurrent.then(|| batch.sequences(&self.buffer));
-                let log_probs = self.actor.log_probs(&t.obs, seq.as_ref())?;
-                let values = self.critic.forward(&t.obs)?.squeeze(1)?;
-                let l = ppo_loss(
-                    &log_probs,
-                    &values,
-                    &t.actions,
-                    &t.old_log_probs,
-                    &t.advantages,
-                    &t.returns,
-                    &self.cfg,
-                )?;
+                let b = batch.actions.len();
+                let seq = recurrent.then(|| {
+                    batch.sequences(&self.buffer, &mut self.seq);
+                    &self.seq
+                });
+                let log_probs = self.actor.forward(&batch.obs, seq);
+                let values = self.critic.forward(&batch.obs, b);
+                self.d_log_probs.resize(b * n_actions, 0.0);
+                self.d_values.resize(b, 0.0);
+                let inputs = LossInputs {
+                    log_probs,
+                    values,
+                    actions: &batch.actions,
+                    old_log_probs: &batch.old_log_probs,
+                    advantages: &batch.advantages,
+                    returns: &batch.returns,
+                };
+                let l = ppo_loss(&inputs, &self.cfg, &mut self.d_log_probs, &mut self.d_values);
                 // Detail "early stopping": stop once the policy moved too far (before stepping).
                 if self.cfg.target_kl > 0.0 && l.approx_kl > self.cfg.target_kl {
                     stats.stopped_early = true;
@@ -419,10 +379,15 @@ impl<A: Actor> Ppo<A> {
                     stats.minibatches += 1;
                     break 'epochs;
                 }
-                let grads = (&l.actor + &l.critic)?.backward()?;
-                // Detail "separate actor and critic optimisers", each clipped by its own norm.
-                self.actor_groups[group].step(&grads, self.cfg.max_grad_norm, actor_lr)?;
-                self.critic_group.step(&grads, self.cfg.max_grad_norm, critic_lr)?;
+                // Detail "separate actor and critic optimisers", each clipped by its own norm;
+                // only the active group of the actor is trained (the other stays frozen).
+                self.actor.backward(&self.d_log_probs, &mut self.actor_grad);
+                let params = self.actor.params_mut().values_mut();
+                self.actor_groups[group].step(params, &mut self.actor_grad, self.cfg.max_grad_norm, actor_lr);
+                self.critic.backward(&self.d_values, &mut self.critic_grad);
+                let params = self.critic.params_mut().values_mut();
+                self.critic_group
+                    .step(params, &mut self.critic_grad, self.cfg.max_grad_norm, critic_lr);
                 stats.policy_loss += l.policy;
                 stats.value_loss += l.value;
                 stats.entropy += l.entropy;
@@ -437,8 +402,6 @@ impl<A: Actor> Ppo<A> {
         stats.entropy /= k;
         stats.approx_kl /= k;
         stats.clip_fraction /= k;
-        self.actor.sync()?;
-        self.critic.sync()?;
         self.updates_done += 1;
         Ok(stats)
     }
@@ -451,7 +414,8 @@ impl<A: Actor> Ppo<A> {
             .groups()
             .into_iter()
             .map(|g| Group::new(g, self.cfg.adam_eps))
-            .collect::<Result<_>>()?;
+            .collect();
+        self.actor_grad = vec![0.0; actor.params().len()];
         self.buffer = RolloutBuffer::new(self.cfg.buffer_size, self.env.obs_dim(), actor.state().len());
         self.actor = actor;
         Ok(())
@@ -506,13 +470,6 @@ pub fn chunk_bounds(n: usize, chunks: usize) -> Vec<(usize, usize)> {
         .collect()
 }
 
-struct MinibatchTensors {
-    obs: Tensor,
-    actions: Tensor,
-    old_log_probs: Tensor,
-    advantages: Tensor,
-    returns: Tensor,
-}
 
 impl Minibatch {
     /// Gather the steps of `pieces` (start, length) in order.
@@ -548,27 +505,13 @@ impl Minibatch {
         }
     }
 
-    /// The chunk layout and start states of a recurrent minibatch.
-    fn sequences(&self, buf: &RolloutBuffer) -> Sequences {
-        Sequences {
-            lengths: self.pieces.iter().map(|&(_, l)| l).collect(),
-            h0: self
-                .pieces
-                .iter()
-                .flat_map(|&(s, _)| buf.state_row(s).iter().copied())
-                .collect(),
+    /// The chunk layout and start states of a recurrent minibatch, into `out`.
+    fn sequences(&self, buf: &RolloutBuffer, out: &mut Sequences) {
+        out.lengths.clear();
+        out.lengths.extend(self.pieces.iter().map(|&(_, l)| l));
+        out.h0.clear();
+        for &(s, _) in &self.pieces {
+            out.h0.extend_from_slice(buf.state_row(s));
         }
-    }
-
-    fn tensors(&self, obs_dim: usize) -> Result<MinibatchTensors> {
-        let dev = Device::Cpu;
-        let b = self.actions.len();
-        Ok(MinibatchTensors {
-            obs: Tensor::from_slice(&self.obs, (b, obs_dim), &dev)?,
-            actions: Tensor::from_slice(&self.actions, (b, 1), &dev)?,
-            old_log_probs: Tensor::from_slice(&self.old_log_probs, b, &dev)?,
-            advantages: Tensor::from_slice(&self.advantages, b, &dev)?,
-            returns: Tensor::from_slice(&self.returns, b, &dev)?,
-        })
     }
 }

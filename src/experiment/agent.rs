@@ -1,7 +1,9 @@
 //! The policies a run can train, built from a serialisable description so a checkpoint can
 //! rebuild its policy before loading the weights.
 
-use candle_core::{DType, Result, Tensor};
+use std::ops::Range;
+
+use anyhow::Result;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -9,6 +11,7 @@ use serde::{Deserialize, Serialize};
 use crate::env::{AnyEnv, Env};
 use crate::nn::ParamSet;
 use crate::policy::program::{ProgramActor, ProgramShape};
+use crate::policy::program::MAX_ACTIONS;
 use crate::policy::{Actor, Mlp, MlpActor, Sequences, critic};
 
 /// How to build a run's actor and critic.
@@ -68,17 +71,20 @@ impl Actor for AnyActor {
     fn params(&self) -> &ParamSet {
         each!(self, a => a.params())
     }
-    fn groups(&self) -> Vec<ParamSet> {
+    fn params_mut(&mut self) -> &mut ParamSet {
+        each!(self, a => a.params_mut())
+    }
+    fn groups(&self) -> Vec<Range<usize>> {
         each!(self, a => a.groups())
     }
     fn active_group(&self) -> usize {
         each!(self, a => a.active_group())
     }
-    fn log_probs(&self, obs: &Tensor, seq: Option<&Sequences>) -> Result<Tensor> {
-        each!(self, a => a.log_probs(obs, seq))
+    fn forward(&mut self, obs: &[f32], seq: Option<&Sequences>) -> &[f32] {
+        each!(self, a => a.forward(obs, seq))
     }
-    fn sync(&mut self) -> Result<()> {
-        each!(self, a => a.sync())
+    fn backward(&mut self, d_log_probs: &[f32], grad: &mut [f32]) {
+        each!(self, a => a.backward(d_log_probs, grad))
     }
     #[inline]
     fn probs(&mut self, obs: &[f32], out: &mut [f32]) {
@@ -100,20 +106,16 @@ impl Actor for AnyActor {
 pub fn build(spec: &PolicySpec, env: &AnyEnv, critic_hidden: &[usize], seed: u64) -> Result<(AnyActor, Mlp)> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let actor = match spec {
-        PolicySpec::Mlp { hidden } => AnyActor::Mlp(MlpActor::new(
-            env.obs_dim(),
-            hidden,
-            env.n_actions(),
-            DType::F32,
-            &mut rng,
-        )?),
-        PolicySpec::Program(shape) => AnyActor::Program(ProgramActor::new(
-            shape.clone(),
-            env.obs_dim(),
-            env.n_actions(),
-            &mut rng,
-        )?),
+        PolicySpec::Mlp { hidden } => AnyActor::Mlp(MlpActor::new(env.obs_dim(), hidden, env.n_actions(), &mut rng)),
+        PolicySpec::Program(shape) => {
+            anyhow::ensure!(
+                env.n_actions() <= MAX_ACTIONS,
+                "a program policy handles at most {MAX_ACTIONS} actions, this environment has {}",
+                env.n_actions()
+            );
+            AnyActor::Program(ProgramActor::new(shape.clone(), env.obs_dim(), env.n_actions(), &mut rng))
+        }
     };
-    let critic = critic(env.obs_dim(), critic_hidden, DType::F32, &mut rng)?;
+    let critic = critic(env.obs_dim(), critic_hidden, &mut rng);
     Ok((actor, critic))
 }

@@ -3,11 +3,10 @@
 //! Files are written to a temporary name and renamed, so an interrupted save never leaves a
 //! half-written checkpoint in place of a good one.
 
-use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use candle_core::{Device, Tensor};
+use safetensors::{Dtype, SafeTensors, tensor::TensorView};
 use serde::{Deserialize, Serialize};
 
 use super::agent::{AnyActor, PolicySpec, build};
@@ -86,9 +85,14 @@ impl CheckpointMeta {
     }
 }
 
-fn tensors(prefix: &str, params: &ParamSet, out: &mut HashMap<String, Tensor>) {
-    for (name, var) in params.named_tensors() {
-        out.insert(format!("{prefix}.{name}"), var.as_tensor().clone());
+/// Every tensor of `params` as (`prefix.name`, shape, little-endian f32 bytes).
+fn tensors(prefix: &str, params: &ParamSet, out: &mut Vec<(String, Vec<usize>, Vec<u8>)>) {
+    for view in params.views() {
+        let bytes = params.values()[view.range()]
+            .iter()
+            .flat_map(|v| v.to_le_bytes())
+            .collect();
+        out.push((format!("{prefix}.{}", view.name), view.shape.clone(), bytes));
     }
 }
 
@@ -101,10 +105,14 @@ fn write_atomically(path: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Res
 /// Save actor, critic and sidecar into `dir`.
 pub fn save(dir: &Path, meta: &CheckpointMeta, actor: &impl Actor, critic: &Mlp) -> Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    let mut map = HashMap::new();
-    tensors("actor", actor.params(), &mut map);
-    tensors("critic", critic.params(), &mut map);
-    write_atomically(&dir.join(WEIGHTS), |p| Ok(candle_core::safetensors::save(&map, p)?))?;
+    let mut all = Vec::new();
+    tensors("actor", actor.params(), &mut all);
+    tensors("critic", critic.params(), &mut all);
+    let views = all
+        .iter()
+        .map(|(name, shape, bytes)| Ok((name.as_str(), TensorView::new(Dtype::F32, shape.clone(), bytes)?)))
+        .collect::<Result<Vec<_>>>()?;
+    write_atomically(&dir.join(WEIGHTS), |p| Ok(safetensors::serialize_to_file(views, None, p)?))?;
     let json = serde_json::to_string_pretty(meta)?;
     write_atomically(&dir.join(SIDECAR), |p| Ok(std::fs::write(p, json + "\n")?))
 }
@@ -114,21 +122,32 @@ pub fn exists(dir: &Path) -> bool {
     dir.join(SIDECAR).exists() || dir.join(WEIGHTS).exists()
 }
 
-fn load_into(params: &ParamSet, prefix: &str, map: &HashMap<String, Tensor>, file: &Path) -> Result<()> {
-    for (name, var) in params.named_tensors() {
-        let key = format!("{prefix}.{name}");
-        let t = map
-            .get(&key)
-            .ok_or_else(|| user_error(format!("{}: no tensor '{key}'", file.display())))?;
-        if t.dims() != var.dims() {
+fn load_into(params: &mut ParamSet, prefix: &str, file: &SafeTensors, path: &Path) -> Result<()> {
+    let views = params.views().to_vec();
+    for view in views {
+        let key = format!("{prefix}.{}", view.name);
+        let t = file
+            .tensor(&key)
+            .map_err(|_| user_error(format!("{}: no tensor '{key}'", path.display())))?;
+        if t.shape() != view.shape.as_slice() {
             return Err(user_error(format!(
                 "{}: tensor '{key}' has shape {:?}, the policy described in {SIDECAR} needs {:?}",
-                file.display(),
-                t.dims(),
-                var.dims()
+                path.display(),
+                t.shape(),
+                view.shape
             )));
         }
-        var.set(&t.to_dtype(var.dtype())?)?;
+        if t.dtype() != Dtype::F32 {
+            return Err(user_error(format!(
+                "{}: tensor '{key}' is {:?}, metaprl reads F32 checkpoints",
+                path.display(),
+                t.dtype()
+            )));
+        }
+        let dst = &mut params.values_mut()[view.range()];
+        for (d, b) in dst.iter_mut().zip(t.data().chunks_exact(4)) {
+            *d = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+        }
     }
     Ok(())
 }
@@ -157,15 +176,15 @@ pub fn load(dir: &Path) -> Result<(CheckpointMeta, AnyActor, Mlp)> {
         .map_err(|e| user_error(format!("{}: {e}", dir.join(SIDECAR).display())))?;
     let (mut actor, mut critic) = build(&meta.policy, &env[0].make(), &meta.critic_hidden, 0)?;
     let file = dir.join(WEIGHTS);
-    let map = candle_core::safetensors::load(&file, &Device::Cpu).map_err(|e| {
+    let unreadable = |e: &dyn std::fmt::Display| {
         user_error(format!(
             "{}: cannot read the weights (missing, truncated or corrupted): {e}",
             file.display()
         ))
-    })?;
-    load_into(actor.params(), "actor", &map, &file)?;
-    load_into(critic.params(), "critic", &map, &file)?;
-    actor.sync()?;
-    critic.sync()?;
+    };
+    let bytes = std::fs::read(&file).map_err(|e| unreadable(&e))?;
+    let tensors = SafeTensors::deserialize(&bytes).map_err(|e| unreadable(&e))?;
+    load_into(actor.params_mut(), "actor", &tensors, &file)?;
+    load_into(critic.params_mut(), "critic", &tensors, &file)?;
     Ok((meta, actor, critic))
 }

@@ -14,18 +14,16 @@ use crate::policy::{Actor, Mlp};
 
 /// θ: the actor's parameters followed by the critic's.
 pub fn theta(actor: &AnyActor, critic: &Mlp) -> Result<Vec<f32>> {
-    let mut t = actor.params().to_flat()?;
-    t.extend(critic.params().to_flat()?);
+    let mut t = actor.params().to_flat();
+    t.extend(critic.params().values());
     Ok(t)
 }
 
-/// Write θ into an actor and critic (and refresh their rollout copies).
+/// Write θ into an actor and critic.
 pub fn set_theta(actor: &mut AnyActor, critic: &mut Mlp, theta: &[f32]) -> Result<()> {
     let n = actor.params().len();
-    actor.params().set_flat(&theta[..n])?;
-    critic.params().set_flat(&theta[n..])?;
-    actor.sync()?;
-    critic.sync()?;
+    actor.params_mut().set_flat(&theta[..n]);
+    critic.params_mut().set_flat(&theta[n..]);
     Ok(())
 }
 
@@ -89,7 +87,7 @@ pub fn reptile(
     let inner = (steps / n as u64).max(ppo.buffer_size as u64);
     let (mut actor, mut critic) = build(policy, &variants[0].make(), &ppo.hidden, seed)?;
     if uniform_depth_prior && let Some(p) = actor.program_mut() {
-        p.set_uniform_depth_prior()?;
+        p.set_uniform_depth_prior();
     }
     let searching = |a: &AnyActor| a.program().is_some_and(|p| p.shape().depths.len() > 1);
     // Programs: the first half of the meta-iterations is the search (SPEC §3.2).
@@ -106,12 +104,7 @@ pub fn reptile(
             extracted = Some((program.shape().depths[0], graph.depth_distribution()));
             actor = AnyActor::Program(program);
             // A fresh critic for the extracted program.
-            critic = crate::policy::critic(
-                variants[0].make_obs_dim(),
-                &ppo.hidden,
-                candle_core::DType::F32,
-                &mut rng,
-            )?;
+            critic = crate::policy::critic(variants[0].make_obs_dim(), &ppo.hidden, &mut rng);
             theta = self::theta(&actor, &critic)?;
             meta = MetaOptimizer::new(theta.len(), rcfg.outer);
         }

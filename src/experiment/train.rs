@@ -160,7 +160,7 @@ fn train_single(cfg: &TrainConfig, out: &Path, bar: &ProgressBar) -> Result<Trai
     if cfg.program.uniform_depth_prior
         && let Some(p) = actor.program_mut()
     {
-        p.set_uniform_depth_prior()?;
+        p.set_uniform_depth_prior();
     }
     // Programmatic policies search (bilevel) for this many steps, then extract d* and fine-tune.
     let search_until = if cfg.method.is_program() {

@@ -43,6 +43,26 @@ impl Adam {
         }
     }
 
+    /// The first-moment estimates m (one per parameter).
+    pub fn m(&self) -> &[f32] {
+        &self.m
+    }
+    /// The second-moment estimates v.
+    pub fn v(&self) -> &[f32] {
+        &self.v
+    }
+    /// Steps taken (the bias-correction exponent).
+    pub fn t(&self) -> i32 {
+        self.t
+    }
+    /// Restore the moments and step count (resuming a run).
+    pub fn set_state(&mut self, m: &[f32], v: &[f32], t: i32) {
+        assert!(m.len() == self.m.len() && v.len() == self.v.len(), "Adam state of the wrong length");
+        self.m.copy_from_slice(m);
+        self.v.copy_from_slice(v);
+        self.t = t;
+    }
+
     /// One descent step: `params -= lr · m̂ / (√v̂ + eps)` with bias-corrected moments.
     pub fn step(&mut self, params: &mut [f32], grads: &[f32], lr: f64) {
         assert_eq!(params.len(), self.m.len());

@@ -1,20 +1,26 @@
-//! Small neural-network pieces around candle: a vectorisable tanh, dense layers for the
-//! allocation-free rollout forward pass, orthogonal initialisation, flat parameter sets, and
-//! a flat Adam with global-norm clipping.
+//! Small neural-network pieces: the scalar type of the training passes, matrix products and
+//! affine layers with their backward passes, a vectorisable tanh, orthogonal initialisation,
+//! flat parameter sets, and a flat Adam with global-norm clipping.
 
 mod adam;
+mod float;
 mod init;
+mod linalg;
 mod params;
+mod softmax;
 mod tanh;
 
 pub use adam::{Adam, AdamConfig, clip_grad_norm};
+pub use float::Float;
 pub use init::{orthogonal, uniform_like};
-pub use params::ParamSet;
-pub use tanh::{fast_tanh, tanh};
+pub use linalg::{Mat, affine, affine_backward, gemm};
+pub use params::{ParamSet, ParamView};
+pub use softmax::{log_softmax, log_softmax_backward, log_softmax_backward_rows, log_softmax_rows};
+pub use tanh::fast_tanh;
 
-/// Pin candle (and rayon) to one thread unless the user chose otherwise: candle otherwise
-/// spreads tiny products over every core and is much slower (see DEVELOPERS notes); runs get
-/// their parallelism from independent processes or threads instead.
+/// Pin rayon to one thread unless the user chose otherwise: runs get their parallelism from
+/// independent processes or threads, and the training passes are single-threaded by design
+/// (their matrices are far too small to share out).
 pub fn pin_one_thread() {
     if std::env::var_os("RAYON_NUM_THREADS").is_none() {
         // SAFETY: called at the start of `main`, before any other thread exists.
@@ -22,26 +28,11 @@ pub fn pin_one_thread() {
     }
 }
 
-/// A dense layer `y = W x + b` with `W` row-major (out × in), for the plain-Rust forward pass.
-#[derive(Clone, Debug, Default)]
-pub struct Dense {
-    pub w: Vec<f32>,
-    pub b: Vec<f32>,
-    pub inputs: usize,
-}
-
-impl Dense {
-    pub fn outputs(&self) -> usize {
-        self.b.len()
-    }
-
-    /// `out = W x + b`.
-    #[inline]
-    pub fn forward(&self, x: &[f32], out: &mut [f32]) {
-        debug_assert_eq!(x.len(), self.inputs);
-        for ((o, row), &b) in out.iter_mut().zip(self.w.chunks_exact(self.inputs)).zip(&self.b) {
-            *o = b + dot(row, x);
-        }
+/// `out = W x + b` for one input `x`, `W` row-major `[out, in]`: the rollout's affine layer.
+#[inline]
+pub fn affine_one(w: &[f32], b: &[f32], x: &[f32], out: &mut [f32]) {
+    for ((o, row), &b) in out.iter_mut().zip(w.chunks_exact(x.len())).zip(b) {
+        *o = b + dot(row, x);
     }
 }
 

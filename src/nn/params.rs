@@ -1,13 +1,33 @@
-//! A named list of candle variables seen as one flat vector: what Adam, gradient clipping,
-//! Reptile's θ − θ_fast and checkpoints all work on.
+//! A policy's parameters as one flat f32 vector with named, shaped views into it: what the
+//! training passes, Adam, gradient clipping, Reptile's θ − θ_fast and checkpoints all work on.
+//! Gradients use the same layout, so a view's range indexes a gradient buffer too.
 
-use candle_core::backprop::GradStore;
-use candle_core::{DType, Device, Result, Tensor, Var};
+use std::ops::Range;
 
-#[derive(Clone, Debug, Default)]
+/// One named tensor inside the flat vector.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct ParamView {
+    pub name: String,
+    pub shape: Vec<usize>,
+    pub offset: usize,
+}
+
+impl ParamView {
+    pub fn len(&self) -> usize {
+        self.shape.iter().product()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    pub fn range(&self) -> Range<usize> {
+        self.offset..self.offset + self.len()
+    }
+}
+
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct ParamSet {
-    names: Vec<String>,
-    vars: Vec<Var>,
+    views: Vec<ParamView>,
+    values: Vec<f32>,
 }
 
 impl ParamSet {
@@ -15,74 +35,87 @@ impl ParamSet {
         Self::default()
     }
 
-    /// Add a variable holding `data` with `shape`, in `dtype`.
-    pub fn add(&mut self, name: impl Into<String>, data: &[f32], shape: &[usize], dtype: DType) -> Result<Var> {
-        let t = Tensor::from_slice(data, shape, &Device::Cpu)?.to_dtype(dtype)?;
-        let var = Var::from_tensor(&t)?;
-        self.names.push(name.into());
-        self.vars.push(var.clone());
-        Ok(var)
+    /// Append a tensor holding `data` with `shape`; returns its range in the flat vector.
+    pub fn add(&mut self, name: impl Into<String>, data: &[f32], shape: &[usize]) -> Range<usize> {
+        assert_eq!(data.len(), shape.iter().product::<usize>(), "data does not fit the shape");
+        let view = ParamView {
+            name: name.into(),
+            shape: shape.to_vec(),
+            offset: self.values.len(),
+        };
+        assert!(self.view(&view.name).is_none(), "duplicate parameter {}", view.name);
+        self.values.extend_from_slice(data);
+        let range = view.range();
+        self.views.push(view);
+        range
     }
 
-    /// Append every variable of `other` (shared, not copied), names prefixed.
-    pub fn extend(&mut self, prefix: &str, other: &ParamSet) {
-        for (n, v) in other.names.iter().zip(&other.vars) {
-            self.names.push(format!("{prefix}{n}"));
-            self.vars.push(v.clone());
-        }
+    pub fn views(&self) -> &[ParamView] {
+        &self.views
     }
-
-    pub fn vars(&self) -> &[Var] {
-        &self.vars
+    pub fn names(&self) -> impl Iterator<Item = &str> {
+        self.views.iter().map(|v| v.name.as_str())
     }
-    pub fn names(&self) -> &[String] {
-        &self.names
+    pub fn view(&self, name: &str) -> Option<&ParamView> {
+        self.views.iter().find(|v| v.name == name)
+    }
+    /// The range of tensor `name` (panics if absent: names are fixed by the policy's code).
+    pub fn range(&self, name: &str) -> Range<usize> {
+        self.view(name)
+            .unwrap_or_else(|| panic!("no parameter {name}"))
+            .range()
+    }
+    /// The values of tensor `name`.
+    pub fn get(&self, name: &str) -> &[f32] {
+        &self.values[self.range(name)]
+    }
+    pub fn get_mut(&mut self, name: &str) -> &mut [f32] {
+        let r = self.range(name);
+        &mut self.values[r]
     }
 
     /// Total number of scalars.
     pub fn len(&self) -> usize {
-        self.vars.iter().map(|v| v.elem_count()).sum()
+        self.values.len()
     }
     pub fn is_empty(&self) -> bool {
-        self.vars.is_empty()
+        self.values.is_empty()
     }
 
-    /// All values, variable after variable, as f32.
-    pub fn to_flat(&self) -> Result<Vec<f32>> {
-        let mut out = Vec::with_capacity(self.len());
-        for v in &self.vars {
-            out.extend(v.flatten_all()?.to_dtype(DType::F32)?.to_vec1::<f32>()?);
-        }
-        Ok(out)
+    /// All values, tensor after tensor.
+    pub fn values(&self) -> &[f32] {
+        &self.values
     }
-
-    /// Overwrite every variable from a flat vector laid out as [`to_flat`](Self::to_flat).
-    pub fn set_flat(&self, flat: &[f32]) -> Result<()> {
+    pub fn values_mut(&mut self) -> &mut [f32] {
+        &mut self.values
+    }
+    /// A copy of all values.
+    pub fn to_flat(&self) -> Vec<f32> {
+        self.values.clone()
+    }
+    /// Overwrite every value from a flat vector laid out as [`values`](Self::values).
+    pub fn set_flat(&mut self, flat: &[f32]) {
         assert_eq!(flat.len(), self.len(), "flat parameter vector of the wrong length");
-        let mut at = 0;
-        for v in &self.vars {
-            let n = v.elem_count();
-            let t = Tensor::from_slice(&flat[at..at + n], v.shape(), &Device::Cpu)?.to_dtype(v.dtype())?;
-            v.set(&t)?;
-            at += n;
-        }
-        Ok(())
+        self.values.copy_from_slice(flat);
     }
+}
 
-    /// The gradient of every variable as one flat f32 vector (zeros where a variable got none).
-    pub fn grads_flat(&self, grads: &GradStore, out: &mut Vec<f32>) -> Result<()> {
-        out.clear();
-        for v in &self.vars {
-            match grads.get(v.as_tensor()) {
-                Some(g) => out.extend(g.flatten_all()?.to_dtype(DType::F32)?.to_vec1::<f32>()?),
-                None => out.extend(std::iter::repeat_n(0.0, v.elem_count())),
-            }
-        }
-        Ok(())
-    }
+#[cfg(test)]
+mod tests {
+    use super::*;
 
-    /// Each variable's values (for checkpoints), keyed by name.
-    pub fn named_tensors(&self) -> impl Iterator<Item = (&str, &Var)> {
-        self.names.iter().map(String::as_str).zip(&self.vars)
+    #[test]
+    fn views_index_the_flat_vector() {
+        let mut p = ParamSet::new();
+        assert_eq!(p.add("w", &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0], &[2, 3]), 0..6);
+        assert_eq!(p.add("b", &[7.0, 8.0], &[1, 2]), 6..8);
+        assert_eq!(p.len(), 8);
+        assert_eq!(p.get("b"), [7.0, 8.0]);
+        p.get_mut("w")[5] = -6.0;
+        assert_eq!(p.values()[5], -6.0);
+        assert_eq!(p.names().collect::<Vec<_>>(), ["w", "b"]);
+        assert_eq!(p.view("w").unwrap().shape, [2, 3]);
+        p.set_flat(&[0.0; 8]);
+        assert!(p.values().iter().all(|&v| v == 0.0));
     }
 }

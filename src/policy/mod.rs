@@ -4,32 +4,42 @@
 mod mlp;
 pub mod program;
 
-pub use mlp::Mlp;
+pub use mlp::{Mlp, MlpShape, MlpTape};
 
-use candle_core::{DType, Result, Tensor};
+use std::ops::Range;
+
 use rand::Rng;
 
-use crate::nn::ParamSet;
+use crate::nn::{Float, ParamSet, log_softmax_backward_rows, log_softmax_rows};
 
-/// What PPO needs from a policy: a candle graph for the update, a plain-Rust forward pass for
-/// rollouts (copied from the variables by [`sync`](Actor::sync) after each update).
+/// What PPO needs from a policy: flat parameters in optimiser groups, a hand-written training
+/// pass (a forward over a minibatch that records a tape, and a backward that turns the loss's
+/// gradient with respect to the log-probabilities into the parameters' gradient), and a
+/// plain-Rust forward pass for rollouts that reads the same parameters.
 pub trait Actor: Send {
-    /// Every variable (checkpoints, Reptile).
+    /// Every parameter (checkpoints, Reptile).
     fn params(&self) -> &ParamSet;
-    /// The variables PPO updates now, as one or more groups with their own optimiser each
-    /// (a programmatic policy alternates between its cells and its architecture weights).
-    fn groups(&self) -> Vec<ParamSet> {
-        vec![self.params().clone()]
+    /// Mutable parameters; whatever the policy derives from them is refreshed before its next use.
+    fn params_mut(&mut self) -> &mut ParamSet;
+    /// The parameters PPO updates as one or more groups (ranges of the flat vector), each with
+    /// its own optimiser (a programmatic policy alternates between its cells and its
+    /// architecture weights).
+    fn groups(&self) -> Vec<Range<usize>> {
+        vec![0..self.params().len()]
     }
     /// Index into [`groups`](Actor::groups) of the group the next update trains.
     fn active_group(&self) -> usize {
         0
     }
-    /// Log-probabilities of every action, `[batch, actions]`. A recurrent actor reads `obs` as
+    /// The training pass over a minibatch: log-probabilities of every action, `[batch,
+    /// actions]`, recorded for [`backward`](Actor::backward). A recurrent actor reads `obs` as
     /// the consecutive chunks that `seq` describes, each replayed from its stored state.
-    fn log_probs(&self, obs: &Tensor, seq: Option<&Sequences>) -> Result<Tensor>;
-    /// Refresh the rollout forward pass from the variables.
-    fn sync(&mut self) -> Result<()>;
+    fn forward(&mut self, obs: &[f32], seq: Option<&Sequences>) -> &[f32];
+    /// Backward of the last [`forward`](Actor::forward): the gradient of a loss with respect
+    /// to the active group's parameters, written into `grad` (laid out as
+    /// [`params`](Actor::params); other groups' entries are left zero), given its gradient
+    /// `d_log_probs` with respect to the log-probabilities.
+    fn backward(&mut self, d_log_probs: &[f32], grad: &mut [f32]);
     /// Action probabilities for one observation (plain Rust, no allocation); a recurrent actor
     /// advances its state.
     fn probs(&mut self, obs: &[f32], out: &mut [f32]);
@@ -43,9 +53,29 @@ pub trait Actor: Send {
     fn reset_state(&mut self) {}
 }
 
+/// An actor's training pass on any parameter vector, generic over the scalar type: the f32
+/// instance trains, the f64 one is what the finite-difference tests check.
+pub trait ActorPass {
+    /// What a forward pass records for its backward pass (reused between minibatches).
+    type Tape<F: Float>: Default;
+    /// Number of parameters.
+    fn n_params(&self) -> usize;
+    /// Log-probabilities `[batch, actions]` of the rows of `obs` (see [`Actor::forward`]).
+    fn log_probs<'t, F: Float>(
+        &self,
+        p: &[F],
+        obs: &[F],
+        seq: Option<&Sequences>,
+        tape: &'t mut Self::Tape<F>,
+    ) -> &'t [F];
+    /// Overwrite `grad` with the gradient of the loss given `d_log_probs`; with `group` set,
+    /// only that group's entries (see [`Actor::groups`]) need be computed, the rest are zero.
+    fn backward<F: Float>(&self, p: &[F], tape: &mut Self::Tape<F>, d_log_probs: &[F], grad: &mut [F], group: Option<usize>);
+}
+
 /// How a recurrent actor's minibatch is laid out: chunks of consecutive steps, one after the
 /// other in `obs`, with the recurrent state before each chunk's first step.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Default)]
 pub struct Sequences {
     /// Steps in each chunk.
     pub lengths: Vec<usize>,
@@ -57,18 +87,53 @@ pub struct Sequences {
 #[derive(Clone, Debug)]
 pub struct MlpActor {
     net: Mlp,
+    tape: MlpActorTape<f32>,
+}
+
+/// The MLP's tape, and the log-probabilities it ends in.
+#[derive(Clone, Debug, Default)]
+pub struct MlpActorTape<F> {
+    net: MlpTape<F>,
+    log_probs: Vec<F>,
+    d_logits: Vec<F>,
+}
+
+impl ActorPass for MlpShape {
+    type Tape<F: Float> = MlpActorTape<F>;
+    fn n_params(&self) -> usize {
+        MlpShape::n_params(self)
+    }
+    fn log_probs<'t, F: Float>(
+        &self,
+        p: &[F],
+        obs: &[F],
+        _seq: Option<&Sequences>,
+        tape: &'t mut MlpActorTape<F>,
+    ) -> &'t [F] {
+        let n = obs.len() / self.inputs();
+        let logits = self.forward(p, obs, n, &mut tape.net);
+        tape.log_probs.resize(logits.len(), F::ZERO);
+        log_softmax_rows(logits, self.outputs(), &mut tape.log_probs);
+        &tape.log_probs
+    }
+    fn backward<F: Float>(&self, p: &[F], tape: &mut MlpActorTape<F>, d_lp: &[F], grad: &mut [F], _group: Option<usize>) {
+        tape.d_logits.resize(d_lp.len(), F::ZERO);
+        log_softmax_backward_rows(&tape.log_probs, d_lp, self.outputs(), &mut tape.d_logits);
+        MlpShape::backward(self, p, &mut tape.net, &tape.d_logits, grad);
+    }
 }
 
 impl MlpActor {
     /// obs → hidden… → actions, actor-head gain 0.01 (SPEC §2.1).
-    pub fn new(obs_dim: usize, hidden: &[usize], n_actions: usize, dtype: DType, rng: &mut impl Rng) -> Result<Self> {
+    pub fn new(obs_dim: usize, hidden: &[usize], n_actions: usize, rng: &mut impl Rng) -> Self {
         let sizes: Vec<usize> = std::iter::once(obs_dim)
             .chain(hidden.iter().copied())
             .chain([n_actions])
             .collect();
-        Ok(Self {
-            net: Mlp::new(&sizes, 0.01, dtype, rng)?,
-        })
+        Self {
+            net: Mlp::new(&sizes, 0.01, rng),
+            tape: MlpActorTape::default(),
+        }
     }
 
     pub fn net(&self) -> &Mlp {
@@ -80,11 +145,14 @@ impl Actor for MlpActor {
     fn params(&self) -> &ParamSet {
         self.net.params()
     }
-    fn log_probs(&self, obs: &Tensor, _seq: Option<&Sequences>) -> Result<Tensor> {
-        candle_nn::ops::log_softmax(&self.net.forward(obs)?, 1)
+    fn params_mut(&mut self) -> &mut ParamSet {
+        self.net.params_mut()
     }
-    fn sync(&mut self) -> Result<()> {
-        self.net.sync()
+    fn forward(&mut self, obs: &[f32], seq: Option<&Sequences>) -> &[f32] {
+        self.net.shape().log_probs(self.net.params().values(), obs, seq, &mut self.tape)
+    }
+    fn backward(&mut self, d_log_probs: &[f32], grad: &mut [f32]) {
+        ActorPass::backward(self.net.shape(), self.net.params().values(), &mut self.tape, d_log_probs, grad, None);
     }
     fn probs(&mut self, obs: &[f32], out: &mut [f32]) {
         self.net.forward_fast(obs, out);
@@ -93,12 +161,12 @@ impl Actor for MlpActor {
 }
 
 /// The paper's critic: an MLP with one output, head gain 1 (SPEC §2.1).
-pub fn critic(obs_dim: usize, hidden: &[usize], dtype: DType, rng: &mut impl Rng) -> Result<Mlp> {
+pub fn critic(obs_dim: usize, hidden: &[usize], rng: &mut impl Rng) -> Mlp {
     let sizes: Vec<usize> = std::iter::once(obs_dim)
         .chain(hidden.iter().copied())
         .chain([1])
         .collect();
-    Mlp::new(&sizes, 1.0, dtype, rng)
+    Mlp::new(&sizes, 1.0, rng)
 }
 
 /// Numerically stable softmax.
@@ -126,23 +194,18 @@ pub fn argmax(x: &[f32]) -> usize {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use candle_core::Device;
     use rand::SeedableRng;
 
     #[test]
-    fn fast_forward_equals_candle_forward() {
+    fn rollout_forward_equals_training_forward() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
-        let mut actor = MlpActor::new(9, &[64, 64], 6, DType::F32, &mut rng).unwrap();
-        let mut critic = critic(9, &[64, 64], DType::F32, &mut rng).unwrap();
+        let mut actor = MlpActor::new(9, &[64, 64], 6, &mut rng);
+        let mut critic = critic(9, &[64, 64], &mut rng);
         // Larger weights than the 0.01 head gain so the comparison is not trivially near zero.
-        let mut flat = actor.params().to_flat().unwrap();
-        flat.iter_mut().for_each(|w| *w *= 3.0);
-        actor.params().set_flat(&flat).unwrap();
-        actor.sync().unwrap();
+        actor.params_mut().values_mut().iter_mut().for_each(|w| *w *= 3.0);
         let obs: Vec<f32> = (0..32 * 9).map(|_| rng.random_range(-2.0..2.0)).collect();
-        let t = Tensor::from_slice(&obs, (32, 9), &Device::Cpu).unwrap();
-        let lp = actor.log_probs(&t, None).unwrap().to_vec2::<f32>().unwrap();
-        let v = critic.forward(&t).unwrap().to_vec2::<f32>().unwrap();
+        let lp = actor.forward(&obs, None).to_vec();
+        let v = critic.forward(&obs, 32).to_vec();
         let mut probs = [0.0; 6];
         let mut value = [0.0; 1];
         let mut worst: f32 = 0.0;
@@ -150,11 +213,13 @@ mod tests {
             actor.probs(row, &mut probs);
             critic.forward_fast(row, &mut value);
             for a in 0..6 {
-                worst = worst.max((probs[a].ln() - lp[i][a]).abs());
+                worst = worst.max((probs[a].ln() - lp[i * 6 + a]).abs());
             }
-            worst = worst.max((value[0] - v[i][0]).abs());
+            worst = worst.max((value[0] - v[i]).abs());
         }
         assert!(worst < 1e-5, "max difference {worst}");
+        let spread = lp.iter().fold(0.0f32, |m, l| m.max((l + 6f32.ln()).abs()));
+        assert!(spread > 0.05, "policy too close to uniform for the check to mean much: {spread}");
     }
 
     #[test]

@@ -7,10 +7,10 @@
 
 use std::fmt::Write;
 
-use candle_core::Result;
+use anyhow::Result;
 
-use super::cells::{Conditions, values};
 use super::{CellKind, ProgramActor};
+use crate::policy::Actor;
 
 /// Output formats of `metaprl program`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -67,17 +67,19 @@ struct Values {
     else_b: Vec<f32>,
 }
 
-fn values_of(p: &ProgramActor) -> Result<Values> {
-    Ok(Values {
+fn values_of(p: &ProgramActor) -> Values {
+    let params = p.params();
+    let get = |name: &str| params.get(name).to_vec();
+    Values {
         k: p.shape.conditions(),
-        a: p.n_actions,
-        d: p.obs_dim,
-        cond: p.conditions.vars().into_iter().map(values).collect::<Result<_>>()?,
-        then_w: values(&p.then_w)?,
-        then_b: values(&p.then_b)?,
-        else_w: values(&p.else_w)?,
-        else_b: values(&p.else_b)?,
-    })
+        a: p.n_actions(),
+        d: p.obs_dim(),
+        cond: p.shape.cells.params().iter().map(|&(name, ..)| get(name)).collect(),
+        then_w: get("then.weight"),
+        then_b: get("then.bias"),
+        else_w: get("else.weight"),
+        else_b: get("else.bias"),
+    }
 }
 
 fn leaf_text(
@@ -115,7 +117,7 @@ pub fn text(p: &ProgramActor, features: &[String], actions: &[&str]) -> Result<S
         let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
         return Ok(out + &text(&p.extract(None, &mut rng)?, features, actions)?);
     }
-    let v = values_of(p)?;
+    let v = values_of(p);
     let cells = match p.shape.cells {
         CellKind::Linear => "linear",
         CellKind::Gru => "GRU",
@@ -131,12 +133,12 @@ pub fn text(p: &ProgramActor, features: &[String], actions: &[&str]) -> Result<S
         "// expression is positive (B = σ(expression) > 0.5); leaves act by argmax."
     );
     let condition = |i: usize| -> String {
-        match &p.conditions {
-            Conditions::Linear { .. } => affine(&v.cond[0][i * v.d..(i + 1) * v.d], v.cond[1][i], features),
-            Conditions::Gru { .. } => affine(&[v.cond[4][i]], v.cond[5][i], &[format!("h{i}")]),
+        match p.shape.cells {
+            CellKind::Linear => affine(&v.cond[0][i * v.d..(i + 1) * v.d], v.cond[1][i], features),
+            CellKind::Gru => affine(&[v.cond[4][i]], v.cond[5][i], &[format!("h{i}")]),
         }
     };
-    if matches!(p.conditions, Conditions::Gru { .. }) && v.k > 0 {
+    if p.shape.cells == CellKind::Gru && v.k > 0 {
         let _ = writeln!(
             out,
             "// state h0…h{} (one GRU unit per condition, starts at 0, carried across steps",
@@ -220,7 +222,7 @@ fn list(xs: &[f32]) -> String {
 
 /// A standalone Rust function `act(obs, h) -> usize` (no metaprl dependency).
 pub fn rust(p: &ProgramActor, env_name: &str) -> Result<String> {
-    let v = values_of(p)?;
+    let v = values_of(p);
     let gru = p.shape.cells == CellKind::Gru;
     let mut s = format!(
         "/// Greedy action of a metaprl program for {env_name}: `obs` has {d} features, `h` is the GRU\n\
@@ -258,7 +260,7 @@ pub fn rust(p: &ProgramActor, env_name: &str) -> Result<String> {
 
 /// A standalone Python function `act(obs, h) -> int` (standard library only).
 pub fn python(p: &ProgramActor, env_name: &str) -> Result<String> {
-    let v = values_of(p)?;
+    let v = values_of(p);
     let gru = p.shape.cells == CellKind::Gru;
     let mut s = format!(
         "import math\n\n\ndef act(obs, h):\n    \"\"\"Greedy action of a metaprl program for {env_name}: obs has {} features, h is the\n    GRU state (a list of {} floats, start at 0, keep across steps and episodes of one task).\"\"\"\n",
