@@ -1,14 +1,17 @@
-//! Issue 3, "Must show: gradient check": the gradient candle computes for the PPO loss
-//! (clipped surrogate + entropy bonus + value loss) matches central finite differences on a tiny
-//! actor-critic in f64, with both branches of the clipped objective exercised; the f32 graph
-//! (fast tanh) matches the f64 gradient; and the log-probabilities the update recomputes equal
-//! the ones the rollout stored.
+//! Issue 3, "Must show: gradient check", and issue 10: the hand-written gradient of the PPO loss
+//! (clipped surrogate + entropy bonus + value loss) through the MLP actor and critic matches
+//! central finite differences in f64 (the same generic code that trains in f32), with both
+//! branches of the clipped objective exercised; the f32 instance (fast tanh) matches the f64
+//! gradient; and the log-probabilities the update recomputes equal the ones the rollout stored.
 
-use candle_core::{DType, Device, Tensor, Var};
-use metaprl::algo::{Ppo, PpoConfig, ppo_loss};
+mod common;
+
+use common::grad::{assert_close, central_differences, scalar_names};
+use metaprl::algo::{LossInputs, Losses, Ppo, PpoConfig, ppo_loss};
 use metaprl::env::{Env, EnvSpec};
 use metaprl::experiment::agent::{AnyActor, PolicySpec, build};
-use metaprl::policy::{Actor, Mlp, MlpActor, critic};
+use metaprl::nn::Float;
+use metaprl::policy::{Actor, ActorPass, Mlp, MlpActor, MlpActorTape, MlpShape, MlpTape, critic};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -18,7 +21,7 @@ const ACTIONS: usize = 4;
 const BATCH: usize = 8;
 /// Finite-difference step.
 const H: f64 = 1e-6;
-/// Tolerance of the f64 check: |candle − fd| ≤ RTOL·max(|candle|, |fd|) + ATOL. The central
+/// Tolerance of the f64 check: |analytic − fd| ≤ RTOL·max(|analytic|, |fd|) + ATOL. The central
 /// difference's own error here is about eps·|L|/h + h²·|L'''| ≈ 1e-10, far below this.
 const RTOL: f64 = 1e-6;
 const ATOL: f64 = 1e-9;
@@ -32,134 +35,135 @@ const RATIOS: [f64; BATCH] = [0.9, 1.1, 1.05, 0.95, 1.5, 0.6, 1.35, 0.7];
 /// although the ratio is outside the range.
 const ADV_SIGN: [f64; BATCH] = [1.0, -1.0, 1.0, -1.0, 1.0, -1.0, -1.0, 1.0];
 
+#[derive(Clone)]
 struct Batch {
-    obs: Tensor,
-    actions: Tensor,
-    old_log_probs: Tensor,
-    advantages: Tensor,
-    returns: Tensor,
+    obs: Vec<f64>,
+    actions: Vec<u32>,
+    old_log_probs: Vec<f64>,
+    advantages: Vec<f64>,
+    returns: Vec<f64>,
 }
 
 impl Batch {
-    fn to_dtype(&self, dtype: DType) -> Batch {
+    fn pick(&self, rows: &[usize]) -> Batch {
         Batch {
-            obs: self.obs.to_dtype(dtype).unwrap(),
-            actions: self.actions.clone(),
-            old_log_probs: self.old_log_probs.to_dtype(dtype).unwrap(),
-            advantages: self.advantages.to_dtype(dtype).unwrap(),
-            returns: self.returns.to_dtype(dtype).unwrap(),
+            obs: rows.iter().flat_map(|&r| self.obs[r * OBS..(r + 1) * OBS].to_vec()).collect(),
+            actions: rows.iter().map(|&r| self.actions[r]).collect(),
+            old_log_probs: rows.iter().map(|&r| self.old_log_probs[r]).collect(),
+            advantages: rows.iter().map(|&r| self.advantages[r]).collect(),
+            returns: rows.iter().map(|&r| self.returns[r]).collect(),
         }
     }
+}
+
+/// The tiny actor-critic: shapes and f64 parameters (the f32 models keep the names).
+struct Model {
+    actor: MlpActor,
+    critic: Mlp,
+    pa: Vec<f64>,
+    pc: Vec<f64>,
 }
 
 fn cfg() -> PpoConfig {
     PpoConfig::default()
 }
 
-/// actor + critic loss of the batch (a fresh graph from the current variable values).
-fn total_loss(actor: &MlpActor, critic: &Mlp, b: &Batch) -> Tensor {
-    let log_probs = actor.log_probs(&b.obs, None).unwrap();
-    let values = critic.forward(&b.obs).unwrap().squeeze(1).unwrap();
-    let l = ppo_loss(
-        &log_probs,
-        &values,
-        &b.actions,
-        &b.old_log_probs,
-        &b.advantages,
-        &b.returns,
-        &cfg(),
-    )
-    .unwrap();
-    (&l.actor + &l.critic).unwrap()
+/// The losses and the gradients of their total with respect to the actor's and the critic's
+/// parameters, in `F`.
+fn loss_and_grads<F: Float>(
+    actor: &MlpShape,
+    critic: &MlpShape,
+    pa: &[F],
+    pc: &[F],
+    b: &Batch,
+    cfg: &PpoConfig,
+) -> (Losses, Vec<F>, Vec<F>) {
+    let cast = |x: &[f64]| x.iter().map(|&v| F::from_f64(v)).collect::<Vec<F>>();
+    let obs = cast(&b.obs);
+    let n = b.actions.len();
+    let mut tape = MlpActorTape::<F>::default();
+    let mut ctape = MlpTape::<F>::default();
+    let lp = actor.log_probs(pa, &obs, None, &mut tape).to_vec();
+    let values = critic.forward(pc, &obs, n, &mut ctape).to_vec();
+    let (old, adv, ret) = (cast(&b.old_log_probs), cast(&b.advantages), cast(&b.returns));
+    let inputs = LossInputs {
+        log_probs: &lp,
+        values: &values,
+        actions: &b.actions,
+        old_log_probs: &old,
+        advantages: &adv,
+        returns: &ret,
+    };
+    let (mut d_lp, mut d_v) = (vec![F::ZERO; lp.len()], vec![F::ZERO; n]);
+    let l = ppo_loss(&inputs, cfg, &mut d_lp, &mut d_v);
+    let (mut ga, mut gc) = (vec![F::ZERO; pa.len()], vec![F::ZERO; pc.len()]);
+    ActorPass::backward(actor, pa, &mut tape, &d_lp, &mut ga, None);
+    critic.backward(pc, &mut ctape, &d_v, &mut gc);
+    (l, ga, gc)
 }
 
-fn scalar(t: &Tensor) -> f64 {
-    t.to_dtype(DType::F64).unwrap().to_scalar::<f64>().unwrap()
+fn log_probs_taken(m: &Model, b: &Batch) -> Vec<f64> {
+    let mut tape = MlpActorTape::<f64>::default();
+    let lp = m.actor.net().shape().log_probs(&m.pa, &b.obs, None, &mut tape);
+    (0..b.actions.len()).map(|i| lp[i * ACTIONS + b.actions[i] as usize]).collect()
 }
 
-fn values_f64(t: &Tensor) -> Vec<f64> {
-    t.flatten_all()
-        .unwrap()
-        .to_dtype(DType::F64)
-        .unwrap()
-        .to_vec1::<f64>()
-        .unwrap()
-}
-
-/// A tiny f64 actor-critic with a non-negligible actor head (the 0.01 init gain would make the
+/// A tiny actor-critic with a non-negligible actor head (the 0.01 init gain would make the
 /// policy almost uniform), and a batch whose ratios are exactly [`RATIOS`].
-fn setup() -> (MlpActor, Mlp, Batch) {
+fn setup() -> (Model, Batch) {
     let mut rng = ChaCha8Rng::seed_from_u64(7);
-    let actor = MlpActor::new(OBS, &HIDDEN, ACTIONS, DType::F64, &mut rng).unwrap();
-    let critic = critic(OBS, &HIDDEN, DType::F64, &mut rng).unwrap();
+    let actor = MlpActor::new(OBS, &HIDDEN, ACTIONS, &mut rng);
+    let critic = critic(OBS, &HIDDEN, &mut rng);
     // The actor head to gain 1 (from 0.01) and random biases, so no gradient entry is
     // structurally tiny (zero biases still get gradients, but nonzero ones test more).
-    for (name, v) in actor.params().named_tensors().chain(critic.params().named_tensors()) {
-        let scale = if name == "l1.weight" && v.dims()[0] == ACTIONS {
-            100.0
-        } else {
-            1.0
-        };
-        let bias = if name.ends_with("bias") { 0.3 } else { 0.0 };
-        let data: Vec<f64> = values_f64(v.as_tensor())
-            .iter()
-            .map(|w| w * scale + rng.random_range(-1.0..1.0) * bias)
-            .collect();
-        v.set(&Tensor::from_vec(data, v.shape(), &Device::Cpu).unwrap())
-            .unwrap();
-    }
-    let dev = Device::Cpu;
+    let mut spread = |params: &metaprl::nn::ParamSet, is_actor: bool| -> Vec<f64> {
+        let mut out = Vec::new();
+        for v in params.views() {
+            let scale = if is_actor && v.name == "l1.weight" { 100.0 } else { 1.0 };
+            let bias = if v.name.ends_with("bias") { 0.3 } else { 0.0 };
+            for &w in &params.values()[v.range()] {
+                out.push(f64::from(w) * scale + rng.random_range(-1.0..1.0) * bias);
+            }
+        }
+        out
+    };
+    let pa = spread(actor.params(), true);
+    let pc = spread(critic.params(), false);
+    let mut m = Model { actor, critic, pa, pc };
     let obs: Vec<f64> = (0..BATCH * OBS).map(|_| rng.random_range(-1.5..1.5)).collect();
-    let obs = Tensor::from_vec(obs, (BATCH, OBS), &dev).unwrap();
     let actions: Vec<u32> = (0..BATCH).map(|i| (i % ACTIONS) as u32).collect();
-    let actions = Tensor::from_vec(actions, (BATCH, 1), &dev).unwrap();
-    let now = values_f64(&actor.log_probs(&obs, None).unwrap().gather(&actions, 1).unwrap());
-    let old: Vec<f64> = now.iter().zip(RATIOS).map(|(lp, r)| lp - r.ln()).collect();
-    let adv: Vec<f64> = ADV_SIGN.iter().map(|s| s * rng.random_range(0.5..2.0)).collect();
-    let returns: Vec<f64> = (0..BATCH).map(|_| rng.random_range(-3.0..3.0)).collect();
-    let batch = Batch {
+    let mut b = Batch {
         obs,
         actions,
-        old_log_probs: Tensor::from_vec(old, BATCH, &dev).unwrap(),
-        advantages: Tensor::from_vec(adv, BATCH, &dev).unwrap(),
-        returns: Tensor::from_vec(returns, BATCH, &dev).unwrap(),
+        old_log_probs: vec![0.0; BATCH],
+        advantages: ADV_SIGN.iter().map(|s| s * rng.random_range(0.5..2.0)).collect(),
+        returns: (0..BATCH).map(|_| rng.random_range(-3.0..3.0)).collect(),
     };
-    (actor, critic, batch)
-}
-
-/// Central finite difference of the total loss with respect to element `i` of `var`.
-fn finite_difference(actor: &MlpActor, critic: &Mlp, b: &Batch, var: &Var, i: usize) -> f64 {
-    let base = values_f64(var.as_tensor());
-    let at = |x: f64| {
-        let mut data = base.clone();
-        data[i] = x;
-        var.set(&Tensor::from_vec(data, var.shape(), &Device::Cpu).unwrap())
-            .unwrap();
-        scalar(&total_loss(actor, critic, b))
-    };
-    let (plus, minus) = (at(base[i] + H), at(base[i] - H));
-    var.set(&Tensor::from_vec(base, var.shape(), &Device::Cpu).unwrap())
-        .unwrap();
-    (plus - minus) / (2.0 * H)
+    let now = log_probs_taken(&m, &b);
+    b.old_log_probs = now.iter().zip(RATIOS).map(|(lp, r)| lp - r.ln()).collect();
+    // The f32 models hold the f64 parameters rounded (for the f32-vs-f64 test).
+    let round = |x: &[f64]| x.iter().map(|&v| v as f32).collect::<Vec<f32>>();
+    m.actor.params_mut().set_flat(&round(&m.pa));
+    m.critic.params_mut().set_flat(&round(&m.pc));
+    (m, b)
 }
 
 #[test]
 fn both_clip_branches_are_exercised() {
-    let (actor, _, b) = setup();
-    let new = values_f64(&actor.log_probs(&b.obs, None).unwrap().gather(&b.actions, 1).unwrap());
-    let old = values_f64(&b.old_log_probs);
-    let adv = values_f64(&b.advantages);
+    let (m, b) = setup();
+    let new = log_probs_taken(&m, &b);
     let eps = cfg().clip;
     let (mut inside, mut clipped, mut outside_unclipped) = (0, 0, 0);
     for i in 0..BATCH {
-        let r = (new[i] - old[i]).exp();
+        let r = (new[i] - b.old_log_probs[i]).exp();
         assert!((r - RATIOS[i]).abs() < 1e-12, "ratio {r} instead of {}", RATIOS[i]);
         assert!(
             (r - (1.0 - eps)).abs() > 0.05 && (r - (1.0 + eps)).abs() > 0.05,
             "ratio {r} too near a boundary"
         );
         // The max of the negated surrogates picks the clipped one when it is strictly larger.
-        let (pg1, pg2) = (-adv[i] * r, -adv[i] * r.clamp(1.0 - eps, 1.0 + eps));
+        let a = b.advantages[i];
+        let (pg1, pg2) = (-a * r, -a * r.clamp(1.0 - eps, 1.0 + eps));
         if (r - 1.0).abs() < eps {
             inside += 1;
         } else if pg2 > pg1 {
@@ -170,168 +174,81 @@ fn both_clip_branches_are_exercised() {
     }
     assert_eq!((inside, clipped, outside_unclipped), (4, 2, 2));
     // ppo_loss's own clip fraction agrees: 4 of 8 ratios are outside 1 ± 0.2.
-    let (actor, critic, b) = setup();
-    let lp = actor.log_probs(&b.obs, None).unwrap();
-    let v = critic.forward(&b.obs).unwrap().squeeze(1).unwrap();
-    let l = ppo_loss(&lp, &v, &b.actions, &b.old_log_probs, &b.advantages, &b.returns, &cfg()).unwrap();
-    assert!(
-        (l.clip_fraction - 0.5).abs() < 1e-12,
-        "clip fraction {}",
-        l.clip_fraction
-    );
+    let (l, _, _) = loss_and_grads(m.actor.net().shape(), m.critic.shape(), &m.pa, &m.pc, &b, &cfg());
+    assert!((l.clip_fraction - 0.5).abs() < 1e-12, "clip fraction {}", l.clip_fraction);
 }
 
 #[test]
 fn loss_gradient_matches_central_differences_in_f64() {
-    let (actor, critic, b) = setup();
-    let grads = total_loss(&actor, &critic, &b).backward().unwrap();
-    let mut checked = 0;
-    let mut nonzero = 0;
-    let mut worst = 0.0f64;
-    for (net, params) in [("actor", actor.params()), ("critic", critic.params())] {
-        for (name, var) in params.named_tensors() {
-            let g = values_f64(
-                grads
-                    .get(var.as_tensor())
-                    .unwrap_or_else(|| panic!("no gradient for {net}.{name}")),
-            );
-            assert_eq!(g.len(), var.elem_count());
-            for (i, &gi) in g.iter().enumerate() {
-                let fd = finite_difference(&actor, &critic, &b, var, i);
-                let err = (gi - fd).abs();
-                worst = worst.max(err / (gi.abs().max(fd.abs()) + ATOL / RTOL));
-                assert!(
-                    err <= RTOL * gi.abs().max(fd.abs()) + ATOL,
-                    "{net}.{name}[{i}]: candle {gi:e}, finite difference {fd:e}"
-                );
-                checked += 1;
-                nonzero += usize::from(gi.abs() > 1e-4);
-            }
-        }
-    }
+    let (m, b) = setup();
+    let (sa, sc) = (m.actor.net().shape(), m.critic.shape());
+    let (l, ga, gc) = loss_and_grads(sa, sc, &m.pa, &m.pc, &b, &cfg());
+    assert!(l.total.is_finite() && l.policy != 0.0 && l.value > 0.0 && l.entropy > 0.0, "{l:?}");
+    let fa = central_differences(&m.pa, H, |p| loss_and_grads(sa, sc, p, &m.pc, &b, &cfg()).0.total);
+    let fc = central_differences(&m.pc, H, |p| loss_and_grads(sa, sc, &m.pa, p, &b, &cfg()).0.total);
+    let wa = assert_close("actor", &scalar_names(m.actor.params()), &ga, &fa, RTOL, ATOL);
+    let wc = assert_close("critic", &scalar_names(m.critic.params()), &gc, &fc, RTOL, ATOL);
     // 3·5+5 + 5·4+4 actor, 3·5+5 + 5·1+1 critic.
-    assert_eq!(checked, 44 + 26);
-    assert!(
-        nonzero >= 60,
-        "only {nonzero} of {checked} gradient entries are not tiny: the check would be weak"
-    );
-    eprintln!("max relative error {worst:e} over {checked} entries");
+    assert_eq!(ga.len() + gc.len(), 44 + 26);
+    let nonzero = ga.iter().chain(&gc).filter(|g| g.abs() > 1e-4).count();
+    assert!(nonzero >= 60, "only {nonzero} of 70 gradient entries are not tiny: the check would be weak");
+    eprintln!("MLP actor-critic vs finite differences: worst relative error actor {wa:.1e}, critic {wc:.1e}");
 }
 
 /// The clipped samples contribute no policy gradient: with only them in the batch and no
 /// entropy bonus, the actor's gradient is exactly zero, while the unclipped ones give a gradient.
 #[test]
 fn clipped_samples_carry_no_policy_gradient() {
-    let (actor, critic, b) = setup();
+    let (m, b) = setup();
     let cfg = PpoConfig { ent_coef: 0.0, ..cfg() };
-    let pick = |idx: &[u32]| {
-        let idx = Tensor::from_slice(idx, idx.len(), &Device::Cpu).unwrap();
-        Batch {
-            obs: b.obs.index_select(&idx, 0).unwrap(),
-            actions: b.actions.index_select(&idx, 0).unwrap(),
-            old_log_probs: b.old_log_probs.index_select(&idx, 0).unwrap(),
-            advantages: b.advantages.index_select(&idx, 0).unwrap(),
-            returns: b.returns.index_select(&idx, 0).unwrap(),
-        }
-    };
-    let actor_grad_norm = |sub: &Batch| {
-        let lp = actor.log_probs(&sub.obs, None).unwrap();
-        let v = critic.forward(&sub.obs).unwrap().squeeze(1).unwrap();
-        let l = ppo_loss(
-            &lp,
-            &v,
-            &sub.actions,
-            &sub.old_log_probs,
-            &sub.advantages,
-            &sub.returns,
-            &cfg,
-        )
-        .unwrap();
-        let grads = l.actor.backward().unwrap();
-        actor
-            .params()
-            .vars()
-            .iter()
-            .map(|v| {
-                grads
-                    .get(v.as_tensor())
-                    .map_or(0.0, |g| values_f64(g).iter().map(|x| x * x).sum::<f64>())
-            })
-            .sum::<f64>()
-            .sqrt()
+    let actor_grad_norm = |rows: &[usize]| {
+        let (_, ga, _) = loss_and_grads(m.actor.net().shape(), m.critic.shape(), &m.pa, &m.pc, &b.pick(rows), &cfg);
+        ga.iter().map(|g| g * g).sum::<f64>().sqrt()
     };
     // Samples 4 (r = 1.5, A > 0) and 5 (r = 0.6, A < 0) are clipped.
-    assert_eq!(actor_grad_norm(&pick(&[4, 5])), 0.0);
+    assert_eq!(actor_grad_norm(&[4, 5]), 0.0);
     // Samples 6 (r = 1.35, A < 0) and 7 (r = 0.7, A > 0) are outside the range but not clipped.
-    assert!(actor_grad_norm(&pick(&[6, 7])) > 1e-3);
-    assert!(actor_grad_norm(&pick(&[0, 1])) > 1e-3);
+    assert!(actor_grad_norm(&[6, 7]) > 1e-3);
+    assert!(actor_grad_norm(&[0, 1]) > 1e-3);
 }
 
-/// The f32 graph (with the rational fast tanh) gives the f64 gradient to 1e-3 relative.
+/// The f32 instance (with the rational fast tanh) gives the f64 gradient to 1e-3 relative.
 #[test]
 fn f32_gradient_matches_f64_gradient() {
-    let (actor64, critic64, b64) = setup();
-    let mut rng = ChaCha8Rng::seed_from_u64(0);
-    let actor32 = MlpActor::new(OBS, &HIDDEN, ACTIONS, DType::F32, &mut rng).unwrap();
-    let critic32 = critic(OBS, &HIDDEN, DType::F32, &mut rng).unwrap();
-    for (from, to) in actor64
-        .params()
-        .vars()
-        .iter()
-        .chain(critic64.params().vars())
-        .zip(actor32.params().vars().iter().chain(critic32.params().vars()))
-    {
-        to.set(&from.as_tensor().to_dtype(DType::F32).unwrap()).unwrap();
-    }
-    // The f64 model rounded to f32, so both graphs see the same parameters and inputs.
-    for v in actor64.params().vars().iter().chain(critic64.params().vars()) {
-        v.set(
-            &v.as_tensor()
-                .to_dtype(DType::F32)
-                .unwrap()
-                .to_dtype(DType::F64)
-                .unwrap(),
-        )
-        .unwrap();
-    }
-    let b32 = b64.to_dtype(DType::F32);
-    let b64 = b32.to_dtype(DType::F64);
-    let l64 = total_loss(&actor64, &critic64, &b64);
-    let l32 = total_loss(&actor32, &critic32, &b32);
-    assert_eq!(l32.dtype(), DType::F32);
-    assert!((scalar(&l64) - scalar(&l32)).abs() <= 1e-5 * scalar(&l64).abs().max(1.0));
-    let (g64, g32) = (l64.backward().unwrap(), l32.backward().unwrap());
-    let pairs = actor64
-        .params()
-        .vars()
-        .iter()
-        .chain(critic64.params().vars())
-        .zip(actor32.params().vars().iter().chain(critic32.params().vars()));
+    let (m, b) = setup();
+    // Both see the f32-rounded parameters and inputs.
+    let pa32 = m.actor.params().to_flat();
+    let pc32 = m.critic.params().to_flat();
+    let b = Batch {
+        obs: b.obs.iter().map(|&x| f64::from(x as f32)).collect(),
+        ..b
+    };
+    let up = |x: &[f32]| x.iter().map(|&v| f64::from(v)).collect::<Vec<f64>>();
+    let (sa, sc) = (m.actor.net().shape(), m.critic.shape());
+    let (l64, ga64, gc64) = loss_and_grads(sa, sc, &up(&pa32), &up(&pc32), &b, &cfg());
+    let (l32, ga32, gc32) = loss_and_grads(sa, sc, &pa32, &pc32, &b, &cfg());
+    assert!((l64.total - l32.total).abs() <= 1e-5 * l64.total.abs().max(1.0));
     let mut worst = 0.0f64;
-    for (k, (v64, v32)) in pairs.enumerate() {
-        let a = values_f64(g64.get(v64.as_tensor()).unwrap());
-        let c = values_f64(g32.get(v32.as_tensor()).unwrap());
-        let largest = a.iter().fold(0.0f64, |m, x| m.max(x.abs()));
-        for (i, (x, y)) in a.iter().zip(&c).enumerate() {
-            // Relative to the entry, with a floor of 1e-3 of the variable's largest entry.
+    for (g64, g32) in [(ga64, ga32), (gc64, gc32)] {
+        let largest = g64.iter().fold(0.0f64, |mx, x| mx.max(x.abs()));
+        for (i, (x, y)) in g64.iter().zip(&g32).enumerate() {
+            // Relative to the entry, with a floor of 1e-3 of the network's largest entry.
             let scale = x.abs().max(1e-3 * largest);
+            let y = f64::from(*y);
             worst = worst.max((x - y).abs() / scale);
-            assert!(
-                (x - y).abs() <= 1e-3 * scale,
-                "variable {k} entry {i}: f64 {x:e}, f32 {y:e}"
-            );
+            assert!((x - y).abs() <= 1e-3 * scale, "entry {i}: f64 {x:e}, f32 {y:e}");
         }
     }
     eprintln!("f32 vs f64: max relative difference {worst:e}");
 }
 
 /// Before any update on a buffer, the log-probabilities the update recomputes from the stored
-/// observations (candle graph) equal the ones the rollout stored (plain-Rust forward pass).
+/// observations (training pass) equal the ones the rollout stored (plain-Rust forward pass).
 #[test]
 fn recomputed_log_probs_equal_rollout_log_probs() {
     let spec = EnvSpec::parse("hanoi:3").unwrap();
     let env = spec.make();
-    let (obs_dim, n_actions) = (env.obs_dim(), env.n_actions());
+    let n_actions = env.n_actions();
     let (actor, critic) = build(&PolicySpec::Mlp { hidden: vec![64, 64] }, &env, &[64, 64], 11).unwrap();
     let cfg = PpoConfig {
         buffer_size: 256,
@@ -339,52 +256,39 @@ fn recomputed_log_probs_equal_rollout_log_probs() {
     };
     let mut ppo = Ppo::new(actor, critic, env, cfg, 11, 256 * 20).unwrap();
 
-    let check = |ppo: &Ppo<AnyActor>, label: &str| -> f64 {
-        let buf = ppo.buffer();
-        let n = buf.len();
+    let check = |ppo: &mut Ppo<AnyActor>, label: &str| -> f64 {
+        let (obs, actions, stored) = {
+            let buf = ppo.buffer();
+            (buf.obs.clone(), buf.actions.clone(), buf.log_probs.clone())
+        };
+        let n = actions.len();
         assert_eq!(n, 256);
-        let obs = Tensor::from_slice(&buf.obs, (n, obs_dim), &Device::Cpu).unwrap();
-        let actions = Tensor::from_slice(&buf.actions, (n, 1), &Device::Cpu).unwrap();
-        let all = ppo.actor.log_probs(&obs, None).unwrap();
-        assert_eq!(all.dims(), [n, n_actions]);
-        let lp = all
-            .gather(&actions, 1)
-            .unwrap()
-            .squeeze(1)
-            .unwrap()
-            .to_vec1::<f32>()
-            .unwrap();
-        let worst = lp
-            .iter()
-            .zip(&buf.log_probs)
-            .map(|(a, b)| (a - b).abs())
+        let all = ppo.actor.forward(&obs, None);
+        assert_eq!(all.len(), n * n_actions);
+        let worst = (0..n)
+            .map(|i| (all[i * n_actions + actions[i] as usize] - stored[i]).abs())
             .fold(0.0f32, f32::max);
-        assert!(
-            worst < 1e-5,
-            "{label}: recomputed log-probs differ from the rollout's by {worst}"
-        );
+        assert!(worst < 1e-5, "{label}: recomputed log-probs differ from the rollout's by {worst}");
         // How far from uniform the policy is on this buffer (to show the check is not trivial).
         let uniform = -(n_actions as f32).ln();
-        f64::from(buf.log_probs.iter().map(|l| (l - uniform).abs()).fold(0.0f32, f32::max))
+        f64::from(stored.iter().map(|l| (l - uniform).abs()).fold(0.0f32, f32::max))
     };
 
     ppo.collect();
-    check(&ppo, "fresh policy");
+    check(&mut ppo, "fresh policy");
     // A few updates, then a fresh rollout before the next update.
     for _ in 0..3 {
         ppo.update().unwrap();
         ppo.collect();
     }
-    check(&ppo, "after 3 updates");
-    // A policy far from uniform: the actor head ×100 (gain 0.01 → 1), resync the rollout copy,
-    // re-collect.
-    for (name, v) in ppo.actor.params().named_tensors() {
-        if name == "l2.weight" {
-            v.set(&(v.as_tensor() * 100.0).unwrap()).unwrap();
-        }
-    }
-    ppo.actor.sync().unwrap();
+    check(&mut ppo, "after 3 updates");
+    // A policy far from uniform: the actor head ×100 (gain 0.01 → 1), re-collect.
+    ppo.actor
+        .params_mut()
+        .get_mut("l2.weight")
+        .iter_mut()
+        .for_each(|w| *w *= 100.0);
     ppo.collect();
-    let spread = check(&ppo, "scaled weights");
+    let spread = check(&mut ppo, "scaled weights");
     assert!(spread > 0.5, "the scaled policy is still nearly uniform ({spread})");
 }

@@ -18,16 +18,12 @@ fn setup(cells: CellKind, env: &str) -> (ProgramActor, Vec<Vec<f32>>, String) {
     let spec = EnvSpec::parse(env).unwrap();
     let mut e = spec.make();
     let shape = ProgramShape { cells, depths: vec![4] };
-    let mut actor = ProgramActor::new(shape, e.obs_dim(), e.n_actions(), &mut rng).unwrap();
-    let flat: Vec<f32> = actor
-        .params()
-        .to_flat()
-        .unwrap()
-        .iter()
-        .map(|_| rng.random_range(-2.0..2.0))
-        .collect();
-    actor.params().set_flat(&flat).unwrap();
-    actor.sync().unwrap();
+    let mut actor = ProgramActor::new(shape, e.obs_dim(), e.n_actions(), &mut rng);
+    actor
+        .params_mut()
+        .values_mut()
+        .iter_mut()
+        .for_each(|w| *w = rng.random_range(-2.0..2.0));
     let mut obs = vec![0.0; e.obs_dim()];
     e.reset(0, &mut obs);
     let mut states = Vec::with_capacity(STATES);

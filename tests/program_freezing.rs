@@ -25,7 +25,7 @@ fn learner(cells: CellKind, seed: u64) -> Ppo<AnyActor> {
 /// (φ, W) as flat vectors.
 fn snapshot(ppo: &Ppo<AnyActor>) -> (Vec<f32>, Vec<f32>) {
     let p = ppo.actor.program().expect("a program policy");
-    (p.cell_params().to_flat().unwrap(), p.arch_params().to_flat().unwrap())
+    (p.cell_params().to_vec(), p.arch_params().to_vec())
 }
 
 fn bits(x: &[f32]) -> Vec<u32> {

@@ -1,25 +1,20 @@
 //! Issue 4, "Must show: gradients of the graph (both cell kinds, W and φ) match finite
-//! differences". The search graph of graph depth 4 (programs of depth 1…3, two condition cells,
-//! three else leaves, two stop/continue pairs) over 4 features and 3 actions, every parameter set
-//! to a random value in [−1, 1]; the loss is L = Σ_{n,a} w_{n,a}·log π(a | s_n) over a batch of 6
-//! random observations with fixed random weights w. candle's gradient of L with respect to every
-//! scalar parameter (cells φ and architecture weights W) must equal the central difference
-//! (L(p + h) − L(p − h)) / 2h.
-//!
-//! The actor's variables are f32 (ProgramActor hard-codes DType::F32), so the check runs in f32:
-//! h = 1e-2 keeps the rounding error of the difference (≈ ε_f32·|L|/h ≈ 1e-4 for |L| ≈ 20) and its
-//! truncation error (h²/6·|L'''| ≈ 1e-4) both far below the tolerance, which is
-//! |g − fd| ≤ 2e-2·max(|g|, |fd|) + 2e-3: 2 % relative, because f32 and the GRU's rational tanh
-//! (its backward uses 1 − tanh², the derivative of the exact tanh, not of the 1e-6-accurate
-//! rational fit) make the two disagree at the 1e-3 level, plus an absolute floor of 2e-3 for
-//! gradients that are nearly zero. A wrong gradient (a missing path, a wrong sign, a wrong
-//! factor of β) is off by far more than that; `a_deliberately_wrong_gradient_fails` shows the
-//! comparison catches a 5 % error in any gradient above 0.1. Measured: the worst error is
-//! 6e-4 of the gradient's size (linear) and 3e-4 (GRU), 30× inside the tolerance.
+//! differences", and issue 10 (the hand-written backward pass, checked in f64). The search graph
+//! of graph depth 4 (programs of depth 1…3, two condition cells, three else leaves, two
+//! stop/continue pairs) over 4 features and 3 actions, and an extracted depth-3 program, every
+//! parameter set to a random value in [−1, 1]; the loss is L = Σ_{n,a} w_{n,a}·log π(a | s_n)
+//! over a batch of 6 random observations with fixed random weights w (PPO reaches an actor only
+//! through such a gradient with respect to its log-probabilities). The hand-written gradient of
+//! L with respect to every scalar parameter (cells φ and architecture weights W) must equal the
+//! central difference (L(p + h) − L(p − h)) / 2h in f64: h = 1e-6, |g − fd| ≤ 1e-6·max(|g|,
+//! |fd|) + 1e-9 (the difference's own error is about 1e-10 here). GRU cells run over two chunks
+//! of three steps from non-zero start states, so the check covers backpropagation through time.
 
-use candle_core::{Device, Tensor};
-use metaprl::policy::program::{CellKind, ProgramActor, ProgramShape};
-use metaprl::policy::{Actor, Sequences};
+mod common;
+
+use common::grad::{assert_close, central_differences, scalar_names};
+use metaprl::policy::program::{CellKind, Graph, GraphTape, ProgramActor, ProgramShape};
+use metaprl::policy::{Actor, ActorPass, Sequences};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -27,188 +22,139 @@ const OBS: usize = 4;
 const ACTIONS: usize = 3;
 const BATCH: usize = 6;
 const GRAPH_DEPTH: usize = 4;
-const H: f32 = 1e-2;
-const RTOL: f32 = 2e-2;
-const ATOL: f32 = 2e-3;
+const H: f64 = 1e-6;
+const RTOL: f64 = 1e-6;
+const ATOL: f64 = 1e-9;
 
 struct Problem {
     actor: ProgramActor,
-    obs: Tensor,
-    weights: Tensor,
+    p: Vec<f64>,
+    obs: Vec<f64>,
+    weights: Vec<f64>,
     seq: Option<Sequences>,
 }
 
-fn problem(cells: CellKind, seed: u64) -> Problem {
+fn problem(cells: CellKind, seed: u64, extracted: bool) -> Problem {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut actor = ProgramActor::new(ProgramShape::search(cells, GRAPH_DEPTH), OBS, ACTIONS, &mut rng).unwrap();
-    assert_eq!(actor.shape().depths, [1, 2, 3]);
-    let flat: Vec<f32> = (0..actor.params().len()).map(|_| rng.random_range(-1.0..1.0)).collect();
-    actor.params().set_flat(&flat).unwrap();
-    actor.sync().unwrap();
-    let obs: Vec<f32> = (0..BATCH * OBS).map(|_| rng.random_range(-1.0..1.0)).collect();
-    let weights: Vec<f32> = (0..BATCH * ACTIONS).map(|_| rng.random_range(-1.0..1.0)).collect();
+    let graph = ProgramActor::new(ProgramShape::search(cells, GRAPH_DEPTH), OBS, ACTIONS, &mut rng);
+    assert_eq!(graph.shape().depths, [1, 2, 3]);
+    let actor = if extracted { graph.extract(Some(3), &mut rng).unwrap() } else { graph };
+    let p: Vec<f64> = (0..actor.params().len()).map(|_| rng.random_range(-1.0..1.0)).collect();
+    let obs: Vec<f64> = (0..BATCH * OBS).map(|_| rng.random_range(-1.0..1.0)).collect();
+    let weights: Vec<f64> = (0..BATCH * ACTIONS).map(|_| rng.random_range(-1.0..1.0)).collect();
     let k = actor.shape().conditions();
     // Two chunks of three steps, each from its own non-zero start state, so the gradient flows
-    // through h0 and through the recurrence across steps.
+    // through the recurrence across steps and the chunk boundary cuts it.
     let seq = (cells == CellKind::Gru).then(|| Sequences {
         lengths: vec![3, 3],
         h0: (0..2 * k).map(|_| rng.random_range(-0.8..0.8)).collect(),
     });
     Problem {
         actor,
-        obs: Tensor::from_slice(&obs, (BATCH, OBS), &Device::Cpu).unwrap(),
-        weights: Tensor::from_slice(&weights, (BATCH, ACTIONS), &Device::Cpu).unwrap(),
+        p,
+        obs,
+        weights,
         seq,
     }
 }
 
-fn loss(p: &Problem) -> Tensor {
-    let lp = p.actor.log_probs(&p.obs, p.seq.as_ref()).unwrap();
-    assert_eq!(lp.dims(), [BATCH, ACTIONS]);
-    (lp * &p.weights).unwrap().sum_all().unwrap()
+fn graph(p: &Problem) -> &Graph {
+    p.actor.graph()
 }
 
-fn loss_value(p: &Problem) -> f32 {
-    loss(p).to_scalar::<f32>().unwrap()
+fn loss_at(pr: &Problem, p: &[f64]) -> f64 {
+    let mut tape = GraphTape::<f64>::default();
+    let lp = graph(pr).log_probs(p, &pr.obs, pr.seq.as_ref(), &mut tape);
+    assert_eq!(lp.len(), BATCH * ACTIONS);
+    lp.iter().zip(&pr.weights).map(|(l, w)| l * w).sum()
 }
 
-/// (names of each scalar, candle's gradient, the central differences).
-fn gradients(p: &Problem) -> (Vec<String>, Vec<f32>, Vec<f32>) {
-    let params = p.actor.params();
-    let grads = loss(p).backward().unwrap();
-    let mut analytic = Vec::new();
-    params.grads_flat(&grads, &mut analytic).unwrap();
-    let base = params.to_flat().unwrap();
-    let mut numeric = Vec::with_capacity(base.len());
-    for i in 0..base.len() {
-        let mut x = base.clone();
-        x[i] = base[i] + H;
-        params.set_flat(&x).unwrap();
-        let plus = loss_value(p);
-        x[i] = base[i] - H;
-        params.set_flat(&x).unwrap();
-        let minus = loss_value(p);
-        numeric.push((plus - minus) / (2.0 * H));
-    }
-    params.set_flat(&base).unwrap();
-    let names = params
-        .names()
-        .iter()
-        .zip(params.vars())
-        .flat_map(|(n, v)| (0..v.elem_count()).map(move |j| format!("{n}[{j}]")))
-        .collect();
-    (names, analytic, numeric)
+/// The hand-written gradient of L, restricted to `group` when given.
+fn gradient(pr: &Problem, group: Option<usize>) -> Vec<f64> {
+    let mut tape = GraphTape::<f64>::default();
+    graph(pr).log_probs(&pr.p, &pr.obs, pr.seq.as_ref(), &mut tape);
+    let mut g = vec![0.0; pr.p.len()];
+    graph(pr).backward(&pr.p, &mut tape, &pr.weights, &mut g, group);
+    g
 }
 
-fn close(g: f32, fd: f32) -> bool {
-    (g - fd).abs() <= RTOL * g.abs().max(fd.abs()) + ATOL
-}
-
-fn check(cells: CellKind, expected_params: usize) {
+fn check(cells: CellKind, extracted: bool, expected_params: usize) {
     for seed in [1, 2] {
-        let p = problem(cells, seed);
-        let (names, g, fd) = gradients(&p);
+        let pr = problem(cells, seed, extracted);
+        let g = gradient(&pr, None);
         assert_eq!(g.len(), expected_params, "{cells:?}: parameter count");
-        assert_eq!(names.len(), g.len());
-        let mut bad = Vec::new();
-        let mut worst = 0.0f32;
-        for i in 0..g.len() {
-            let rel = (g[i] - fd[i]).abs() / (g[i].abs().max(fd[i].abs()) + ATOL / RTOL);
-            worst = worst.max(rel);
-            if !close(g[i], fd[i]) {
-                bad.push(format!("{}: candle {} vs fd {}", names[i], g[i], fd[i]));
+        let fd = central_differences(&pr.p, H, |p| loss_at(&pr, p));
+        let names = scalar_names(pr.actor.params());
+        let what = format!("{cells:?} extracted={extracted} seed {seed}");
+        let worst = assert_close(&what, &names, &g, &fd, RTOL, ATOL);
+        eprintln!("{what}: {} scalars, worst relative error vs finite differences {worst:.2e}", g.len());
+        // The check is not vacuous: every tensor (cells φ and architecture W alike) gets a
+        // gradient of real size.
+        for v in pr.actor.params().views() {
+            let largest = fd[v.range()].iter().fold(0.0f64, |m, x| m.max(x.abs()));
+            assert!(largest > 1e-3, "{what}: {} has no gradient (largest |fd| {largest})", v.name);
+        }
+        // Restricted to one group, the backward pass gives that group's gradient exactly and
+        // zeros elsewhere (the bilevel search trains one group at a time).
+        let groups = pr.actor.groups();
+        for (gi, range) in groups.iter().enumerate() {
+            let only = gradient(&pr, Some(gi));
+            for i in 0..g.len() {
+                let want = if range.contains(&i) { g[i] } else { 0.0 };
+                assert_eq!(only[i], want, "{what}: group {gi}, {}", names[i]);
             }
         }
-        eprintln!(
-            "{cells:?} seed {seed}: {} scalars, worst scaled error {worst:.2e}",
-            g.len()
-        );
-        assert!(
-            bad.is_empty(),
-            "{cells:?} seed {seed}: {} gradients differ:\n{}",
-            bad.len(),
-            bad.join("\n")
-        );
-        // The check is not vacuous: every variable (cells φ and architecture W alike) gets a
-        // gradient of real size from both methods.
-        let mut at = 0;
-        for (name, var) in p.actor.params().names().iter().zip(p.actor.params().vars()) {
-            let n = var.elem_count();
-            let largest = fd[at..at + n].iter().fold(0.0f32, |m, x| m.max(x.abs()));
-            assert!(
-                largest > 1e-2,
-                "{cells:?}: {name} has no gradient (largest |fd| {largest})"
-            );
-            at += n;
-        }
-        let arch_names: Vec<&String> = p.actor.arch_params().names().iter().collect();
-        assert_eq!(arch_names, ["arch.logits"]);
-        assert!(names.iter().filter(|n| n.starts_with("arch.logits")).count() == 4);
+        assert_eq!(groups[1].len(), if extracted { 0 } else { 4 }, "{what}: W");
     }
 }
 
 /// Linear cells: cond.theta 2×4 + cond.bias 2, then 6×4 + 6, else 9×4 + 9, arch 2×2 = 89.
 #[test]
 fn linear_graph_gradients_match_finite_differences() {
-    check(CellKind::Linear, 8 + 2 + 24 + 6 + 36 + 9 + 4);
+    check(CellKind::Linear, false, 8 + 2 + 24 + 6 + 36 + 9 + 4);
 }
 
 /// GRU cells over two chunks of three steps: w_ih 6×4, b_ih 6, w_hh 6, b_hh 6, read a 2, b 2,
 /// then the same leaves and W as above: 125 scalars.
 #[test]
 fn gru_graph_gradients_match_finite_differences_through_the_recurrence() {
-    check(CellKind::Gru, 24 + 6 + 6 + 6 + 2 + 2 + 24 + 6 + 36 + 9 + 4);
+    check(CellKind::Gru, false, 24 + 6 + 6 + 6 + 2 + 2 + 24 + 6 + 36 + 9 + 4);
+}
+
+/// The extracted depth-3 programs: the same cells and then-leaves, one else leaf, no W.
+#[test]
+fn extracted_program_gradients_match_finite_differences() {
+    check(CellKind::Linear, true, 8 + 2 + 24 + 6 + 12 + 3);
+    check(CellKind::Gru, true, 24 + 6 + 6 + 6 + 2 + 2 + 24 + 6 + 12 + 3);
 }
 
 /// The GRU's gradient really goes through the recurrence: the loss of the second chunk depends
-/// on its h0 and on w_hh (a feed-forward model would make them irrelevant), and the recurrent
-/// weights' gradients from candle match the differences (checked above) and are not zero.
+/// on its h0 and on w_hh (a feed-forward model would make them irrelevant), and w_hh's
+/// gradient (checked against the differences above) is not zero.
 #[test]
 fn gru_loss_depends_on_start_state_and_recurrent_weights() {
-    let mut p = problem(CellKind::Gru, 3);
-    let l0 = loss_value(&p);
-    let seq = p.seq.as_mut().unwrap();
-    seq.h0[2] += 0.5; // the second chunk's first cell
-    let l1 = loss_value(&p);
+    let mut pr = problem(CellKind::Gru, 3, false);
+    let l0 = loss_at(&pr, &pr.p);
+    pr.seq.as_mut().unwrap().h0[2] += 0.5; // the second chunk's first cell
+    let l1 = loss_at(&pr, &pr.p);
     assert!((l1 - l0).abs() > 1e-3, "h0 of chunk 2 has no effect: {l0} vs {l1}");
-    let (names, g, _) = gradients(&p);
-    let whh: f32 = names
-        .iter()
-        .zip(&g)
-        .filter(|(n, _)| n.starts_with("cond.gru.w_hh"))
-        .map(|(_, g)| g.abs())
-        .sum();
+    let g = gradient(&pr, None);
+    let whh: f64 = g[pr.actor.params().range("cond.gru.w_hh")].iter().map(|g| g.abs()).sum();
     assert!(whh > 1e-2, "w_hh gets no gradient ({whh})");
 }
 
-/// The comparison has teeth: a 5 % error in any gradient larger than 0.1 fails it, and so does a
-/// sign error in any gradient larger than the absolute floor.
+/// The comparison has teeth: a 0.1 % error in any gradient larger than 0.01 fails it.
 #[test]
 fn a_deliberately_wrong_gradient_fails() {
     for cells in [CellKind::Linear, CellKind::Gru] {
-        let p = problem(cells, 1);
-        let (names, g, fd) = gradients(&p);
-        let sizable: Vec<usize> = (0..g.len()).filter(|&i| fd[i].abs() > 0.1).collect();
-        assert!(
-            sizable.len() >= 20,
-            "{cells:?}: only {} gradients above 0.1",
-            sizable.len()
-        );
+        let pr = problem(cells, 1, false);
+        let g = gradient(&pr, None);
+        let fd = central_differences(&pr.p, H, |p| loss_at(&pr, p));
+        let sizable: Vec<usize> = (0..g.len()).filter(|&i| fd[i].abs() > 0.01).collect();
+        assert!(sizable.len() >= 40, "{cells:?}: only {} gradients above 0.01", sizable.len());
         for &i in &sizable {
-            assert!(
-                !close(1.05 * g[i], fd[i]),
-                "{cells:?}: a 5 % error in {} ({}) passes",
-                names[i],
-                g[i]
-            );
-        }
-        for i in (0..g.len()).filter(|&i| fd[i].abs() > ATOL) {
-            assert!(
-                !close(-g[i], fd[i]),
-                "{cells:?}: a sign error in {} ({}) passes",
-                names[i],
-                g[i]
-            );
+            let wrong = 1.001 * g[i];
+            assert!((wrong - fd[i]).abs() > RTOL * wrong.abs().max(fd[i].abs()) + ATOL);
         }
     }
 }

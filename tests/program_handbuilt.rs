@@ -1,6 +1,6 @@
 //! Issue 4, "Must show: a hand-built program reaches the optimum, proving the representation
-//! can": programs whose weights are set by hand (through `params().set_flat`, laid out by
-//! `params().names()`) to a known optimal rule, played greedily by `experiment::eval::evaluate`,
+//! can": programs whose weights are set by hand (through `params_mut().set_flat`, laid out by
+//! `params().views()`) to a known optimal rule, played greedily by `experiment::eval::evaluate`,
 //! take exactly the optimal number of steps with success 1.
 //!
 //! - Stacking-1 and Stacking-2 (fixed layout: plate k on cell 13 = row 2 col 3, plate k−1 on
@@ -10,7 +10,6 @@
 //!   not involve the smallest disc" (even moves). One GRU unit is the parity toggle; two more,
 //!   made feed-forward by closing their update gate, tell which peg holds the smallest disc.
 
-use candle_core::{Device, Tensor};
 use metaprl::env::{Env, EnvSpec};
 use metaprl::experiment::eval::{VariantResult, evaluate};
 use metaprl::policy::program::{CellKind, ProgramActor, ProgramShape};
@@ -19,7 +18,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 /// A program with the given depths and every parameter set from `values` (name → flat values,
-/// every name of `params().names()` given once, with its exact size).
+/// every name of `params().views()` given once, with its exact size).
 fn program(
     cells: CellKind,
     depths: Vec<usize>,
@@ -28,20 +27,21 @@ fn program(
     values: &[(&str, Vec<f32>)],
 ) -> ProgramActor {
     let mut rng = ChaCha8Rng::seed_from_u64(0);
-    let mut p = ProgramActor::new(ProgramShape { cells, depths }, obs, actions, &mut rng).unwrap();
+    let mut p = ProgramActor::new(ProgramShape { cells, depths }, obs, actions, &mut rng);
     let mut flat = Vec::new();
     let params = p.params();
-    assert_eq!(params.names().len(), values.len(), "names {:?}", params.names());
-    for (name, var) in params.names().iter().zip(params.vars()) {
+    let names: Vec<&str> = params.names().collect();
+    assert_eq!(names.len(), values.len(), "names {names:?}");
+    for var in params.views() {
+        let name = &var.name;
         let (_, v) = values
             .iter()
             .find(|(n, _)| n == name)
             .unwrap_or_else(|| panic!("no values for {name}"));
-        assert_eq!(v.len(), var.elem_count(), "{name}: shape {:?}", var.dims());
+        assert_eq!(v.len(), var.len(), "{name}: shape {:?}", var.shape);
         flat.extend_from_slice(v);
     }
-    params.set_flat(&flat).unwrap();
-    p.sync().unwrap();
+    p.params_mut().set_flat(&flat);
     p
 }
 
@@ -185,7 +185,7 @@ fn handbuilt_stacking2_is_optimal_on_stacking1_and_stacking2() {
 #[test]
 fn handbuilt_rule_in_the_search_graph_survives_extraction() {
     let mut rng = ChaCha8Rng::seed_from_u64(1);
-    let mut graph = ProgramActor::new(ProgramShape::search(CellKind::Linear, 7), S_D, S_A, &mut rng).unwrap();
+    let mut graph = ProgramActor::new(ProgramShape::search(CellKind::Linear, 7), S_D, S_A, &mut rng);
     assert_eq!(graph.shape().depths, [1, 2, 3, 4, 5, 6]);
     let conds = stacking2_conditions();
     let theta: Vec<f32> = conds.iter().flat_map(|(row, _)| row.clone()).collect();
@@ -218,15 +218,14 @@ fn handbuilt_rule_in_the_search_graph_survives_extraction() {
         ("else.bias", eb),
         ("arch.logits", arch),
     ];
-    let names: Vec<&str> = graph.params().names().iter().map(String::as_str).collect();
+    let names: Vec<&str> = graph.params().names().collect();
     assert_eq!(names, parts.iter().map(|(n, _)| *n).collect::<Vec<_>>());
     let mut flat = Vec::new();
-    for ((name, part), var) in parts.into_iter().zip(graph.params().vars()) {
-        assert_eq!(var.elem_count(), part.len(), "{name}");
+    for ((name, part), var) in parts.into_iter().zip(graph.params().views()) {
+        assert_eq!(var.len(), part.len(), "{name}");
         flat.extend(part);
     }
-    graph.params().set_flat(&flat).unwrap();
-    graph.sync().unwrap();
+    graph.params_mut().set_flat(&flat);
     let v = graph.depth_distribution();
     assert!(v[5] > 0.999_999, "v = {v:?}");
     assert_eq!(graph.best_depth(), 6);
@@ -237,7 +236,7 @@ fn handbuilt_rule_in_the_search_graph_survives_extraction() {
     assert!(program.arch_params().is_empty());
     assert_optimal(&evaluate(&mut program, &spec, 10, 0), "extracted depth-6 program");
     // The extracted program holds exactly the values set by hand (no W).
-    assert_eq!(program.params().to_flat().unwrap(), want);
+    assert_eq!(program.params().to_flat(), want);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -384,7 +383,7 @@ fn gru_toggle_without_resync_loses_one_step_per_later_episode() {
     }
 }
 
-/// The training graph (candle, `log_probs` over one sequence from h = 0) represents the same
+/// The training pass (`forward` over one sequence from h = 0) represents the same
 /// program the rollout forward pass plays: along the optimal Hanoi-4 episode its greedy actions
 /// are the moves played, each with probability above 0.99.
 #[test]
@@ -408,13 +407,12 @@ fn handbuilt_gru_hanoi_graph_agrees_with_rollout_along_the_episode() {
         }
     }
     assert_eq!(actions.len(), 15);
-    let t = Tensor::from_slice(&all_obs, (actions.len(), H_D), &Device::Cpu).unwrap();
     let seq = Sequences {
         lengths: vec![actions.len()],
         h0: vec![0.0; K],
     };
-    let lp = p.log_probs(&t, Some(&seq)).unwrap().to_vec2::<f32>().unwrap();
-    for (step, (row, &a)) in lp.iter().zip(&actions).enumerate() {
+    let lp = p.forward(&all_obs, Some(&seq)).to_vec();
+    for (step, (row, &a)) in lp.chunks(H_A).zip(&actions).enumerate() {
         assert_eq!(argmax(row), a, "step {step}: graph {row:?} vs rollout action {a}");
         assert!(row[a].exp() > 0.99, "step {step}: π(a) = {}", row[a].exp());
     }

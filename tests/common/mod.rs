@@ -10,6 +10,7 @@ pub struct TempDir {
 }
 
 impl TempDir {
+    #[allow(dead_code)]
     pub fn new(label: &str) -> Self {
         let root = tempfile::Builder::new()
             .prefix("metaprl-test-")
@@ -27,5 +28,54 @@ impl TempDir {
     #[allow(dead_code)]
     pub fn join(&self, p: &str) -> PathBuf {
         self.path.join(p)
+    }
+}
+
+/// Gradient-check helpers: central differences and a scaled comparison.
+#[allow(dead_code)]
+pub mod grad {
+    use metaprl::nn::ParamSet;
+
+    /// `(f(p + h·eᵢ) − f(p − h·eᵢ)) / 2h` for every coordinate i.
+    pub fn central_differences(p: &[f64], h: f64, mut f: impl FnMut(&[f64]) -> f64) -> Vec<f64> {
+        let mut x = p.to_vec();
+        (0..p.len())
+            .map(|i| {
+                x[i] = p[i] + h;
+                let plus = f(&x);
+                x[i] = p[i] - h;
+                let minus = f(&x);
+                x[i] = p[i];
+                (plus - minus) / (2.0 * h)
+            })
+            .collect()
+    }
+
+    /// "name[j]" for every scalar of `params`.
+    pub fn scalar_names(params: &ParamSet) -> Vec<String> {
+        params
+            .views()
+            .iter()
+            .flat_map(|v| (0..v.len()).map(move |j| format!("{}[{j}]", v.name)))
+            .collect()
+    }
+
+    /// Assert |a − b| ≤ rtol·max(|a|, |b|) + atol for every entry; returns the worst
+    /// |a − b| / (max(|a|, |b|) + atol/rtol), the relative error with the absolute floor.
+    pub fn assert_close(what: &str, names: &[String], a: &[f64], b: &[f64], rtol: f64, atol: f64) -> f64 {
+        assert_eq!(a.len(), b.len(), "{what}: lengths");
+        assert_eq!(names.len(), a.len(), "{what}: names");
+        let mut worst = 0.0f64;
+        let mut bad = Vec::new();
+        for i in 0..a.len() {
+            let scale = a[i].abs().max(b[i].abs());
+            let err = (a[i] - b[i]).abs();
+            worst = worst.max(err / (scale + atol / rtol));
+            if !(err <= rtol * scale + atol) {
+                bad.push(format!("{}: {:e} vs {:e}", names[i], a[i], b[i]));
+            }
+        }
+        assert!(bad.is_empty(), "{what}: {} entries differ:\n{}", bad.len(), bad.join("\n"));
+        worst
     }
 }

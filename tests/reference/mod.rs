@@ -1,0 +1,201 @@
+//! The candle graph the hand-written training passes replaced, kept as their reference
+//! implementation (tests only): the MLP, the program derivation graph with linear and GRU
+//! cells, and the PPO loss, built with candle's autograd from the same flat parameters.
+#![allow(dead_code)] // each test binary uses part of it
+
+use candle_core::{CpuStorage, CustomOp1, DType, Device, Layout, Result, Shape, Tensor, Var};
+use candle_nn::ops::{log_softmax, sigmoid};
+use metaprl::algo::PpoConfig;
+use metaprl::nn::{ParamSet, fast_tanh};
+use metaprl::policy::Sequences;
+use metaprl::policy::program::{BETA, CellKind, ProgramShape};
+
+/// `fast_tanh` as a candle op with the gradient 1 − tanh², as the training graph had it.
+struct FastTanh;
+
+impl CustomOp1 for FastTanh {
+    fn name(&self) -> &'static str {
+        "fast-tanh"
+    }
+    fn cpu_fwd(&self, storage: &CpuStorage, layout: &Layout) -> Result<(CpuStorage, Shape)> {
+        let CpuStorage::F32(data) = storage else {
+            candle_core::bail!("fast-tanh is for f32 tensors");
+        };
+        let Some((a, b)) = layout.contiguous_offsets() else {
+            candle_core::bail!("fast-tanh needs a contiguous tensor");
+        };
+        let out = data[a..b].iter().map(|&x| fast_tanh(x)).collect();
+        Ok((CpuStorage::F32(out), layout.shape().clone()))
+    }
+    fn bwd(&self, _arg: &Tensor, res: &Tensor, grad_res: &Tensor) -> Result<Option<Tensor>> {
+        Ok(Some((grad_res * res.sqr()?.affine(-1.0, 1.0)?)?))
+    }
+}
+
+/// tanh as the hand-written passes compute it: the fast one in f32, the exact one in f64.
+pub fn tanh(x: &Tensor) -> Result<Tensor> {
+    if x.dtype() == DType::F32 {
+        x.contiguous()?.apply_op1(FastTanh)
+    } else {
+        x.tanh()
+    }
+}
+
+/// A parameter set as candle variables in `dtype`, by name.
+pub struct Vars {
+    pub names: Vec<String>,
+    pub vars: Vec<Var>,
+}
+
+impl Vars {
+    pub fn new(params: &ParamSet, values: &[f64], dtype: DType) -> Vars {
+        let (mut names, mut vars) = (Vec::new(), Vec::new());
+        for view in params.views() {
+            let t = Tensor::from_slice(&values[view.range()], view.shape.as_slice(), &Device::Cpu)
+                .unwrap()
+                .to_dtype(dtype)
+                .unwrap();
+            names.push(view.name.clone());
+            vars.push(Var::from_tensor(&t).unwrap());
+        }
+        Vars { names, vars }
+    }
+    pub fn get(&self, name: &str) -> &Tensor {
+        let i = self.names.iter().position(|n| n == name).unwrap_or_else(|| panic!("no {name}"));
+        self.vars[i].as_tensor()
+    }
+    /// The gradient of every variable, flat, in parameter order (zeros where none).
+    pub fn grads(&self, grads: &candle_core::backprop::GradStore) -> Vec<f64> {
+        let mut out = Vec::new();
+        for v in &self.vars {
+            match grads.get(v.as_tensor()) {
+                Some(g) => out.extend(flat(g)),
+                None => out.extend(std::iter::repeat_n(0.0, v.elem_count())),
+            }
+        }
+        out
+    }
+}
+
+pub fn flat(t: &Tensor) -> Vec<f64> {
+    t.flatten_all().unwrap().to_dtype(DType::F64).unwrap().to_vec1().unwrap()
+}
+
+/// `x Wᵀ + b` with `b` `[1, out]`.
+fn affine(x: &Tensor, w: &Tensor, b: &Tensor) -> Result<Tensor> {
+    x.matmul(&w.t()?)?.broadcast_add(b)
+}
+
+/// The MLP `[batch, in] → [batch, out]` of parameters `l{i}.weight`, `l{i}.bias`.
+pub fn mlp(v: &Vars, x: &Tensor) -> Result<Tensor> {
+    let layers = v.names.len() / 2;
+    let mut h = x.clone();
+    for i in 0..layers {
+        h = affine(&h, v.get(&format!("l{i}.weight")), v.get(&format!("l{i}.bias")))?;
+        if i + 1 < layers {
+            h = tanh(&h)?;
+        }
+    }
+    Ok(h)
+}
+
+/// Condition values `[N, K]`.
+fn conditions(v: &Vars, cells: CellKind, k: usize, obs: &Tensor, seq: Option<&Sequences>) -> Result<Tensor> {
+    let n = obs.dim(0)?;
+    match cells {
+        CellKind::Linear => sigmoid(&affine(obs, v.get("cond.theta"), v.get("cond.bias"))?),
+        CellKind::Gru => {
+            let whole = Sequences {
+                lengths: vec![n],
+                h0: vec![0.0; k],
+            };
+            let seq = seq.unwrap_or(&whole);
+            let x = affine(obs, v.get("cond.gru.w_ih"), v.get("cond.gru.b_ih"))?;
+            let gate = |t: &Tensor, g: usize| t.narrow(1, g * k, k);
+            let (w_hh, b_hh) = (v.get("cond.gru.w_hh"), v.get("cond.gru.b_hh"));
+            let (whr, whz, whn) = (gate(w_hh, 0)?, gate(w_hh, 1)?, gate(w_hh, 2)?);
+            let (bhr, bhz, bhn) = (gate(b_hh, 0)?, gate(b_hh, 1)?, gate(b_hh, 2)?);
+            let mut hs = Vec::with_capacity(n);
+            let mut start = 0;
+            for (c, &len) in seq.lengths.iter().enumerate() {
+                let mut h = Tensor::from_slice(&seq.h0[c * k..(c + 1) * k], (1, k), obs.device())?.to_dtype(obs.dtype())?;
+                for t in start..start + len {
+                    let xt = x.narrow(0, t, 1)?;
+                    let r = sigmoid(&(gate(&xt, 0)? + h.mul(&whr)?.add(&bhr)?)?)?;
+                    let z = sigmoid(&(gate(&xt, 1)? + h.mul(&whz)?.add(&bhz)?)?)?;
+                    let nn = tanh(&(gate(&xt, 2)? + r.mul(&h.mul(&whn)?.add(&bhn)?)?)?)?;
+                    h = (&nn + z.mul(&(&h - &nn)?)?)?;
+                    hs.push(h.clone());
+                }
+                start += len;
+            }
+            let h = Tensor::cat(&hs, 0)?;
+            sigmoid(&h.broadcast_mul(v.get("cond.read.a"))?.broadcast_add(v.get("cond.read.b"))?)
+        }
+    }
+}
+
+/// log π(·|s) `[N, A]` of the derivation graph (or extracted program) of `shape`.
+pub fn program(v: &Vars, shape: &ProgramShape, a: usize, obs: &Tensor, seq: Option<&Sequences>) -> Result<Tensor> {
+    let (n, k) = (obs.dim(0)?, shape.conditions());
+    let cond = conditions(v, shape.cells, k, obs, seq)?;
+    let then = affine(obs, v.get("then.weight"), v.get("then.bias"))?;
+    let els = affine(obs, v.get("else.weight"), v.get("else.bias"))?;
+    let mut reach = Tensor::ones((n, 1), obs.dtype(), obs.device())?;
+    let mut mixed = Tensor::zeros((n, a), obs.dtype(), obs.device())?;
+    let mut per_depth = Vec::new();
+    let mut next = 0;
+    for (pos, &depth) in shape.depths.iter().enumerate() {
+        while next < depth - 1 {
+            let b = cond.narrow(1, next, 1)?;
+            let w = (&reach * &b)?;
+            mixed = (mixed + then.narrow(1, next * a, a)?.broadcast_mul(&w)?)?;
+            reach = (&reach * b.affine(-1.0, 1.0)?)?;
+            next += 1;
+        }
+        let logits = (&mixed + els.narrow(1, pos * a, a)?.broadcast_mul(&reach)?)?;
+        per_depth.push(log_softmax(&(logits / f64::from(BETA))?, 1)?);
+    }
+    if shape.depths.len() == 1 {
+        return Ok(per_depth.remove(0));
+    }
+    let lp = log_softmax(v.get("arch.logits"), 1)?;
+    let (stop, cont) = (lp.narrow(1, 0, 1)?.squeeze(1)?, lp.narrow(1, 1, 1)?.squeeze(1)?);
+    let e = shape.depths.len();
+    let mut acc = Tensor::zeros(1, obs.dtype(), obs.device())?;
+    let mut parts = Vec::with_capacity(e);
+    for d in 0..e - 1 {
+        parts.push((&acc + stop.narrow(0, d, 1)?)?);
+        acc = (&acc + cont.narrow(0, d, 1)?)?;
+    }
+    parts.push(acc);
+    let log_v = Tensor::cat(&parts, 0)?;
+    let joint = Tensor::stack(&per_depth, 1)?.broadcast_add(&log_v.reshape((1, e, 1))?)?;
+    let max = joint.max_keepdim(1)?.detach();
+    (joint.broadcast_sub(&max)?.exp()?.sum_keepdim(1)?.log()? + max)?.squeeze(1)
+}
+
+/// The PPO total loss, policy − ent_coef·entropy + vf_coef·value (the old `ppo_loss`).
+#[allow(clippy::too_many_arguments)]
+pub fn ppo_total(
+    log_probs_all: &Tensor,
+    values: &Tensor,
+    actions: &[u32],
+    old_log_probs: &[f64],
+    advantages: &[f64],
+    returns: &[f64],
+    cfg: &PpoConfig,
+) -> Result<Tensor> {
+    let (dt, dev) = (log_probs_all.dtype(), log_probs_all.device());
+    let vec = |x: &[f64]| Tensor::from_slice(x, x.len(), dev)?.to_dtype(dt);
+    let (old, adv, ret) = (vec(old_log_probs)?, vec(advantages)?, vec(returns)?);
+    let actions = Tensor::from_slice(actions, (actions.len(), 1), dev)?;
+    let new = log_probs_all.gather(&actions, 1)?.squeeze(1)?;
+    let ratio = (&new - &old)?.exp()?;
+    let pg1 = (adv.neg()? * &ratio)?;
+    let pg2 = (adv.neg()? * ratio.clamp(1.0 - cfg.clip, 1.0 + cfg.clip)?)?;
+    let policy = pg1.maximum(&pg2)?.mean_all()?;
+    let entropy = (log_probs_all.exp()? * log_probs_all)?.sum(1)?.neg()?.mean_all()?;
+    let value = (values - &ret)?.sqr()?.mean_all()?;
+    (&policy - (&entropy * cfg.ent_coef)?)? + (&value * cfg.vf_coef)?
+}
