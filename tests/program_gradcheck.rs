@@ -34,11 +34,14 @@ struct Problem {
     seq: Option<Sequences>,
 }
 
-fn problem(cells: CellKind, seed: u64, extracted: bool) -> Problem {
+fn problem(cells: CellKind, seed: u64, extracted: Option<usize>) -> Problem {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let graph = ProgramActor::new(ProgramShape::search(cells, GRAPH_DEPTH), OBS, ACTIONS, &mut rng);
     assert_eq!(graph.shape().depths, [1, 2, 3]);
-    let actor = if extracted { graph.extract(Some(3), &mut rng).unwrap() } else { graph };
+    let actor = match extracted {
+        Some(depth) => graph.extract(Some(depth), &mut rng).unwrap(),
+        None => graph,
+    };
     let p: Vec<f64> = (0..actor.params().len()).map(|_| rng.random_range(-1.0..1.0)).collect();
     let obs: Vec<f64> = (0..BATCH * OBS).map(|_| rng.random_range(-1.0..1.0)).collect();
     let weights: Vec<f64> = (0..BATCH * ACTIONS).map(|_| rng.random_range(-1.0..1.0)).collect();
@@ -78,19 +81,19 @@ fn gradient(pr: &Problem, group: Option<usize>) -> Vec<f64> {
     g
 }
 
-fn check(cells: CellKind, extracted: bool, expected_params: usize) {
+fn check(cells: CellKind, extracted: Option<usize>, expected_params: usize) {
     for seed in [1, 2] {
         let pr = problem(cells, seed, extracted);
         let g = gradient(&pr, None);
         assert_eq!(g.len(), expected_params, "{cells:?}: parameter count");
         let fd = central_differences(&pr.p, H, |p| loss_at(&pr, p));
         let names = scalar_names(pr.actor.params());
-        let what = format!("{cells:?} extracted={extracted} seed {seed}");
+        let what = format!("{cells:?} extracted {extracted:?} seed {seed}");
         let worst = assert_close(&what, &names, &g, &fd, RTOL, ATOL);
         eprintln!("{what}: {} scalars, worst relative error vs finite differences {worst:.2e}", g.len());
         // The check is not vacuous: every tensor (cells φ and architecture W alike) gets a
         // gradient of real size.
-        for v in pr.actor.params().views() {
+        for v in pr.actor.params().views().iter().filter(|v| !v.is_empty()) {
             let largest = fd[v.range()].iter().fold(0.0f64, |m, x| m.max(x.abs()));
             assert!(largest > 1e-3, "{what}: {} has no gradient (largest |fd| {largest})", v.name);
         }
@@ -104,28 +107,31 @@ fn check(cells: CellKind, extracted: bool, expected_params: usize) {
                 assert_eq!(only[i], want, "{what}: group {gi}, {}", names[i]);
             }
         }
-        assert_eq!(groups[1].len(), if extracted { 0 } else { 4 }, "{what}: W");
+        assert_eq!(groups[1].len(), if extracted.is_some() { 0 } else { 4 }, "{what}: W");
     }
 }
 
 /// Linear cells: cond.theta 2×4 + cond.bias 2, then 6×4 + 6, else 9×4 + 9, arch 2×2 = 89.
 #[test]
 fn linear_graph_gradients_match_finite_differences() {
-    check(CellKind::Linear, false, 8 + 2 + 24 + 6 + 36 + 9 + 4);
+    check(CellKind::Linear, None, 8 + 2 + 24 + 6 + 36 + 9 + 4);
 }
 
 /// GRU cells over two chunks of three steps: w_ih 6×4, b_ih 6, w_hh 6, b_hh 6, read a 2, b 2,
 /// then the same leaves and W as above: 125 scalars.
 #[test]
 fn gru_graph_gradients_match_finite_differences_through_the_recurrence() {
-    check(CellKind::Gru, false, 24 + 6 + 6 + 6 + 2 + 2 + 24 + 6 + 36 + 9 + 4);
+    check(CellKind::Gru, None, 24 + 6 + 6 + 6 + 2 + 2 + 24 + 6 + 36 + 9 + 4);
 }
 
-/// The extracted depth-3 programs: the same cells and then-leaves, one else leaf, no W.
+/// The extracted depth-3 programs (the same cells and then-leaves, one else leaf, no W) and
+/// depth-1 programs (a single leaf, no condition).
 #[test]
 fn extracted_program_gradients_match_finite_differences() {
-    check(CellKind::Linear, true, 8 + 2 + 24 + 6 + 12 + 3);
-    check(CellKind::Gru, true, 24 + 6 + 6 + 6 + 2 + 2 + 24 + 6 + 12 + 3);
+    check(CellKind::Linear, Some(3), 8 + 2 + 24 + 6 + 12 + 3);
+    check(CellKind::Gru, Some(3), 24 + 6 + 6 + 6 + 2 + 2 + 24 + 6 + 12 + 3);
+    check(CellKind::Linear, Some(1), 12 + 3);
+    check(CellKind::Gru, Some(1), 12 + 3);
 }
 
 /// The GRU's gradient really goes through the recurrence: the loss of the second chunk depends
@@ -133,7 +139,7 @@ fn extracted_program_gradients_match_finite_differences() {
 /// gradient (checked against the differences above) is not zero.
 #[test]
 fn gru_loss_depends_on_start_state_and_recurrent_weights() {
-    let mut pr = problem(CellKind::Gru, 3, false);
+    let mut pr = problem(CellKind::Gru, 3, None);
     let l0 = loss_at(&pr, &pr.p);
     pr.seq.as_mut().unwrap().h0[2] += 0.5; // the second chunk's first cell
     let l1 = loss_at(&pr, &pr.p);
@@ -147,7 +153,7 @@ fn gru_loss_depends_on_start_state_and_recurrent_weights() {
 #[test]
 fn a_deliberately_wrong_gradient_fails() {
     for cells in [CellKind::Linear, CellKind::Gru] {
-        let pr = problem(cells, 1, false);
+        let pr = problem(cells, 1, None);
         let g = gradient(&pr, None);
         let fd = central_differences(&pr.p, H, |p| loss_at(&pr, p));
         let sizable: Vec<usize> = (0..g.len()).filter(|&i| fd[i].abs() > 0.01).collect();

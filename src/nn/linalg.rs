@@ -88,7 +88,10 @@ pub fn gemm<F: Float>(alpha: F, a: Mat<F>, b: Mat<F>, beta: F, c: &mut [F]) {
 /// `Y = X Wᵀ + b` for `n` rows of `X` (row-major `[n, in]`), `W` `[out, in]`, `b` `[out]`.
 pub fn affine<F: Float>(x: &[F], n: usize, w: &[F], b: &[F], y: &mut [F]) {
     let out = b.len();
-    let inp = w.len() / out.max(1);
+    if out == 0 {
+        return;
+    }
+    let inp = w.len() / out;
     for row in y[..n * out].chunks_exact_mut(out) {
         row.copy_from_slice(b);
     }
@@ -106,7 +109,10 @@ pub fn affine_backward<F: Float>(
     dx: Option<&mut [F]>,
 ) {
     let out = db.len();
-    let inp = w.len() / out.max(1);
+    if out == 0 {
+        return;
+    }
+    let inp = w.len() / out;
     gemm(F::ONE, Mat::rows(dy, n, out).t(), Mat::rows(x, n, inp), F::ONE, dw);
     for row in dy[..n * out].chunks_exact(out) {
         db.iter_mut().zip(row).for_each(|(d, &g)| *d += g);
