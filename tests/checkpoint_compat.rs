@@ -1,0 +1,50 @@
+//! Issue 10, "old checkpoints load": checkpoints written by the candle version of metaprl
+//! (`tests/fixtures/candle-checkpoints`: an MLP and an extracted depth-4 GRU program on
+//! Hanoi-2, with what that version's `metaprl eval --json` and `metaprl program` printed) load
+//! into the flat parameters under the same tensor names: saving them again writes the same
+//! bytes, and evaluation and the printed program are what the candle version printed.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use metaprl::experiment::checkpoint::{self, WEIGHTS};
+
+mod common;
+use common::TempDir;
+
+fn fixture(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/candle-checkpoints").join(name)
+}
+
+fn metaprl(args: &[&str]) -> String {
+    let o = Command::new(env!("CARGO_BIN_EXE_metaprl")).args(args).output().unwrap();
+    assert!(o.status.success(), "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
+    String::from_utf8(o.stdout).unwrap()
+}
+
+#[test]
+fn candle_checkpoints_load_and_save_back_byte_identical() {
+    for name in ["mlp", "gru"] {
+        let dir = fixture(name);
+        let (meta, actor, critic) = checkpoint::load(&dir).unwrap();
+        let out = TempDir::new(name);
+        checkpoint::save(out.path(), &meta, &actor, &critic).unwrap();
+        let (old, new) = (std::fs::read(dir.join(WEIGHTS)).unwrap(), std::fs::read(out.join(WEIGHTS)).unwrap());
+        assert!(old.len() > 10_000, "{name}: fixture of {} bytes", old.len());
+        assert!(old == new, "{name}: the checkpoint saved back differs from the one loaded");
+    }
+}
+
+#[test]
+fn candle_checkpoints_evaluate_and_print_as_before() {
+    for name in ["mlp", "gru"] {
+        let dir = fixture(name);
+        let eval = metaprl(&["eval", dir.to_str().unwrap(), "--json"]);
+        let want = std::fs::read_to_string(dir.join("eval.json")).unwrap();
+        assert_eq!(eval, want, "{name}: eval --json");
+    }
+    let dir = fixture("gru");
+    let text = metaprl(&["program", dir.to_str().unwrap()]);
+    assert!(text.contains("program of depth 4 (3 GRU conditions)"), "{text}");
+    assert_eq!(text, std::fs::read_to_string(dir.join("program.txt")).unwrap());
+}
