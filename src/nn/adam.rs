@@ -74,8 +74,16 @@ impl Adam {
         // torch's formulation in f32, as torch does: step = lr / c1, denominator √v / √c2 + eps.
         let step = (lr / c1) as f32;
         let inv_sqrt_c2 = (1.0 / c2.sqrt()) as f32;
-        let (b1, b2, eps) = (beta1 as f32, beta2 as f32, eps as f32);
-        for (((p, &g), m), v) in params.iter_mut().zip(grads).zip(&mut self.m).zip(&mut self.v) {
+        let consts = [beta1 as f32, beta2 as f32, eps as f32, step, inv_sqrt_c2];
+        adam_update(params, grads, &mut self.m, &mut self.v, consts);
+    }
+}
+
+super::with_avx2! {
+    /// Adam's elementwise update; `c` = (β₁, β₂, eps, lr / c1, 1 / √c2).
+    fn adam_update(params: &mut [f32], grads: &[f32], m: &mut [f32], v: &mut [f32], c: [f32; 5]) {
+        let [b1, b2, eps, step, inv_sqrt_c2] = c;
+        for (((p, &g), m), v) in params.iter_mut().zip(grads).zip(m).zip(v) {
             *m = b1 * *m + (1.0 - b1) * g;
             *v = b2 * *v + (1.0 - b2) * g * g;
             *p -= step * *m / (v.sqrt() * inv_sqrt_c2 + eps);

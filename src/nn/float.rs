@@ -39,6 +39,10 @@ pub trait Float:
     /// the exact function in f64 (whose derivative is exactly 1 − tanh², as the backward passes
     /// assume).
     fn tanh(self) -> Self;
+    /// [`tanh`](Float::tanh) of every entry (vectorised for f32).
+    fn tanh_in_place(x: &mut [Self]) {
+        x.iter_mut().for_each(|v| *v = v.tanh());
+    }
     /// The logistic function 1 / (1 + e^(−x)).
     #[inline]
     fn sigmoid(self) -> Self {
@@ -69,7 +73,7 @@ pub trait Float:
 }
 
 macro_rules! float_impl {
-    ($t:ty, $gemm:path, $tanh:expr) => {
+    ($t:ty, $gemm:path, $tanh:expr $(, $tanh_slice:path)?) => {
         impl Float for $t {
             const ZERO: Self = 0.0;
             const ONE: Self = 1.0;
@@ -102,6 +106,11 @@ macro_rules! float_impl {
             fn tanh(self) -> Self {
                 $tanh(self)
             }
+            $(
+                fn tanh_in_place(x: &mut [Self]) {
+                    $tanh_slice(x)
+                }
+            )?
             unsafe fn gemm_raw(
                 m: usize,
                 k: usize,
@@ -125,5 +134,5 @@ macro_rules! float_impl {
     };
 }
 
-float_impl!(f32, matrixmultiply::sgemm, fast_tanh);
+float_impl!(f32, matrixmultiply::sgemm, fast_tanh, super::tanh_in_place);
 float_impl!(f64, matrixmultiply::dgemm, f64::tanh);

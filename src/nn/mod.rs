@@ -7,6 +7,7 @@ mod float;
 mod init;
 mod linalg;
 mod params;
+mod simd;
 mod softmax;
 mod tanh;
 
@@ -16,6 +17,8 @@ pub use init::{orthogonal, uniform_like};
 pub use linalg::{Mat, affine, affine_backward, gemm};
 pub use params::{ParamSet, ParamView};
 pub use softmax::{log_softmax, log_softmax_backward, log_softmax_backward_rows, log_softmax_rows};
+pub use simd::tanh_in_place;
+pub(crate) use simd::with_avx2;
 pub use tanh::fast_tanh;
 
 /// Pin rayon to one thread unless the user chose otherwise: runs get their parallelism from

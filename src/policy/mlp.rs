@@ -7,7 +7,7 @@
 
 use rand::Rng;
 
-use crate::nn::{Float, ParamSet, affine, affine_backward, affine_one, fast_tanh, orthogonal};
+use crate::nn::{Float, ParamSet, affine, affine_backward, affine_one, fast_tanh, orthogonal, with_avx2};
 
 /// The layer sizes `[in, hidden…, out]` of an MLP: enough to run it on any parameter vector
 /// laid out as [`Mlp::params`].
@@ -73,7 +73,7 @@ impl MlpShape {
             let out = &mut next[0];
             affine(&prev[l], n, &p[wo..bo], &p[bo..bo + self.sizes[l + 1]], out);
             if l + 1 < layers {
-                out.iter_mut().for_each(|v| *v = v.tanh());
+                F::tanh_in_place(out);
             }
         }
         &tape.acts[layers]
@@ -174,12 +174,18 @@ impl Mlp {
     /// The rollout forward pass for one input, without allocating; same tanh as training.
     pub fn forward_fast(&mut self, x: &[f32], out: &mut [f32]) {
         let [a, b] = &mut self.scratch;
+        rollout(&self.shape, self.params.values(), x, out, a, b);
+    }
+}
+
+with_avx2! {
+    /// [`Mlp::forward_fast`] on parameters `p`, with two scratch rows of the widest layer.
+    fn rollout(shape: &MlpShape, p: &[f32], x: &[f32], out: &mut [f32], a: &mut [f32], b: &mut [f32]) {
         let (mut cur, mut next) = (a, b);
         cur[..x.len()].copy_from_slice(x);
-        let p = self.params.values();
-        let layers = self.shape.layers();
+        let layers = shape.layers();
         for l in 0..layers {
-            let (inp, o, wo, bo) = self.shape.layer(l);
+            let (inp, o, wo, bo) = shape.layer(l);
             let (w, b) = (&p[wo..bo], &p[bo..bo + o]);
             if l + 1 == layers {
                 affine_one(w, b, &cur[..inp], &mut out[..o]);

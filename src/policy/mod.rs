@@ -95,6 +95,7 @@ pub struct MlpActor {
 pub struct MlpActorTape<F> {
     net: MlpTape<F>,
     log_probs: Vec<F>,
+    probs: Vec<F>,
     d_logits: Vec<F>,
 }
 
@@ -113,12 +114,13 @@ impl ActorPass for MlpShape {
         let n = obs.len() / self.inputs();
         let logits = self.forward(p, obs, n, &mut tape.net);
         tape.log_probs.resize(logits.len(), F::ZERO);
-        log_softmax_rows(logits, self.outputs(), &mut tape.log_probs);
+        tape.probs.resize(logits.len(), F::ZERO);
+        log_softmax_rows(logits, self.outputs(), &mut tape.log_probs, &mut tape.probs);
         &tape.log_probs
     }
     fn backward<F: Float>(&self, p: &[F], tape: &mut MlpActorTape<F>, d_lp: &[F], grad: &mut [F], _group: Option<usize>) {
         tape.d_logits.resize(d_lp.len(), F::ZERO);
-        log_softmax_backward_rows(&tape.log_probs, d_lp, self.outputs(), &mut tape.d_logits);
+        log_softmax_backward_rows(&tape.probs, d_lp, self.outputs(), &mut tape.d_logits);
         MlpShape::backward(self, p, &mut tape.net, &tape.d_logits, grad);
     }
 }

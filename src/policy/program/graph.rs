@@ -38,15 +38,17 @@ pub struct GraphTape<F> {
     /// Then-leaf logits `[N, K·A]`, else-leaf logits `[N, E·A]`.
     then: Vec<F>,
     els: Vec<F>,
-    /// Per row: `reach` after 0…K conditions `[K+1]`, each depth's log π `[E·A]`, the posterior
-    /// weight of each depth per action `[E·A]` (search graph only), and log π `[A]`.
+    /// Per row: `reach` after 0…K conditions `[K+1]`, each depth's log π and π `[E·A]`, the
+    /// posterior weight of each depth per action `[E·A]` (search graph only), and log π `[A]`.
     reach: Vec<F>,
     lpd: Vec<F>,
+    pd: Vec<F>,
     post: Vec<F>,
     out: Vec<F>,
-    /// log v `[E]` and the stop/continue log-softmax `[E−1, 2]`.
+    /// log v `[E]` and the stop/continue log-softmax and softmax `[E−1, 2]`.
     log_v: Vec<F>,
     lsm: Vec<F>,
+    sm: Vec<F>,
     d_then: Vec<F>,
     d_els: Vec<F>,
     d_b: Vec<F>,
@@ -101,8 +103,9 @@ impl Graph {
     }
 
     /// log vᵈ for each depth from the stop/continue logits (stop/continue log-softmax per
-    /// depth, the last depth taking the remaining mass); `lsm` gets the log-softmaxes.
-    pub fn log_v<F: Float>(&self, p: &[F], log_v: &mut [F], lsm: &mut [F]) {
+    /// depth, the last depth taking the remaining mass); `lsm` and `sm` (`[2·E]`) get the
+    /// log-softmaxes and softmaxes.
+    pub fn log_v<F: Float>(&self, p: &[F], log_v: &mut [F], lsm: &mut [F], sm: &mut [F]) {
         let e = self.e();
         if !self.has_arch() {
             log_v[0] = F::ZERO;
@@ -110,7 +113,8 @@ impl Graph {
         }
         let mut acc = F::ZERO; // log Π continue so far
         for j in 0..e - 1 {
-            log_softmax(&p[self.arch + 2 * j..self.arch + 2 * j + 2], &mut lsm[2 * j..2 * j + 2]);
+            let logits = &p[self.arch + 2 * j..self.arch + 2 * j + 2];
+            log_softmax(logits, &mut lsm[2 * j..2 * j + 2], &mut sm[2 * j..2 * j + 2]);
             log_v[j] = acc + lsm[2 * j];
             acc += lsm[2 * j + 1];
         }
@@ -118,8 +122,9 @@ impl Graph {
     }
 
     /// One row's log-probabilities: walk the chain (`reach` = Π_{j<i}(1 − B_j), mixed =
-    /// Σ_{j<i} B_j·reach_j·C_j), each depth's log-softmax into `lpd`, then with `log_v` the
-    /// mixture log Σ_d vᵈ πᵈ (logsumexp over depths) and the posterior weights into `post`.
+    /// Σ_{j<i} B_j·reach_j·C_j), each depth's log-softmax into `lpd` (and softmax into `pd`),
+    /// then with `log_v` the mixture log Σ_d vᵈ πᵈ (logsumexp over depths) and the posterior
+    /// weights vᵈπᵈ / Σ_d vᵈπᵈ into `post`.
     #[allow(clippy::too_many_arguments)]
     fn chain<F: Float>(
         &self,
@@ -127,6 +132,7 @@ impl Graph {
         log_v: Option<&[F]>,
         reach: &mut [F],
         lpd: &mut [F],
+        pd: &mut [F],
         post: &mut [F],
         out: &mut [F],
     ) {
@@ -148,7 +154,8 @@ impl Graph {
             for ((l, &m), &c) in logits[..a].iter_mut().zip(&mixed[..a]).zip(&row.els[pos * a..(pos + 1) * a]) {
                 *l = (m + c * reach[next]) / beta;
             }
-            log_softmax(&logits[..a], &mut lpd[pos * a..(pos + 1) * a]);
+            let at = pos * a..(pos + 1) * a;
+            log_softmax(&logits[..a], &mut lpd[at.clone()], &mut pd[at]);
         }
         let Some(log_v) = log_v else {
             out.copy_from_slice(&lpd[..a]);
@@ -158,10 +165,16 @@ impl Graph {
         for j in 0..a {
             let joint = |pos: usize| log_v[pos] + lpd[pos * a + j];
             let max = (0..e).map(joint).fold(F::NEG_INFINITY, F::max);
-            let sum: F = (0..e).map(|pos| (joint(pos) - max).exp()).sum();
-            out[j] = max + sum.ln();
+            let mut sum = F::ZERO;
             for pos in 0..e {
-                post[pos * a + j] = (joint(pos) - out[j]).exp();
+                let w = (joint(pos) - max).exp();
+                post[pos * a + j] = w;
+                sum += w;
+            }
+            out[j] = max + sum.ln();
+            let inv = F::ONE / sum;
+            for pos in 0..e {
+                post[pos * a + j] *= inv;
             }
         }
     }
@@ -173,7 +186,7 @@ impl Graph {
         &self,
         row: Row<F>,
         reach: &[F],
-        lpd: &[F],
+        pd: &[F],
         post: Option<&[F]>,
         d_out: &[F],
         d_b: &mut [F],
@@ -203,7 +216,7 @@ impl Graph {
                 }
                 None => d_lpd[..a].copy_from_slice(d_out),
             }
-            log_softmax_backward(&lpd[pos * a..(pos + 1) * a], &d_lpd[..a], &mut d_logits[..a]);
+            log_softmax_backward(&pd[pos * a..(pos + 1) * a], &d_lpd[..a], &mut d_logits[..a]);
             let els = &row.els[pos * a..(pos + 1) * a];
             for j in 0..a {
                 let g = d_logits[j] / beta;
@@ -219,7 +232,7 @@ impl Graph {
     }
 
     /// Backward of [`log_v`](Self::log_v): add to the gradient of the stop/continue logits.
-    fn log_v_backward<F: Float>(&self, lsm: &[F], d_log_v: &[F], grad: &mut [F]) {
+    fn log_v_backward<F: Float>(&self, sm: &[F], d_log_v: &[F], grad: &mut [F]) {
         let e = self.e();
         let mut later = F::ZERO; // Σ of d log v over the depths deeper than j
         for j in (0..e - 1).rev() {
@@ -227,7 +240,7 @@ impl Graph {
             let d = [d_log_v[j], later];
             let at = self.arch + 2 * j;
             let mut g = [F::ZERO; 2];
-            log_softmax_backward(&lsm[2 * j..2 * j + 2], &d, &mut g);
+            log_softmax_backward(&sm[2 * j..2 * j + 2], &d, &mut g);
             grad[at] += g[0];
             grad[at + 1] += g[1];
         }
@@ -238,13 +251,14 @@ impl Graph {
     pub fn row_log_probs(&self, b: &[f32], then: &[f32], els: &[f32], log_v: &[f32], scratch: &mut [f32], out: &mut [f32]) {
         let (k, e, a) = (self.k(), self.e(), self.a);
         let (reach, rest) = scratch.split_at_mut(k + 1);
-        let (lpd, post) = rest.split_at_mut(e * a);
+        let (lpd, rest) = rest.split_at_mut(e * a);
+        let (pd, post) = rest.split_at_mut(e * a);
         let log_v = self.has_arch().then_some(log_v);
-        self.chain(Row { b, then, els }, log_v, reach, lpd, &mut post[..e * a], out);
+        self.chain(Row { b, then, els }, log_v, reach, lpd, pd, &mut post[..e * a], out);
     }
     /// Length of [`row_log_probs`](Self::row_log_probs)'s scratch.
     pub fn rollout_scratch(&self) -> usize {
-        self.k() + 1 + 2 * self.e() * self.a
+        self.k() + 1 + 3 * self.e() * self.a
     }
     /// Offsets of the then- and else-leaf weights and biases.
     pub fn leaves(&self) -> [usize; 4] {
@@ -317,9 +331,11 @@ impl ActorPass for Graph {
         affine(obs, n, &p[ew..eb], &p[eb..self.arch], sized(&mut tape.els, n * e * a));
         sized(&mut tape.log_v, e);
         sized(&mut tape.lsm, 2 * e);
-        self.log_v(p, &mut tape.log_v, &mut tape.lsm);
+        sized(&mut tape.sm, 2 * e);
+        self.log_v(p, &mut tape.log_v, &mut tape.lsm, &mut tape.sm);
         sized(&mut tape.reach, n * (k + 1));
         sized(&mut tape.lpd, n * e * a);
+        sized(&mut tape.pd, n * e * a);
         sized(&mut tape.post, n * e * a);
         sized(&mut tape.out, n * a);
         let log_v = self.has_arch().then_some(&tape.log_v[..]);
@@ -334,6 +350,7 @@ impl ActorPass for Graph {
                 log_v,
                 &mut tape.reach[t * (k + 1)..(t + 1) * (k + 1)],
                 &mut tape.lpd[t * e * a..(t + 1) * e * a],
+                &mut tape.pd[t * e * a..(t + 1) * e * a],
                 &mut tape.post[t * e * a..(t + 1) * e * a],
                 &mut tape.out[t * a..(t + 1) * a],
             );
@@ -359,7 +376,7 @@ impl ActorPass for Graph {
             self.chain_backward(
                 row,
                 &tape.reach[t * (k + 1)..(t + 1) * (k + 1)],
-                &tape.lpd[t * e * a..(t + 1) * e * a],
+                &tape.pd[t * e * a..(t + 1) * e * a],
                 self.has_arch().then(|| &tape.post[t * e * a..(t + 1) * e * a]),
                 &d_out[t * a..(t + 1) * a],
                 &mut tape.d_b[t * k..(t + 1) * k],
@@ -369,7 +386,7 @@ impl ActorPass for Graph {
             );
         }
         if self.has_arch() && group != Some(0) {
-            self.log_v_backward(&tape.lsm, &d_log_v[..e], grad);
+            self.log_v_backward(&tape.sm, &d_log_v[..e], grad);
         }
         if group == Some(1) {
             return;

@@ -180,8 +180,8 @@ impl ProgramActor {
     /// The architecture distribution v over [`ProgramShape::depths`].
     pub fn depth_distribution(&self) -> Vec<f32> {
         let e = self.shape.depths.len();
-        let (mut log_v, mut lsm) = (vec![0.0f32; e], vec![0.0f32; 2 * e]);
-        self.graph.log_v(self.params.values(), &mut log_v, &mut lsm);
+        let (mut log_v, mut lsm, mut sm) = (vec![0.0f32; e], vec![0.0f32; 2 * e], vec![0.0f32; 2 * e]);
+        self.graph.log_v(self.params.values(), &mut log_v, &mut lsm, &mut sm);
         log_v.iter().map(|l| l.exp()).collect()
     }
 
@@ -231,7 +231,8 @@ impl ProgramActor {
 
     fn refresh_log_v(&mut self) {
         if self.log_v_stale {
-            self.graph.log_v(self.params.values(), &mut self.log_v, &mut self.lsm);
+            let mut sm = [0.0f32; 2 * graph::MAX_DEPTHS];
+            self.graph.log_v(self.params.values(), &mut self.log_v, &mut self.lsm, &mut sm);
             self.log_v_stale = false;
         }
     }
@@ -268,15 +269,14 @@ impl Actor for ProgramActor {
     /// allocation): the cells' step, the leaves, and the chain the training pass uses.
     fn probs(&mut self, obs: &[f32], out: &mut [f32]) {
         self.refresh_log_v();
-        let p = self.params.values();
-        self.graph.cells.step(p, obs, &mut self.h, &mut self.cond);
-        let [tw, tb, ew, eb] = self.graph.leaves();
-        let (k, e, a) = (self.graph.k(), self.graph.e(), self.graph.a);
-        affine_one(&p[tw..tb], &p[tb..tb + k * a], obs, &mut self.then);
-        affine_one(&p[ew..eb], &p[eb..eb + e * a], obs, &mut self.els);
-        self.graph
-            .row_log_probs(&self.cond, &self.then, &self.els, &self.log_v, &mut self.chain, out);
-        out.iter_mut().for_each(|l| *l = l.exp());
+        let scratch = Scratch {
+            h: &mut self.h,
+            cond: &mut self.cond,
+            then: &mut self.then,
+            els: &mut self.els,
+            chain: &mut self.chain,
+        };
+        rollout(&self.graph, self.params.values(), &self.log_v, obs, scratch, out);
     }
 
     fn state(&self) -> &[f32] {
@@ -287,6 +287,28 @@ impl Actor for ProgramActor {
     }
     fn reset_state(&mut self) {
         self.h.fill(0.0);
+    }
+}
+
+/// The rollout's state and scratch.
+struct Scratch<'a> {
+    h: &'a mut [f32],
+    cond: &'a mut [f32],
+    then: &'a mut [f32],
+    els: &'a mut [f32],
+    chain: &'a mut [f32],
+}
+
+crate::nn::with_avx2! {
+    /// [`ProgramActor::probs`] on parameters `p` with log v `log_v`.
+    fn rollout(graph: &Graph, p: &[f32], log_v: &[f32], obs: &[f32], s: Scratch, out: &mut [f32]) {
+        graph.cells.step(p, obs, s.h, s.cond);
+        let [tw, tb, ew, eb] = graph.leaves();
+        let (k, e, a) = (graph.k(), graph.e(), graph.a);
+        affine_one(&p[tw..tb], &p[tb..tb + k * a], obs, s.then);
+        affine_one(&p[ew..eb], &p[eb..eb + e * a], obs, s.els);
+        graph.row_log_probs(s.cond, s.then, s.els, log_v, s.chain, out);
+        out.iter_mut().for_each(|l| *l = l.exp());
     }
 }
 
