@@ -45,8 +45,9 @@ pub struct GraphTape<F> {
     pd: Vec<F>,
     post: Vec<F>,
     out: Vec<F>,
-    /// log v `[E]` and the stop/continue log-softmax and softmax `[E−1, 2]`.
+    /// log v and v `[E]`, and the stop/continue log-softmax and softmax `[E−1, 2]`.
     log_v: Vec<F>,
+    v: Vec<F>,
     lsm: Vec<F>,
     sm: Vec<F>,
     d_then: Vec<F>,
@@ -123,13 +124,13 @@ impl Graph {
 
     /// One row's log-probabilities: walk the chain (`reach` = Π_{j<i}(1 − B_j), mixed =
     /// Σ_{j<i} B_j·reach_j·C_j), each depth's log-softmax into `lpd` (and softmax into `pd`),
-    /// then with `log_v` the mixture log Σ_d vᵈ πᵈ (logsumexp over depths) and the posterior
-    /// weights vᵈπᵈ / Σ_d vᵈπᵈ into `post`.
+    /// then with `mix` = (log v, v) the mixture log Σ_d vᵈ πᵈ and the posterior weights
+    /// vᵈπᵈ / Σ_d vᵈπᵈ into `post`.
     #[allow(clippy::too_many_arguments)]
     fn chain<F: Float>(
         &self,
         row: Row<F>,
-        log_v: Option<&[F]>,
+        mix: Option<(&[F], &[F])>,
         reach: &mut [F],
         lpd: &mut [F],
         pd: &mut [F],
@@ -157,21 +158,33 @@ impl Graph {
             let at = pos * a..(pos + 1) * a;
             log_softmax(&logits[..a], &mut lpd[at.clone()], &mut pd[at]);
         }
-        let Some(log_v) = log_v else {
+        let Some((log_v, v)) = mix else {
             out.copy_from_slice(&lpd[..a]);
             return;
         };
         let e = self.e();
         for j in 0..a {
-            let joint = |pos: usize| log_v[pos] + lpd[pos * a + j];
-            let max = (0..e).map(joint).fold(F::NEG_INFINITY, F::max);
+            // Σ_d vᵈ πᵈ(a) in probability space (no exponential), unless it underflows: then
+            // logsumexp_d (log vᵈ + log πᵈ(a)). Both give the same value to rounding.
             let mut sum = F::ZERO;
             for pos in 0..e {
-                let w = (joint(pos) - max).exp();
+                let w = v[pos] * pd[pos * a + j];
                 post[pos * a + j] = w;
                 sum += w;
             }
-            out[j] = max + sum.ln();
+            if sum > F::from_f64(1e-30) {
+                out[j] = sum.ln();
+            } else {
+                let joint = |pos: usize| log_v[pos] + lpd[pos * a + j];
+                let max = (0..e).map(joint).fold(F::NEG_INFINITY, F::max);
+                sum = F::ZERO;
+                for pos in 0..e {
+                    let w = (joint(pos) - max).exp();
+                    post[pos * a + j] = w;
+                    sum += w;
+                }
+                out[j] = max + sum.ln();
+            }
             let inv = F::ONE / sum;
             for pos in 0..e {
                 post[pos * a + j] *= inv;
@@ -246,15 +259,25 @@ impl Graph {
         }
     }
 
-    /// The rollout pass's chain for one observation, given its condition values `b` and leaf
-    /// logits: log-probabilities into `out` (`scratch` holds [`rollout_scratch`](Self::rollout_scratch) values).
-    pub fn row_log_probs(&self, b: &[f32], then: &[f32], els: &[f32], log_v: &[f32], scratch: &mut [f32], out: &mut [f32]) {
+    /// The rollout pass's chain for one observation, given its condition values `b`, leaf
+    /// logits and `v` = (log v, v): log-probabilities into `out` (`scratch` holds
+    /// [`rollout_scratch`](Self::rollout_scratch) values).
+    #[allow(clippy::too_many_arguments)]
+    pub fn row_log_probs(
+        &self,
+        b: &[f32],
+        then: &[f32],
+        els: &[f32],
+        v: (&[f32], &[f32]),
+        scratch: &mut [f32],
+        out: &mut [f32],
+    ) {
         let (k, e, a) = (self.k(), self.e(), self.a);
         let (reach, rest) = scratch.split_at_mut(k + 1);
         let (lpd, rest) = rest.split_at_mut(e * a);
         let (pd, post) = rest.split_at_mut(e * a);
-        let log_v = self.has_arch().then_some(log_v);
-        self.chain(Row { b, then, els }, log_v, reach, lpd, pd, &mut post[..e * a], out);
+        let mix = self.has_arch().then_some(v);
+        self.chain(Row { b, then, els }, mix, reach, lpd, pd, &mut post[..e * a], out);
     }
     /// Length of [`row_log_probs`](Self::row_log_probs)'s scratch.
     pub fn rollout_scratch(&self) -> usize {
@@ -333,12 +356,14 @@ impl ActorPass for Graph {
         sized(&mut tape.lsm, 2 * e);
         sized(&mut tape.sm, 2 * e);
         self.log_v(p, &mut tape.log_v, &mut tape.lsm, &mut tape.sm);
+        tape.v.clear();
+        tape.v.extend(tape.log_v.iter().map(|l| l.exp()));
         sized(&mut tape.reach, n * (k + 1));
         sized(&mut tape.lpd, n * e * a);
         sized(&mut tape.pd, n * e * a);
         sized(&mut tape.post, n * e * a);
         sized(&mut tape.out, n * a);
-        let log_v = self.has_arch().then_some(&tape.log_v[..]);
+        let mix = self.has_arch().then_some((&tape.log_v[..], &tape.v[..]));
         for t in 0..n {
             let row = Row {
                 b: &tape.cells.b[t * k..(t + 1) * k],
@@ -347,7 +372,7 @@ impl ActorPass for Graph {
             };
             self.chain(
                 row,
-                log_v,
+                mix,
                 &mut tape.reach[t * (k + 1)..(t + 1) * (k + 1)],
                 &mut tape.lpd[t * e * a..(t + 1) * e * a],
                 &mut tape.pd[t * e * a..(t + 1) * e * a],

@@ -101,8 +101,10 @@ pub struct ProgramActor {
     tape: GraphTape<f32>,
     /// The GRU cells' recurrent state (empty for linear cells).
     h: Vec<f32>,
-    /// log v, derived from W: recomputed before the next rollout step once W may have changed.
+    /// log v and v, derived from W: recomputed before the next rollout step once W may have
+    /// changed.
     log_v: Vec<f32>,
+    v: Vec<f32>,
     log_v_stale: bool,
     /// Rollout scratch: condition values, leaf logits, the chain's scratch, log-probabilities.
     cond: Vec<f32>,
@@ -135,6 +137,7 @@ impl ProgramActor {
         Self {
             h: vec![0.0; cells.state_len()],
             log_v: vec![0.0; e],
+            v: vec![0.0; e],
             log_v_stale: true,
             cond: vec![0.0; k],
             then: vec![0.0; k * a],
@@ -233,6 +236,7 @@ impl ProgramActor {
         if self.log_v_stale {
             let mut sm = [0.0f32; 2 * graph::MAX_DEPTHS];
             self.graph.log_v(self.params.values(), &mut self.log_v, &mut self.lsm, &mut sm);
+            self.v.iter_mut().zip(&self.log_v).for_each(|(v, l)| *v = l.exp());
             self.log_v_stale = false;
         }
     }
@@ -276,7 +280,7 @@ impl Actor for ProgramActor {
             els: &mut self.els,
             chain: &mut self.chain,
         };
-        rollout(&self.graph, self.params.values(), &self.log_v, obs, scratch, out);
+        rollout(&self.graph, self.params.values(), (&self.log_v, &self.v), obs, scratch, out);
     }
 
     fn state(&self) -> &[f32] {
@@ -300,14 +304,14 @@ struct Scratch<'a> {
 }
 
 crate::nn::with_avx2! {
-    /// [`ProgramActor::probs`] on parameters `p` with log v `log_v`.
-    fn rollout(graph: &Graph, p: &[f32], log_v: &[f32], obs: &[f32], s: Scratch, out: &mut [f32]) {
+    /// [`ProgramActor::probs`] on parameters `p` with `v` = (log v, v).
+    fn rollout(graph: &Graph, p: &[f32], v: (&[f32], &[f32]), obs: &[f32], s: Scratch, out: &mut [f32]) {
         graph.cells.step(p, obs, s.h, s.cond);
         let [tw, tb, ew, eb] = graph.leaves();
         let (k, e, a) = (graph.k(), graph.e(), graph.a);
         affine_one(&p[tw..tb], &p[tb..tb + k * a], obs, s.then);
         affine_one(&p[ew..eb], &p[eb..eb + e * a], obs, s.els);
-        graph.row_log_probs(s.cond, s.then, s.els, log_v, s.chain, out);
+        graph.row_log_probs(s.cond, s.then, s.els, v, s.chain, out);
         out.iter_mut().for_each(|l| *l = l.exp());
     }
 }
@@ -368,6 +372,30 @@ mod tests {
     #[test]
     fn rollout_forward_equals_training_forward_gru_across_chunks() {
         check_rollout_equals_training(CellKind::Gru);
+    }
+
+    /// Extreme leaves (log-probabilities far below f32's smallest probability) take the
+    /// logsumexp path of the mixture: finite, and equal to the f64 computation.
+    #[test]
+    fn mixture_of_vanishing_probabilities_stays_finite() {
+        let mut actor = random_actor(CellKind::Linear, 3);
+        for name in ["then.weight", "else.weight"] {
+            actor.params_mut().get_mut(name).iter_mut().for_each(|w| *w *= 200.0);
+        }
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        let obs: Vec<f32> = (0..16 * 9).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let lp = actor.forward(&obs, None).to_vec();
+        let p64: Vec<f64> = actor.params().values().iter().map(|&v| f64::from(v)).collect();
+        let obs64: Vec<f64> = obs.iter().map(|&v| f64::from(v)).collect();
+        let mut tape = GraphTape::<f64>::default();
+        let want = actor.graph().log_probs(&p64, &obs64, None, &mut tape).to_vec();
+        assert!(lp.iter().any(|&l| l < -200.0), "no vanishing probability: {lp:?}");
+        for (a, b) in lp.iter().zip(&want) {
+            assert!(a.is_finite() && (f64::from(*a) - b).abs() <= 1e-4 * b.abs().max(1.0), "{a} vs {b}");
+        }
+        let mut grad = vec![0.0; actor.params().len()];
+        actor.backward(&vec![1.0; lp.len()], &mut grad);
+        assert!(grad.iter().all(|g| g.is_finite()));
     }
 
     #[test]
