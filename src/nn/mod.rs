@@ -32,7 +32,8 @@ pub fn pin_one_thread() {
 }
 
 /// `out = W x + b` for one input `x`, `W` row-major `[out, in]`: the rollout's affine layer.
-#[inline]
+/// Always inlined, so that it is compiled for AVX2 inside the dispatched rollout passes.
+#[inline(always)]
 pub fn affine_one(w: &[f32], b: &[f32], x: &[f32], out: &mut [f32]) {
     for ((o, row), &b) in out.iter_mut().zip(w.chunks_exact(x.len())).zip(b) {
         *o = b + dot(row, x);
@@ -40,7 +41,7 @@ pub fn affine_one(w: &[f32], b: &[f32], x: &[f32], out: &mut [f32]) {
 }
 
 /// Dot product in 8 independent lanes, which the compiler turns into SIMD.
-#[inline]
+#[inline(always)]
 pub fn dot(a: &[f32], b: &[f32]) -> f32 {
     let mut acc = [0.0f32; 8];
     let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));

@@ -1,11 +1,11 @@
-//! The hot loops compiled twice, for the baseline x86-64 (SSE2) and for AVX2, the copy chosen
-//! at run time: the crate is built without `target-cpu`, so the compiler may only use SSE2's
-//! 4 lanes, and the tanh, rollout dot products and Adam each ran about twice as fast with AVX2's
-//! 8 (measured with `metaprl bench ppo`). Both copies do the same IEEE operations in the same
-//! order (no fused multiply-add, which Rust never introduces on its own), so they give
-//! bit-identical results: the choice cannot change a run.
+//! The hot loops compiled three times, for the baseline x86-64 (SSE2), AVX2 and AVX-512, the
+//! copy chosen at run time: the crate is built without `target-cpu`, so the compiler may only
+//! use SSE2's 4 lanes; the tanh, the rollout passes and Adam made whole PPO runs 11–22 % faster
+//! with AVX2 (measured side by side with `metaprl bench ppo`). Every copy does the same IEEE
+//! operations in the same order (no fused multiply-add, which Rust never introduces on its
+//! own), so they give bit-identical results: the choice cannot change a run.
 
-/// Define `fn $name` whose body runs compiled for AVX2 when the CPU has it.
+/// Define `fn $name` whose body runs compiled for AVX-512 or AVX2 when the CPU has them.
 macro_rules! with_avx2 {
     ($(#[$m:meta])* $vis:vis fn $name:ident($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)? $body:block) => {
         $(#[$m])*
@@ -14,9 +14,17 @@ macro_rules! with_avx2 {
             fn portable($($arg: $ty),*) $(-> $ret)? $body
             #[cfg(target_arch = "x86_64")]
             {
+                #[target_feature(enable = "avx512f")]
+                fn avx512($($arg: $ty),*) $(-> $ret)? {
+                    portable($($arg),*)
+                }
                 #[target_feature(enable = "avx2")]
                 fn avx2($($arg: $ty),*) $(-> $ret)? {
                     portable($($arg),*)
+                }
+                if std::arch::is_x86_feature_detected!("avx512f") {
+                    // SAFETY: the CPU supports AVX-512F, checked just above.
+                    return unsafe { avx512($($arg),*) };
                 }
                 if std::arch::is_x86_feature_detected!("avx2") {
                     // SAFETY: the CPU supports AVX2, checked just above.

@@ -7,7 +7,7 @@
 
 use rand::Rng;
 
-use crate::nn::{Float, ParamSet, affine, affine_backward, affine_one, fast_tanh, orthogonal, with_avx2};
+use crate::nn::{Float, ParamSet, affine, affine_backward, fast_tanh, orthogonal, with_avx2};
 
 /// The layer sizes `[in, hidden…, out]` of an MLP: enough to run it on any parameter vector
 /// laid out as [`Mlp::params`].
@@ -108,13 +108,18 @@ impl MlpShape {
     }
 }
 
-/// A tanh MLP: its parameters, its training tape (f32), and scratch for the rollout pass.
+/// A tanh MLP: its parameters, its training tape (f32), and for the rollout pass transposed
+/// copies of the weights and scratch.
 #[derive(Clone, Debug)]
 pub struct Mlp {
     shape: MlpShape,
     params: ParamSet,
     tape: MlpTape<f32>,
     scratch: [Vec<f32>; 2],
+    /// Each layer's weights transposed (`[in, out]`), laid out as the parameters (the bias
+    /// slots unused); rebuilt before the next rollout step once the parameters may have changed.
+    transposed: Vec<f32>,
+    transposed_stale: bool,
 }
 
 impl Mlp {
@@ -132,10 +137,12 @@ impl Mlp {
         debug_assert_eq!(params.len(), shape.n_params());
         let widest = sizes.iter().copied().max().unwrap_or(0);
         Self {
-            shape,
             params,
             tape: MlpTape::default(),
             scratch: [vec![0.0; widest], vec![0.0; widest]],
+            transposed: vec![0.0; shape.n_params()],
+            transposed_stale: true,
+            shape,
         }
     }
 
@@ -146,6 +153,7 @@ impl Mlp {
         &self.params
     }
     pub fn params_mut(&mut self) -> &mut ParamSet {
+        self.transposed_stale = true;
         &mut self.params
     }
     pub fn inputs(&self) -> usize {
@@ -173,25 +181,41 @@ impl Mlp {
 
     /// The rollout forward pass for one input, without allocating; same tanh as training.
     pub fn forward_fast(&mut self, x: &[f32], out: &mut [f32]) {
+        let p = self.params.values();
+        if self.transposed_stale {
+            for l in 0..self.shape.layers() {
+                let (inp, o, wo, _) = self.shape.layer(l);
+                for (r, row) in p[wo..wo + o * inp].chunks_exact(inp).enumerate() {
+                    for (c, &w) in row.iter().enumerate() {
+                        self.transposed[wo + c * o + r] = w;
+                    }
+                }
+            }
+            self.transposed_stale = false;
+        }
         let [a, b] = &mut self.scratch;
-        rollout(&self.shape, self.params.values(), x, out, a, b);
+        rollout(&self.shape, p, &self.transposed, x, out, a, b);
     }
 }
 
 with_avx2! {
-    /// [`Mlp::forward_fast`] on parameters `p`, with two scratch rows of the widest layer.
-    fn rollout(shape: &MlpShape, p: &[f32], x: &[f32], out: &mut [f32], a: &mut [f32], b: &mut [f32]) {
+    /// [`Mlp::forward_fast`] on parameters `p` with weights transposed in `wt`, and two scratch
+    /// rows of the widest layer. Each layer accumulates `out += xᵢ · Wᵀ[i]` over the inputs:
+    /// independent lanes over the outputs, where a dot product per output spent most of its
+    /// time in horizontal sums (profiled).
+    fn rollout(shape: &MlpShape, p: &[f32], wt: &[f32], x: &[f32], out: &mut [f32], a: &mut [f32], b: &mut [f32]) {
         let (mut cur, mut next) = (a, b);
         cur[..x.len()].copy_from_slice(x);
         let layers = shape.layers();
         for l in 0..layers {
             let (inp, o, wo, bo) = shape.layer(l);
-            let (w, b) = (&p[wo..bo], &p[bo..bo + o]);
-            if l + 1 == layers {
-                affine_one(w, b, &cur[..inp], &mut out[..o]);
-            } else {
-                affine_one(w, b, &cur[..inp], &mut next[..o]);
-                next[..o].iter_mut().for_each(|v| *v = fast_tanh(*v));
+            let dst = if l + 1 == layers { &mut out[..o] } else { &mut next[..o] };
+            dst.copy_from_slice(&p[bo..bo + o]);
+            for (&xi, row) in cur[..inp].iter().zip(wt[wo..bo].chunks_exact(o)) {
+                dst.iter_mut().zip(row).for_each(|(d, &w)| *d += xi * w);
+            }
+            if l + 1 < layers {
+                dst.iter_mut().for_each(|v| *v = fast_tanh(*v));
                 std::mem::swap(&mut cur, &mut next);
             }
         }
