@@ -74,11 +74,22 @@ fn candle(
     let va = Vars::new(&c.actor_params, &c.pa, dtype);
     let vc = Vars::new(c.critic.params(), &c.pc, dtype);
     let n = c.actions.len();
-    let obs = Tensor::from_slice(&c.obs, (n, OBS), &Device::Cpu).unwrap().to_dtype(dtype).unwrap();
+    let obs = Tensor::from_slice(&c.obs, (n, OBS), &Device::Cpu)
+        .unwrap()
+        .to_dtype(dtype)
+        .unwrap();
     let lp = actor(&va, &obs).unwrap();
     let values = reference::mlp(&vc, &obs).unwrap().squeeze(1).unwrap();
-    let total = reference::ppo_total(&lp, &values, &c.actions, old, &c.advantages, &c.returns, &PpoConfig::default())
-        .unwrap();
+    let total = reference::ppo_total(
+        &lp,
+        &values,
+        &c.actions,
+        old,
+        &c.advantages,
+        &c.returns,
+        &PpoConfig::default(),
+    )
+    .unwrap();
     let grads = total.backward().unwrap();
     let total = reference::flat(&total)[0];
     (total, va.grads(&grads), vc.grads(&grads))
@@ -100,16 +111,31 @@ fn compare<P: ActorPass>(pass: &P, c: &Case, actor: impl Fn(&Vars, &Tensor) -> c
     // f64: the same arithmetic up to summation order.
     let (l, ga, gc) = hand_written::<f64, P>(pass, c, &old);
     let (lr, gar, gcr) = candle(c, DType::F64, &old, &actor);
-    assert!((l - lr).abs() <= 1e-12 * lr.abs().max(1.0), "{}: loss {l} vs {lr}", c.name);
+    assert!(
+        (l - lr).abs() <= 1e-12 * lr.abs().max(1.0),
+        "{}: loss {l} vs {lr}",
+        c.name
+    );
     let wa64 = assert_close(&format!("{} actor f64", c.name), &names_a, &ga, &gar, 1e-10, 1e-14);
     let wc64 = assert_close(&format!("{} critic f64", c.name), &names_c, &gc, &gcr, 1e-10, 1e-14);
     // f32: both sides round differently; the floor is relative to the largest entry.
     let (l, ga, gc) = hand_written::<f32, P>(pass, c, &old);
     let (lr, gar, gcr) = candle(c, DType::F32, &old, &actor);
-    assert!((l - lr).abs() <= 1e-5 * lr.abs().max(1.0), "{}: f32 loss {l} vs {lr}", c.name);
+    assert!(
+        (l - lr).abs() <= 1e-5 * lr.abs().max(1.0),
+        "{}: f32 loss {l} vs {lr}",
+        c.name
+    );
     let floor = |g: &[f64]| 1e-5 * g.iter().fold(0.0f64, |m, x| m.max(x.abs()));
     let wa32 = assert_close(&format!("{} actor f32", c.name), &names_a, &ga, &gar, 1e-5, floor(&gar));
-    let wc32 = assert_close(&format!("{} critic f32", c.name), &names_c, &gc, &gcr, 1e-5, floor(&gcr));
+    let wc32 = assert_close(
+        &format!("{} critic f32", c.name),
+        &names_c,
+        &gc,
+        &gcr,
+        1e-5,
+        floor(&gcr),
+    );
     // Not vacuous: the gradients are of real size, the loss is not trivial.
     assert!(floor(&gar) > 1e-7 && floor(&gcr) > 1e-7, "{}: tiny gradients", c.name);
     eprintln!(
@@ -119,7 +145,14 @@ fn compare<P: ActorPass>(pass: &P, c: &Case, actor: impl Fn(&Vars, &Tensor) -> c
 }
 
 /// A case with `n` random observations, every parameter uniform in ±`spread`.
-fn case(name: &str, actor_params: &ParamSet, seq: Option<Sequences>, n: usize, spread: f64, rng: &mut ChaCha8Rng) -> Case {
+fn case(
+    name: &str,
+    actor_params: &ParamSet,
+    seq: Option<Sequences>,
+    n: usize,
+    spread: f64,
+    rng: &mut ChaCha8Rng,
+) -> Case {
     let critic = critic(OBS, &[64, 64], rng);
     let mut random = |len: usize, s: f64| -> Vec<f64> { (0..len).map(|_| rng.random_range(-s..s)).collect() };
     let pa = random(actor_params.len(), spread);
@@ -156,7 +189,11 @@ fn mlp_actor_critic_matches_candle() {
 fn program_case(cells: CellKind, extracted: bool, seed: u64) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let graph = ProgramActor::new(ProgramShape::search(cells, 6), OBS, ACTIONS, &mut rng);
-    let actor = if extracted { graph.extract(Some(4), &mut rng).unwrap() } else { graph };
+    let actor = if extracted {
+        graph.extract(Some(4), &mut rng).unwrap()
+    } else {
+        graph
+    };
     let k = actor.shape().conditions();
     // GRU: two chunks of a 500-step buffer in 16 chunks (31 and 32 steps), from random states.
     let (n, seq) = match cells {
@@ -169,11 +206,16 @@ fn program_case(cells: CellKind, extracted: bool, seed: u64) {
             }),
         ),
     };
-    let name = format!("{cells:?} {}", if extracted { "program depth 4" } else { "search graph" });
+    let name = format!(
+        "{cells:?} {}",
+        if extracted { "program depth 4" } else { "search graph" }
+    );
     let c = case(&name, actor.params(), seq, n, 1.0, &mut rng);
     let shape = actor.shape().clone();
     let seq = c.seq.clone();
-    compare(actor.graph(), &c, |v, obs| reference::program(v, &shape, ACTIONS, obs, seq.as_ref()));
+    compare(actor.graph(), &c, |v, obs| {
+        reference::program(v, &shape, ACTIONS, obs, seq.as_ref())
+    });
 }
 
 #[test]

@@ -13,7 +13,9 @@ mod common;
 use common::TempDir;
 
 fn fixture(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/candle-checkpoints").join(name)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures/candle-checkpoints")
+        .join(name)
 }
 
 fn metaprl(args: &[&str]) -> String {
@@ -29,9 +31,15 @@ fn candle_checkpoints_load_and_save_back_byte_identical() {
         let (meta, actor, critic) = checkpoint::load(&dir).unwrap();
         let out = TempDir::new(name);
         checkpoint::save(out.path(), &meta, &actor, &critic).unwrap();
-        let (old, new) = (std::fs::read(dir.join(WEIGHTS)).unwrap(), std::fs::read(out.join(WEIGHTS)).unwrap());
+        let (old, new) = (
+            std::fs::read(dir.join(WEIGHTS)).unwrap(),
+            std::fs::read(out.join(WEIGHTS)).unwrap(),
+        );
         assert!(old.len() > 10_000, "{name}: fixture of {} bytes", old.len());
-        assert!(old == new, "{name}: the checkpoint saved back differs from the one loaded");
+        assert!(
+            old == new,
+            "{name}: the checkpoint saved back differs from the one loaded"
+        );
     }
 }
 

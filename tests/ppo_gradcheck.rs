@@ -47,7 +47,10 @@ struct Batch {
 impl Batch {
     fn pick(&self, rows: &[usize]) -> Batch {
         Batch {
-            obs: rows.iter().flat_map(|&r| self.obs[r * OBS..(r + 1) * OBS].to_vec()).collect(),
+            obs: rows
+                .iter()
+                .flat_map(|&r| self.obs[r * OBS..(r + 1) * OBS].to_vec())
+                .collect(),
             actions: rows.iter().map(|&r| self.actions[r]).collect(),
             old_log_probs: rows.iter().map(|&r| self.old_log_probs[r]).collect(),
             advantages: rows.iter().map(|&r| self.advantages[r]).collect(),
@@ -105,7 +108,9 @@ fn loss_and_grads<F: Float>(
 fn log_probs_taken(m: &Model, b: &Batch) -> Vec<f64> {
     let mut tape = MlpActorTape::<f64>::default();
     let lp = m.actor.net().shape().log_probs(&m.pa, &b.obs, None, &mut tape);
-    (0..b.actions.len()).map(|i| lp[i * ACTIONS + b.actions[i] as usize]).collect()
+    (0..b.actions.len())
+        .map(|i| lp[i * ACTIONS + b.actions[i] as usize])
+        .collect()
 }
 
 /// A tiny actor-critic with a non-negligible actor head (the 0.01 init gain would make the
@@ -175,7 +180,11 @@ fn both_clip_branches_are_exercised() {
     assert_eq!((inside, clipped, outside_unclipped), (4, 2, 2));
     // ppo_loss's own clip fraction agrees: 4 of 8 ratios are outside 1 ± 0.2.
     let (l, _, _) = loss_and_grads(m.actor.net().shape(), m.critic.shape(), &m.pa, &m.pc, &b, &cfg());
-    assert!((l.clip_fraction - 0.5).abs() < 1e-12, "clip fraction {}", l.clip_fraction);
+    assert!(
+        (l.clip_fraction - 0.5).abs() < 1e-12,
+        "clip fraction {}",
+        l.clip_fraction
+    );
 }
 
 #[test]
@@ -183,7 +192,10 @@ fn loss_gradient_matches_central_differences_in_f64() {
     let (m, b) = setup();
     let (sa, sc) = (m.actor.net().shape(), m.critic.shape());
     let (l, ga, gc) = loss_and_grads(sa, sc, &m.pa, &m.pc, &b, &cfg());
-    assert!(l.total.is_finite() && l.policy != 0.0 && l.value > 0.0 && l.entropy > 0.0, "{l:?}");
+    assert!(
+        l.total.is_finite() && l.policy != 0.0 && l.value > 0.0 && l.entropy > 0.0,
+        "{l:?}"
+    );
     let fa = central_differences(&m.pa, H, |p| loss_and_grads(sa, sc, p, &m.pc, &b, &cfg()).0.total);
     let fc = central_differences(&m.pc, H, |p| loss_and_grads(sa, sc, &m.pa, p, &b, &cfg()).0.total);
     let wa = assert_close("actor", &scalar_names(m.actor.params()), &ga, &fa, RTOL, ATOL);
@@ -191,7 +203,10 @@ fn loss_gradient_matches_central_differences_in_f64() {
     // 3·5+5 + 5·4+4 actor, 3·5+5 + 5·1+1 critic.
     assert_eq!(ga.len() + gc.len(), 44 + 26);
     let nonzero = ga.iter().chain(&gc).filter(|g| g.abs() > 1e-4).count();
-    assert!(nonzero >= 60, "only {nonzero} of 70 gradient entries are not tiny: the check would be weak");
+    assert!(
+        nonzero >= 60,
+        "only {nonzero} of 70 gradient entries are not tiny: the check would be weak"
+    );
     eprintln!("MLP actor-critic vs finite differences: worst relative error actor {wa:.1e}, critic {wc:.1e}");
 }
 
@@ -202,7 +217,14 @@ fn clipped_samples_carry_no_policy_gradient() {
     let (m, b) = setup();
     let cfg = PpoConfig { ent_coef: 0.0, ..cfg() };
     let actor_grad_norm = |rows: &[usize]| {
-        let (_, ga, _) = loss_and_grads(m.actor.net().shape(), m.critic.shape(), &m.pa, &m.pc, &b.pick(rows), &cfg);
+        let (_, ga, _) = loss_and_grads(
+            m.actor.net().shape(),
+            m.critic.shape(),
+            &m.pa,
+            &m.pc,
+            &b.pick(rows),
+            &cfg,
+        );
         ga.iter().map(|g| g * g).sum::<f64>().sqrt()
     };
     // Samples 4 (r = 1.5, A > 0) and 5 (r = 0.6, A < 0) are clipped.
@@ -268,7 +290,10 @@ fn recomputed_log_probs_equal_rollout_log_probs() {
         let worst = (0..n)
             .map(|i| (all[i * n_actions + actions[i] as usize] - stored[i]).abs())
             .fold(0.0f32, f32::max);
-        assert!(worst < 1e-5, "{label}: recomputed log-probs differ from the rollout's by {worst}");
+        assert!(
+            worst < 1e-5,
+            "{label}: recomputed log-probs differ from the rollout's by {worst}"
+        );
         // How far from uniform the policy is on this buffer (to show the check is not trivial).
         let uniform = -(n_actions as f32).ln();
         f64::from(stored.iter().map(|l| (l - uniform).abs()).fold(0.0f32, f32::max))

@@ -90,12 +90,19 @@ fn check(cells: CellKind, extracted: Option<usize>, expected_params: usize) {
         let names = scalar_names(pr.actor.params());
         let what = format!("{cells:?} extracted {extracted:?} seed {seed}");
         let worst = assert_close(&what, &names, &g, &fd, RTOL, ATOL);
-        eprintln!("{what}: {} scalars, worst relative error vs finite differences {worst:.2e}", g.len());
+        eprintln!(
+            "{what}: {} scalars, worst relative error vs finite differences {worst:.2e}",
+            g.len()
+        );
         // The check is not vacuous: every tensor (cells φ and architecture W alike) gets a
         // gradient of real size.
         for v in pr.actor.params().views().iter().filter(|v| !v.is_empty()) {
             let largest = fd[v.range()].iter().fold(0.0f64, |m, x| m.max(x.abs()));
-            assert!(largest > 1e-3, "{what}: {} has no gradient (largest |fd| {largest})", v.name);
+            assert!(
+                largest > 1e-3,
+                "{what}: {} has no gradient (largest |fd| {largest})",
+                v.name
+            );
         }
         // Restricted to one group, the backward pass gives that group's gradient exactly and
         // zeros elsewhere (the bilevel search trains one group at a time).
@@ -145,7 +152,10 @@ fn gru_loss_depends_on_start_state_and_recurrent_weights() {
     let l1 = loss_at(&pr, &pr.p);
     assert!((l1 - l0).abs() > 1e-3, "h0 of chunk 2 has no effect: {l0} vs {l1}");
     let g = gradient(&pr, None);
-    let whh: f64 = g[pr.actor.params().range("cond.gru.w_hh")].iter().map(|g| g.abs()).sum();
+    let whh: f64 = g[pr.actor.params().range("cond.gru.w_hh")]
+        .iter()
+        .map(|g| g.abs())
+        .sum();
     assert!(whh > 1e-2, "w_hh gets no gradient ({whh})");
 }
 
@@ -157,7 +167,11 @@ fn a_deliberately_wrong_gradient_fails() {
         let g = gradient(&pr, None);
         let fd = central_differences(&pr.p, H, |p| loss_at(&pr, p));
         let sizable: Vec<usize> = (0..g.len()).filter(|&i| fd[i].abs() > 0.01).collect();
-        assert!(sizable.len() >= 40, "{cells:?}: only {} gradients above 0.01", sizable.len());
+        assert!(
+            sizable.len() >= 40,
+            "{cells:?}: only {} gradients above 0.01",
+            sizable.len()
+        );
         for &i in &sizable {
             let wrong = 1.001 * g[i];
             assert!((wrong - fd[i]).abs() > RTOL * wrong.abs().max(fd[i].abs()) + ATOL);

@@ -41,9 +41,14 @@ pub fn ppo_loss<F: Float>(inp: &LossInputs<F>, cfg: &PpoConfig, d_log_probs: &mu
     let a = inp.log_probs.len() / n.max(1);
     assert!(
         inp.log_probs.len() == n * a
-            && [inp.actions.len(), inp.old_log_probs.len(), inp.advantages.len(), inp.returns.len()]
-                .iter()
-                .all(|&l| l == n),
+            && [
+                inp.actions.len(),
+                inp.old_log_probs.len(),
+                inp.advantages.len(),
+                inp.returns.len()
+            ]
+            .iter()
+            .all(|&l| l == n),
         "minibatch arrays of different lengths"
     );
     let inv_n = F::ONE / F::from_f64(n as f64);

@@ -199,7 +199,11 @@ impl<A: Actor> Ppo<A> {
         let obs_dim = env.obs_dim();
         let mut vec_env = VecEnv::new(env, 1);
         vec_env.reset(seed);
-        let actor_groups = actor.groups().into_iter().map(|g| Group::new(g, cfg.adam_eps)).collect();
+        let actor_groups = actor
+            .groups()
+            .into_iter()
+            .map(|g| Group::new(g, cfg.adam_eps))
+            .collect();
         let critic_group = Group::new(0..critic.params().len(), cfg.adam_eps);
         let state_dim = actor.state().len();
         Ok(Self {
@@ -469,7 +473,6 @@ pub fn chunk_bounds(n: usize, chunks: usize) -> Vec<(usize, usize)> {
         })
         .collect()
 }
-
 
 impl Minibatch {
     /// Gather the steps of `pieces` (start, length) in order.

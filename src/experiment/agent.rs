@@ -10,8 +10,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::env::{AnyEnv, Env};
 use crate::nn::ParamSet;
-use crate::policy::program::{ProgramActor, ProgramShape};
 use crate::policy::program::MAX_ACTIONS;
+use crate::policy::program::{ProgramActor, ProgramShape};
 use crate::policy::{Actor, Mlp, MlpActor, Sequences, critic};
 
 /// How to build a run's actor and critic.
@@ -113,7 +113,12 @@ pub fn build(spec: &PolicySpec, env: &AnyEnv, critic_hidden: &[usize], seed: u64
                 "a program policy handles at most {MAX_ACTIONS} actions, this environment has {}",
                 env.n_actions()
             );
-            AnyActor::Program(ProgramActor::new(shape.clone(), env.obs_dim(), env.n_actions(), &mut rng))
+            AnyActor::Program(ProgramActor::new(
+                shape.clone(),
+                env.obs_dim(),
+                env.n_actions(),
+                &mut rng,
+            ))
         }
     };
     let critic = critic(env.obs_dim(), critic_hidden, &mut rng);

@@ -112,7 +112,9 @@ pub fn save(dir: &Path, meta: &CheckpointMeta, actor: &impl Actor, critic: &Mlp)
         .iter()
         .map(|(name, shape, bytes)| Ok((name.as_str(), TensorView::new(Dtype::F32, shape.clone(), bytes)?)))
         .collect::<Result<Vec<_>>>()?;
-    write_atomically(&dir.join(WEIGHTS), |p| Ok(safetensors::serialize_to_file(views, None, p)?))?;
+    write_atomically(&dir.join(WEIGHTS), |p| {
+        Ok(safetensors::serialize_to_file(views, None, p)?)
+    })?;
     let json = serde_json::to_string_pretty(meta)?;
     write_atomically(&dir.join(SIDECAR), |p| Ok(std::fs::write(p, json + "\n")?))
 }

@@ -76,7 +76,7 @@ pub fn format_distribution(actor: &AnyActor) -> String {
 pub fn bilevel_update(ppo: &mut Ppo<AnyActor>) -> Result<UpdateStats> {
     let searching = ppo.actor.program().is_some_and(|p| p.shape().depths.len() > 1);
     if !searching {
-        return Ok(ppo.update()?);
+        return ppo.update();
     }
     let set = |ppo: &mut Ppo<AnyActor>, phase| ppo.actor.program_mut().expect("a program").set_phase(phase);
     set(ppo, Phase::Cells);

@@ -57,7 +57,10 @@ impl Adam {
     }
     /// Restore the moments and step count (resuming a run).
     pub fn set_state(&mut self, m: &[f32], v: &[f32], t: i32) {
-        assert!(m.len() == self.m.len() && v.len() == self.v.len(), "Adam state of the wrong length");
+        assert!(
+            m.len() == self.m.len() && v.len() == self.v.len(),
+            "Adam state of the wrong length"
+        );
         self.m.copy_from_slice(m);
         self.v.copy_from_slice(v);
         self.t = t;

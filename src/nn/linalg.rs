@@ -61,7 +61,9 @@ pub fn gemm<F: Float>(alpha: F, a: Mat<F>, b: Mat<F>, beta: F, c: &mut [F]) {
         return;
     }
     if k == 0 {
-        c[..m * n].iter_mut().for_each(|x| *x = if beta == F::ZERO { F::ZERO } else { *x * beta });
+        c[..m * n]
+            .iter_mut()
+            .for_each(|x| *x = if beta == F::ZERO { F::ZERO } else { *x * beta });
         return;
     }
     // SAFETY: every view was bounds-checked above and `c` holds m·n elements.
@@ -135,7 +137,10 @@ mod tests {
         let mut y = [0.0; 4];
         affine(&x, 2, &w, &b, &mut y);
         let want = [1.41, -1.22, 0.61, -0.57];
-        assert!(y.iter().zip(want).all(|(a, b): (&f64, f64)| (a - b).abs() < 1e-12), "{y:?}");
+        assert!(
+            y.iter().zip(want).all(|(a, b): (&f64, f64)| (a - b).abs() < 1e-12),
+            "{y:?}"
+        );
         let dy = [1.0, 2.0, -1.0, 0.5];
         let (mut dw, mut db, mut dx) = ([0.0; 6], [0.0; 2], [0.0; 6]);
         affine_backward(&x, 2, &w, &dy, &mut dw, &mut db, Some(&mut dx));

@@ -16,9 +16,9 @@ pub use float::Float;
 pub use init::{orthogonal, uniform_like};
 pub use linalg::{Mat, affine, affine_backward, gemm};
 pub use params::{ParamSet, ParamView};
-pub use softmax::{log_softmax, log_softmax_backward, log_softmax_backward_rows, log_softmax_rows};
 pub use simd::tanh_in_place;
 pub(crate) use simd::with_avx2;
+pub use softmax::{log_softmax, log_softmax_backward, log_softmax_backward_rows, log_softmax_rows};
 pub use tanh::fast_tanh;
 
 /// Pin rayon to one thread unless the user chose otherwise: runs get their parallelism from

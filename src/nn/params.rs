@@ -37,7 +37,11 @@ impl ParamSet {
 
     /// Append a tensor holding `data` with `shape`; returns its range in the flat vector.
     pub fn add(&mut self, name: impl Into<String>, data: &[f32], shape: &[usize]) -> Range<usize> {
-        assert_eq!(data.len(), shape.iter().product::<usize>(), "data does not fit the shape");
+        assert_eq!(
+            data.len(),
+            shape.iter().product::<usize>(),
+            "data does not fit the shape"
+        );
         let view = ParamView {
             name: name.into(),
             shape: shape.to_vec(),
@@ -61,9 +65,7 @@ impl ParamSet {
     }
     /// The range of tensor `name` (panics if absent: names are fixed by the policy's code).
     pub fn range(&self, name: &str) -> Range<usize> {
-        self.view(name)
-            .unwrap_or_else(|| panic!("no parameter {name}"))
-            .range()
+        self.view(name).unwrap_or_else(|| panic!("no parameter {name}")).range()
     }
     /// The values of tensor `name`.
     pub fn get(&self, name: &str) -> &[f32] {

@@ -4,7 +4,11 @@ use super::Float;
 
 /// [`log_softmax`] for each row of `cols` values.
 pub fn log_softmax_rows<F: Float>(x: &[F], cols: usize, out: &mut [F], probs: &mut [F]) {
-    for ((row, o), p) in x.chunks_exact(cols).zip(out.chunks_exact_mut(cols)).zip(probs.chunks_exact_mut(cols)) {
+    for ((row, o), p) in x
+        .chunks_exact(cols)
+        .zip(out.chunks_exact_mut(cols))
+        .zip(probs.chunks_exact_mut(cols))
+    {
         log_softmax(row, o, p);
     }
 }
@@ -39,7 +43,11 @@ pub fn log_softmax_backward<F: Float>(probs: &[F], dy: &[F], dx: &mut [F]) {
 
 /// [`log_softmax_backward`] for each row.
 pub fn log_softmax_backward_rows<F: Float>(probs: &[F], dy: &[F], cols: usize, dx: &mut [F]) {
-    for ((p, g), d) in probs.chunks_exact(cols).zip(dy.chunks_exact(cols)).zip(dx.chunks_exact_mut(cols)) {
+    for ((p, g), d) in probs
+        .chunks_exact(cols)
+        .zip(dy.chunks_exact(cols))
+        .zip(dx.chunks_exact_mut(cols))
+    {
         log_softmax_backward(p, g, d);
     }
 }

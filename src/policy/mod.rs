@@ -24,6 +24,7 @@ pub trait Actor: Send {
     /// The parameters PPO updates as one or more groups (ranges of the flat vector), each with
     /// its own optimiser (a programmatic policy alternates between its cells and its
     /// architecture weights).
+    #[allow(clippy::single_range_in_vec_init)] // one group: the whole vector
     fn groups(&self) -> Vec<Range<usize>> {
         vec![0..self.params().len()]
     }
@@ -70,7 +71,14 @@ pub trait ActorPass {
     ) -> &'t [F];
     /// Overwrite `grad` with the gradient of the loss given `d_log_probs`; with `group` set,
     /// only that group's entries (see [`Actor::groups`]) need be computed, the rest are zero.
-    fn backward<F: Float>(&self, p: &[F], tape: &mut Self::Tape<F>, d_log_probs: &[F], grad: &mut [F], group: Option<usize>);
+    fn backward<F: Float>(
+        &self,
+        p: &[F],
+        tape: &mut Self::Tape<F>,
+        d_log_probs: &[F],
+        grad: &mut [F],
+        group: Option<usize>,
+    );
 }
 
 /// How a recurrent actor's minibatch is laid out: chunks of consecutive steps, one after the
@@ -118,7 +126,14 @@ impl ActorPass for MlpShape {
         log_softmax_rows(logits, self.outputs(), &mut tape.log_probs, &mut tape.probs);
         &tape.log_probs
     }
-    fn backward<F: Float>(&self, p: &[F], tape: &mut MlpActorTape<F>, d_lp: &[F], grad: &mut [F], _group: Option<usize>) {
+    fn backward<F: Float>(
+        &self,
+        p: &[F],
+        tape: &mut MlpActorTape<F>,
+        d_lp: &[F],
+        grad: &mut [F],
+        _group: Option<usize>,
+    ) {
         tape.d_logits.resize(d_lp.len(), F::ZERO);
         log_softmax_backward_rows(&tape.probs, d_lp, self.outputs(), &mut tape.d_logits);
         MlpShape::backward(self, p, &mut tape.net, &tape.d_logits, grad);
@@ -151,10 +166,19 @@ impl Actor for MlpActor {
         self.net.params_mut()
     }
     fn forward(&mut self, obs: &[f32], seq: Option<&Sequences>) -> &[f32] {
-        self.net.shape().log_probs(self.net.params().values(), obs, seq, &mut self.tape)
+        self.net
+            .shape()
+            .log_probs(self.net.params().values(), obs, seq, &mut self.tape)
     }
     fn backward(&mut self, d_log_probs: &[f32], grad: &mut [f32]) {
-        ActorPass::backward(self.net.shape(), self.net.params().values(), &mut self.tape, d_log_probs, grad, None);
+        ActorPass::backward(
+            self.net.shape(),
+            self.net.params().values(),
+            &mut self.tape,
+            d_log_probs,
+            grad,
+            None,
+        );
     }
     fn probs(&mut self, obs: &[f32], out: &mut [f32]) {
         self.net.forward_fast(obs, out);
@@ -221,7 +245,10 @@ mod tests {
         }
         assert!(worst < 1e-5, "max difference {worst}");
         let spread = lp.iter().fold(0.0f32, |m, l| m.max((l + 6f32.ln()).abs()));
-        assert!(spread > 0.05, "policy too close to uniform for the check to mean much: {spread}");
+        assert!(
+            spread > 0.05,
+            "policy too close to uniform for the check to mean much: {spread}"
+        );
     }
 
     #[test]

@@ -71,11 +71,17 @@ pub mod grad {
             let scale = a[i].abs().max(b[i].abs());
             let err = (a[i] - b[i]).abs();
             worst = worst.max(err / (scale + atol / rtol));
-            if !(err <= rtol * scale + atol) {
+            // Written so that a NaN on either side fails too.
+            if err.is_nan() || err > rtol * scale + atol {
                 bad.push(format!("{}: {:e} vs {:e}", names[i], a[i], b[i]));
             }
         }
-        assert!(bad.is_empty(), "{what}: {} entries differ:\n{}", bad.len(), bad.join("\n"));
+        assert!(
+            bad.is_empty(),
+            "{what}: {} entries differ:\n{}",
+            bad.len(),
+            bad.join("\n")
+        );
         worst
     }
 }

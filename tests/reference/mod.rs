@@ -61,7 +61,11 @@ impl Vars {
         Vars { names, vars }
     }
     pub fn get(&self, name: &str) -> &Tensor {
-        let i = self.names.iter().position(|n| n == name).unwrap_or_else(|| panic!("no {name}"));
+        let i = self
+            .names
+            .iter()
+            .position(|n| n == name)
+            .unwrap_or_else(|| panic!("no {name}"));
         self.vars[i].as_tensor()
     }
     /// The gradient of every variable, flat, in parameter order (zeros where none).
@@ -78,7 +82,12 @@ impl Vars {
 }
 
 pub fn flat(t: &Tensor) -> Vec<f64> {
-    t.flatten_all().unwrap().to_dtype(DType::F64).unwrap().to_vec1().unwrap()
+    t.flatten_all()
+        .unwrap()
+        .to_dtype(DType::F64)
+        .unwrap()
+        .to_vec1()
+        .unwrap()
 }
 
 /// `x Wᵀ + b` with `b` `[1, out]`.
@@ -118,7 +127,8 @@ fn conditions(v: &Vars, cells: CellKind, k: usize, obs: &Tensor, seq: Option<&Se
             let mut hs = Vec::with_capacity(n);
             let mut start = 0;
             for (c, &len) in seq.lengths.iter().enumerate() {
-                let mut h = Tensor::from_slice(&seq.h0[c * k..(c + 1) * k], (1, k), obs.device())?.to_dtype(obs.dtype())?;
+                let mut h =
+                    Tensor::from_slice(&seq.h0[c * k..(c + 1) * k], (1, k), obs.device())?.to_dtype(obs.dtype())?;
                 for t in start..start + len {
                     let xt = x.narrow(0, t, 1)?;
                     let r = sigmoid(&(gate(&xt, 0)? + h.mul(&whr)?.add(&bhr)?)?)?;
@@ -130,7 +140,10 @@ fn conditions(v: &Vars, cells: CellKind, k: usize, obs: &Tensor, seq: Option<&Se
                 start += len;
             }
             let h = Tensor::cat(&hs, 0)?;
-            sigmoid(&h.broadcast_mul(v.get("cond.read.a"))?.broadcast_add(v.get("cond.read.b"))?)
+            sigmoid(
+                &h.broadcast_mul(v.get("cond.read.a"))?
+                    .broadcast_add(v.get("cond.read.b"))?,
+            )
         }
     }
 }

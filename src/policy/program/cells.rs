@@ -198,7 +198,12 @@ impl Cells {
                         let row = gate * k + i;
                         dot(&p[g.w_ih + row * d..g.w_ih + (row + 1) * d], x) + p[g.b_ih + row]
                     };
-                    let s = gru_step([xg(0), xg(1), xg(2)], h[i], gate3(p, g.w_hh, k, i), gate3(p, g.b_hh, k, i));
+                    let s = gru_step(
+                        [xg(0), xg(1), xg(2)],
+                        h[i],
+                        gate3(p, g.w_hh, k, i),
+                        gate3(p, g.b_hh, k, i),
+                    );
                     h[i] = s.h;
                     out[i] = (p[g.a + i] * s.h + p[g.b + i]).sigmoid();
                 }
@@ -224,7 +229,14 @@ impl Cells {
                 let g = self.gru_at();
                 let xg = sized(&mut tape.xg, n * 3 * k);
                 affine(obs, n, &p[g.w_ih..g.b_ih], &p[g.b_ih..g.w_hh], xg);
-                for v in [&mut tape.h_prev, &mut tape.r, &mut tape.z, &mut tape.n, &mut tape.hn, &mut tape.h] {
+                for v in [
+                    &mut tape.h_prev,
+                    &mut tape.r,
+                    &mut tape.z,
+                    &mut tape.n,
+                    &mut tape.hn,
+                    &mut tape.h,
+                ] {
                     sized(v, n * k);
                 }
                 for_each_chunk(n, k, seq, |t, h0| {
@@ -301,8 +313,15 @@ impl Cells {
             }
             for i in 0..k {
                 let j = t * k + i;
-                let (h_prev, r, z, nn, hn, h, b) =
-                    (tape.h_prev[j], tape.r[j], tape.z[j], tape.n[j], tape.hn[j], tape.h[j], tape.b[j]);
+                let (h_prev, r, z, nn, hn, h, b) = (
+                    tape.h_prev[j],
+                    tape.r[j],
+                    tape.z[j],
+                    tape.n[j],
+                    tape.hn[j],
+                    tape.h[j],
+                    tape.b[j],
+                );
                 // B = σ(a·h + b).
                 let du = d_b[j] * b * (F::ONE - b);
                 grad[g.a + i] += du * h;
@@ -378,7 +397,11 @@ fn for_each_chunk(n: usize, k: usize, seq: Option<&Sequences>, mut f: impl FnMut
 
 /// Call `f(t, last_of_chunk)` for every row t of the chunks of `lengths`, in reverse order.
 fn for_each_chunk_rev(n: usize, lengths: &[usize], mut f: impl FnMut(usize, bool)) {
-    assert_eq!(lengths.iter().sum::<usize>(), n, "the chunks do not cover the minibatch");
+    assert_eq!(
+        lengths.iter().sum::<usize>(),
+        n,
+        "the chunks do not cover the minibatch"
+    );
     let mut end = n;
     for &len in lengths.iter().rev() {
         for t in (end - len..end).rev() {

@@ -152,7 +152,11 @@ impl Graph {
                 reach[next + 1] = reach[next] * (F::ONE - row.b[next]);
                 next += 1;
             }
-            for ((l, &m), &c) in logits[..a].iter_mut().zip(&mixed[..a]).zip(&row.els[pos * a..(pos + 1) * a]) {
+            for ((l, &m), &c) in logits[..a]
+                .iter_mut()
+                .zip(&mixed[..a])
+                .zip(&row.els[pos * a..(pos + 1) * a])
+            {
                 *l = (m + c * reach[next]) / beta;
             }
             let at = pos * a..(pos + 1) * a;

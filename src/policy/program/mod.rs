@@ -214,7 +214,10 @@ impl ProgramActor {
     pub fn extract(&self, depth: Option<usize>, rng: &mut impl Rng) -> anyhow::Result<ProgramActor> {
         let depth = depth.unwrap_or_else(|| self.best_depth());
         let Some(pos) = self.shape.depths.iter().position(|&d| d == depth) else {
-            anyhow::bail!("no program of depth {depth} in this graph (depths {:?})", self.shape.depths);
+            anyhow::bail!(
+                "no program of depth {depth} in this graph (depths {:?})",
+                self.shape.depths
+            );
         };
         let shape = ProgramShape {
             cells: self.shape.cells,
@@ -222,20 +225,27 @@ impl ProgramActor {
         };
         let mut out = ProgramActor::new(shape, self.obs_dim(), self.n_actions(), rng);
         let (keep, a, d) = (depth - 1, self.n_actions(), self.obs_dim());
-        out.graph.cells.copy_from(&mut out.params, &self.graph.cells, &self.params, keep);
+        out.graph
+            .cells
+            .copy_from(&mut out.params, &self.graph.cells, &self.params, keep);
         let src = &self.params;
         let dst = &mut out.params;
-        dst.get_mut("then.weight").copy_from_slice(&src.get("then.weight")[..keep * a * d]);
-        dst.get_mut("then.bias").copy_from_slice(&src.get("then.bias")[..keep * a]);
-        dst.get_mut("else.weight").copy_from_slice(&src.get("else.weight")[pos * a * d..(pos + 1) * a * d]);
-        dst.get_mut("else.bias").copy_from_slice(&src.get("else.bias")[pos * a..(pos + 1) * a]);
+        dst.get_mut("then.weight")
+            .copy_from_slice(&src.get("then.weight")[..keep * a * d]);
+        dst.get_mut("then.bias")
+            .copy_from_slice(&src.get("then.bias")[..keep * a]);
+        dst.get_mut("else.weight")
+            .copy_from_slice(&src.get("else.weight")[pos * a * d..(pos + 1) * a * d]);
+        dst.get_mut("else.bias")
+            .copy_from_slice(&src.get("else.bias")[pos * a..(pos + 1) * a]);
         Ok(out)
     }
 
     fn refresh_log_v(&mut self) {
         if self.log_v_stale {
             let mut sm = [0.0f32; 2 * graph::MAX_DEPTHS];
-            self.graph.log_v(self.params.values(), &mut self.log_v, &mut self.lsm, &mut sm);
+            self.graph
+                .log_v(self.params.values(), &mut self.log_v, &mut self.lsm, &mut sm);
             self.v.iter_mut().zip(&self.log_v).for_each(|(v, l)| *v = l.exp());
             self.log_v_stale = false;
         }
@@ -266,7 +276,14 @@ impl Actor for ProgramActor {
 
     fn backward(&mut self, d_log_probs: &[f32], grad: &mut [f32]) {
         let group = Some(self.active_group());
-        ActorPass::backward(&self.graph, self.params.values(), &mut self.tape, d_log_probs, grad, group);
+        ActorPass::backward(
+            &self.graph,
+            self.params.values(),
+            &mut self.tape,
+            d_log_probs,
+            grad,
+            group,
+        );
     }
 
     /// The same computation as [`forward`](Actor::forward) for one state (plain Rust, no
@@ -280,7 +297,14 @@ impl Actor for ProgramActor {
             els: &mut self.els,
             chain: &mut self.chain,
         };
-        rollout(&self.graph, self.params.values(), (&self.log_v, &self.v), obs, scratch, out);
+        rollout(
+            &self.graph,
+            self.params.values(),
+            (&self.log_v, &self.v),
+            obs,
+            scratch,
+            out,
+        );
     }
 
     fn state(&self) -> &[f32] {
@@ -391,7 +415,10 @@ mod tests {
         let want = actor.graph().log_probs(&p64, &obs64, None, &mut tape).to_vec();
         assert!(lp.iter().any(|&l| l < -200.0), "no vanishing probability: {lp:?}");
         for (a, b) in lp.iter().zip(&want) {
-            assert!(a.is_finite() && (f64::from(*a) - b).abs() <= 1e-4 * b.abs().max(1.0), "{a} vs {b}");
+            assert!(
+                a.is_finite() && (f64::from(*a) - b).abs() <= 1e-4 * b.abs().max(1.0),
+                "{a} vs {b}"
+            );
         }
         let mut grad = vec![0.0; actor.params().len()];
         actor.backward(&vec![1.0; lp.len()], &mut grad);
@@ -420,7 +447,10 @@ mod tests {
         assert_eq!(actor.best_depth(), 3);
         // The extracted depth-3 program acts as the (now pure depth-3) graph does.
         let mut program = actor.extract(None, &mut rng).unwrap();
-        assert!(actor.extract(Some(6), &mut rng).is_err(), "depth 6 is not in a depth-6 graph");
+        assert!(
+            actor.extract(Some(6), &mut rng).is_err(),
+            "depth 6 is not in a depth-6 graph"
+        );
         assert_eq!(program.shape().depths, [3]);
         assert_eq!(program.shape().conditions(), 2);
         let obs: Vec<f32> = (0..9).map(|i| i as f32 * 0.1).collect();
