@@ -5,13 +5,17 @@
 #   STEPS=20000 REPEATS=1 bash bench/ppo_vs_sb3.sh
 #
 # Env vars: STEPS (50000), REPEATS (3, median per side), VENV (/tmp/metaprl-sb3-venv),
-# ENVS ("cartpole hanoi4"), METAPRL_BIN (use this binary, skip the cargo build). Logs of every run go to $LOGDIR (a fresh temp dir by default).
+# ENVS ("cartpole hanoi4"), METAPRL_BIN (use this binary, skip the cargo build),
+# PROGRAMS ("program-linear:hanoi4 program-gru:hanoi4 program-gru:hiking4": metaprl's program
+# policies, which SB3 has no counterpart for; "" skips them). Logs of every run go to $LOGDIR
+# (a fresh temp dir by default).
 set -uo pipefail
 
 STEPS=${STEPS:-50000}
 REPEATS=${REPEATS:-3}
 VENV=${VENV:-/tmp/metaprl-sb3-venv}
 ENVS=${ENVS:-"cartpole hanoi4"}
+PROGRAMS=${PROGRAMS-"program-linear:hanoi4 program-gru:hanoi4 program-gru:hiking4"}
 ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 LOGDIR=${LOGDIR:-$(mktemp -d /tmp/ppo_vs_sb3.XXXXXX)}
 mkdir -p "$LOGDIR"
@@ -58,7 +62,14 @@ median() {
         END { if (NR == 0) print "n/a"; else if (NR % 2) print a[(NR + 1) / 2];
               else printf "%.1f\n", (a[NR / 2] + a[NR / 2 + 1]) / 2 }'
 }
-metaprl_env() { case "$1" in cartpole) echo cartpole ;; hanoi*) echo "hanoi:${1#hanoi}" ;; *) echo "$1" ;; esac; }
+metaprl_env() {
+    case "$1" in
+        cartpole) echo cartpole ;;
+        hanoi*) echo "hanoi:${1#hanoi}" ;;
+        hiking*) echo "hiking:${1#hiking}" ;;
+        *) echo "$1" ;;
+    esac
+}
 
 MP_MISSING_SAID=0
 declare -A MP_MED SB3_MED
@@ -112,4 +123,32 @@ for env in $ENVS; do
 done
 if [ "$MP_MISSING_SAID" = 1 ] || [ "$MP_OK" = 0 ]; then
     echo "(metaprl bench ppo not available: only the SB3 figures are real)"
+fi
+
+# ---- program policies (metaprl only) ----------------------------------------------------------
+# The search graph of depth 6 with the bilevel pair of updates per buffer; GRU cells at the
+# paper's settings (buffer 500 in 16 chunks, 2 a minibatch). Beside them the MLP's figure on
+# the same environment, where it was measured above.
+if [ "$MP_OK" = 1 ] && [ -n "$PROGRAMS" ]; then
+    echo
+    echo "metaprl program policies, steps/s (median of $REPEATS, $STEPS steps, 1 thread; SB3 has no counterpart)"
+    printf '%-16s %-10s %16s %18s %14s\n' policy env "metaprl steps/s" "us per minibatch" "MLP steps/s"
+    for item in $PROGRAMS; do
+        policy=${item%%:*} env=${item#*:}
+        vals=() mbs=()
+        for ((r = 1; r <= REPEATS; r++)); do
+            log="$LOGDIR/metaprl-$policy-$env-$r.log"
+            "$BIN" bench ppo --env "$(metaprl_env "$env")" --policy "$policy" --steps "$STEPS" >"$log" 2>&1
+            v=$(steps_per_s "$log")
+            mb=$(sed -n 's/.*update .*(\([0-9.]*\) us\/minibatch.*/\1/p' "$log" | head -n 1)
+            if [ -n "$v" ]; then
+                vals+=("$v") mbs+=("$mb")
+                say "metaprl $policy $env run $r/$REPEATS: $(tail -n 1 "$log")"
+            else
+                say "metaprl $policy $env run $r failed; see $log"
+            fi
+        done
+        printf '%-16s %-10s %16s %18s %14s\n' "$policy" "$env" "$(median "${vals[@]+"${vals[@]}"}")" \
+            "$(median "${mbs[@]+"${mbs[@]}"}")" "${MP_MED[$env]:-n/a}"
+    done
 fi
