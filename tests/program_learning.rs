@@ -159,7 +159,7 @@ fn prl_linear_solves_hanoi_2_optimally() {
     assert_prl_solves("hanoi:2", 100_000, &[0, 1], &[], 3.0);
 }
 
-/// Stacking-2 (optimum 9 steps), with the actor's learning rate raised to 2e-3 (critic and
+/// Stacking-2 in the turn-1 `fixed` layout (one start state, optimum 9 steps), with the actor's learning rate raised to 2e-3 (critic and
 /// everything else at the defaults). Measured greedy-optimal runs, seeds 0–5 unless noted:
 /// - defaults (actor lr 3e-4): 0 of 2 at 200k, 0 of 4 at 400k, 2 of 2 at 800k (184 s a run,
 ///   loaded machine). Learning is slow rather than wrong: at 400k the sampled policy completes
@@ -171,5 +171,5 @@ fn prl_linear_solves_hanoi_2_optimally() {
 /// - actor lr 3e-3: 4 of 4 at 200k.
 #[test]
 fn prl_linear_solves_stacking_2_optimally() {
-    assert_prl_solves("stacking:2", 200_000, &[0, 1], &["--actor-lr", "2e-3"], 9.0);
+    assert_prl_solves("stacking:2:fixed", 200_000, &[0, 1], &["--actor-lr", "2e-3"], 9.0);
 }

@@ -113,7 +113,7 @@ pub fn reference(family: &str, out: &Path) -> Result<()> {
     run::ensure_fresh(out)?;
     let hidden = metaprl::algo::PpoConfig::default().hidden;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
-    let critic = metaprl::policy::critic(spec.make_obs_dim(), &hidden, candle_core::DType::F32, &mut rng)?;
+    let critic = metaprl::policy::critic(spec.make_obs_dim(), &hidden, &mut rng);
     let meta = checkpoint::CheckpointMeta::new(
         "reference",
         &env_text,

@@ -52,7 +52,7 @@ pub fn format_distribution(actor: &AnyActor) -> String {
 pub fn bilevel_update(ppo: &mut Ppo<AnyActor>) -> Result<UpdateStats> {
     let searching = ppo.actor.program().is_some_and(|p| p.shape().depths.len() > 1);
     if !searching {
-        return Ok(ppo.update()?);
+        return ppo.update();
     }
     let set = |ppo: &mut Ppo<AnyActor>, phase| ppo.actor.program_mut().expect("a program").set_phase(phase);
     set(ppo, Phase::Cells);
@@ -136,7 +136,7 @@ fn train_single(cfg: &TrainConfig, out: &Path, bar: &ProgressBar) -> Result<Trai
     if cfg.program.uniform_depth_prior
         && let Some(p) = actor.program_mut()
     {
-        p.set_uniform_depth_prior()?;
+        p.set_uniform_depth_prior();
     }
     // Programmatic policies search (bilevel) for this many steps, then extract d* and fine-tune.
     let search_until = if cfg.method.is_program() {

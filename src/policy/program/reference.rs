@@ -23,30 +23,27 @@ pub fn program_from_values(
     values: &[(&str, Vec<f32>)],
 ) -> Result<ProgramActor> {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
-    let mut p = ProgramActor::new(shape, obs_dim, n_actions, &mut rng)?;
-    let params = p.params();
+    let mut p = ProgramActor::new(shape, obs_dim, n_actions, &mut rng);
+    let names: Vec<String> = p.params().names().map(str::to_string).collect();
     ensure!(
-        params.names().len() == values.len(),
-        "values for {:?}, the program has {:?}",
+        names.len() == values.len(),
+        "values for {:?}, the program has {names:?}",
         values.iter().map(|(n, _)| *n).collect::<Vec<_>>(),
-        params.names()
     );
-    let mut flat = Vec::with_capacity(params.len());
-    for (name, var) in params.names().iter().zip(params.vars()) {
+    for name in &names {
         let (_, v) = values
             .iter()
             .find(|(n, _)| n == name)
             .ok_or_else(|| anyhow::anyhow!("no values for {name}"))?;
+        let dst = p.params_mut().get_mut(name);
         ensure!(
-            v.len() == var.elem_count(),
-            "{name}: {} values for shape {:?}",
+            v.len() == dst.len(),
+            "{name}: {} values for {} parameters",
             v.len(),
-            var.dims()
+            dst.len()
         );
-        flat.extend_from_slice(v);
+        dst.copy_from_slice(v);
     }
-    params.set_flat(&flat)?;
-    p.sync()?;
     Ok(p)
 }
 
