@@ -75,6 +75,11 @@ enum Command {
         /// Output directory (must not already hold a run) [default: runs/METHOD-ENV-sSEED].
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Continue the interrupted run in DIR from its last resumable checkpoint, as configured
+        /// in DIR/config.toml (no other setting may be given); the finished run is byte-identical
+        /// to an uninterrupted one.
+        #[arg(long, value_name = "DIR")]
+        resume: Option<PathBuf>,
     },
     /// Evaluate a checkpoint greedily on variants, against the optimum.
     Eval {
@@ -165,8 +170,28 @@ fn run(args: Args, matches: &clap::ArgMatches) -> anyhow::Result<()> {
             reptile,
             config,
             out,
+            resume,
         } => {
             let matches = matches.subcommand_matches("train").expect("train matches");
+            if let Some(dir) = resume {
+                let cmd = Args::command();
+                let train = cmd.find_subcommand("train").expect("a train subcommand");
+                let given: Vec<String> = train
+                    .get_arguments()
+                    .map(|a| a.get_id().as_str())
+                    .filter(|&id| id != "resume")
+                    .filter(|&id| matches!(matches.value_source(id), Some(clap::parser::ValueSource::CommandLine)))
+                    .map(|id| format!("--{}", id.replace('_', "-")))
+                    .collect();
+                if !given.is_empty() {
+                    return Err(metaprl::experiment::user_error(format!(
+                        "--resume continues the run as {}/config.toml configures it: {} cannot be given with it",
+                        dir.display(),
+                        given.join(", ")
+                    )));
+                }
+                return cli::train::resume(&dir);
+            }
             let cfg = metaprl::experiment::config::resolve(&run, &ppo, &program, &reptile, matches, config.as_deref())?;
             cli::train::train(&cfg, out)
         }

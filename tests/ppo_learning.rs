@@ -11,8 +11,8 @@ use std::time::Instant;
 
 use metaprl::algo::{Ppo, PpoConfig};
 use metaprl::env::EnvSpec;
-use metaprl::experiment::agent::{AnyActor, PolicySpec, build};
 use metaprl::experiment::eval::{VariantResult, evaluate};
+use metaprl::policy::agent::{AnyActor, PolicySpec, build};
 
 /// Train PPO with `cfg` on `env` for `steps` steps from `seed`, through the library API.
 fn train(env: &str, steps: u64, seed: u64, cfg: &PpoConfig) -> AnyActor {

@@ -6,9 +6,9 @@
 
 use metaprl::algo::{Ppo, PpoConfig};
 use metaprl::env::EnvSpec;
-use metaprl::experiment::agent::{AnyActor, PolicySpec, build};
 use metaprl::experiment::train::bilevel_update;
 use metaprl::policy::Actor;
+use metaprl::policy::agent::{AnyActor, PolicySpec, build};
 use metaprl::policy::program::{CellKind, Phase, ProgramShape};
 
 fn learner(cells: CellKind, seed: u64) -> Ppo<AnyActor> {

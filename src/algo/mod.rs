@@ -1,14 +1,18 @@
 //! Learning algorithms: PPO-Clip (SPEC §3.1) and, built on it, Reptile (SPEC §3.2).
 
+mod bilevel;
 mod buffer;
 mod loss;
 mod ppo;
 mod reptile;
 
+pub use bilevel::{bilevel_update, searching};
 pub use buffer::RolloutBuffer;
 pub use loss::{LossInputs, Losses, ppo_loss};
-pub use ppo::{Group, Ppo, PpoConfig, RolloutStats, UpdateStats, chunk_bounds, sample};
-pub use reptile::{MetaOptimizer, Outer, ReptileConfig, variant_for};
+pub use ppo::{Arrays, Group, Ppo, PpoConfig, PpoState, RolloutStats, UpdateStats, chunk_bounds, sample};
+pub use reptile::{
+    Iteration, MetaOptimizer, Outer, Reptile, ReptileConfig, ReptileState, adapt, set_theta, theta, variant_for,
+};
 
 /// A configuration struct's defaults are its clap defaults: one source of truth for the
 /// `--help` text, the TOML documentation and `Default`.

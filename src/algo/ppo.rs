@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 
 use super::RolloutBuffer;
 use super::loss::{LossInputs, ppo_loss};
-use crate::env::{AnyEnv, Env, VecEnv};
+use crate::env::{AnyEnv, Env, VecEnv, VecEnvState};
 use crate::nn::{Adam, AdamConfig, clip_grad_norm};
 use crate::policy::{Actor, Mlp, Sequences};
 
@@ -204,6 +204,23 @@ impl Group {
         clip_grad_norm(g, max_norm);
         self.adam.step(&mut params[self.range.clone()], g, lr);
     }
+}
+
+/// Named f32 arrays of a learner's state (parameters, Adam moments, recurrent state): kept out
+/// of the JSON part of a resumable checkpoint so every value round-trips bit for bit.
+pub type Arrays = std::collections::BTreeMap<String, Vec<f32>>;
+
+/// The rest of a PPO learner's state between updates: with the arrays and the configuration,
+/// enough to continue exactly where it stopped (`train --resume`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PpoState {
+    pub steps_done: u64,
+    pub updates_done: usize,
+    pub total_steps: u64,
+    pub rng: ChaCha8Rng,
+    pub env: VecEnvState,
+    /// Adam's step count per actor group, then the critic's.
+    pub adam_steps: Vec<i32>,
 }
 
 /// A PPO learner: one environment, an actor, an MLP critic, their optimisers.
@@ -468,6 +485,69 @@ impl<A: Actor> Ppo<A> {
         self.actor_grad = vec![0.0; actor.params().len()];
         self.buffer = RolloutBuffer::new(self.cfg.buffer_size, self.env.obs_dim(), actor.state().len());
         self.actor = actor;
+        Ok(())
+    }
+
+    /// The learner's state between updates: the JSON part and the arrays (`actor`, `critic`,
+    /// `actor.state`, `adam.{group}.m`, `.v`, group `critic` last).
+    pub fn snapshot(&self) -> (PpoState, Arrays) {
+        let mut arrays = Arrays::new();
+        arrays.insert("actor".into(), self.actor.params().to_flat());
+        arrays.insert("critic".into(), self.critic.params().to_flat());
+        arrays.insert("actor.state".into(), self.actor.state().to_vec());
+        let groups = self.actor_groups.iter().chain([&self.critic_group]);
+        let mut adam_steps = Vec::new();
+        for (i, g) in groups.enumerate() {
+            arrays.insert(format!("adam.{i}.m"), g.adam.m().to_vec());
+            arrays.insert(format!("adam.{i}.v"), g.adam.v().to_vec());
+            adam_steps.push(g.adam.t());
+        }
+        let state = PpoState {
+            steps_done: self.steps_done,
+            updates_done: self.updates_done,
+            total_steps: self.total_steps,
+            rng: self.rng.clone(),
+            env: self.env.snapshot(),
+            adam_steps,
+        };
+        (state, arrays)
+    }
+
+    /// Continue from a [`snapshot`](Self::snapshot) of a learner built with the same policy
+    /// shapes, environment and configuration.
+    pub fn restore(&mut self, state: &PpoState, arrays: &Arrays) -> Result<()> {
+        let get = |name: &str, len: usize| -> Result<&[f32]> {
+            match arrays.get(name) {
+                Some(v) if v.len() == len => Ok(v),
+                Some(v) => anyhow::bail!("saved state '{name}' has {} values, the learner {len}", v.len()),
+                None => anyhow::bail!("saved state lacks '{name}'"),
+            }
+        };
+        let n_groups = self.actor_groups.len() + 1;
+        anyhow::ensure!(
+            state.adam_steps.len() == n_groups,
+            "saved state has {} optimiser groups, the learner {n_groups}",
+            state.adam_steps.len()
+        );
+        let actor = get("actor", self.actor.params().len())?.to_vec();
+        self.actor.params_mut().set_flat(&actor);
+        let critic = get("critic", self.critic.params().len())?.to_vec();
+        self.critic.params_mut().set_flat(&critic);
+        let h = get("actor.state", self.actor.state().len())?.to_vec();
+        self.actor.set_state(&h);
+        let groups = self.actor_groups.iter_mut().chain([&mut self.critic_group]);
+        for (i, g) in groups.enumerate() {
+            let (m, v) = (
+                get(&format!("adam.{i}.m"), g.range.len())?,
+                get(&format!("adam.{i}.v"), g.range.len())?,
+            );
+            g.adam.set_state(m, v, state.adam_steps[i]);
+        }
+        self.env.restore(&state.env).map_err(anyhow::Error::msg)?;
+        self.steps_done = state.steps_done;
+        self.updates_done = state.updates_done;
+        self.total_steps = state.total_steps;
+        self.rng = state.rng.clone();
         Ok(())
     }
 

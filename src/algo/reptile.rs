@@ -1,11 +1,24 @@
 //! Reptile (Nichol et al. 2018) as SPEC §3.2 fixes it: per meta-iteration, train a copy θ_fast
 //! of θ with PPO on one training variant, then move θ toward it with an optimiser step on the
-//! direction θ − θ_fast at a meta learning rate decayed linearly to 0 *(authors' code)*.
+//! direction θ − θ_fast at a meta learning rate decayed linearly to 0 *(authors' code)*. For a
+//! programmatic policy the first half of the meta-iterations searches the graph (bilevel inner
+//! updates), then the most likely program is extracted, given a fresh critic, and trained in the
+//! second half.
+//!
+//! [`Reptile`] runs one meta-iteration per [`step`](Reptile::step), so a caller can report,
+//! checkpoint ([`snapshot`](Reptile::snapshot)) and stop between them.
 
-use rand::Rng;
+use anyhow::Result;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use super::{Arrays, Ppo, PpoConfig, RolloutStats, bilevel_update, searching};
+use crate::env::{EnvSpec, episode_seed};
 use crate::nn::{Adam, AdamConfig};
+use crate::policy::agent::{AnyActor, PolicySpec, build};
+use crate::policy::program::ProgramConfig;
+use crate::policy::{Actor, Mlp};
 
 /// Reptile's hyper-parameters (SPEC §3.2, §3.3).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, clap::Args)]
@@ -62,6 +75,241 @@ pub fn variant_for(it: usize, total: usize, variants: usize, curriculum: f64, rn
         (it * variants / blocks.max(1)).min(variants - 1)
     } else {
         rng.random_range(0..variants)
+    }
+}
+
+/// θ: the actor's parameters followed by the critic's.
+pub fn theta(actor: &AnyActor, critic: &Mlp) -> Vec<f32> {
+    let mut t = actor.params().to_flat();
+    t.extend(critic.params().values());
+    t
+}
+
+/// Write θ into an actor and critic.
+pub fn set_theta(actor: &mut AnyActor, critic: &mut Mlp, theta: &[f32]) {
+    let n = actor.params().len();
+    actor.params_mut().set_flat(&theta[..n]);
+    critic.params_mut().set_flat(&theta[n..]);
+}
+
+/// Train a copy of (actor, critic) with PPO on `env` for at least `steps` (whole buffers), the
+/// bilevel pair while the actor is a search graph; returns the trained copy and the steps run.
+/// Reptile's inner loop, and few-shot adaptation (SPEC §4).
+pub fn adapt(
+    actor: &AnyActor,
+    critic: &Mlp,
+    env: &EnvSpec,
+    ppo: &PpoConfig,
+    seed: u64,
+    steps: u64,
+    mut on_update: impl FnMut(&RolloutStats, u64),
+) -> Result<(AnyActor, Mlp, u64)> {
+    let mut learner = Ppo::new(actor.clone(), critic.clone(), env.make(), ppo.clone(), seed, steps)?;
+    while learner.steps_done() < steps {
+        let r = learner.collect();
+        bilevel_update(&mut learner)?;
+        on_update(&r, learner.cfg.buffer_size as u64);
+    }
+    let done = learner.steps_done();
+    Ok((learner.actor, learner.critic, done))
+}
+
+/// What one meta-iteration did.
+#[derive(Clone, Debug)]
+pub struct Iteration {
+    pub index: usize,
+    pub variant: EnvSpec,
+    /// Environment steps of all meta-iterations so far.
+    pub steps: u64,
+    pub meta_lr: f64,
+    /// The inner run's last rollout.
+    pub last_rollout: RolloutStats,
+    /// Set on the iteration where the program was extracted: its depth and the architecture
+    /// distribution v it was chosen from.
+    pub extracted: Option<(usize, Vec<f32>)>,
+}
+
+/// The JSON part of a Reptile run's state between meta-iterations (θ and the outer Adam's
+/// moments are arrays).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ReptileState {
+    /// The next meta-iteration.
+    pub next: usize,
+    pub done_steps: u64,
+    pub rng: ChaCha8Rng,
+    /// The actor's shape now (the search graph, or the extracted program).
+    pub policy: PolicySpec,
+    pub meta_steps: i32,
+}
+
+/// Reptile over training variants, one meta-iteration at a time.
+pub struct Reptile {
+    pub actor: AnyActor,
+    pub critic: Mlp,
+    variants: Vec<EnvSpec>,
+    seed: u64,
+    ppo: PpoConfig,
+    rcfg: ReptileConfig,
+    /// Environment steps of each inner run (at least one buffer).
+    inner: u64,
+    theta: Vec<f32>,
+    meta: MetaOptimizer,
+    rng: ChaCha8Rng,
+    next: usize,
+    done_steps: u64,
+    /// The meta-iteration that extracts the program (programs only).
+    search_until: Option<usize>,
+    search_distribution: Option<Vec<f32>>,
+}
+
+impl Reptile {
+    /// Reptile for `steps` environment steps in all over `variants`, from `seed`.
+    pub fn new(
+        policy: &PolicySpec,
+        variants: &[EnvSpec],
+        steps: u64,
+        seed: u64,
+        ppo: &PpoConfig,
+        rcfg: &ReptileConfig,
+        program: &ProgramConfig,
+    ) -> Result<Self> {
+        anyhow::ensure!(!variants.is_empty(), "Reptile needs at least one training variant");
+        let n = rcfg.meta_iterations;
+        let (mut actor, critic) = build(policy, &variants[0].make(), &ppo.hidden, seed)?;
+        if let Some(p) = actor.program_mut() {
+            p.initialise(program);
+            if program.uniform_depth_prior {
+                p.set_uniform_depth_prior();
+            }
+        }
+        // Programs: the first half of the meta-iterations is the search (SPEC §3.2).
+        let search_until = searching(&actor).then(|| n.div_ceil(2));
+        let theta = theta(&actor, &critic);
+        Ok(Self {
+            meta: MetaOptimizer::new(theta.len(), rcfg.outer),
+            theta,
+            actor,
+            critic,
+            variants: variants.to_vec(),
+            seed,
+            ppo: ppo.clone(),
+            rcfg: rcfg.clone(),
+            inner: (steps / n as u64).max(ppo.buffer_size as u64),
+            rng: ChaCha8Rng::seed_from_u64(seed ^ 0x0E7A_11CE),
+            next: 0,
+            done_steps: 0,
+            search_until,
+            search_distribution: None,
+        })
+    }
+
+    pub fn finished(&self) -> bool {
+        self.next >= self.rcfg.meta_iterations
+    }
+
+    /// Environment steps of all meta-iterations so far.
+    pub fn steps_done(&self) -> u64 {
+        self.done_steps
+    }
+
+    /// v at extraction, once the program has been extracted.
+    pub fn search_distribution(&self) -> Option<&[f32]> {
+        self.search_distribution.as_deref()
+    }
+
+    /// One meta-iteration (extracting the program first where the search ends).
+    pub fn step(&mut self, on_update: impl FnMut(&RolloutStats, u64)) -> Result<Iteration> {
+        let (it, n) = (self.next, self.rcfg.meta_iterations);
+        let mut on_update = on_update;
+        let mut extracted = None;
+        if self.search_until == Some(it) && searching(&self.actor) {
+            let graph = self.actor.program().expect("a search graph");
+            let program = graph.extract(None, &mut self.rng)?;
+            let v = graph.depth_distribution();
+            extracted = Some((program.shape().depths[0], v.clone()));
+            self.search_distribution = Some(v);
+            self.actor = AnyActor::Program(program);
+            // A fresh critic for the extracted program.
+            self.critic = crate::policy::critic(self.variants[0].make_obs_dim(), &self.ppo.hidden, &mut self.rng);
+            self.theta = theta(&self.actor, &self.critic);
+            self.meta = MetaOptimizer::new(self.theta.len(), self.rcfg.outer);
+        }
+        let v = variant_for(it, n, self.variants.len(), self.rcfg.curriculum_fraction, &mut self.rng);
+        let mut last = RolloutStats::default();
+        let (fast_actor, fast_critic, steps) = adapt(
+            &self.actor,
+            &self.critic,
+            &self.variants[v],
+            &self.ppo,
+            episode_seed(self.seed, v, it as u64),
+            self.inner,
+            |r, s| {
+                last = r.clone();
+                on_update(r, s);
+            },
+        )?;
+        self.done_steps += steps;
+        let fast = theta(&fast_actor, &fast_critic);
+        let lr = self.rcfg.meta_lr * (1.0 - it as f64 / n as f64);
+        self.meta.step(&mut self.theta, &fast, lr);
+        set_theta(&mut self.actor, &mut self.critic, &self.theta);
+        self.next += 1;
+        Ok(Iteration {
+            index: it,
+            variant: self.variants[v],
+            steps: self.done_steps,
+            meta_lr: lr,
+            last_rollout: last,
+            extracted,
+        })
+    }
+
+    /// The state between meta-iterations: the JSON part and the arrays (`theta`, `meta.m`,
+    /// `meta.v`, and `search_v` once extracted).
+    pub fn snapshot(&self) -> (ReptileState, Arrays) {
+        let mut arrays = Arrays::new();
+        arrays.insert("theta".into(), self.theta.clone());
+        arrays.insert("meta.m".into(), self.meta.adam.m().to_vec());
+        arrays.insert("meta.v".into(), self.meta.adam.v().to_vec());
+        if let Some(v) = &self.search_distribution {
+            arrays.insert("search_v".into(), v.clone());
+        }
+        let state = ReptileState {
+            next: self.next,
+            done_steps: self.done_steps,
+            rng: self.rng.clone(),
+            policy: self.actor.spec(),
+            meta_steps: self.meta.adam.t(),
+        };
+        (state, arrays)
+    }
+
+    /// Continue from a [`snapshot`](Self::snapshot) of a run with the same configuration.
+    pub fn restore(&mut self, state: &ReptileState, arrays: &Arrays) -> Result<()> {
+        if state.policy != self.actor.spec() {
+            // Saved after the extraction: rebuild the extracted program's shape.
+            let (actor, critic) = build(&state.policy, &self.variants[0].make(), &self.ppo.hidden, 0)?;
+            self.actor = actor;
+            self.critic = critic;
+        }
+        let len = theta(&self.actor, &self.critic).len();
+        let get = |name: &str| -> Result<&[f32]> {
+            match arrays.get(name) {
+                Some(v) if v.len() == len => Ok(v),
+                _ => anyhow::bail!("saved Reptile state '{name}' is missing or of the wrong length"),
+            }
+        };
+        self.theta = get("theta")?.to_vec();
+        self.meta = MetaOptimizer::new(len, self.rcfg.outer);
+        self.meta
+            .adam
+            .set_state(get("meta.m")?, get("meta.v")?, state.meta_steps);
+        set_theta(&mut self.actor, &mut self.critic, &self.theta);
+        self.next = state.next;
+        self.done_steps = state.done_steps;
+        self.rng = state.rng.clone();
+        self.search_distribution = arrays.get("search_v").cloned();
+        Ok(())
     }
 }
 

@@ -50,9 +50,9 @@ pub fn peak_memory_mib() -> Option<f64> {
 }
 
 fn ppo(b: &PpoBench) -> Result<()> {
+    use metaprl::algo::bilevel_update;
     use metaprl::algo::{Ppo, PpoConfig};
-    use metaprl::experiment::agent::{PolicySpec, build};
-    use metaprl::experiment::train::bilevel_update;
+    use metaprl::policy::agent::{PolicySpec, build};
     use metaprl::policy::program::{CellKind, ProgramShape};
     let spec = EnvSpec::parse(&b.env)?;
     anyhow::ensure!(b.steps > 0 && b.repeats > 0, "--steps and --repeats must be at least 1");

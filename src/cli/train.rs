@@ -35,6 +35,33 @@ pub fn train(cfg: &TrainConfig, out: Option<PathBuf>) -> Result<()> {
     Ok(())
 }
 
+/// `metaprl train --resume DIR`.
+pub fn resume(dir: &Path) -> Result<()> {
+    let total = match run::find_run(dir)? {
+        run::Found::Finished(_, meta) => {
+            return outln!(
+                "{}: the run is finished ({} steps); nothing to resume",
+                dir.display(),
+                meta.steps
+            );
+        }
+        run::Found::Resumable(cfg) | run::Found::Unstarted(cfg) => cfg,
+    };
+    let bar = run::progress_bar(total.steps, &format!("{} {}", total.method.name(), total.env));
+    let summary = run::resume(dir, &bar);
+    bar.finish_and_clear();
+    let summary = summary?.expect("an unfinished run");
+    outln!(
+        "resumed and finished {} on {}: {} steps, {:.1} s of training in all; last mean return {:.2}; saved in {}",
+        total.method.name(),
+        total.env,
+        summary.steps,
+        summary.seconds,
+        summary.last_mean_return,
+        dir.display()
+    )
+}
+
 pub fn eval(dir: &Path, env: Option<&str>, episodes: usize, seed: u64, json: bool) -> Result<()> {
     if episodes == 0 {
         return Err(user_error("--episodes must be at least 1"));
@@ -98,7 +125,7 @@ pub fn program(dir: &Path, format: Format) -> Result<()> {
 /// `metaprl reference FAMILY --out DIR`: the family's reference program as a checkpoint whose
 /// training variants are its evaluation variants (nested layout), so `eval DIR` plays them all.
 pub fn reference(family: &str, out: &Path) -> Result<()> {
-    use metaprl::experiment::agent::{AnyActor, PolicySpec};
+    use metaprl::policy::agent::{AnyActor, PolicySpec};
     use rand::SeedableRng;
     let family = metaprl::experiment::reproduce::family_named(family)?;
     let program = metaprl::policy::program::reference::for_family(family)?;

@@ -23,7 +23,7 @@ pub use hanoi::Hanoi;
 pub use hiking::{Hiking, HikingMap, TRAIL, TRAIL_SLOTS};
 pub use spec::{EnvSpec, Family, Goal, Layout, SpecError, parse_variants};
 pub use stacking::{ROUTE, Stacking};
-pub use vec_env::{TRAINING_SEED_BIT, VecEnv, episode_seed};
+pub use vec_env::{TRAINING_SEED_BIT, VecEnv, VecEnvState, episode_seed};
 
 /// What one call to [`Env::step`] returns besides the observation.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -9,10 +9,10 @@ use anyhow::{Context, Result};
 use safetensors::{Dtype, SafeTensors, tensor::TensorView};
 use serde::{Deserialize, Serialize};
 
-use super::agent::{AnyActor, PolicySpec, build};
 use super::user_error;
 use crate::env::{Env, EnvSpec};
 use crate::nn::ParamSet;
+use crate::policy::agent::{AnyActor, PolicySpec, build};
 use crate::policy::{Actor, Mlp};
 
 pub const WEIGHTS: &str = "policy.safetensors";
@@ -96,7 +96,8 @@ fn tensors(prefix: &str, params: &ParamSet, out: &mut Vec<(String, Vec<usize>, V
     }
 }
 
-fn write_atomically(path: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
+/// Write `path` through `write` into a temporary name, then rename it into place.
+pub(crate) fn write_atomically(path: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
     let tmp = path.with_extension("tmp");
     write(&tmp).with_context(|| format!("writing {}", tmp.display()))?;
     std::fs::rename(&tmp, path).with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))

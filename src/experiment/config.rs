@@ -76,6 +76,14 @@ pub struct RunArgs {
     /// Seed of the weights, the sampling and the episodes (at most 2⁶³ − 1, as everywhere).
     #[arg(long, default_value_t = 0, value_parser = seed_parser())]
     pub seed: u64,
+    /// Updates (single runs) or meta-iterations (Reptile) between resumable checkpoints: a kill
+    /// loses at most this much (`train --resume` continues from the last one).
+    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
+    pub checkpoint_every: u64,
+}
+
+fn default_checkpoint_every() -> usize {
+    10
 }
 
 /// The parser of every seed flag (`train`, `eval`, `show`, …): 0 to 2⁶³ − 1.
@@ -91,6 +99,8 @@ pub struct TrainConfig {
     pub env: String,
     pub steps: u64,
     pub seed: u64,
+    #[serde(default = "default_checkpoint_every")]
+    pub checkpoint_every: usize,
     #[serde(default)]
     pub ppo: PpoConfig,
     #[serde(default)]
@@ -243,6 +253,9 @@ impl TrainConfig {
         self.reptile.validate()?;
         if !(1..=MAX_STEPS).contains(&self.steps) {
             return Err(format!("steps must be between 1 and {MAX_STEPS}"));
+        }
+        if !(1..=1_000_000).contains(&self.checkpoint_every) {
+            return Err("checkpoint_every must be between 1 and 1000000".into());
         }
         if self.seed > MAX_U64_SETTING {
             return Err(format!("seed must be at most {MAX_U64_SETTING}"));

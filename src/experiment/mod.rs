@@ -1,13 +1,12 @@
 //! Experiments: run configuration, the policies a run can train, checkpoints, training runs
 //! with their progress and metrics, and greedy evaluation against the optimum.
 
-pub mod agent;
 pub mod checkpoint;
 pub mod config;
 pub mod eval;
 pub mod interrupt;
-pub mod meta;
 pub mod reproduce;
+pub mod resume;
 pub mod train;
 
 /// An error the user can act on (bad flag, bad file): `metaprl` exits with code 2.

@@ -21,10 +21,9 @@ use serde::{Deserialize, Serialize};
 use super::config::{Method, TrainConfig};
 use super::eval::{VariantResult, evaluate};
 use super::interrupt::interrupted;
-use super::meta::adapt;
-use super::train::train;
+use super::train::{Found, find_run, resume, train};
 use super::{checkpoint, user_error};
-use crate::algo::{PpoConfig, ReptileConfig};
+use crate::algo::{PpoConfig, ReptileConfig, adapt};
 use crate::env::{EnvSpec, Family, Goal, Layout};
 use crate::policy::program::{CellKind, ProgramConfig, print};
 
@@ -158,6 +157,7 @@ fn base_config(method: Method, env: String, steps: u64, seed: u64, budgets: &Bud
         env,
         steps,
         seed,
+        checkpoint_every: 10,
         ppo: PpoConfig::default(),
         program: ProgramConfig::default(),
         reptile: ReptileConfig {
@@ -432,13 +432,29 @@ fn evaluate_size(
         .collect()
 }
 
-/// Train, evaluate zero-shot, adapt and evaluate few-shot; write `eval.json` last.
+/// Train (or continue the interrupted training of) a run, evaluate it zero-shot, adapt and
+/// evaluate few-shot; write `eval.json` last.
 fn run_one(p: &RunPlan, dir: &Path, few_shot: u64, bar: &ProgressBar) -> Result<RunResult> {
-    if dir.exists() {
-        // An unfinished run from an interrupted reproduction: start it again.
-        std::fs::remove_dir_all(dir).with_context(|| format!("removing unfinished {}", dir.display()))?;
-    }
-    let summary = train(&p.cfg, dir, bar)?;
+    let found = dir.exists().then(|| find_run(dir));
+    let (train_steps, train_seconds) = match found {
+        None => {
+            let s = train(&p.cfg, dir, bar)?;
+            (s.steps, s.seconds)
+        }
+        // Interrupted inside training: continue from the last resumable state, exactly.
+        Some(Ok(Found::Resumable(cfg) | Found::Unstarted(cfg))) if cfg == p.cfg => {
+            let s = resume(dir, bar)?.expect("an unfinished run");
+            (s.steps, s.seconds)
+        }
+        // Trained, then interrupted in the evaluation: evaluate it.
+        Some(Ok(Found::Finished(cfg, meta))) if cfg == p.cfg => (meta.steps, 0.0),
+        // Anything else (another configuration, a damaged directory): start it again.
+        Some(_) => {
+            std::fs::remove_dir_all(dir).with_context(|| format!("removing unfinished {}", dir.display()))?;
+            let s = train(&p.cfg, dir, bar)?;
+            (s.steps, s.seconds)
+        }
+    };
     let (meta, mut actor, critic) = checkpoint::load(dir)?;
     let base = eval_base(p.cfg.seed);
     let specs = eval_specs(p.family);
@@ -446,7 +462,7 @@ fn run_one(p: &RunPlan, dir: &Path, few_shot: u64, bar: &ProgressBar) -> Result<
     let start = Instant::now();
     let mut few = Vec::new();
     for v in adapt_specs(p.family) {
-        let (mut adapted, _) = adapt(
+        let (mut adapted, _, _) = adapt(
             &actor,
             &critic,
             &v,
@@ -479,8 +495,8 @@ fn run_one(p: &RunPlan, dir: &Path, few_shot: u64, bar: &ProgressBar) -> Result<
         method: p.cfg.method.name().into(),
         family: p.family.name().into(),
         seed: p.cfg.seed,
-        train_steps: summary.steps,
-        train_seconds: summary.seconds,
+        train_steps,
+        train_seconds,
         adapt_seconds: start.elapsed().as_secs_f64(),
         zero_shot,
         few_shot: few,

@@ -1,23 +1,30 @@
-//! A training run: PPO iterations with a progress bar, one `metrics.csv` row per update,
-//! wall-clock figures in `timing.csv` (kept apart so `metrics.csv` is bit-identical across runs
-//! with the same seed), the resolved `config.toml`, and a checkpoint — also on Ctrl-C.
+//! A training run: the wiring around PPO (single variant) or Reptile (several), with a progress
+//! bar, one `metrics.csv` row per update or meta-iteration (flushed as written; bit-identical for
+//! the same seed), wall-clock figures in `timing.csv`, the resolved `config.toml`, the final
+//! checkpoint, and a resumable state (`resume.safetensors`) saved every `checkpoint_every`
+//! updates / meta-iterations and on SIGINT, SIGTERM or SIGHUP, from which `train --resume`
+//! continues so that the finished run is byte-identical to an uninterrupted one.
 
-use std::io::Write;
+use std::fs::{File, OpenOptions};
+use std::io::{Seek, SeekFrom, Write};
 use std::path::Path;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
-
 use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
 
-use super::agent::{AnyActor, PolicySpec, build};
 use super::checkpoint::{self, CheckpointMeta};
 use super::config::TrainConfig;
+use super::resume;
 use super::user_error;
-use crate::algo::{Ppo, RolloutStats, UpdateStats};
+use crate::algo::{Arrays, Ppo, PpoState, Reptile, ReptileState, RolloutStats, UpdateStats, bilevel_update, searching};
 use crate::env::{EnvSpec, parse_variants};
-use crate::policy::program::{Phase, ProgramShape};
+use crate::policy::Actor;
+use crate::policy::agent::{AnyActor, PolicySpec, build};
+use crate::policy::program::ProgramShape;
 
 pub use super::interrupt::{Interrupted, interrupted};
 
@@ -35,6 +42,9 @@ pub fn progress_bar(total: u64, label: &str) -> ProgressBar {
 
 pub const METRICS_HEADER: &str = "update,steps,episodes,mean_return,mean_length,success_rate,policy_loss,value_loss,entropy,\
 approx_kl,clip_fraction,actor_lr,depth_distribution";
+pub const META_HEADER: &str = "meta_iteration,steps,variant,episodes,mean_return,mean_length,success_rate,meta_lr,extracted_depth,depth_distribution";
+const TIMING_HEADER: &str = "update,steps,seconds,steps_per_s,rollout_s,update_s";
+const META_TIMING_HEADER: &str = "meta_iteration,steps,seconds,steps_per_s";
 
 /// The architecture distribution v of a program policy, space-separated (empty otherwise).
 pub fn format_distribution(actor: &AnyActor) -> String {
@@ -47,34 +57,22 @@ pub fn format_distribution(actor: &AnyActor) -> String {
     })
 }
 
-/// One update per rollout buffer, or, while a program graph is searched, the bilevel pair:
-/// cells φ with W frozen, then W with φ frozen (SPEC §2.2). Reports the cells' update.
-pub fn bilevel_update(ppo: &mut Ppo<AnyActor>) -> Result<UpdateStats> {
-    let searching = ppo.actor.program().is_some_and(|p| p.shape().depths.len() > 1);
-    if !searching {
-        return ppo.update();
+fn success_rate(r: &RolloutStats) -> f64 {
+    if r.episodes > 0 {
+        r.successes as f64 / r.episodes as f64
+    } else {
+        0.0
     }
-    let set = |ppo: &mut Ppo<AnyActor>, phase| ppo.actor.program_mut().expect("a program").set_phase(phase);
-    set(ppo, Phase::Cells);
-    let cells = ppo.update()?;
-    set(ppo, Phase::Arch);
-    ppo.update()?;
-    set(ppo, Phase::Cells);
-    Ok(cells)
 }
 
 /// One `metrics.csv` row.
 pub fn metrics_row(update: usize, steps: u64, r: &RolloutStats, u: &UpdateStats) -> String {
-    let success = if r.episodes > 0 {
-        r.successes as f64 / r.episodes as f64
-    } else {
-        0.0
-    };
     format!(
-        "{update},{steps},{},{},{},{success},{},{},{},{},{},{}",
+        "{update},{steps},{},{},{},{},{},{},{},{},{},{}",
         r.episodes,
         r.mean_return,
         r.mean_length,
+        success_rate(r),
         u.policy_loss,
         u.value_loss,
         u.entropy,
@@ -94,10 +92,12 @@ pub struct TrainSummary {
 
 /// Refuse to write into a directory that already holds results.
 pub fn ensure_fresh(out: &Path) -> Result<()> {
-    for f in [checkpoint::SIDECAR, checkpoint::WEIGHTS, "metrics.csv"] {
+    for f in [checkpoint::SIDECAR, checkpoint::WEIGHTS, "metrics.csv", resume::FILE] {
         if out.join(f).exists() {
             return Err(user_error(format!(
-                "{} already holds a run ({f}); choose another --out or remove it",
+                "{} already holds a run ({f}); choose another --out, continue it with `metaprl train --resume {}`, \
+                 or remove it",
+                out.display(),
                 out.display()
             )));
         }
@@ -116,27 +116,205 @@ pub fn policy_spec(cfg: &TrainConfig) -> PolicySpec {
     }
 }
 
-/// Train `cfg` into `out`, advancing `bar` by the environment steps done.
+/// Train `cfg` into the fresh directory `out`, advancing `bar` by the environment steps done.
 pub fn train(cfg: &TrainConfig, out: &Path, bar: &ProgressBar) -> Result<TrainSummary> {
     ensure_fresh(out)?;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    std::fs::write(out.join("config.toml"), toml::to_string(cfg)?)?;
-    if cfg.method.is_reptile() {
-        train_reptile(cfg, out, bar)
+    write_config(cfg, out)?;
+    run(cfg, out, bar, None)
+}
+
+fn write_config(cfg: &TrainConfig, out: &Path) -> Result<()> {
+    let path = out.join("config.toml");
+    checkpoint::write_atomically(&path, |p| Ok(std::fs::write(p, toml::to_string(cfg)?)?))
+}
+
+/// What `train --resume` finds in a run directory.
+pub enum Found {
+    /// A resumable state: continue from it.
+    Resumable(TrainConfig),
+    /// The final checkpoint and no resumable state: nothing to do.
+    Finished(TrainConfig, CheckpointMeta),
+    /// A configuration but no checkpoint yet (stopped before the first one): start it again.
+    Unstarted(TrainConfig),
+}
+
+/// Read the run in `dir` for `train --resume`.
+pub fn find_run(dir: &Path) -> Result<Found> {
+    let path = dir.join("config.toml");
+    let text = std::fs::read_to_string(&path).map_err(|e| {
+        user_error(format!(
+            "{}: cannot read the run's configuration ({e}); --resume takes a directory `metaprl train` made",
+            path.display()
+        ))
+    })?;
+    let cfg: TrainConfig = toml::from_str(&text).map_err(|e| user_error(format!("{}: {e}", path.display())))?;
+    cfg.validate()
+        .map_err(|e| user_error(format!("{}: {e}", path.display())))?;
+    if dir.join(resume::FILE).exists() {
+        Ok(Found::Resumable(cfg))
+    } else if checkpoint::exists(dir) {
+        Ok(Found::Finished(cfg, checkpoint::read_meta(dir)?))
     } else {
-        train_single(cfg, out, bar)
+        Ok(Found::Unstarted(cfg))
     }
 }
 
-fn train_single(cfg: &TrainConfig, out: &Path, bar: &ProgressBar) -> Result<TrainSummary> {
+/// Continue the run in `dir` (see [`find_run`]); `None` if it had already finished.
+pub fn resume(dir: &Path, bar: &ProgressBar) -> Result<Option<TrainSummary>> {
+    match find_run(dir)? {
+        Found::Finished(..) => Ok(None),
+        Found::Unstarted(cfg) => run(&cfg, dir, bar, None).map(Some),
+        Found::Resumable(cfg) => {
+            let saved = resume::load(dir)?;
+            run(&cfg, dir, bar, Some(saved)).map(Some)
+        }
+    }
+}
+
+/// The JSON part of a resumable state.
+#[derive(Serialize, Deserialize)]
+pub struct RunState {
+    /// Bytes of `metrics.csv` and `timing.csv` that belong to the state (later rows are redone).
+    pub metrics_bytes: u64,
+    pub timing_bytes: u64,
+    /// Wall-clock seconds trained before the interruption.
+    pub seconds: f64,
+    pub last_return: f64,
+    pub learner: LearnerState,
+}
+
+#[derive(Serialize, Deserialize)]
+// One per saved state: the size difference between the variants costs nothing.
+#[allow(clippy::large_enum_variant)]
+pub enum LearnerState {
+    Single {
+        ppo: PpoState,
+        policy: PolicySpec,
+        extract_rng: ChaCha8Rng,
+    },
+    Reptile(ReptileState),
+}
+
+/// `metrics.csv` and `timing.csv`, each row flushed as it is written, their lengths known.
+struct Logs {
+    metrics: File,
+    timing: File,
+    metrics_bytes: u64,
+    timing_bytes: u64,
+}
+
+impl Logs {
+    /// New files with their headers, or the saved files cut back to the state's rows.
+    fn open(out: &Path, headers: (&str, &str), saved: Option<&RunState>) -> Result<Logs> {
+        let open = |name: &str, header: &str, keep: Option<u64>| -> Result<(File, u64)> {
+            let path = out.join(name);
+            let mut f = OpenOptions::new()
+                .create(true)
+                .write(true)
+                .truncate(keep.is_none())
+                .open(&path)
+                .with_context(|| format!("opening {}", path.display()))?;
+            let len = match keep {
+                Some(len) => {
+                    let have = f.metadata()?.len();
+                    anyhow::ensure!(
+                        have >= len,
+                        "{}: {have} bytes, the saved state needs {len} (edited since?)",
+                        path.display()
+                    );
+                    f.set_len(len)?;
+                    f.seek(SeekFrom::End(0))?;
+                    len
+                }
+                None => {
+                    writeln!(f, "{header}")?;
+                    header.len() as u64 + 1
+                }
+            };
+            Ok((f, len))
+        };
+        let (metrics, metrics_bytes) = open("metrics.csv", headers.0, saved.map(|s| s.metrics_bytes))?;
+        let (timing, timing_bytes) = open("timing.csv", headers.1, saved.map(|s| s.timing_bytes))?;
+        Ok(Logs {
+            metrics,
+            timing,
+            metrics_bytes,
+            timing_bytes,
+        })
+    }
+
+    fn row(file: &mut File, bytes: &mut u64, line: &str) -> Result<()> {
+        writeln!(file, "{line}")?;
+        file.flush()?;
+        *bytes += line.len() as u64 + 1;
+        Ok(())
+    }
+    fn metrics(&mut self, line: &str) -> Result<()> {
+        Self::row(&mut self.metrics, &mut self.metrics_bytes, line)
+    }
+    fn timing(&mut self, line: &str) -> Result<()> {
+        Self::row(&mut self.timing, &mut self.timing_bytes, line)
+    }
+}
+
+/// The run's clock, continued across a resume.
+struct Clock {
+    start: Instant,
+    before: f64,
+}
+
+impl Clock {
+    fn seconds(&self) -> f64 {
+        self.before + self.start.elapsed().as_secs_f64()
+    }
+}
+
+/// Run `cfg` in `out`, from the start or from `saved`.
+fn run(cfg: &TrainConfig, out: &Path, bar: &ProgressBar, saved: Option<(RunState, Arrays)>) -> Result<TrainSummary> {
+    if cfg.method.is_reptile() {
+        train_reptile(cfg, out, bar, saved)
+    } else {
+        train_single(cfg, out, bar, saved)
+    }
+}
+
+/// Stop on a signal, after saving the state.
+fn stop_if_interrupted(out: &Path, steps: u64, save: impl FnOnce() -> Result<()>) -> Result<()> {
+    if interrupted() {
+        save()?;
+        return Err(Interrupted {
+            dir: out.display().to_string(),
+            steps,
+        }
+        .into());
+    }
+    Ok(())
+}
+
+/// Say something above the progress bar (on stderr when the bar is hidden: no terminal).
+fn say(bar: &ProgressBar, msg: String) {
+    if bar.is_hidden() {
+        eprintln!("{msg}")
+    } else {
+        bar.println(msg)
+    }
+}
+
+fn train_single(
+    cfg: &TrainConfig,
+    out: &Path,
+    bar: &ProgressBar,
+    saved: Option<(RunState, Arrays)>,
+) -> Result<TrainSummary> {
     let spec = EnvSpec::parse(&cfg.env).map_err(|e| user_error(e.to_string()))?;
     let env = spec.make();
-    let policy = policy_spec(cfg);
-    let (mut actor, critic) = build(&policy, &env, &cfg.ppo.hidden, cfg.seed)?;
-    if cfg.program.uniform_depth_prior
-        && let Some(p) = actor.program_mut()
-    {
-        p.set_uniform_depth_prior();
+    let (mut actor, critic) = build(&policy_spec(cfg), &env, &cfg.ppo.hidden, cfg.seed)?;
+    if let Some(p) = actor.program_mut() {
+        p.initialise(&cfg.program);
+        if cfg.program.uniform_depth_prior {
+            p.set_uniform_depth_prior();
+        }
     }
     // Programmatic policies search (bilevel) for this many steps, then extract d* and fine-tune.
     let search_until = if cfg.method.is_program() {
@@ -144,165 +322,247 @@ fn train_single(cfg: &TrainConfig, out: &Path, bar: &ProgressBar) -> Result<Trai
     } else {
         0
     };
-    let mut extract_rng = rand_chacha::ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x00E7_7AC7);
+    let mut extract_rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x00E7_7AC7);
     let mut ppo = Ppo::new(actor, critic, env, cfg.ppo.clone(), cfg.seed, cfg.steps)?;
-
-    let mut metrics = std::io::BufWriter::new(std::fs::File::create(out.join("metrics.csv"))?);
-    let mut timing = std::io::BufWriter::new(std::fs::File::create(out.join("timing.csv"))?);
-    writeln!(metrics, "{METRICS_HEADER}")?;
-    writeln!(timing, "update,steps,seconds,steps_per_s,rollout_s,update_s")?;
-    let start = Instant::now();
-    let mut last_return = f64::NAN;
     let mut search_v: Option<Vec<f32>> = None;
-    let save = |ppo: &Ppo<AnyActor>, search_v: &Option<Vec<f32>>| {
-        let spec_now = ppo.actor.spec();
+    let mut last_return = f64::NAN;
+    let mut before = 0.0;
+    let mut logs = Logs::open(out, (METRICS_HEADER, TIMING_HEADER), saved.as_ref().map(|(s, _)| s))?;
+    if let Some((state, arrays)) = &saved {
+        let LearnerState::Single {
+            ppo: ppo_state,
+            policy,
+            extract_rng: rng,
+        } = &state.learner
+        else {
+            return Err(user_error(format!(
+                "{}: the saved state is not a single-variant run's",
+                out.display()
+            )));
+        };
+        if *policy != ppo.actor.spec() {
+            // Saved after the extraction: continue with a program of the extracted shape.
+            let (program, _) = build(policy, &spec.make(), &cfg.ppo.hidden, 0)?;
+            ppo.replace_actor(program)?;
+        }
+        ppo.restore(ppo_state, arrays)
+            .map_err(|e| user_error(format!("{}: {e:#}", out.display())))?;
+        extract_rng = rng.clone();
+        search_v = arrays.get("search_v").cloned();
+        last_return = state.last_return;
+        before = state.seconds;
+        bar.set_position(ppo.steps_done());
+    }
+    let clock = Clock {
+        start: Instant::now(),
+        before,
+    };
+    let save_final = |ppo: &Ppo<AnyActor>, search_v: &Option<Vec<f32>>| -> Result<()> {
         let mut meta = CheckpointMeta::new(
             cfg.method.name(),
             &cfg.env,
             &spec,
             ppo.steps_done(),
             cfg.seed,
-            spec_now,
+            ppo.actor.spec(),
             &cfg.ppo.hidden,
         );
         meta.search_distribution = search_v.clone();
         checkpoint::save(out, &meta, &ppo.actor, &ppo.critic)
     };
+    let save_state =
+        |ppo: &Ppo<AnyActor>, logs: &Logs, extract_rng: &ChaCha8Rng, search_v: &Option<Vec<f32>>, last: f64| {
+            let (ppo_state, mut arrays) = ppo.snapshot();
+            if let Some(v) = search_v {
+                arrays.insert("search_v".into(), v.clone());
+            }
+            let state = RunState {
+                metrics_bytes: logs.metrics_bytes,
+                timing_bytes: logs.timing_bytes,
+                seconds: clock.seconds(),
+                last_return: last,
+                learner: LearnerState::Single {
+                    ppo: ppo_state,
+                    policy: ppo.actor.spec(),
+                    extract_rng: extract_rng.clone(),
+                },
+            };
+            resume::save(out, &state, &arrays)
+        };
     while ppo.steps_done() < cfg.steps {
         let t0 = Instant::now();
         let r = ppo.collect();
         let t1 = Instant::now();
         let u = bilevel_update(&mut ppo)?;
         let t2 = Instant::now();
-        if ppo.actor.program().is_some_and(|p| p.shape().depths.len() > 1) && ppo.steps_done() >= search_until {
-            let graph = ppo.actor.program().expect("a program");
+        if !(u.policy_loss.is_finite() && u.value_loss.is_finite()) {
+            return Err(user_error(format!(
+                "training diverged at update {} (non-finite loss): lower the learning rates",
+                ppo.updates_done()
+            )));
+        }
+        if searching(&ppo.actor) && ppo.steps_done() >= search_until {
+            let graph = ppo.actor.program().expect("a search graph");
             let program = graph.extract(None, &mut extract_rng)?;
             search_v = Some(graph.depth_distribution());
-            let msg = format!(
-                "search done after {} steps: v = {}; extracted the depth-{} program",
-                ppo.steps_done(),
-                format_distribution(&ppo.actor),
-                program.shape().depths[0]
+            say(
+                bar,
+                format!(
+                    "search done after {} steps: v = {}; extracted the depth-{} program",
+                    ppo.steps_done(),
+                    format_distribution(&ppo.actor),
+                    program.shape().depths[0]
+                ),
             );
-            // A hidden bar (no terminal) drops println: say it on stderr instead.
-            if bar.is_hidden() {
-                eprintln!("{msg}")
-            } else {
-                bar.println(msg)
-            }
             ppo.replace_actor(AnyActor::Program(program))?;
         }
         if r.episodes > 0 {
             last_return = r.mean_return;
         }
         let steps = ppo.steps_done();
-        let elapsed = start.elapsed().as_secs_f64();
-        writeln!(
-            metrics,
+        let elapsed = clock.seconds();
+        logs.metrics(&format!(
             "{},{}",
             metrics_row(ppo.updates_done(), steps, &r, &u),
             format_distribution(&ppo.actor)
-        )?;
-        writeln!(
-            timing,
+        ))?;
+        logs.timing(&format!(
             "{},{steps},{elapsed:.3},{:.1},{:.4},{:.4}",
             ppo.updates_done(),
-            steps as f64 / elapsed,
+            steps as f64 / elapsed.max(1e-9),
             (t1 - t0).as_secs_f64(),
             (t2 - t1).as_secs_f64()
-        )?;
+        ))?;
         bar.inc(cfg.ppo.buffer_size as u64);
         bar.set_message(format!("return {last_return:.1} length {:.1}", r.mean_length));
-        if interrupted() {
-            metrics.flush()?;
-            timing.flush()?;
-            save(&ppo, &search_v)?;
-            return Err(Interrupted {
-                dir: out.display().to_string(),
-                steps,
-            }
-            .into());
+        let save = || save_state(&ppo, &logs, &extract_rng, &search_v, last_return);
+        stop_if_interrupted(out, steps, save)?;
+        if ppo.updates_done() % cfg.checkpoint_every == 0 && ppo.steps_done() < cfg.steps {
+            save_state(&ppo, &logs, &extract_rng, &search_v, last_return)?;
         }
     }
-    metrics.flush()?;
-    timing.flush()?;
-    save(&ppo, &search_v)?;
+    save_final(&ppo, &search_v)?;
+    resume::remove(out)?;
     Ok(TrainSummary {
         steps: ppo.steps_done(),
-        seconds: start.elapsed().as_secs_f64(),
+        seconds: clock.seconds(),
         last_mean_return: last_return,
     })
 }
 
-pub const META_HEADER: &str = "meta_iteration,steps,variant,episodes,mean_return,mean_length,success_rate,meta_lr,extracted_depth,depth_distribution";
-
-fn train_reptile(cfg: &TrainConfig, out: &Path, bar: &ProgressBar) -> Result<TrainSummary> {
+fn train_reptile(
+    cfg: &TrainConfig,
+    out: &Path,
+    bar: &ProgressBar,
+    saved: Option<(RunState, Arrays)>,
+) -> Result<TrainSummary> {
     let variants = parse_variants(&cfg.env).map_err(|e| user_error(e.to_string()))?;
-    let mut metrics = std::io::BufWriter::new(std::fs::File::create(out.join("metrics.csv"))?);
-    writeln!(metrics, "{META_HEADER}")?;
-    let start = Instant::now();
-    let mut last = (0u64, f64::NAN);
-    let mut io_error = None;
-    let mut search_v = None;
-    let (actor, critic) = crate::experiment::meta::reptile(
+    let mut reptile = Reptile::new(
         &policy_spec(cfg),
         &variants,
         cfg.steps,
         cfg.seed,
         &cfg.ppo,
         &cfg.reptile,
-        cfg.program.uniform_depth_prior,
-        |it, actor| {
-            let r = &it.last_rollout;
-            let success = if r.episodes > 0 {
-                r.successes as f64 / r.episodes as f64
-            } else {
-                0.0
-            };
-            let depth = it.extracted.as_ref().map_or(String::new(), |(d, _)| d.to_string());
-            if let Some((_, v)) = &it.extracted {
-                search_v = Some(v.clone());
-            }
-            let row = format!(
-                "{},{},{},{},{},{},{success},{},{depth},{}",
-                it.index,
-                it.steps,
-                it.variant,
-                r.episodes,
-                r.mean_return,
-                r.mean_length,
-                it.meta_lr,
-                format_distribution(actor)
-            );
-            // Flushed per meta-iteration: one line every inner run, so a long run can be watched.
-            if let Err(e) = writeln!(metrics, "{row}").and_then(|_| metrics.flush()) {
-                io_error.get_or_insert(e);
-            }
-            last = (it.steps, r.mean_return);
-            bar.set_message(format!(
-                "meta-it {} on {}: return {:.1}",
-                it.index, it.variant, r.mean_return
-            ));
-        },
-        |steps| bar.inc(steps),
+        &cfg.program,
     )?;
-    if let Some(e) = io_error {
-        return Err(e.into());
+    let mut last_return = f64::NAN;
+    let mut before = 0.0;
+    let mut logs = Logs::open(out, (META_HEADER, META_TIMING_HEADER), saved.as_ref().map(|(s, _)| s))?;
+    if let Some((state, arrays)) = &saved {
+        let LearnerState::Reptile(rs) = &state.learner else {
+            return Err(user_error(format!(
+                "{}: the saved state is not a Reptile run's",
+                out.display()
+            )));
+        };
+        reptile
+            .restore(rs, arrays)
+            .map_err(|e| user_error(format!("{}: {e:#}", out.display())))?;
+        last_return = state.last_return;
+        before = state.seconds;
+        bar.set_position(reptile.steps_done());
     }
-    metrics.flush()?;
-    let meta = CheckpointMeta::new(
+    let clock = Clock {
+        start: Instant::now(),
+        before,
+    };
+    let save_state = |reptile: &Reptile, logs: &Logs, last: f64| {
+        let (rs, arrays) = reptile.snapshot();
+        let state = RunState {
+            metrics_bytes: logs.metrics_bytes,
+            timing_bytes: logs.timing_bytes,
+            seconds: clock.seconds(),
+            last_return: last,
+            learner: LearnerState::Reptile(rs),
+        };
+        resume::save(out, &state, &arrays)
+    };
+    while !reptile.finished() {
+        let it = reptile.step(|_, s| bar.inc(s))?;
+        let r = &it.last_rollout;
+        if !reptile.actor.params().values().iter().all(|x| x.is_finite()) {
+            return Err(user_error(format!(
+                "training diverged at meta-iteration {} (non-finite parameters): lower the learning rates",
+                it.index
+            )));
+        }
+        if let Some((depth, _)) = &it.extracted {
+            say(
+                bar,
+                format!(
+                    "search done after {} meta-iterations: extracted the depth-{depth} program",
+                    it.index
+                ),
+            );
+        }
+        let depth = it.extracted.as_ref().map_or(String::new(), |(d, _)| d.to_string());
+        logs.metrics(&format!(
+            "{},{},{},{},{},{},{},{},{depth},{}",
+            it.index,
+            it.steps,
+            it.variant,
+            r.episodes,
+            r.mean_return,
+            r.mean_length,
+            success_rate(r),
+            it.meta_lr,
+            format_distribution(&reptile.actor)
+        ))?;
+        let elapsed = clock.seconds();
+        logs.timing(&format!(
+            "{},{},{elapsed:.3},{:.1}",
+            it.index,
+            it.steps,
+            it.steps as f64 / elapsed.max(1e-9)
+        ))?;
+        if r.episodes > 0 {
+            last_return = r.mean_return;
+        }
+        bar.set_message(format!(
+            "meta-it {} on {}: return {:.1}",
+            it.index, it.variant, r.mean_return
+        ));
+        stop_if_interrupted(out, it.steps, || save_state(&reptile, &logs, last_return))?;
+        if (it.index + 1) % cfg.checkpoint_every == 0 && !reptile.finished() {
+            save_state(&reptile, &logs, last_return)?;
+        }
+    }
+    let mut meta = CheckpointMeta::new(
         cfg.method.name(),
         &cfg.env,
         &variants[0],
-        last.0,
+        reptile.steps_done(),
         cfg.seed,
-        actor.spec(),
+        reptile.actor.spec(),
         &cfg.ppo.hidden,
     );
-    checkpoint::save(out, &meta, &actor, &critic)?;
+    meta.search_distribution = reptile.search_distribution().map(<[f32]>::to_vec);
+    checkpoint::save(out, &meta, &reptile.actor, &reptile.critic)?;
+    resume::remove(out)?;
     Ok(TrainSummary {
-        steps: last.0,
-        seconds: start.elapsed().as_secs_f64(),
-        last_mean_return: last.1,
+        steps: reptile.steps_done(),
+        seconds: clock.seconds(),
+        last_mean_return: last_return,
     })
 }

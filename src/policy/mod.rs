@@ -1,6 +1,7 @@
 //! Policies: the MLP actor and critic of the paper's PPO, and (in `program`) programmatic
 //! policies. PPO trains any [`Actor`] with an MLP critic.
 
+pub mod agent;
 mod mlp;
 pub mod program;
 
@@ -32,6 +33,8 @@ pub trait Actor: Send {
     fn active_group(&self) -> usize {
         0
     }
+    /// Make group `group` the one the next update trains (bilevel training, SPEC §2.2).
+    fn set_active_group(&mut self, _group: usize) {}
     /// The training pass over a minibatch: log-probabilities of every action, `[batch,
     /// actions]`, recorded for [`backward`](Actor::backward). A recurrent actor reads `obs` as
     /// the consecutive chunks that `seq` describes, each replayed from its stored state.

@@ -42,9 +42,36 @@ pub struct ProgramConfig {
     /// logits (v = ½, ¼, ⅛, …), which favour the shallowest program.
     #[arg(long, default_value_t = false, action = clap::ArgAction::Set)]
     pub uniform_depth_prior: bool,
+    /// Initial leaf weights: normal (N(0, 0.01²)), zero, or ones *(authors' code)*. A weight on
+    /// a feature that never varies in training keeps this value, so it decides what a program
+    /// does on unseen cells.
+    #[arg(long, value_enum, default_value = "normal")]
+    pub leaf_init: LeafInit,
+    /// Initial condition weights (linear θ, GRU input and recurrent weights): normal
+    /// (N(0, 1/D)) or zero (every condition starts at σ(0) = ½, the chain order breaks the
+    /// symmetry).
+    #[arg(long, value_enum, default_value = "normal")]
+    pub cond_init: CondInit,
 }
 
 crate::clap_defaults!(ProgramConfig);
+
+/// Initial values of the leaves' weights (their biases start at 0).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum LeafInit {
+    Normal,
+    Zero,
+    Ones,
+}
+
+/// Initial values of the conditions' weights.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum CondInit {
+    Normal,
+    Zero,
+}
 
 impl ProgramConfig {
     pub fn validate(&self) -> std::result::Result<(), String> {
@@ -155,6 +182,30 @@ impl ProgramActor {
 
     pub fn shape(&self) -> &ProgramShape {
         &self.shape
+    }
+
+    /// Re-initialise the leaves' and conditions' weights as `cfg` says (the default, normal
+    /// for both, is what [`new`](Self::new) drew, and is left as it is).
+    pub fn initialise(&mut self, cfg: &ProgramConfig) {
+        let fill = match cfg.leaf_init {
+            LeafInit::Normal => None,
+            LeafInit::Zero => Some(0.0),
+            LeafInit::Ones => Some(1.0),
+        };
+        if let Some(x) = fill {
+            for name in ["then.weight", "else.weight"] {
+                self.params_mut().get_mut(name).fill(x);
+            }
+        }
+        if cfg.cond_init == CondInit::Zero {
+            let names: &[&str] = match self.shape.cells {
+                CellKind::Linear => &["cond.theta"],
+                CellKind::Gru => &["cond.gru.w_ih", "cond.gru.w_hh"],
+            };
+            for name in names {
+                self.params_mut().get_mut(name).fill(0.0);
+            }
+        }
     }
     /// The layout and the generic training pass.
     pub fn graph(&self) -> &Graph {
@@ -269,6 +320,9 @@ impl Actor for ProgramActor {
             Phase::Cells => 0,
             Phase::Arch => 1,
         }
+    }
+    fn set_active_group(&mut self, group: usize) {
+        self.set_phase(if group == 0 { Phase::Cells } else { Phase::Arch });
     }
 
     fn forward(&mut self, obs: &[f32], seq: Option<&Sequences>) -> &[f32] {

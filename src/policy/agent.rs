@@ -80,6 +80,9 @@ impl Actor for AnyActor {
     fn active_group(&self) -> usize {
         each!(self, a => a.active_group())
     }
+    fn set_active_group(&mut self, group: usize) {
+        each!(self, a => a.set_active_group(group))
+    }
     fn forward(&mut self, obs: &[f32], seq: Option<&Sequences>) -> &[f32] {
         each!(self, a => a.forward(obs, seq))
     }

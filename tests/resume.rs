@@ -1,0 +1,186 @@
+//! Issue 8: `train --resume` continues a run killed at any moment (SIGKILL after a resumable
+//! checkpoint, SIGTERM, SIGINT) so that the finished run's `metrics.csv`, `policy.safetensors`
+//! and `eval` output are byte-identical to an uninterrupted run with the same seed — for PPO, a
+//! PRL run stopped during its search, and the paper's GRU method under Reptile.
+
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+mod common;
+use common::{TempDir, metaprl};
+
+const BIN: &str = env!("CARGO_BIN_EXE_metaprl");
+
+fn spawn(args: &[&str], out: &Path) -> Child {
+    Command::new(BIN)
+        .args(args)
+        .arg("--out")
+        .arg(out)
+        .env("RAYON_NUM_THREADS", "1")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+/// Wait until the run has saved a resumable state (or finished, which fails the test).
+fn wait_for_checkpoint(child: &mut Child, out: &Path) {
+    let t = Instant::now();
+    while !out.join("resume.safetensors").exists() {
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the run ended before its first checkpoint"
+        );
+        assert!(t.elapsed() < Duration::from_secs(120), "no checkpoint after 2 minutes");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+fn read(p: &Path) -> Vec<u8> {
+    std::fs::read(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+fn eval_json(dir: &Path) -> String {
+    let o = metaprl(&["eval", "--json"], &[dir]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    String::from_utf8(o.stdout).unwrap()
+}
+
+/// Train `args` once straight through and once interrupted by `signal` (after its first
+/// checkpoint) then resumed; the two runs' files must be identical.
+fn interrupted_run_resumes_identically(args: &[&str], signal: &str, exit: Option<i32>) {
+    let (whole, cut) = (TempDir::new("whole"), TempDir::new("cut"));
+    let o = Command::new(BIN)
+        .args(args)
+        .arg("--out")
+        .arg(whole.path())
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        !whole.join("resume.safetensors").exists(),
+        "a finished run keeps no resume state"
+    );
+
+    let mut child = spawn(args, cut.path());
+    wait_for_checkpoint(&mut child, cut.path());
+    let pid = child.id().to_string();
+    assert!(Command::new("kill").args([signal, &pid]).status().unwrap().success());
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(
+        o.status.code(),
+        exit,
+        "{signal}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(cut.join("resume.safetensors").exists());
+    assert!(!cut.join("policy.safetensors").exists() || signal != "-KILL");
+
+    let o = metaprl(&["train", "--resume"], &[cut.path()]);
+    assert!(o.status.success(), "resume: {}", String::from_utf8_lossy(&o.stderr));
+    for f in ["metrics.csv", "policy.safetensors", "config.toml"] {
+        assert!(
+            read(&whole.join(f)) == read(&cut.join(f)),
+            "{args:?} after {signal}: {f} differs"
+        );
+    }
+    assert_eq!(eval_json(whole.path()), eval_json(cut.path()));
+    assert!(!cut.join("resume.safetensors").exists());
+    // Resuming a finished run changes nothing.
+    let o = metaprl(&["train", "--resume"], &[cut.path()]);
+    assert!(o.status.success());
+    assert!(String::from_utf8_lossy(&o.stdout).contains("nothing to resume"));
+    assert!(read(&whole.join("metrics.csv")) == read(&cut.join("metrics.csv")));
+}
+
+#[test]
+fn ppo_killed_resumes_byte_identically() {
+    interrupted_run_resumes_identically(
+        &[
+            "train",
+            "--env",
+            "hanoi:3",
+            "--steps",
+            "120000",
+            "--checkpoint-every",
+            "3",
+        ],
+        "-KILL",
+        None,
+    );
+}
+
+#[test]
+fn prl_killed_during_its_search_resumes_byte_identically() {
+    // The search ends after half the steps; the first checkpoint comes after 2 updates.
+    interrupted_run_resumes_identically(
+        &[
+            "train",
+            "--method",
+            "prl",
+            "--env",
+            "stacking:2",
+            "--steps",
+            "61440",
+            "--checkpoint-every",
+            "2",
+        ],
+        "-KILL",
+        None,
+    );
+}
+
+#[test]
+fn gru_method_terminated_resumes_byte_identically() {
+    interrupted_run_resumes_identically(
+        &[
+            "train",
+            "--method",
+            "reptile-prl-gru",
+            "--env",
+            "hanoi:1-4",
+            "--steps",
+            "24000",
+            "--meta-iterations",
+            "12",
+            "--checkpoint-every",
+            "1",
+        ],
+        "-TERM",
+        Some(143),
+    );
+}
+
+#[test]
+fn reptile_ppo_interrupted_resumes_byte_identically() {
+    interrupted_run_resumes_identically(
+        &[
+            "train",
+            "--method",
+            "reptile-ppo",
+            "--env",
+            "stacking:1-2",
+            "--steps",
+            "61440",
+            "--meta-iterations",
+            "10",
+            "--checkpoint-every",
+            "1",
+        ],
+        "-INT",
+        Some(130),
+    );
+}
+
+#[test]
+fn resume_refuses_settings_and_unknown_directories() {
+    let run = TempDir::new("nothing");
+    std::fs::create_dir_all(run.path()).unwrap();
+    let o = metaprl(&["train", "--resume"], &[run.path()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("config.toml"));
+    let o = metaprl(&["train", "--steps", "5", "--resume"], &[run.path()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--steps cannot be given with it"));
+}
