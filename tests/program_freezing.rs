@@ -6,7 +6,7 @@
 
 use metaprl::algo::{Ppo, PpoConfig};
 use metaprl::env::EnvSpec;
-use metaprl::experiment::train::bilevel_update;
+use metaprl::algo::bilevel_update;
 use metaprl::policy::Actor;
 use metaprl::policy::agent::{AnyActor, PolicySpec, build};
 use metaprl::policy::program::{CellKind, Phase, ProgramShape};
