@@ -1,12 +1,12 @@
 //! Matrix products of the training passes: a bounds-checked `gemm` over strided views, and the
 //! affine layer `Y = X Wᵀ + b` with its backward pass, on row-major flat slices.
 //!
-//! Products go to `matrixmultiply` (packing, register-blocked AVX2/FMA kernels chosen at run
-//! time). The batch products here are 64 × 64 × 64 at most; measured on this machine a plain
-//! Rust triple loop in 8 lanes (SSE2 without `target-cpu`) was several times slower than
-//! matrixmultiply at those sizes, which runs AVX2+FMA kernels detected at run time. The
-//! one-observation rollout pass keeps plain dot products ([`dot`](super::dot)): there the
-//! packing would cost more than it saves.
+//! Products go to `matrixmultiply` (packing, register-blocked kernels for AVX2/FMA and AVX-512
+//! chosen at run time), where a plain loop in this crate, built for baseline x86-64, would get
+//! SSE2 only. Profiled after this change, its kernel and packing are a third (MLP) to a quarter
+//! (program graphs) of a PPO run; a hand-written blocked kernel for these 64 × 64 × 64 products
+//! was not tried. The one-observation rollout passes keep plain loops: there the packing would
+//! cost more than it saves.
 
 use super::Float;
 
