@@ -147,3 +147,77 @@ fn reproduce_rejects_bad_requests() {
         assert!(err.contains(want), "{args:?}: {err}");
     }
 }
+
+/// A sidecar that does not describe the weights file is refused before anything is built: no
+/// assertion, no capacity overflow, no allocation for sizes the file does not hold.
+#[test]
+fn checkpoint_sidecars_are_checked_before_building() {
+    let run = TempDir::new("cp");
+    let (prl, mlp) = (run.join("prl"), run.join("mlp"));
+    for (dir, method) in [(&prl, "prl"), (&mlp, "ppo")] {
+        let o = metaprl(
+            &[
+                "train",
+                "--env",
+                "hanoi:2",
+                "--steps",
+                "2048",
+                "--method",
+                method,
+                "--out",
+                dir.to_str().unwrap(),
+            ],
+            &[],
+        );
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let edit = |dir: &std::path::Path, f: &dyn Fn(&mut serde_json::Value)| {
+        let path = dir.join("policy.json");
+        let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+        f(&mut v);
+        std::fs::write(&path, v.to_string()).unwrap();
+    };
+    let cases: [(&std::path::Path, &dyn Fn(&mut serde_json::Value), &str); 6] = [
+        (
+            &prl,
+            &|v| v["policy"]["depths"] = serde_json::json!([]),
+            "program depths []",
+        ),
+        (
+            &prl,
+            &|v| v["policy"]["depths"] = serde_json::json!([0]),
+            "program depths [0]",
+        ),
+        (
+            &prl,
+            &|v| v["policy"]["depths"] = serde_json::json!([3, 2]),
+            "strictly increasing",
+        ),
+        (
+            &mlp,
+            &|v| v["policy"]["hidden"] = serde_json::json!([4000000000u64, 64]),
+            "hidden [4000000000, 64]",
+        ),
+        (
+            &mlp,
+            &|v| v["critic_hidden"] = serde_json::json!([65, 64]),
+            "tensor 'critic.l0.weight' has shape [64, 9]",
+        ),
+        (
+            &mlp,
+            &|v| v["n_actions"] = serde_json::json!(7),
+            "n_actions 7 do not match",
+        ),
+    ];
+    for (dir, change, want) in cases {
+        let saved = std::fs::read(dir.join("policy.json")).unwrap();
+        edit(dir, change);
+        for cmd in ["eval", "program"] {
+            let o = metaprl(&[cmd], &[dir]);
+            let err = user_error(&o, want);
+            assert!(err.contains(want) && err.contains("policy.json"), "{want}: {err}");
+        }
+        std::fs::write(dir.join("policy.json"), saved).unwrap();
+    }
+    assert!(metaprl(&["eval"], &[&mlp]).status.success());
+}

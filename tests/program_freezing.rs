@@ -4,9 +4,9 @@
 //! Hanoi-2 with a rollout buffer of 256 steps, through the same `Ppo` the training run uses, and
 //! through `bilevel_update` (one update of each group per buffer).
 
+use metaprl::algo::bilevel_update;
 use metaprl::algo::{Ppo, PpoConfig};
 use metaprl::env::EnvSpec;
-use metaprl::algo::bilevel_update;
 use metaprl::policy::Actor;
 use metaprl::policy::agent::{AnyActor, PolicySpec, build};
 use metaprl::policy::program::{CellKind, Phase, ProgramShape};

@@ -9,7 +9,10 @@ mod reptile;
 pub use bilevel::{bilevel_update, searching};
 pub use buffer::RolloutBuffer;
 pub use loss::{LossInputs, Losses, ppo_loss};
-pub use ppo::{Arrays, Group, Ppo, PpoConfig, PpoState, RolloutStats, UpdateStats, chunk_bounds, sample};
+pub use ppo::{
+    Arrays, Group, MAX_BUFFER, MAX_EPOCHS, MAX_LAYERS, MAX_WIDTH, Ppo, PpoConfig, PpoState, RolloutStats, UpdateStats,
+    chunk_bounds, sample,
+};
 pub use reptile::{
     Iteration, MetaOptimizer, Outer, Reptile, ReptileConfig, ReptileState, adapt, set_theta, theta, variant_for,
 };

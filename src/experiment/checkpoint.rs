@@ -172,12 +172,82 @@ pub fn read_meta(dir: &Path) -> Result<CheckpointMeta> {
     Ok(meta)
 }
 
+/// Widths of an MLP's hidden layers within the bounds training accepts.
+fn check_hidden(hidden: &[usize], what: &str) -> std::result::Result<(), String> {
+    use crate::algo::{MAX_LAYERS, MAX_WIDTH};
+    if hidden.is_empty() || hidden.len() > MAX_LAYERS || hidden.iter().any(|&h| !(1..=MAX_WIDTH).contains(&h)) {
+        return Err(format!(
+            "{what} {hidden:?}: 1 to {MAX_LAYERS} widths, each between 1 and {MAX_WIDTH}"
+        ));
+    }
+    Ok(())
+}
+
+/// An MLP's tensors in the weights file have the shapes its sizes give (checked before the
+/// network is built, so a sidecar cannot make us allocate for sizes the file does not hold).
+fn check_mlp_tensors(prefix: &str, sizes: &[usize], file: &SafeTensors) -> std::result::Result<(), String> {
+    for (i, pair) in sizes.windows(2).enumerate() {
+        for (name, shape) in [("weight", vec![pair[1], pair[0]]), ("bias", vec![1, pair[1]])] {
+            let key = format!("{prefix}.l{i}.{name}");
+            match file.tensor(&key) {
+                Ok(t) if t.shape() == shape.as_slice() => {}
+                Ok(t) => {
+                    return Err(format!(
+                        "tensor '{key}' has shape {:?}, the sidecar says {shape:?}",
+                        t.shape()
+                    ));
+                }
+                Err(_) => return Err(format!("no tensor '{key}'")),
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Everything the sidecar says about the policy, checked against the environment, the bounds
+/// training accepts, and the weights file, before anything is built from it.
+fn validate(meta: &CheckpointMeta, env: &EnvSpec, file: &SafeTensors) -> std::result::Result<(), String> {
+    let e = env.make();
+    if (meta.obs_dim, meta.n_actions) != (e.obs_dim(), e.n_actions()) {
+        return Err(format!(
+            "obs_dim {} and n_actions {} do not match {env} (observation {}, {} actions)",
+            meta.obs_dim,
+            meta.n_actions,
+            e.obs_dim(),
+            e.n_actions()
+        ));
+    }
+    check_hidden(&meta.critic_hidden, "critic_hidden")?;
+    let with_ends = |hidden: &[usize], out: usize| -> Vec<usize> {
+        std::iter::once(meta.obs_dim)
+            .chain(hidden.iter().copied())
+            .chain([out])
+            .collect()
+    };
+    check_mlp_tensors("critic", &with_ends(&meta.critic_hidden, 1), file)?;
+    match &meta.policy {
+        PolicySpec::Mlp { hidden } => {
+            check_hidden(hidden, "hidden")?;
+            check_mlp_tensors("actor", &with_ends(hidden, meta.n_actions), file)?;
+        }
+        PolicySpec::Program(shape) => {
+            let d = &shape.depths;
+            let max = crate::policy::program::MAX_PROGRAM_DEPTH;
+            if d.is_empty() || d.iter().any(|&x| !(1..=max).contains(&x)) || d.windows(2).any(|w| w[0] >= w[1]) {
+                return Err(format!(
+                    "program depths {d:?}: 1 to {max}, strictly increasing, at least one"
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Load the checkpoint in `dir`: its sidecar, and actor and critic with their weights.
 pub fn load(dir: &Path) -> Result<(CheckpointMeta, AnyActor, Mlp)> {
     let meta = read_meta(dir)?;
-    let env = crate::env::parse_variants(&meta.env)
-        .map_err(|e| user_error(format!("{}: {e}", dir.join(SIDECAR).display())))?;
-    let (mut actor, mut critic) = build(&meta.policy, &env[0].make(), &meta.critic_hidden, 0)?;
+    let sidecar = dir.join(SIDECAR);
+    let env = crate::env::parse_variants(&meta.env).map_err(|e| user_error(format!("{}: {e}", sidecar.display())))?;
     let file = dir.join(WEIGHTS);
     let unreadable = |e: &dyn std::fmt::Display| {
         user_error(format!(
@@ -187,6 +257,13 @@ pub fn load(dir: &Path) -> Result<(CheckpointMeta, AnyActor, Mlp)> {
     };
     let bytes = std::fs::read(&file).map_err(|e| unreadable(&e))?;
     let tensors = SafeTensors::deserialize(&bytes).map_err(|e| unreadable(&e))?;
+    validate(&meta, &env[0], &tensors).map_err(|e| {
+        user_error(format!(
+            "{}: does not describe the policy in {WEIGHTS}: {e}",
+            sidecar.display()
+        ))
+    })?;
+    let (mut actor, mut critic) = build(&meta.policy, &env[0].make(), &meta.critic_hidden, 0)?;
     load_into(actor.params_mut(), "actor", &tensors, &file)?;
     load_into(critic.params_mut(), "critic", &tensors, &file)?;
     Ok((meta, actor, critic))

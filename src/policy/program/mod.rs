@@ -85,6 +85,9 @@ impl ProgramConfig {
     }
 }
 
+/// The deepest program a graph can hold (graph depth at most 10, see [`ProgramConfig`]).
+pub const MAX_PROGRAM_DEPTH: usize = 9;
+
 /// The softmax temperature β of the leaves *(authors' code)*.
 pub const BETA: f32 = 0.5;
 
