@@ -91,6 +91,8 @@ pub fn seed_parser() -> clap::builder::RangedU64ValueParser<u64> {
     clap::value_parser!(u64).range(0..=MAX_U64_SETTING)
 }
 
+crate::clap_defaults!(RunArgs);
+
 /// The resolved configuration of a training run (`config.toml`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -195,11 +197,34 @@ pub fn resolve(
     matches: &ArgMatches,
     file: Option<&Path>,
 ) -> Result<TrainConfig> {
-    let mut table = match file {
+    let table = match file {
         Some(path) => read_table(path)?,
         None => toml::Table::new(),
     };
     let origin = file.map_or("the command line".to_string(), |p| p.display().to_string());
+    resolve_table(table, &origin, (run, ppo, program, reptile), matches)
+}
+
+/// Resolve defaults ← method preset ← the TOML `text` (a `--config` file's) into a
+/// [`TrainConfig`], with errors naming `origin`.
+pub fn from_toml_text(text: &str, origin: &str) -> Result<TrainConfig> {
+    let table = text.parse::<toml::Table>().map_err(|e| user_error(format!("{origin}: {e}")))?;
+    let defaults = (
+        &RunArgs::default(),
+        &PpoConfig::default(),
+        &ProgramConfig::default(),
+        &ReptileConfig::default(),
+    );
+    resolve_table(table, origin, defaults, &ArgMatches::default())
+}
+
+fn resolve_table(
+    mut table: toml::Table,
+    origin: &str,
+    (run, ppo, program, reptile): (&RunArgs, &PpoConfig, &ProgramConfig, &ReptileConfig),
+    matches: &ArgMatches,
+) -> Result<TrainConfig> {
+    let origin = origin.to_string();
     let flag = |id: &str| matches!(matches.value_source(id), Some(ValueSource::CommandLine));
     let mut ppo_table = section(&mut table, "ppo", &origin)?;
     let mut program_table = section(&mut table, "program", &origin)?;
