@@ -36,6 +36,12 @@ if ! "$PY" -c 'import stable_baselines3, gymnasium, torch' 2>/dev/null; then
         SB3_OK=0
     fi
 fi
+# The SB3 side trains on metaprl's own Hanoi (metaprl/Hanoi-v0), so both sides step the same Rust
+# environment: (re)install the Python package from this checkout (an incremental maturin build).
+if [ "$SB3_OK" = 1 ] && ! "$PY" -m pip install -q "$ROOT/python" >"$LOGDIR/pip-metaprl.log" 2>&1; then
+    say "pip install ./python failed (see $LOGDIR/pip-metaprl.log): the SB3 side will be skipped"
+    SB3_OK=0
+fi
 if [ "$SB3_OK" = 1 ]; then
     say "sb3 side: $("$PY" -c 'import stable_baselines3 as s, torch, gymnasium as g; print(f"stable-baselines3 {s.__version__}, torch {torch.__version__}, gymnasium {g.__version__}")')"
 fi

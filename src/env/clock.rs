@@ -58,3 +58,17 @@ impl EpisodeClock {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn only_invalid_actions_are_flagged_invalid() {
+        let mut clock = EpisodeClock::new(10);
+        assert!(clock.invalid().invalid());
+        for bonus in [0.0, Reward::SUBGOAL, Reward::COMPLETION] {
+            assert!(!clock.moved(bonus, bonus == Reward::COMPLETION).invalid(), "bonus {bonus}");
+        }
+    }
+}

@@ -41,6 +41,13 @@ impl Step {
     pub fn done(&self) -> bool {
         self.terminated || self.truncated
     }
+
+    /// The action was invalid (grid worlds): such a step earns no bonus, so its reward is exactly
+    /// [`Reward::INVALID`], which no valid step (−1 plus a bonus ≥ 0) or CartPole step (+1) gives.
+    /// One place for the rule, so the Python bindings need no flag of their own.
+    pub fn invalid(&self) -> bool {
+        self.reward == Reward::INVALID
+    }
 }
 
 /// The environment interface shared by every family.

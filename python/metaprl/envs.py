@@ -1,0 +1,112 @@
+"""The Gymnasium environments: one class over any spec string, and one per family.
+
+The Rust environment does all the work (rules, rewards, truncation at its step limit, the text
+rendering); this class adds Gymnasium's conventions: spaces, seeding, ``(obs, info)`` and the
+five-tuple, ``render_mode="ansi"``. ``info`` carries ``optimal_steps`` (the exact solver's
+optimum for the current episode) and ``invalid_action`` (the last action was invalid: −2 and the
+state unchanged).
+"""
+
+from __future__ import annotations
+
+import operator
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from metaprl import _native, spec
+from metaprl.seeding import draw_episode_seed
+
+RENDER_MODES = ["ansi"]
+
+
+def spaces_of(native: _native.Env) -> tuple[spaces.Box, spaces.Discrete]:
+    """Observation space (the declared bounds, float32) and action space of a native env."""
+    low, high = native.obs_bounds()
+    return spaces.Box(low, high, dtype=np.float32), spaces.Discrete(native.n_actions)
+
+
+def check_render_mode(render_mode: str | None) -> str | None:
+    if render_mode is not None and render_mode not in RENDER_MODES:
+        raise ValueError(f"render_mode {render_mode!r} is not supported: use None or 'ansi'")
+    return render_mode
+
+
+class MetaprlEnv(gym.Env[np.ndarray, np.int64]):
+    """A metaprl variant named by its spec string, e.g. ``MetaprlEnv("stacking:5:random")``."""
+
+    metadata = {"render_modes": RENDER_MODES, "render_fps": 4}
+
+    def __init__(self, spec: str, render_mode: str | None = None):
+        self._env = _native.Env(spec)
+        self.render_mode = check_render_mode(render_mode)
+        self.observation_space, self.action_space = spaces_of(self._env)
+        self._optimal: int | None = None
+
+    @property
+    def spec_string(self) -> str:
+        """The canonical spec string, as the CLI names the variant."""
+        return self._env.spec
+
+    @property
+    def max_episode_steps(self) -> int:
+        """Episodes are truncated after this many steps (by the environment itself)."""
+        return self._env.max_episode_steps
+
+    @property
+    def action_names(self) -> list[str]:
+        return self._env.action_names
+
+    @property
+    def feature_names(self) -> list[str]:
+        return self._env.feature_names
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        if options:
+            raise ValueError(f"metaprl environments take no reset options, got {sorted(options)}")
+        obs = self._env.reset(draw_episode_seed(self.np_random) if seed is None else seed)
+        self._optimal = self._env.optimal_steps()
+        return obs, self._info(False)
+
+    def step(self, action):
+        obs, reward, terminated, truncated, invalid = self._env.step(operator.index(action))
+        return obs, reward, terminated, truncated, self._info(invalid)
+
+    def _info(self, invalid: bool) -> dict[str, Any]:
+        if self._optimal is None:
+            return {"invalid_action": invalid}
+        return {"optimal_steps": self._optimal, "invalid_action": invalid}
+
+    def render(self) -> str | None:
+        return self._env.render() if self.render_mode == "ansi" else None
+
+    def optimal_plan(self) -> list[int]:
+        """An optimal action sequence from the current episode's start (the exact solver's)."""
+        plan = self._env.solve()
+        if plan is None:
+            raise ValueError(f"{self.spec_string} has no exact solver")
+        return plan
+
+
+class HanoiEnv(MetaprlEnv):
+    """``metaprl/Hanoi-v0``: Tower of Hanoi with ``discs`` discs (SPEC §1.1)."""
+
+    def __init__(self, discs: int = 3, goal: str | None = None, render_mode: str | None = None):
+        super().__init__(spec.hanoi(discs, goal), render_mode=render_mode)
+
+
+class StackingEnv(MetaprlEnv):
+    """``metaprl/Stacking-v0``: stack ``plates`` plates in descending size (SPEC §1.2)."""
+
+    def __init__(self, plates: int = 3, layout: str | None = None, render_mode: str | None = None):
+        super().__init__(spec.stacking(plates, layout), render_mode=render_mode)
+
+
+class HikingEnv(MetaprlEnv):
+    """``metaprl/Hiking-v0``: collect ``stars`` stars on the map (SPEC §1.3)."""
+
+    def __init__(self, stars: int = 3, layout: str | None = None, render_mode: str | None = None):
+        super().__init__(spec.hiking(stars, layout), render_mode=render_mode)

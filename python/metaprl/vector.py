@@ -1,0 +1,143 @@
+"""The native vector env: N Rust environments stepped in one call into shared numpy arrays.
+
+A drop-in for ``SyncVectorEnv`` over the single environments, and far faster (no Python per
+sub-environment step): same spaces, same ``NEXT_STEP`` autoreset (the step after an episode
+ends resets that slot, ignoring its action, with reward 0), same seeding (``reset(seed=s)``
+seeds slot i with ``s + i``; later episodes draw their seeds from each slot's generator, as a
+single environment does), same ``reset_mask`` option and the same batched ``info`` (each key
+with its ``_key`` mask). ``gymnasium.make_vec("metaprl/Hanoi-v0", num_envs=64)`` builds one.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from metaprl import _native, spec
+from metaprl.envs import RENDER_MODES, check_render_mode, spaces_of
+from metaprl.seeding import draw_episode_seed
+
+
+class MetaprlVectorEnv(VectorEnv):
+    """``num_envs`` copies of the variant ``spec``, e.g. ``MetaprlVectorEnv("hanoi:7", 64)``.
+
+    With ``copy=False`` the returned observations are the env's own buffer, overwritten by the
+    next call (as ``SyncVectorEnv(copy=False)``).
+    """
+
+    metadata = {"render_modes": RENDER_MODES, "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(self, spec: str, num_envs: int = 1, *, render_mode: str | None = None, copy: bool = True):
+        if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer):
+            raise TypeError(f"num_envs must be an integer, got {num_envs!r}")
+        self._native = _native.VecEnv(spec, int(num_envs))
+        probe = _native.Env(spec)
+        self.spec_string: str = probe.spec
+        self.num_envs = int(num_envs)
+        self.render_mode = check_render_mode(render_mode)
+        self.copy = copy
+        self.single_observation_space, self.single_action_space = spaces_of(probe)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self._has_optimum = probe.optimal_steps() is not None
+        self._rngs: list[np.random.Generator | None] = [None] * self.num_envs
+        self._seeds = np.zeros(self.num_envs, dtype=np.uint64)
+        self._pending = 0  # slots awaiting their autoreset
+        self._all = np.ones(self.num_envs, dtype=np.bool_)
+
+    def _slot_rng(self, i: int) -> np.random.Generator:
+        if self._rngs[i] is None:
+            self._rngs[i] = seeding.np_random()[0]
+        return self._rngs[i]
+
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed if isinstance(seed, int) else None)
+        options = dict(options or {})
+        mask = options.pop("reset_mask", None)
+        if options:
+            raise ValueError(f"metaprl environments take no reset options, got {sorted(options)}")
+        if seed is None or isinstance(seed, int):
+            seeds = [None if seed is None else seed + i for i in range(self.num_envs)]
+        else:
+            seeds = list(seed)
+        if len(seeds) != self.num_envs:
+            raise ValueError(f"{len(seeds)} seeds for {self.num_envs} environments")
+        if mask is not None:
+            mask = _check_mask(mask, self.num_envs)
+        for i, s in enumerate(seeds):
+            if mask is None or mask[i]:
+                if s is not None:
+                    self._rngs[i] = seeding.np_random(s)[0]
+                self._seeds[i] = s if s is not None else draw_episode_seed(self._slot_rng(i))
+        self._native.reset(self._seeds, mask)
+        self._pending = int(np.count_nonzero(self._native.autoreset))
+        return self._observations(), self._info(self._all if mask is None else mask)
+
+    def step(self, actions):
+        actions = np.asarray(actions)
+        if actions.dtype.kind not in "iu":
+            raise TypeError(f"actions must be integers, got dtype {actions.dtype}")
+        if self._pending:
+            for i in np.flatnonzero(self._native.autoreset):
+                self._seeds[i] = draw_episode_seed(self._slot_rng(i))
+        self._pending = self._native.step(actions.astype(np.int64, copy=False).reshape(-1), self._seeds)
+        n = self._native
+        return (
+            self._observations(),
+            n.rewards.copy(),
+            n.terminated.copy(),
+            n.truncated.copy(),
+            self._info(self._all),
+        )
+
+    def _observations(self) -> np.ndarray:
+        return self._native.obs.copy() if self.copy else self._native.obs
+
+    def _info(self, mask: np.ndarray) -> dict[str, Any]:
+        """Batched as ``SyncVectorEnv`` batches the single envs' info: zero where not ``mask``."""
+        info: dict[str, Any] = {}
+        if self._has_optimum:
+            info["optimal_steps"] = np.where(mask, self._native.optimal_steps, 0)
+            info["_optimal_steps"] = mask.copy()
+        info["invalid_action"] = self._native.invalid & mask
+        info["_invalid_action"] = mask.copy()
+        return info
+
+    def render(self) -> tuple[str, ...] | None:
+        if self.render_mode != "ansi":
+            return None
+        return tuple(self._native.render(i) for i in range(self.num_envs))
+
+
+def _check_mask(mask: Any, n: int) -> np.ndarray:
+    """``options["reset_mask"]`` as ``SyncVectorEnv`` accepts it: a bool array, one per slot, any set."""
+    if not isinstance(mask, np.ndarray) or mask.dtype != np.bool_ or mask.shape != (n,):
+        raise ValueError(f"options['reset_mask'] must be a numpy bool array of shape ({n},)")
+    if not mask.any():
+        raise ValueError("options['reset_mask'] must select at least one environment")
+    return mask
+
+
+class HanoiVectorEnv(MetaprlVectorEnv):
+    """``gymnasium.make_vec("metaprl/Hanoi-v0", num_envs=N, discs=…)``."""
+
+    def __init__(self, num_envs: int = 1, discs: int = 3, goal: str | None = None, **kwargs):
+        super().__init__(spec.hanoi(discs, goal), num_envs, **kwargs)
+
+
+class StackingVectorEnv(MetaprlVectorEnv):
+    """``gymnasium.make_vec("metaprl/Stacking-v0", num_envs=N, plates=…, layout=…)``."""
+
+    def __init__(self, num_envs: int = 1, plates: int = 3, layout: str | None = None, **kwargs):
+        super().__init__(spec.stacking(plates, layout), num_envs, **kwargs)
+
+
+class HikingVectorEnv(MetaprlVectorEnv):
+    """``gymnasium.make_vec("metaprl/Hiking-v0", num_envs=N, stars=…, layout=…)``."""
+
+    def __init__(self, num_envs: int = 1, stars: int = 3, layout: str | None = None, **kwargs):
+        super().__init__(spec.hiking(stars, layout), num_envs, **kwargs)

@@ -1,0 +1,108 @@
+//! One environment, stepped from Python: the object behind `metaprl.MetaprlEnv`.
+
+use numpy::PyArray1;
+use pyo3::exceptions::PyRuntimeError;
+use pyo3::prelude::*;
+
+use metaprl::env::{AnyEnv, Env as _, EnvSpec};
+
+use crate::{action_index, parse_spec};
+
+/// A variant's environment and its current observation.
+#[pyclass(module = "metaprl._native")]
+pub struct Env {
+    spec: EnvSpec,
+    env: AnyEnv,
+    obs: Vec<f32>,
+    /// `reset` has been called: the crate's environments must be reset before the first step.
+    started: bool,
+}
+
+#[pymethods]
+impl Env {
+    #[new]
+    fn new(spec: &str) -> PyResult<Self> {
+        let spec = parse_spec(spec)?;
+        let env = spec.make();
+        let obs = vec![0.0; env.obs_dim()];
+        Ok(Self {
+            spec,
+            env,
+            obs,
+            started: false,
+        })
+    }
+
+    /// The canonical spec string of the variant, e.g. `stacking:5:random`.
+    #[getter]
+    fn spec(&self) -> String {
+        self.spec.to_string()
+    }
+    #[getter]
+    fn family(&self) -> &'static str {
+        self.spec.family.name()
+    }
+    #[getter]
+    fn obs_dim(&self) -> usize {
+        self.env.obs_dim()
+    }
+    #[getter]
+    fn n_actions(&self) -> usize {
+        self.env.n_actions()
+    }
+    #[getter]
+    fn action_names(&self) -> Vec<&'static str> {
+        self.env.action_names().to_vec()
+    }
+    #[getter]
+    fn feature_names(&self) -> Vec<String> {
+        self.env.feature_names()
+    }
+    #[getter]
+    fn max_episode_steps(&self) -> u32 {
+        self.env.max_episode_steps()
+    }
+    #[getter]
+    fn elapsed_steps(&self) -> u32 {
+        self.env.elapsed_steps()
+    }
+
+    /// The declared (low, high) of every observation feature, as two arrays.
+    fn obs_bounds<'py>(&self, py: Python<'py>) -> (Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<f32>>) {
+        let (low, high): (Vec<f32>, Vec<f32>) = self.env.obs_bounds().into_iter().unzip();
+        (PyArray1::from_vec(py, low), PyArray1::from_vec(py, high))
+    }
+
+    /// Start an episode from `seed` (the CLI's `--seed`); returns a fresh observation array.
+    fn reset<'py>(&mut self, py: Python<'py>, seed: u64) -> Bound<'py, PyArray1<f32>> {
+        self.env.reset(seed, &mut self.obs);
+        self.started = true;
+        PyArray1::from_slice(py, &self.obs)
+    }
+
+    /// Apply `action`: (observation, reward, terminated, truncated, invalid action).
+    fn step<'py>(&mut self, py: Python<'py>, action: i64) -> PyResult<(Bound<'py, PyArray1<f32>>, f64, bool, bool, bool)> {
+        if !self.started {
+            return Err(PyRuntimeError::new_err("call reset() before step()"));
+        }
+        let action = action_index(action, self.env.n_actions())?;
+        let s = self.env.step(action, &mut self.obs);
+        let obs = PyArray1::from_slice(py, &self.obs);
+        Ok((obs, f64::from(s.reward), s.terminated, s.truncated, s.invalid()))
+    }
+
+    /// The optimal number of steps of the current episode (None for CartPole).
+    fn optimal_steps(&self) -> Option<u32> {
+        self.env.optimal_steps()
+    }
+
+    /// An optimal action sequence from the current episode's start (None for CartPole).
+    fn solve(&self) -> Option<Vec<usize>> {
+        self.env.solve()
+    }
+
+    /// The CLI's text picture of the current state.
+    fn render(&self) -> String {
+        self.env.render()
+    }
+}

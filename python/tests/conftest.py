@@ -1,0 +1,69 @@
+"""Shared fixtures: the `metaprl` CLI (the reference the bindings must agree with) and the
+variants every test runs over."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+from pathlib import Path
+
+import pytest
+
+import metaprl._native as native
+
+ROOT = Path(__file__).resolve().parents[2]
+
+# Layouts (Stacking, Hiking) and goals (Hanoi) to test, as the crate names them; None is the
+# family default. Names the crate's parser does not know yet are skipped, so adding one to the
+# crate is picked up here; the REQUIRED ones must parse.
+OPTIONS = {
+    "hanoi": [None, "any", "b"],
+    "stacking": [None, "fixed", "random", "route", "route-nested"],
+    "hiking": [None, "fixed", "random", "trail", "trail-nested"],
+}
+REQUIRED = {"hanoi": {None}, "stacking": {None, "fixed", "random"}, "hiking": {None, "fixed", "random"}}
+# The Gymnasium id and keyword names of each family.
+GYM = {
+    "hanoi": ("metaprl/Hanoi-v0", "discs", "goal"),
+    "stacking": ("metaprl/Stacking-v0", "plates", "layout"),
+    "hiking": ("metaprl/Hiking-v0", "stars", "layout"),
+}
+
+
+def family_options():
+    return [pytest.param(f, o, id=f"{f}-{o or 'default'}") for f, opts in OPTIONS.items() for o in opts]
+
+
+def spec_or_skip(family: str, size: int, option: str | None) -> str:
+    """The spec string, if the crate's parser takes it (else skip, unless it is required)."""
+    text = f"{family}:{size}" + ("" if option is None else f":{option}")
+    try:
+        return native.Env(text).spec
+    except ValueError as e:
+        if option in REQUIRED[family]:
+            raise
+        pytest.skip(f"the crate does not know {text!r} yet: {e}")
+
+
+def gym_kwargs(family: str, size: int, option: str | None) -> tuple[str, dict]:
+    env_id, size_kw, option_kw = GYM[family]
+    return env_id, {size_kw: size, option_kw: option}
+
+
+@pytest.fixture(scope="session")
+def cli():
+    """Run the CLI (`METAPRL_BIN`, or the workspace's release build) and return its stdout."""
+    binary = os.environ.get("METAPRL_BIN")
+    if binary is None:
+        subprocess.run(["cargo", "build", "--release", "--quiet", "--bin", "metaprl"], cwd=ROOT, check=True)
+        target = Path(os.environ.get("CARGO_TARGET_DIR", ROOT / "target"))
+        binary = str(target / "release" / "metaprl")
+
+    def run(*args: str) -> str:
+        done = subprocess.run([binary, *args], capture_output=True, text=True)
+        assert done.returncode == 0, f"metaprl {' '.join(args)} failed:\n{done.stderr}"
+        return done.stdout
+
+    run.json = lambda *args: json.loads(run(*args, "--json"))
+    return run
