@@ -81,7 +81,11 @@ impl Env {
     }
 
     /// Apply `action`: (observation, reward, terminated, truncated, invalid action).
-    fn step<'py>(&mut self, py: Python<'py>, action: i64) -> PyResult<(Bound<'py, PyArray1<f32>>, f64, bool, bool, bool)> {
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        action: i64,
+    ) -> PyResult<(Bound<'py, PyArray1<f32>>, f64, bool, bool, bool)> {
         if !self.started {
             return Err(PyRuntimeError::new_err("call reset() before step()"));
         }

@@ -37,8 +37,10 @@ pub(crate) fn parse_spec(text: &str) -> PyResult<EnvSpec> {
 
 /// `action` as an index into `n_actions` actions, or a `ValueError` naming the valid range.
 pub(crate) fn action_index(action: i64, n_actions: usize) -> PyResult<usize> {
-    usize::try_from(action)
-        .ok()
-        .filter(|&a| a < n_actions)
-        .ok_or_else(|| value_error(format!("action {action} is out of range: actions are 0 to {}", n_actions - 1)))
+    usize::try_from(action).ok().filter(|&a| a < n_actions).ok_or_else(|| {
+        value_error(format!(
+            "action {action} is out of range: actions are 0 to {}",
+            n_actions - 1
+        ))
+    })
 }

@@ -127,7 +127,9 @@ impl Policy {
         }
         let specs = parse_variants(env.unwrap_or(&self.meta.env)).map_err(value_error)?;
         for spec in &specs {
-            self.meta.check_env(spec, &self.dir).map_err(|e| value_error(format!("{e:#}")))?;
+            self.meta
+                .check_env(spec, &self.dir)
+                .map_err(|e| value_error(format!("{e:#}")))?;
         }
         let mut actor = self.actor();
         let results: Vec<_> = specs

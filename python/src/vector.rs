@@ -56,7 +56,15 @@ impl Slots<'_> {
     fn reset(&mut self, i: usize, env: &mut AnyEnv, seed: u64) {
         let d = env.obs_dim();
         env.reset(seed, &mut self.obs[i * d..(i + 1) * d]);
-        self.record(i, Step { reward: 0.0, terminated: false, truncated: false }, false);
+        self.record(
+            i,
+            Step {
+                reward: 0.0,
+                terminated: false,
+                truncated: false,
+            },
+            false,
+        );
         self.optimal[i] = env.optimal_steps().map_or(-1, i64::from);
     }
 
@@ -93,7 +101,10 @@ impl VecEnv {
 
     fn check_len(&self, what: &str, len: usize) -> PyResult<()> {
         if len != self.envs.len() {
-            return Err(value_error(format!("{what}: expected {} values, got {len}", self.envs.len())));
+            return Err(value_error(format!(
+                "{what}: expected {} values, got {len}",
+                self.envs.len()
+            )));
         }
         Ok(())
     }
@@ -127,7 +138,12 @@ impl VecEnv {
 
     /// Reset the slots where `mask` is true (every slot without a mask), slot i from `seeds[i]`.
     #[pyo3(signature = (seeds, mask = None))]
-    fn reset(&mut self, py: Python<'_>, seeds: PyReadonlyArray1<u64>, mask: Option<PyReadonlyArray1<bool>>) -> PyResult<()> {
+    fn reset(
+        &mut self,
+        py: Python<'_>,
+        seeds: PyReadonlyArray1<u64>,
+        mask: Option<PyReadonlyArray1<bool>>,
+    ) -> PyResult<()> {
         let seeds = seeds.as_slice().map_err(value_error)?;
         self.check_len("seeds", seeds.len())?;
         let mask = mask.as_ref().map(|m| m.as_slice().map_err(value_error)).transpose()?;
@@ -145,7 +161,12 @@ impl VecEnv {
 
     /// One step of every slot: slots flagged in `autoreset` restart from `seeds[i]` (their action
     /// is ignored), the others apply `actions[i]`. Returns how many slots now await a reset.
-    fn step(&mut self, py: Python<'_>, actions: PyReadonlyArray1<i64>, seeds: PyReadonlyArray1<u64>) -> PyResult<usize> {
+    fn step(
+        &mut self,
+        py: Python<'_>,
+        actions: PyReadonlyArray1<i64>,
+        seeds: PyReadonlyArray1<u64>,
+    ) -> PyResult<usize> {
         let actions = actions.as_slice().map_err(value_error)?;
         let seeds = seeds.as_slice().map_err(value_error)?;
         self.check_len("actions", actions.len())?;

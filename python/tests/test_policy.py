@@ -9,10 +9,11 @@ import pytest
 
 import metaprl
 
-# Tiny runs: seconds each. The GRU program has a recurrent state to carry.
+# Tiny runs: seconds each. The GRU run searches depths 1-2 from a uniform prior and extracts a
+# depth-2 program (v = 0.49, 0.51 with this seed): one GRU condition, so a recurrent state to carry.
 RUNS = {
     "ppo": ["--env", "hanoi:2"],
-    "prl-gru": ["--method", "prl", "--cells", "gru", "--env", "hanoi:2"],
+    "prl-gru": ["--method", "prl", "--cells", "gru", "--graph-depth", "3", "--uniform-depth-prior", "true", "--env", "hanoi:2"],
 }
 
 
@@ -81,7 +82,8 @@ def test_recurrent_state_is_explicit(run_dir):
     if policy.method == "ppo":
         assert h0.shape == h1.shape == (0,)
     else:
-        assert h0.shape == h1.shape and h0.size > 0 and not np.array_equal(h0, h1)
+        assert h0.size > 0, "the GRU run extracted a program without conditions: change its RUNS settings"
+        assert h0.shape == h1.shape and not np.array_equal(h0, h1)
         with pytest.raises(ValueError, match="recurrent state has"):
             policy.act(obs, np.zeros(h0.size + 1, dtype=np.float32))
 

@@ -68,7 +68,10 @@ mod tests {
         let mut clock = EpisodeClock::new(10);
         assert!(clock.invalid().invalid());
         for bonus in [0.0, Reward::SUBGOAL, Reward::COMPLETION] {
-            assert!(!clock.moved(bonus, bonus == Reward::COMPLETION).invalid(), "bonus {bonus}");
+            assert!(
+                !clock.moved(bonus, bonus == Reward::COMPLETION).invalid(),
+                "bonus {bonus}"
+            );
         }
     }
 }
