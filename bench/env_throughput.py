@@ -10,7 +10,8 @@
 
 Needs `pip install ./python` (gymnasium, numpy). Actions are drawn before timing, identical for
 every implementation; each measurement runs for --seconds and the table shows the median over
---repeats rounds (each round measures every implementation once, in turn), with the min and max.
+--repeats rounds (each round measures every implementation once, in turn), with the min and max;
+"vs sync" is the median over the rounds of each round's ratio to SyncVectorEnv over metaprl's env.
 """
 
 from __future__ import annotations
@@ -73,11 +74,11 @@ def main():
         for _ in range(args.repeats):
             for name, env in envs.items():
                 rates[name].append(steps_per_second(env, actions, args.seconds))
-        sync = statistics.median(rates["sync"])
         for name, r in rates.items():
-            med = statistics.median(r)
-            print(f"{n:>5} {name:<12} {med:>12,.0f} {min(r):>12,.0f} {max(r):>12,.0f} {med / sync:>8.1f}x")
-
+            # Each round's ratio to that round's sync figure: the machine's load drifts less
+            # within a round than across rounds.
+            ratio = statistics.median(x / y for x, y in zip(r, rates["sync"]))
+            print(f"{n:>5} {name:<12} {statistics.median(r):>12,.0f} {min(r):>12,.0f} {max(r):>12,.0f} {ratio:>8.1f}x")
 
 if __name__ == "__main__":
     main()

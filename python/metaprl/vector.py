@@ -73,39 +73,32 @@ class MetaprlVectorEnv(VectorEnv):
                 if s is not None:
                     self._rngs[i] = seeding.np_random(s)[0]
                 self._seeds[i] = s if s is not None else draw_episode_seed(self._slot_rng(i))
-        self._native.reset(self._seeds, mask)
-        self._pending = int(np.count_nonzero(self._native.autoreset))
-        return self._observations(), self._info(self._all if mask is None else mask)
+        *_, optimal, invalid = self._native.reset(self._seeds, mask)
+        self._pending = len(self._native.autoreset_slots())
+        if mask is None:
+            return self._observations(), self._info(optimal, invalid, self._all.copy())
+        return self._observations(), self._info(np.where(mask, optimal, 0), invalid & mask, mask.copy())
 
     def step(self, actions):
         actions = np.asarray(actions)
-        if actions.dtype.kind not in "iu":
-            raise TypeError(f"actions must be integers, got dtype {actions.dtype}")
+        if actions.dtype != np.int64:  # the Rust side takes int64 (what action_space.sample() gives)
+            if actions.dtype.kind not in "iu":
+                raise TypeError(f"actions must be integers, got dtype {actions.dtype}")
+            actions = actions.astype(np.int64)
         if self._pending:
-            for i in np.flatnonzero(self._native.autoreset):
+            for i in self._native.autoreset_slots():
                 self._seeds[i] = draw_episode_seed(self._slot_rng(i))
-        self._pending = self._native.step(actions.astype(np.int64, copy=False).reshape(-1), self._seeds)
-        n = self._native
-        return (
-            self._observations(),
-            n.rewards.copy(),
-            n.terminated.copy(),
-            n.truncated.copy(),
-            self._info(self._all),
-        )
+        (rewards, terminated, truncated, optimal, invalid), self._pending = self._native.step(actions, self._seeds)
+        return self._observations(), rewards, terminated, truncated, self._info(optimal, invalid, self._all.copy())
 
     def _observations(self) -> np.ndarray:
         return self._native.obs.copy() if self.copy else self._native.obs
 
-    def _info(self, mask: np.ndarray) -> dict[str, Any]:
-        """Batched as ``SyncVectorEnv`` batches the single envs' info: zero where not ``mask``."""
-        info: dict[str, Any] = {}
-        if self._has_optimum:
-            info["optimal_steps"] = np.where(mask, self._native.optimal_steps, 0)
-            info["_optimal_steps"] = mask.copy()
-        info["invalid_action"] = self._native.invalid & mask
-        info["_invalid_action"] = mask.copy()
-        return info
+    def _info(self, optimal: np.ndarray, invalid: np.ndarray, mask: np.ndarray) -> dict[str, Any]:
+        """Batched as ``SyncVectorEnv`` batches the single envs' info (each key with its mask)."""
+        if not self._has_optimum:
+            return {"invalid_action": invalid, "_invalid_action": mask}
+        return {"optimal_steps": optimal, "_optimal_steps": mask, "invalid_action": invalid, "_invalid_action": mask.copy()}
 
     def render(self) -> tuple[str, ...] | None:
         if self.render_mode != "ansi":

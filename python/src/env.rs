@@ -8,6 +8,9 @@ use metaprl::env::{AnyEnv, Env as _, EnvSpec};
 
 use crate::{action_index, parse_spec};
 
+/// What `step` returns: (observation, reward, terminated, truncated, invalid action).
+type StepResult<'py> = (Bound<'py, PyArray1<f32>>, f64, bool, bool, bool);
+
 /// A variant's environment and its current observation.
 #[pyclass(module = "metaprl._native")]
 pub struct Env {
@@ -81,11 +84,7 @@ impl Env {
     }
 
     /// Apply `action`: (observation, reward, terminated, truncated, invalid action).
-    fn step<'py>(
-        &mut self,
-        py: Python<'py>,
-        action: i64,
-    ) -> PyResult<(Bound<'py, PyArray1<f32>>, f64, bool, bool, bool)> {
+    fn step<'py>(&mut self, py: Python<'py>, action: i64) -> PyResult<StepResult<'py>> {
         if !self.started {
             return Err(PyRuntimeError::new_err("call reset() before step()"));
         }

@@ -19,6 +19,9 @@ use metaprl::policy::{Actor, argmax};
 
 use crate::value_error;
 
+/// What `act` returns: (greedy action, action probabilities, next recurrent state).
+type Acted<'py> = (usize, Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<f32>>);
+
 /// The loaded actor (its critic is not needed to act).
 #[pyclass(module = "metaprl._native")]
 pub struct Policy {
@@ -72,13 +75,12 @@ impl Policy {
     /// Act on `obs` from recurrent `state` (the initial state if None): the greedy action (the
     /// crate's `argmax`, as `metaprl eval` acts), the action probabilities and the next state.
     #[pyo3(signature = (obs, state = None))]
-    #[allow(clippy::type_complexity)]
     fn act<'py>(
         &self,
         py: Python<'py>,
         obs: PyReadonlyArray1<f32>,
         state: Option<PyReadonlyArray1<f32>>,
-    ) -> PyResult<(usize, Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<f32>>)> {
+    ) -> PyResult<Acted<'py>> {
         let obs = obs.as_slice().map_err(value_error)?;
         if obs.len() != self.meta.obs_dim {
             return Err(value_error(format!(

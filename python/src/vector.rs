@@ -1,5 +1,5 @@
-//! N environments stepped in one call, writing into numpy arrays: the engine of
-//! `metaprl.MetaprlVectorEnv`.
+//! N environments stepped in one call, writing their observations into one numpy buffer: the
+//! engine of `metaprl.MetaprlVectorEnv`.
 //!
 //! Gymnasium 1.x vector envs autoreset in the *next* step (`AutoresetMode.NEXT_STEP`): the step
 //! that ends an episode returns its final observation, and the following `step` call resets that
@@ -15,90 +15,34 @@ use metaprl::env::{AnyEnv, Env as _, Step};
 
 use crate::{action_index, parse_spec, value_error};
 
-/// The slots' environments and the arrays Python reads after every call (shared, not copied).
+/// What one call reports per slot besides the observations (fresh arrays, as `SyncVectorEnv`
+/// returns): rewards (float64), terminated, truncated, optimal steps of the current episode
+/// (−1 where the family has no solver), invalid action.
+type Outcome<'py> = (
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<bool>>,
+    Bound<'py, PyArray1<bool>>,
+    Bound<'py, PyArray1<i64>>,
+    Bound<'py, PyArray1<bool>>,
+);
+
+/// The slots' environments, the shared observation buffer and the last call's outcome.
 #[pyclass(module = "metaprl._native")]
 pub struct VecEnv {
     envs: Vec<AnyEnv>,
-    /// `[n, obs_dim]` float32.
+    /// `[n, obs_dim]` float32, written in place by every call (read it, or copy it, in Python).
     #[pyo3(get)]
     obs: Py<PyArray2<f32>>,
-    /// float64, as `SyncVectorEnv` returns rewards.
-    #[pyo3(get)]
-    rewards: Py<PyArray1<f64>>,
-    #[pyo3(get)]
-    terminated: Py<PyArray1<bool>>,
-    #[pyo3(get)]
-    truncated: Py<PyArray1<bool>>,
-    /// The last action of the slot was invalid.
-    #[pyo3(get)]
-    invalid: Py<PyArray1<bool>>,
-    /// The optimum of each slot's current episode (−1 where the family has no solver).
-    #[pyo3(get)]
-    optimal_steps: Py<PyArray1<i64>>,
+    rewards: Vec<f64>,
+    terminated: Vec<bool>,
+    truncated: Vec<bool>,
+    optimal: Vec<i64>,
+    invalid: Vec<bool>,
     /// Slots whose episode ended: their next `step` resets them.
-    #[pyo3(get)]
-    autoreset: Py<PyArray1<bool>>,
-}
-
-/// Mutable views of one call's arrays.
-struct Slots<'a> {
-    obs: &'a mut [f32],
-    rewards: &'a mut [f64],
-    terminated: &'a mut [bool],
-    truncated: &'a mut [bool],
-    invalid: &'a mut [bool],
-    optimal: &'a mut [i64],
-    autoreset: &'a mut [bool],
-}
-
-impl Slots<'_> {
-    /// Start slot `i`'s next episode from `seed`: reward 0, no flags, the new optimum.
-    fn reset(&mut self, i: usize, env: &mut AnyEnv, seed: u64) {
-        let d = env.obs_dim();
-        env.reset(seed, &mut self.obs[i * d..(i + 1) * d]);
-        self.record(
-            i,
-            Step {
-                reward: 0.0,
-                terminated: false,
-                truncated: false,
-            },
-            false,
-        );
-        self.optimal[i] = env.optimal_steps().map_or(-1, i64::from);
-    }
-
-    fn record(&mut self, i: usize, s: Step, invalid: bool) {
-        self.rewards[i] = f64::from(s.reward);
-        self.terminated[i] = s.terminated;
-        self.truncated[i] = s.truncated;
-        self.invalid[i] = invalid;
-        self.autoreset[i] = s.done();
-    }
+    autoreset: Vec<bool>,
 }
 
 impl VecEnv {
-    /// Borrow every output array mutably for the length of `f`.
-    fn with_slots<R>(&mut self, py: Python<'_>, f: impl FnOnce(&mut [AnyEnv], Slots<'_>) -> R) -> PyResult<R> {
-        let mut obs = self.obs.bind(py).readwrite();
-        let mut rewards = self.rewards.bind(py).readwrite();
-        let mut terminated = self.terminated.bind(py).readwrite();
-        let mut truncated = self.truncated.bind(py).readwrite();
-        let mut invalid = self.invalid.bind(py).readwrite();
-        let mut optimal = self.optimal_steps.bind(py).readwrite();
-        let mut autoreset = self.autoreset.bind(py).readwrite();
-        let slots = Slots {
-            obs: obs.as_slice_mut().map_err(value_error)?,
-            rewards: rewards.as_slice_mut().map_err(value_error)?,
-            terminated: terminated.as_slice_mut().map_err(value_error)?,
-            truncated: truncated.as_slice_mut().map_err(value_error)?,
-            invalid: invalid.as_slice_mut().map_err(value_error)?,
-            optimal: optimal.as_slice_mut().map_err(value_error)?,
-            autoreset: autoreset.as_slice_mut().map_err(value_error)?,
-        };
-        Ok(f(&mut self.envs, slots))
-    }
-
     fn check_len(&self, what: &str, len: usize) -> PyResult<()> {
         if len != self.envs.len() {
             return Err(value_error(format!(
@@ -107,6 +51,38 @@ impl VecEnv {
             )));
         }
         Ok(())
+    }
+
+    fn record(&mut self, i: usize, s: Step) {
+        self.rewards[i] = f64::from(s.reward);
+        self.terminated[i] = s.terminated;
+        self.truncated[i] = s.truncated;
+        self.invalid[i] = s.invalid();
+        self.autoreset[i] = s.done();
+    }
+
+    /// Start slot `i`'s next episode from `seed`, writing its first observation into `obs`:
+    /// reward 0, no flags, the new episode's optimum.
+    fn reset_slot(&mut self, i: usize, seed: u64, obs: &mut [f32]) {
+        let env = &mut self.envs[i];
+        env.reset(seed, obs);
+        self.optimal[i] = env.optimal_steps().map_or(-1, i64::from);
+        let start = Step {
+            reward: 0.0,
+            terminated: false,
+            truncated: false,
+        };
+        self.record(i, start);
+    }
+
+    fn outcome<'py>(&self, py: Python<'py>) -> Outcome<'py> {
+        (
+            PyArray1::from_slice(py, &self.rewards),
+            PyArray1::from_slice(py, &self.terminated),
+            PyArray1::from_slice(py, &self.truncated),
+            PyArray1::from_slice(py, &self.optimal),
+            PyArray1::from_slice(py, &self.invalid),
+        )
     }
 }
 
@@ -122,12 +98,12 @@ impl VecEnv {
         Ok(Self {
             envs: vec![env; n],
             obs: PyArray2::zeros(py, [n, d], false).unbind(),
-            rewards: PyArray1::zeros(py, n, false).unbind(),
-            terminated: PyArray1::zeros(py, n, false).unbind(),
-            truncated: PyArray1::zeros(py, n, false).unbind(),
-            invalid: PyArray1::zeros(py, n, false).unbind(),
-            optimal_steps: PyArray1::zeros(py, n, false).unbind(),
-            autoreset: PyArray1::zeros(py, n, false).unbind(),
+            rewards: vec![0.0; n],
+            terminated: vec![false; n],
+            truncated: vec![false; n],
+            optimal: vec![0; n],
+            invalid: vec![false; n],
+            autoreset: vec![false; n],
         })
     }
 
@@ -136,37 +112,46 @@ impl VecEnv {
         self.envs.len()
     }
 
+    /// The slots whose next `step` resets them (their episode just ended).
+    fn autoreset_slots(&self) -> Vec<usize> {
+        (0..self.envs.len()).filter(|&i| self.autoreset[i]).collect()
+    }
+
     /// Reset the slots where `mask` is true (every slot without a mask), slot i from `seeds[i]`.
     #[pyo3(signature = (seeds, mask = None))]
-    fn reset(
+    fn reset<'py>(
         &mut self,
-        py: Python<'_>,
+        py: Python<'py>,
         seeds: PyReadonlyArray1<u64>,
         mask: Option<PyReadonlyArray1<bool>>,
-    ) -> PyResult<()> {
+    ) -> PyResult<Outcome<'py>> {
         let seeds = seeds.as_slice().map_err(value_error)?;
         self.check_len("seeds", seeds.len())?;
         let mask = mask.as_ref().map(|m| m.as_slice().map_err(value_error)).transpose()?;
         if let Some(m) = mask {
             self.check_len("reset_mask", m.len())?;
         }
-        self.with_slots(py, |envs, mut slots| {
-            for (i, (env, &seed)) in envs.iter_mut().zip(seeds).enumerate() {
-                if mask.is_none_or(|m| m[i]) {
-                    slots.reset(i, env, seed);
-                }
+        let obs = self.obs.clone_ref(py);
+        let mut obs = obs.bind(py).readwrite();
+        let obs = obs.as_slice_mut().map_err(value_error)?;
+        let d = self.envs[0].obs_dim();
+        for (i, (slot, &seed)) in obs.chunks_exact_mut(d).zip(seeds).enumerate() {
+            if mask.is_none_or(|m| m[i]) {
+                self.reset_slot(i, seed, slot);
             }
-        })
+        }
+        Ok(self.outcome(py))
     }
 
-    /// One step of every slot: slots flagged in `autoreset` restart from `seeds[i]` (their action
-    /// is ignored), the others apply `actions[i]`. Returns how many slots now await a reset.
-    fn step(
+    /// One step of every slot: slots whose episode ended restart from `seeds[i]` (their action
+    /// is ignored), the others apply `actions[i]`. Returns the outcome and how many slots now
+    /// await a reset.
+    fn step<'py>(
         &mut self,
-        py: Python<'_>,
+        py: Python<'py>,
         actions: PyReadonlyArray1<i64>,
         seeds: PyReadonlyArray1<u64>,
-    ) -> PyResult<usize> {
+    ) -> PyResult<(Outcome<'py>, usize)> {
         let actions = actions.as_slice().map_err(value_error)?;
         let seeds = seeds.as_slice().map_err(value_error)?;
         self.check_len("actions", actions.len())?;
@@ -176,20 +161,21 @@ impl VecEnv {
         for &a in actions {
             action_index(a, n_actions)?;
         }
-        self.with_slots(py, |envs, mut slots| {
-            let d = envs[0].obs_dim();
-            let mut pending = 0;
-            for (i, ((env, &action), &seed)) in envs.iter_mut().zip(actions).zip(seeds).enumerate() {
-                if slots.autoreset[i] {
-                    slots.reset(i, env, seed);
-                } else {
-                    let s = env.step(action as usize, &mut slots.obs[i * d..(i + 1) * d]);
-                    slots.record(i, s, s.invalid());
-                    pending += usize::from(s.done());
-                }
+        let obs = self.obs.clone_ref(py);
+        let mut obs = obs.bind(py).readwrite();
+        let obs = obs.as_slice_mut().map_err(value_error)?;
+        let d = self.envs[0].obs_dim();
+        let mut pending = 0;
+        for (i, ((slot, &action), &seed)) in obs.chunks_exact_mut(d).zip(actions).zip(seeds).enumerate() {
+            if self.autoreset[i] {
+                self.reset_slot(i, seed, slot);
+            } else {
+                let s = self.envs[i].step(action as usize, slot);
+                self.record(i, s);
+                pending += usize::from(s.done());
             }
-            pending
-        })
+        }
+        Ok((self.outcome(py), pending))
     }
 
     /// The text picture of slot `i`.
