@@ -28,10 +28,17 @@ def spaces_of(native: _native.Env) -> tuple[spaces.Box, spaces.Discrete]:
     return spaces.Box(low, high, dtype=np.float32), spaces.Discrete(native.n_actions)
 
 
-def check_render_mode(render_mode: str | None) -> str | None:
-    if render_mode is not None and render_mode not in RENDER_MODES:
-        raise ValueError(f"render_mode {render_mode!r} is not supported: use None or 'ansi'")
-    return render_mode
+def render_text(render_mode: str | None, picture):
+    """What ``render()`` returns: the text picture for "ansi", None without a render mode.
+
+    Other modes are accepted at construction (``gymnasium.make`` warns about them, and
+    Stable-Baselines3's ``make_vec_env`` asks for "rgb_array" by default) but cannot render.
+    """
+    if render_mode is None:
+        return None
+    if render_mode != "ansi":
+        raise ValueError(f"render_mode {render_mode!r} is not supported: metaprl environments render 'ansi' text")
+    return picture()
 
 
 class MetaprlEnv(gym.Env[np.ndarray, np.int64]):
@@ -41,7 +48,7 @@ class MetaprlEnv(gym.Env[np.ndarray, np.int64]):
 
     def __init__(self, spec: str, render_mode: str | None = None):
         self._env = _native.Env(spec)
-        self.render_mode = check_render_mode(render_mode)
+        self.render_mode = render_mode
         self.observation_space, self.action_space = spaces_of(self._env)
         self._optimal: int | None = None
 
@@ -81,7 +88,7 @@ class MetaprlEnv(gym.Env[np.ndarray, np.int64]):
         return {"optimal_steps": self._optimal, "invalid_action": invalid}
 
     def render(self) -> str | None:
-        return self._env.render() if self.render_mode == "ansi" else None
+        return render_text(self.render_mode, self._env.render)
 
     def optimal_plan(self) -> list[int]:
         """An optimal action sequence from the current episode's start (the exact solver's)."""

@@ -18,7 +18,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from metaprl import _native, spec
-from metaprl.envs import RENDER_MODES, check_render_mode, spaces_of
+from metaprl.envs import RENDER_MODES, render_text, spaces_of
 from metaprl.seeding import draw_episode_seed
 
 
@@ -38,7 +38,7 @@ class MetaprlVectorEnv(VectorEnv):
         probe = _native.Env(spec)
         self.spec_string: str = probe.spec
         self.num_envs = int(num_envs)
-        self.render_mode = check_render_mode(render_mode)
+        self.render_mode = render_mode
         self.copy = copy
         self.single_observation_space, self.single_action_space = spaces_of(probe)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
@@ -101,9 +101,7 @@ class MetaprlVectorEnv(VectorEnv):
         return {"optimal_steps": optimal, "_optimal_steps": mask, "invalid_action": invalid, "_invalid_action": mask.copy()}
 
     def render(self) -> tuple[str, ...] | None:
-        if self.render_mode != "ansi":
-            return None
-        return tuple(self._native.render(i) for i in range(self.num_envs))
+        return render_text(self.render_mode, lambda: tuple(self._native.render(i) for i in range(self.num_envs)))
 
 
 def _check_mask(mask: Any, n: int) -> np.ndarray:

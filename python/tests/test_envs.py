@@ -123,5 +123,8 @@ def test_bad_actions_and_calls_raise_clear_errors():
         env.reset(options={"discs": 4})
     with pytest.raises(TypeError, match="must be an integer"):
         metaprl.HanoiEnv(discs="3")
-    with pytest.raises(ValueError, match="render_mode 'human'"):
-        metaprl.HanoiEnv(render_mode="human")
+    # Other render modes are accepted (Stable-Baselines3 asks for "rgb_array") but cannot render.
+    env = metaprl.HanoiEnv(render_mode="rgb_array")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="render_mode 'rgb_array' is not supported"):
+        env.render()
