@@ -37,7 +37,9 @@ def main():
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
 
-    train_env = make_vec_env("metaprl/Hanoi-v0", n_envs=8, seed=args.seed, env_kwargs={"discs": args.discs})
+    # render_mode=None: make_vec_env would ask for "rgb_array", which a text environment lacks.
+    env_kwargs = {"discs": args.discs, "render_mode": None}
+    train_env = make_vec_env("metaprl/Hanoi-v0", n_envs=8, seed=args.seed, env_kwargs=env_kwargs)
     model = PPO("MlpPolicy", train_env, seed=args.seed, device="cpu", verbose=0)
     model.learn(total_timesteps=args.steps)
 

@@ -34,6 +34,8 @@ class MetaprlVectorEnv(VectorEnv):
     def __init__(self, spec: str, num_envs: int = 1, *, render_mode: str | None = None, copy: bool = True):
         if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer):
             raise TypeError(f"num_envs must be an integer, got {num_envs!r}")
+        if num_envs < 1:
+            raise ValueError(f"a vector env needs at least one environment, got num_envs={num_envs}")
         self._native = _native.VecEnv(spec, int(num_envs))
         probe = _native.Env(spec)
         self.spec_string: str = probe.spec

@@ -9,6 +9,7 @@
 //! so the native vector env and `SyncVectorEnv` over single envs agree step for step.
 
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1};
+use pyo3::exceptions::PyRuntimeError;
 use pyo3::prelude::*;
 
 use metaprl::env::{AnyEnv, Env as _, Step};
@@ -40,6 +41,8 @@ pub struct VecEnv {
     invalid: Vec<bool>,
     /// Slots whose episode ended: their next `step` resets them.
     autoreset: Vec<bool>,
+    /// `reset` has been called (every slot, as the first reset must be).
+    started: bool,
 }
 
 impl VecEnv {
@@ -104,6 +107,7 @@ impl VecEnv {
             optimal: vec![0; n],
             invalid: vec![false; n],
             autoreset: vec![false; n],
+            started: false,
         })
     }
 
@@ -130,7 +134,13 @@ impl VecEnv {
         let mask = mask.as_ref().map(|m| m.as_slice().map_err(value_error)).transpose()?;
         if let Some(m) = mask {
             self.check_len("reset_mask", m.len())?;
+            if !self.started {
+                return Err(PyRuntimeError::new_err(
+                    "the first reset() resets every environment: no reset_mask",
+                ));
+            }
         }
+        self.started = true;
         let obs = self.obs.clone_ref(py);
         let mut obs = obs.bind(py).readwrite();
         let obs = obs.as_slice_mut().map_err(value_error)?;
@@ -152,6 +162,9 @@ impl VecEnv {
         actions: PyReadonlyArray1<i64>,
         seeds: PyReadonlyArray1<u64>,
     ) -> PyResult<(Outcome<'py>, usize)> {
+        if !self.started {
+            return Err(PyRuntimeError::new_err("call reset() before step()"));
+        }
         let actions = actions.as_slice().map_err(value_error)?;
         let seeds = seeds.as_slice().map_err(value_error)?;
         self.check_len("actions", actions.len())?;

@@ -98,6 +98,8 @@ def test_observations_are_copies_unless_copy_is_false():
 
 def test_vector_env_rejects_bad_input_without_stepping():
     env = metaprl.StackingVectorEnv(num_envs=2, plates=2)
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(np.array([0, 0]))
     obs, _ = env.reset(seed=0)
     with pytest.raises(ValueError, match="action 5 is out of range"):
         env.step(np.array([0, 5]))
@@ -109,6 +111,8 @@ def test_vector_env_rejects_bad_input_without_stepping():
     np.testing.assert_array_equal(after[:, :-2], obs[:, :-2])  # only the gripper moved
     with pytest.raises(ValueError, match="at least one environment"):
         metaprl.MetaprlVectorEnv("hanoi:3", 0)
+    with pytest.raises(ValueError, match="at least one environment"):
+        metaprl.MetaprlVectorEnv("hanoi:3", -1)
     with pytest.raises(ValueError, match="stacking has 1 to 8 plates"):
         metaprl.MetaprlVectorEnv("stacking:0", 2)
 
