@@ -3,7 +3,8 @@
 
   native      metaprl's vector env (gymnasium.make_vec, vector_entry_point): one Rust call a step
   sync        Gymnasium's SyncVectorEnv over metaprl's single env (gymnasium.make_vec, sync)
-  sync-python SyncVectorEnv over a pure-Python Hanoi (bench/py_hanoi.py), what it replaces
+  sync-python SyncVectorEnv over a pure-Python Hanoi (bench/py_hanoi.py), what it replaces, made
+              the same way (gymnasium.make_vec, sync) and giving the same info
 
     python bench/env_throughput.py                         # hanoi:7, 64 envs, 5 repeats
     python bench/env_throughput.py --discs 4 --envs 1 8 64 --repeats 3
@@ -31,12 +32,17 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from py_hanoi import Hanoi  # noqa: E402
 
 
+# The pure-Python baseline goes through the same gym.make path (and wrappers) as metaprl's env.
+PY_HANOI = "bench/PyHanoi-v0"
+gym.register(id=PY_HANOI, entry_point=Hanoi)
+
+
 def implementations(discs: int, n: int):
     """name -> a constructor of a reset vector env over Hanoi with `discs` discs."""
     return {
         "native": lambda: gym.make_vec("metaprl/Hanoi-v0", num_envs=n, vectorization_mode="vector_entry_point", discs=discs),
         "sync": lambda: gym.make_vec("metaprl/Hanoi-v0", num_envs=n, vectorization_mode="sync", discs=discs),
-        "sync-python": lambda: gym.vector.SyncVectorEnv([lambda: Hanoi(discs) for _ in range(n)]),
+        "sync-python": lambda: gym.make_vec(PY_HANOI, num_envs=n, vectorization_mode="sync", n=discs),
     }
 
 

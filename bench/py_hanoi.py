@@ -18,6 +18,7 @@ class Hanoi(gym.Env):
     Observation, per peg A, B, C: count/n, top/n, bottom/n; an empty peg reads (0, 2.0, 0).
     Reward: -1 per step, -2 for an invalid move (state unchanged); +10 the first time each sub-goal
     is reached; +100 on completion (terminated). Truncated at max(500, 2 (2^n - 1)) steps.
+    Info: optimal_steps (2^n - 1) and invalid_action, as metaprl/Hanoi-v0.
     """
 
     metadata = {"render_modes": []}
@@ -49,7 +50,7 @@ class Hanoi(gym.Env):
         self.pegs = [list(range(self.n, 0, -1)), [], []]
         self.t = 0
         self.sub1 = self.sub2 = False
-        return self._obs(), {}
+        return self._obs(), self._info(False)
 
     def step(self, action):
         self.t += 1
@@ -75,4 +76,8 @@ class Hanoi(gym.Env):
                     self.sub2 = True
                     reward += 10.0
         truncated = not terminated and self.t >= self.max_steps
-        return self._obs(), reward, terminated, truncated, {}
+        return self._obs(), reward, terminated, truncated, self._info(reward == -2.0)
+
+    def _info(self, invalid):
+        """The info metaprl's environments give, so both cost SyncVectorEnv the same to batch."""
+        return {"optimal_steps": 2**self.n - 1, "invalid_action": invalid}
