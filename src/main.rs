@@ -14,9 +14,7 @@ use std::process::ExitCode;
 use std::path::PathBuf;
 
 use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
-use metaprl::algo::PpoConfig;
-use metaprl::experiment::config::RunArgs;
-use metaprl::policy::program::ProgramConfig;
+use metaprl::experiment::config::TrainFlags;
 
 /// Meta-reinforcement learning of programmatic policies (Tower of Hanoi, Stacking, Hiking).
 #[derive(Parser)]
@@ -62,14 +60,9 @@ enum Command {
     /// Train a policy on one variant; writes config.toml, metrics.csv, timing.csv and a checkpoint.
     Train {
         #[command(flatten)]
-        run: RunArgs,
-        #[command(flatten)]
-        ppo: PpoConfig,
-        #[command(flatten)]
-        program: ProgramConfig,
-        #[command(flatten)]
-        reptile: metaprl::algo::ReptileConfig,
-        /// TOML file with any of these settings (top level: method, env, steps, seed; sections [ppo], [program], [reptile]).
+        flags: TrainFlags,
+        /// TOML file with any of these settings (top level: method, env, steps, seed,
+        /// checkpoint_every; sections [ppo], [program], [reptile], [imitate]).
         #[arg(long)]
         config: Option<PathBuf>,
         /// Output directory (must not already hold a run) [default: runs/METHOD-ENV-sSEED].
@@ -80,6 +73,15 @@ enum Command {
         /// to an uninterrupted one.
         #[arg(long, value_name = "DIR")]
         resume: Option<PathBuf>,
+    },
+    /// Fit a policy to the exact solver's actions on training variants (supervised), e.g.
+    /// `metaprl imitate --env stacking:1-4 --policy program-linear --out DIR`: the same as
+    /// `metaprl train --method imitate …`, which lists every setting.
+    #[command(disable_help_flag = true)]
+    Imitate {
+        /// The arguments of `metaprl train --method imitate`.
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<String>,
     },
     /// Evaluate a checkpoint greedily on variants, against the optimum.
     Eval {
@@ -127,6 +129,11 @@ enum Command {
         /// Independent runs at once (each on one thread).
         #[arg(long, default_value_t = 2)]
         jobs: usize,
+        /// The training variants' layout (stacking: route, route-nested, fixed, random; hiking:
+        /// trail, trail-nested, fixed, random) or goal (hanoi: any, b) [default: route, trail,
+        /// any]. Evaluation takes its nested and random layouts from it.
+        #[arg(long = "layout", value_name = "LAYOUT_OR_GOAL")]
+        option: Option<String>,
         /// Write plan.json and list the run ids, one per line (to run them elsewhere with --run).
         #[arg(long, conflicts_with_all = ["run", "collect"])]
         plan_only: bool,
@@ -163,11 +170,17 @@ enum Command {
 
 fn run(args: Args, matches: &clap::ArgMatches) -> anyhow::Result<()> {
     match args.command {
+        Command::Imitate { args } => {
+            let argv = ["metaprl", "train", "--method", "imitate"]
+                .into_iter()
+                .map(String::from)
+                .chain(args);
+            let matches = Args::command().get_matches_from(argv);
+            let args = Args::from_arg_matches(&matches).unwrap_or_else(|e| e.exit());
+            run(args, &matches)
+        }
         Command::Train {
-            run,
-            ppo,
-            program,
-            reptile,
+            flags,
             config,
             out,
             resume,
@@ -192,7 +205,7 @@ fn run(args: Args, matches: &clap::ArgMatches) -> anyhow::Result<()> {
                 }
                 return cli::train::resume(&dir);
             }
-            let cfg = metaprl::experiment::config::resolve(&run, &ppo, &program, &reptile, matches, config.as_deref())?;
+            let cfg = metaprl::experiment::config::resolve(&flags, matches, config.as_deref())?;
             cli::train::train(&cfg, out)
         }
         Command::Reproduce {
@@ -204,6 +217,7 @@ fn run(args: Args, matches: &clap::ArgMatches) -> anyhow::Result<()> {
             set,
             out,
             jobs,
+            option,
             plan_only,
             run,
             collect,
@@ -216,6 +230,7 @@ fn run(args: Args, matches: &clap::ArgMatches) -> anyhow::Result<()> {
             sets: set,
             out,
             jobs,
+            option,
             plan_only,
             run,
             collect,

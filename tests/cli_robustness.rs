@@ -177,7 +177,8 @@ fn checkpoint_sidecars_are_checked_before_building() {
         f(&mut v);
         std::fs::write(&path, v.to_string()).unwrap();
     };
-    let cases: [(&std::path::Path, &dyn Fn(&mut serde_json::Value), &str); 6] = [
+    type Edit<'a> = (&'a std::path::Path, &'a dyn Fn(&mut serde_json::Value), &'a str);
+    let cases: [Edit; 6] = [
         (
             &prl,
             &|v| v["policy"]["depths"] = serde_json::json!([]),

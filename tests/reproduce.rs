@@ -83,9 +83,9 @@ fn deterministic_across_jobs_and_resumable() {
         "--run + --collect differs"
     );
 
-    // Resume: a finished run is not redone (its files keep their modification time); a run
-    // whose eval.json is gone is redone and the result is the same. `--envs` repeated names the
-    // same plan.
+    // Resume: a finished run is not redone (its files keep their modification time); a trained
+    // run whose eval.json is gone is evaluated again, not retrained, with the same result.
+    // `--envs` repeated names the same plan.
     let kept = a.join("runs/stacking1to4-reptile-prl-s0/policy.safetensors");
     let kept_time = std::fs::metadata(&kept).unwrap().modified().unwrap();
     let redo = a.join("runs/stacking2-ppo-s0");
@@ -101,13 +101,15 @@ fn deterministic_across_jobs_and_resumable() {
         kept_time,
         "a finished run was redone"
     );
-    assert_ne!(
+    assert_eq!(
         std::fs::metadata(redo.join("policy.safetensors"))
             .unwrap()
             .modified()
             .unwrap(),
-        redo_time
+        redo_time,
+        "a trained run was retrained"
     );
+    assert!(redo.join("eval.json").exists());
     assert_eq!(
         std::fs::read_to_string(a.join("eval.csv")).unwrap(),
         csv,

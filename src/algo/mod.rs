@@ -2,12 +2,14 @@
 
 mod bilevel;
 mod buffer;
+mod imitate;
 mod loss;
 mod ppo;
 mod reptile;
 
 pub use bilevel::{bilevel_update, searching};
 pub use buffer::RolloutBuffer;
+pub use imitate::{CHUNK_EPISODES, Demonstrations, FitStats, Fitter, ImitateConfig, ImitatePolicy};
 pub use loss::{LossInputs, Losses, ppo_loss};
 pub use ppo::{
     Arrays, Group, MAX_BUFFER, MAX_EPOCHS, MAX_LAYERS, MAX_WIDTH, Ppo, PpoConfig, PpoState, RolloutStats, UpdateStats,

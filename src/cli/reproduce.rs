@@ -24,6 +24,7 @@ pub struct Request {
     pub sets: Vec<String>,
     pub out: Option<PathBuf>,
     pub jobs: usize,
+    pub option: Option<String>,
     pub plan_only: bool,
     pub run: Option<String>,
     pub collect: bool,
@@ -58,6 +59,7 @@ pub fn reproduce(req: Request) -> Result<()> {
         methods,
         seeds,
         settings: settings_grid(&req.sets)?,
+        option: req.option.clone(),
     };
     let plan = plan(&spec)?;
     let out = req.out.unwrap_or_else(|| default_out(req.profile));

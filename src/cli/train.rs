@@ -129,7 +129,8 @@ pub fn reference(family: &str, out: &Path) -> Result<()> {
     use rand::SeedableRng;
     let family = metaprl::experiment::reproduce::family_named(family)?;
     let program = metaprl::policy::program::reference::for_family(family)?;
-    let spec = metaprl::experiment::reproduce::eval_specs(family)[0];
+    let smallest = metaprl::env::EnvSpec::parse(&format!("{}:1", family.name()))?;
+    let spec = metaprl::experiment::reproduce::eval_specs(&smallest)[0];
     let (lo, hi) = family.eval_sizes();
     let layout = spec
         .to_string()

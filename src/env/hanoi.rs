@@ -210,9 +210,16 @@ impl Env for Hanoi {
     fn optimal_steps(&self) -> Option<u32> {
         Some((1 << self.n) - 1)
     }
+    /// The recursive optimum. For goal `any` it moves the tower to B for odd n and to C for even
+    /// n: the plan in which the smallest disc always cycles A→B→C→A (the iterative rule with one
+    /// direction for every n), so one program can follow the plans of every variant.
     fn solve(&self) -> Option<Vec<usize>> {
         let mut out = Vec::with_capacity((1 << self.n) - 1);
-        Self::plan(self.n, 0, 1, 2, &mut out);
+        let (to, via) = match self.goal {
+            Goal::Any if self.n.is_multiple_of(2) => (2, 1),
+            _ => (1, 2),
+        };
+        Self::plan(self.n, 0, to, via, &mut out);
         Some(out)
     }
     fn render(&self) -> String {

@@ -350,7 +350,22 @@ impl Env for Hiking {
     fn optimal_steps(&self) -> Option<u32> {
         Some(self.shortest_tour().0)
     }
+    /// On the trail layouts the trail itself to the last star (the optimal tour follows it, and
+    /// one program can follow the plans of every variant); elsewhere shortest paths between the
+    /// stars in the order of the shortest tour.
     fn solve(&self) -> Option<Vec<usize>> {
+        if matches!(self.layout, Layout::Trail | Layout::TrailNested) {
+            let last = self
+                .stars
+                .iter()
+                .filter_map(|s| TRAIL.iter().position(|t| t == s))
+                .max()?;
+            let plan = TRAIL[..=last]
+                .windows(2)
+                .map(|w| if w[1] == w[0] + 1 { 3 } else { 1 })
+                .collect();
+            return Some(plan);
+        }
         let (_, order) = self.shortest_tour();
         let mut at = self.map.start as usize;
         let mut plan = Vec::new();

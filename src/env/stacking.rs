@@ -233,15 +233,26 @@ impl Env for Stacking {
         self.solve().map(|plan| plan.len() as u32)
     }
     /// The pile order is forced, so the optimum walks the Manhattan legs between the plates in
-    /// descending size and stacks each.
+    /// descending size and stacks each: on the route layouts along the route (right and down in
+    /// turn, so one program can follow the plans of every variant), elsewhere rows first.
     fn solve(&self) -> Option<Vec<usize>> {
         let mut plan = Vec::new();
         let mut at = START;
+        let on_route = matches!(self.layout, Layout::Route | Layout::RouteNested);
         for &cell in &self.route[..self.k] {
             let cell = cell as usize;
-            let (r0, c0, r1, c1) = (at / SIDE, at % SIDE, cell / SIDE, cell % SIDE);
-            plan.extend(std::iter::repeat_n(if r1 > r0 { 1 } else { 0 }, r0.abs_diff(r1)));
-            plan.extend(std::iter::repeat_n(if c1 > c0 { 3 } else { 2 }, c0.abs_diff(c1)));
+            if on_route {
+                // P(i+1) follows P(i) by one step: right from an even row+col, down from an odd.
+                while at != cell {
+                    let right = (at / SIDE + at % SIDE).is_multiple_of(2);
+                    plan.push(if right { 3 } else { 1 });
+                    at += if right { 1 } else { SIDE };
+                }
+            } else {
+                let (r0, c0, r1, c1) = (at / SIDE, at % SIDE, cell / SIDE, cell % SIDE);
+                plan.extend(std::iter::repeat_n(if r1 > r0 { 1 } else { 0 }, r0.abs_diff(r1)));
+                plan.extend(std::iter::repeat_n(if c1 > c0 { 3 } else { 2 }, c0.abs_diff(c1)));
+            }
             plan.push(STACK);
             at = cell;
         }

@@ -9,7 +9,7 @@ use clap::parser::ValueSource;
 use serde::{Deserialize, Serialize};
 
 use super::user_error;
-use crate::algo::{PpoConfig, ReptileConfig};
+use crate::algo::{ImitateConfig, PpoConfig, ReptileConfig};
 use crate::policy::program::{CellKind, ProgramConfig};
 
 /// The training methods.
@@ -28,6 +28,9 @@ pub enum Method {
     /// The paper's method: Reptile around the programmatic policy with GRU conditions (inner lr
     /// 4e-4, buffer 500 in 16 chunks, 2 chunks a minibatch).
     ReptilePrlGru,
+    /// Not reinforcement learning: fit a policy ([imitate] policy) to the exact solver's
+    /// actions on the training variants (steps: demonstration steps), the upper reference.
+    Imitate,
 }
 
 impl Method {
@@ -38,15 +41,17 @@ impl Method {
             Method::ReptilePpo => "reptile-ppo",
             Method::ReptilePrl => "reptile-prl",
             Method::ReptilePrlGru => "reptile-prl-gru",
+            Method::Imitate => "imitate",
         }
     }
 
-    pub const ALL: [Method; 5] = [
+    pub const ALL: [Method; 6] = [
         Method::Ppo,
         Method::Prl,
         Method::ReptilePpo,
         Method::ReptilePrl,
         Method::ReptilePrlGru,
+        Method::Imitate,
     ];
 
     /// Whether the method meta-learns over several variants.
@@ -54,9 +59,14 @@ impl Method {
         matches!(self, Method::ReptilePpo | Method::ReptilePrl | Method::ReptilePrlGru)
     }
 
-    /// Whether the policy is a program.
+    /// Whether the policy is a program trained with PPO.
     pub fn is_program(self) -> bool {
         matches!(self, Method::Prl | Method::ReptilePrl | Method::ReptilePrlGru)
+    }
+
+    /// Whether the method trains on several variants at once.
+    pub fn multi_variant(self) -> bool {
+        self.is_reptile() || self == Method::Imitate
     }
 }
 
@@ -109,7 +119,26 @@ pub struct TrainConfig {
     pub program: ProgramConfig,
     #[serde(default)]
     pub reptile: ReptileConfig,
+    #[serde(default)]
+    pub imitate: ImitateConfig,
 }
+
+/// Every setting `train` takes as a flag, as clap parsed them (defaults where not given).
+#[derive(Clone, Debug, clap::Args)]
+pub struct TrainFlags {
+    #[command(flatten)]
+    pub run: RunArgs,
+    #[command(flatten)]
+    pub ppo: PpoConfig,
+    #[command(flatten)]
+    pub program: ProgramConfig,
+    #[command(flatten)]
+    pub reptile: ReptileConfig,
+    #[command(flatten)]
+    pub imitate: ImitateConfig,
+}
+
+crate::clap_defaults!(TrainFlags);
 
 /// Put `cli`'s values into `table` where the flag was given or the table lacks the key.
 fn overlay<T: Serialize>(cli: &T, matches: &ArgMatches, table: &mut toml::Table) -> Result<()> {
@@ -158,10 +187,13 @@ pub fn preset(method: Method, cells: CellKind) -> Vec<(&'static str, &'static st
         Method::ReptilePpo => Some(1e-5),
         Method::ReptilePrl => Some(1e-4),
         Method::ReptilePrlGru => Some(4e-4),
-        Method::Ppo | Method::Prl => None,
+        Method::Ppo | Method::Prl | Method::Imitate => None,
     };
     if method.is_reptile() {
         out.push(("", "steps", I(5_000_000)));
+    }
+    if method == Method::Imitate {
+        out.push(("", "steps", I(8192)));
     }
     if let Some(lr) = lr {
         out.extend([
@@ -189,46 +221,43 @@ pub fn preset(method: Method, cells: CellKind) -> Vec<(&'static str, &'static st
 }
 
 /// Resolve defaults ← method preset ← `file` ← flags into a [`TrainConfig`].
-pub fn resolve(
-    run: &RunArgs,
-    ppo: &PpoConfig,
-    program: &ProgramConfig,
-    reptile: &ReptileConfig,
-    matches: &ArgMatches,
-    file: Option<&Path>,
-) -> Result<TrainConfig> {
+pub fn resolve(flags: &TrainFlags, matches: &ArgMatches, file: Option<&Path>) -> Result<TrainConfig> {
     let table = match file {
         Some(path) => read_table(path)?,
         None => toml::Table::new(),
     };
     let origin = file.map_or("the command line".to_string(), |p| p.display().to_string());
-    resolve_table(table, &origin, (run, ppo, program, reptile), matches)
+    resolve_table(table, &origin, flags, matches)
 }
 
 /// Resolve defaults ← method preset ← the TOML `text` (a `--config` file's) into a
 /// [`TrainConfig`], with errors naming `origin`.
 pub fn from_toml_text(text: &str, origin: &str) -> Result<TrainConfig> {
-    let table = text.parse::<toml::Table>().map_err(|e| user_error(format!("{origin}: {e}")))?;
-    let defaults = (
-        &RunArgs::default(),
-        &PpoConfig::default(),
-        &ProgramConfig::default(),
-        &ReptileConfig::default(),
-    );
-    resolve_table(table, origin, defaults, &ArgMatches::default())
+    let table = text
+        .parse::<toml::Table>()
+        .map_err(|e| user_error(format!("{origin}: {e}")))?;
+    resolve_table(table, origin, &TrainFlags::default(), &ArgMatches::default())
 }
 
 fn resolve_table(
     mut table: toml::Table,
     origin: &str,
-    (run, ppo, program, reptile): (&RunArgs, &PpoConfig, &ProgramConfig, &ReptileConfig),
+    flags: &TrainFlags,
     matches: &ArgMatches,
 ) -> Result<TrainConfig> {
+    let TrainFlags {
+        run,
+        ppo,
+        program,
+        reptile,
+        imitate,
+    } = flags;
     let origin = origin.to_string();
     let flag = |id: &str| matches!(matches.value_source(id), Some(ValueSource::CommandLine));
     let mut ppo_table = section(&mut table, "ppo", &origin)?;
     let mut program_table = section(&mut table, "program", &origin)?;
     let mut reptile_table = section(&mut table, "reptile", &origin)?;
+    let mut imitate_table = section(&mut table, "imitate", &origin)?;
     let method = chosen(flag("method").then_some(run.method), table.get("method"), run.method);
     let cells = chosen(
         flag("cells").then_some(program.cells),
@@ -240,6 +269,7 @@ fn resolve_table(
             "" => &mut table,
             "ppo" => &mut ppo_table,
             "program" => &mut program_table,
+            "imitate" => &mut imitate_table,
             _ => &mut reptile_table,
         };
         if !(flag(key) || t.contains_key(key)) {
@@ -250,9 +280,11 @@ fn resolve_table(
     overlay(ppo, matches, &mut ppo_table)?;
     overlay(program, matches, &mut program_table)?;
     overlay(reptile, matches, &mut reptile_table)?;
+    overlay(imitate, matches, &mut imitate_table)?;
     table.insert("ppo".into(), toml::Value::Table(ppo_table));
     table.insert("program".into(), toml::Value::Table(program_table));
     table.insert("reptile".into(), toml::Value::Table(reptile_table));
+    table.insert("imitate".into(), toml::Value::Table(imitate_table));
     if !table.contains_key("env") {
         return Err(user_error(
             "no environment given: pass --env (e.g. --env hanoi:3) or set env in the config file",
@@ -276,6 +308,7 @@ impl TrainConfig {
         self.ppo.validate()?;
         self.program.validate()?;
         self.reptile.validate()?;
+        self.imitate.validate()?;
         if !(1..=MAX_STEPS).contains(&self.steps) {
             return Err(format!("steps must be between 1 and {MAX_STEPS}"));
         }
@@ -286,7 +319,7 @@ impl TrainConfig {
             return Err(format!("seed must be at most {MAX_U64_SETTING}"));
         }
         let variants = crate::env::parse_variants(&self.env).map_err(|e| e.to_string())?;
-        if !self.method.is_reptile() && variants.len() != 1 {
+        if !self.method.multi_variant() && variants.len() != 1 {
             return Err(format!(
                 "{} trains on one variant; '{}' names {} (use a reptile method for several)",
                 self.method.name(),
@@ -321,13 +354,7 @@ mod tests {
     #[derive(Parser)]
     struct Cli {
         #[command(flatten)]
-        run: RunArgs,
-        #[command(flatten)]
-        ppo: PpoConfig,
-        #[command(flatten)]
-        program: ProgramConfig,
-        #[command(flatten)]
-        reptile: ReptileConfig,
+        flags: TrainFlags,
     }
 
     fn resolve_with(args: &[&str], file: Option<&str>) -> Result<TrainConfig> {
@@ -339,14 +366,7 @@ mod tests {
         if let Some(text) = file {
             std::fs::write(&path, text)?;
         }
-        resolve(
-            &cli.run,
-            &cli.ppo,
-            &cli.program,
-            &cli.reptile,
-            &matches,
-            file.map(|_| path.as_path()),
-        )
+        resolve(&cli.flags, &matches, file.map(|_| path.as_path()))
     }
 
     #[test]

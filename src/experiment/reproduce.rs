@@ -23,8 +23,8 @@ use super::eval::{VariantResult, evaluate};
 use super::interrupt::interrupted;
 use super::train::{Found, find_run, resume, train};
 use super::{checkpoint, user_error};
-use crate::algo::{PpoConfig, ReptileConfig, adapt};
-use crate::env::{EnvSpec, Family, Goal, Layout};
+use crate::algo::{ImitateConfig, ImitatePolicy, PpoConfig, ReptileConfig, adapt};
+use crate::env::{EnvSpec, Family};
 use crate::policy::program::{CellKind, ProgramConfig, print};
 
 /// Budgets of a reproduction.
@@ -48,6 +48,8 @@ pub struct Budgets {
     pub reptile_gru: u64,
     pub meta_iterations: usize,
     pub few_shot: u64,
+    /// Demonstration steps of imitation.
+    pub imitate: u64,
 }
 
 impl Profile {
@@ -67,6 +69,7 @@ impl Profile {
                 reptile_gru: 5_000_000,
                 meta_iterations: 250,
                 few_shot: 40_000,
+                imitate: 8192,
             },
             Profile::Smoke => Budgets {
                 ppo: 2048,
@@ -74,6 +77,7 @@ impl Profile {
                 reptile_gru: 1000,
                 meta_iterations: 2,
                 few_shot: 1000,
+                imitate: 512,
             },
             Profile::Quick => Budgets {
                 ppo: 100_000,
@@ -81,6 +85,7 @@ impl Profile {
                 reptile_gru: 100_000,
                 meta_iterations: 40,
                 few_shot: 8_192,
+                imitate: 8192,
             },
         }
     }
@@ -100,6 +105,10 @@ pub struct PlanSpec {
     /// The study's settings, each a list of `[method.]section.key=value` overrides; one empty
     /// setting (the defaults) without `--set`.
     pub settings: Vec<Vec<String>>,
+    /// The third part of every training spec: a layout (Stacking, Hiking) or a goal (Hanoi);
+    /// `None` for the families' defaults (route, trail, any).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub option: Option<String>,
 }
 
 /// One training run of the plan.
@@ -115,6 +124,9 @@ pub struct RunPlan {
     /// override changes is shared by all settings).
     pub settings: Vec<usize>,
     pub cfg: TrainConfig,
+    /// The smallest training variant, with the plan's layout and goal: what evaluation and
+    /// few-shot adaptation take their layout and goal from.
+    pub train: EnvSpec,
 }
 
 /// What a finished run leaves in `eval.json`.
@@ -135,7 +147,8 @@ pub struct RunResult {
     pub program: Option<String>,
 }
 
-fn label(method: Method, family: Family, size: usize) -> String {
+fn label(cfg: &TrainConfig, family: Family, size: usize) -> String {
+    let method = cfg.method;
     match method {
         Method::Ppo | Method::Prl => {
             let f = family.name();
@@ -146,6 +159,11 @@ fn label(method: Method, family: Family, size: usize) -> String {
         Method::ReptilePpo => "ReptilePPO".into(),
         Method::ReptilePrl => "ReptilePRL".into(),
         Method::ReptilePrlGru => "ReptilePRL-GRU (ours)".into(),
+        Method::Imitate => match cfg.imitate.policy {
+            ImitatePolicy::Mlp => "Imitation-MLP".into(),
+            ImitatePolicy::ProgramLinear => "Imitation-PRL".into(),
+            ImitatePolicy::ProgramGru => "Imitation-PRL-GRU".into(),
+        },
     }
 }
 
@@ -164,6 +182,7 @@ fn base_config(method: Method, env: String, steps: u64, seed: u64, budgets: &Bud
             meta_iterations: budgets.meta_iterations,
             ..ReptileConfig::default()
         },
+        imitate: ImitateConfig::default(),
     };
     let mut table = toml::Table::try_from(&cfg).expect("a config serialises");
     for (section, key, value) in super::config::preset(method, CellKind::Linear) {
@@ -212,8 +231,9 @@ impl Override {
     /// method reads (a program setting leaves PPO's runs as they are, so they are shared).
     fn apply(&self, method: Method, table: &mut toml::Table) -> Result<()> {
         let reads = match self.path[0].as_str() {
-            "program" => method.is_program(),
+            "program" => method.is_program() || method == Method::Imitate,
             "reptile" => method.is_reptile(),
+            "imitate" => method == Method::Imitate,
             _ => true,
         };
         if self.method.is_some_and(|m| m != method) || !reads {
@@ -321,6 +341,9 @@ pub fn plan(spec: &PlanSpec) -> Result<Vec<RunPlan>> {
     for name in &spec.families {
         let family = family_named(name)?;
         let (lo, hi) = family.train_sizes();
+        let suffix = spec.option.as_ref().map_or(String::new(), |o| format!(":{o}"));
+        let train =
+            EnvSpec::parse(&format!("{}:{lo}{suffix}", family.name())).map_err(|e| user_error(e.to_string()))?;
         for (si, setting) in spec.settings.iter().enumerate() {
             let overrides: Vec<Override> = setting.iter().map(|o| Override::parse(o)).collect::<Result<_>>()?;
             for &seed in &spec.seeds {
@@ -332,11 +355,12 @@ pub fn plan(spec: &PlanSpec) -> Result<Vec<RunPlan>> {
                         Method::ReptilePrlGru => {
                             runs.push((method, format!("{}:{lo}-{hi}", family.name()), b.reptile_gru, 0))
                         }
+                        Method::Imitate => runs.push((method, format!("{}:{lo}-{hi}", family.name()), b.imitate, 0)),
                         _ => runs.push((method, format!("{}:{lo}-{hi}", family.name()), b.reptile, 0)),
                     }
                 }
                 for (method, env, steps, size) in runs {
-                    let base_id = format!("{}-{}-s{seed}", env.replace(':', "").replace('-', "to"), method.name());
+                    let base_id = format!("{}-{}-s{seed}", env.replace(':', "").replace("-", "to"), method.name());
                     let base = base_config(method, env, steps, seed, &b);
                     let mut table = base.clone();
                     for o in &overrides {
@@ -358,10 +382,11 @@ pub fn plan(spec: &PlanSpec) -> Result<Vec<RunPlan>> {
                         Some(p) => p.settings.push(si),
                         None => out.push(RunPlan {
                             id,
-                            label: label(method, family, size),
+                            label: label(&cfg, family, size),
                             family,
                             settings: vec![si],
                             cfg,
+                            train,
                         }),
                     }
                 }
@@ -371,43 +396,33 @@ pub fn plan(spec: &PlanSpec) -> Result<Vec<RunPlan>> {
     Ok(out)
 }
 
-/// The evaluation of a family (SPEC §4): every evaluation variant in the nested layout (the
-/// figure), and, where layouts are drawn from the seed, the same variants on random subsets
-/// (from evaluation seeds, which no training episode uses: see [`crate::env::episode_seed`]).
-pub fn eval_specs(family: Family) -> Vec<EnvSpec> {
-    let (lo, hi) = family.eval_sizes();
-    let default = Layout::default_for(family);
-    let nested = (lo..=hi).map(|size| EnvSpec {
-        family,
-        size,
-        layout: default.nested(),
-        goal: Goal::Any,
-    });
-    let subsets = (lo..=hi).filter(|_| default.from_seed()).map(|size| EnvSpec {
-        family,
-        size,
-        layout: default,
-        goal: Goal::Any,
-    });
-    nested.chain(subsets).collect()
+/// The evaluation of runs trained on `train`'s layout and goal (SPEC §4): every evaluation
+/// variant in the nested layout (the figure), and, where layouts are drawn from the seed, the
+/// same variants on random layouts (from evaluation seeds, which no training episode uses: see
+/// [`crate::env::episode_seed`]). Sizes a layout cannot hold (the trail's 8 stars) are left out.
+pub fn eval_specs(train: &EnvSpec) -> Vec<EnvSpec> {
+    let (lo, hi) = train.family.eval_sizes();
+    let layouts = [
+        Some(train.layout.nested()),
+        train.layout.from_seed().then(|| train.layout.subsets()),
+    ];
+    layouts
+        .into_iter()
+        .flatten()
+        .flat_map(|layout| (lo..=hi).map(move |size| EnvSpec { size, layout, ..*train }))
+        .filter(|s| EnvSpec::parse(&s.to_string()).is_ok())
+        .collect()
 }
 
 /// The variants few-shot adaptation trains on: each evaluation size in the training layout.
-fn adapt_specs(family: Family) -> Vec<EnvSpec> {
-    let (lo, hi) = family.eval_sizes();
-    (lo..=hi)
-        .map(|size| EnvSpec {
-            family,
-            size,
-            layout: Layout::default_for(family),
-            goal: Goal::Any,
-        })
-        .collect()
+fn adapt_specs(train: &EnvSpec) -> Vec<EnvSpec> {
+    let (lo, hi) = train.family.eval_sizes();
+    (lo..=hi).map(|size| EnvSpec { size, ..*train }).collect()
 }
 
 /// Steps a run will take (training plus few-shot adaptation), for the progress display.
 fn planned_steps(p: &RunPlan, few_shot: u64) -> u64 {
-    p.cfg.steps + few_shot * adapt_specs(p.family).len() as u64
+    p.cfg.steps + few_shot * adapt_specs(&p.train).len() as u64
 }
 
 /// Greedy episodes per evaluated variant *(authors' code: 10)*.
@@ -457,11 +472,11 @@ fn run_one(p: &RunPlan, dir: &Path, few_shot: u64, bar: &ProgressBar) -> Result<
     };
     let (meta, mut actor, critic) = checkpoint::load(dir)?;
     let base = eval_base(p.cfg.seed);
-    let specs = eval_specs(p.family);
+    let specs = eval_specs(&p.train);
     let zero_shot = specs.iter().map(|v| evaluate(&mut actor, v, EPISODES, base)).collect();
     let start = Instant::now();
     let mut few = Vec::new();
-    for v in adapt_specs(p.family) {
+    for v in adapt_specs(&p.train) {
         let (mut adapted, _, _) = adapt(
             &actor,
             &critic,
@@ -682,6 +697,7 @@ mod tests {
             methods: PAPER_METHODS.to_vec(),
             seeds: vec![0, 1],
             settings: settings_grid(&sets.iter().map(|s| s.to_string()).collect::<Vec<_>>()).unwrap(),
+            option: None,
         }
     }
 
@@ -747,13 +763,17 @@ mod tests {
 
     #[test]
     fn evaluation_covers_nested_and_random_subsets() {
-        let s = eval_specs(Family::Stacking);
+        let s = eval_specs(&EnvSpec::parse("stacking:1").unwrap());
         assert_eq!(s.len(), 16);
         assert_eq!(s[0].to_string(), "stacking:1:route-nested");
         assert_eq!(s[15].to_string(), "stacking:8");
-        let h = eval_specs(Family::Hanoi);
+        let h = eval_specs(&EnvSpec::parse("hanoi:1").unwrap());
         assert_eq!(h.len(), 10);
         assert_eq!(h[9].to_string(), "hanoi:10");
+        let b = eval_specs(&EnvSpec::parse("hanoi:1:b").unwrap());
+        assert_eq!(b[3].to_string(), "hanoi:4:b");
+        let f = eval_specs(&EnvSpec::parse("hiking:1:fixed").unwrap());
+        assert_eq!((f.len(), f[7].to_string().as_str()), (8, "hiking:8:fixed"));
     }
 
     #[test]

@@ -17,14 +17,17 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::checkpoint::{self, CheckpointMeta};
-use super::config::TrainConfig;
+use super::config::{Method, TrainConfig};
 use super::resume;
 use super::user_error;
-use crate::algo::{Arrays, Ppo, PpoState, Reptile, ReptileState, RolloutStats, UpdateStats, bilevel_update, searching};
+use crate::algo::{
+    Arrays, Demonstrations, Fitter, ImitatePolicy, Ppo, PpoState, Reptile, ReptileState, RolloutStats, UpdateStats,
+    bilevel_update, searching,
+};
 use crate::env::{EnvSpec, parse_variants};
 use crate::policy::Actor;
 use crate::policy::agent::{AnyActor, PolicySpec, build};
-use crate::policy::program::ProgramShape;
+use crate::policy::program::{CellKind, ProgramShape};
 
 pub use super::interrupt::{Interrupted, interrupted};
 
@@ -272,7 +275,10 @@ impl Clock {
 
 /// Run `cfg` in `out`, from the start or from `saved`.
 fn run(cfg: &TrainConfig, out: &Path, bar: &ProgressBar, saved: Option<(RunState, Arrays)>) -> Result<TrainSummary> {
-    if cfg.method.is_reptile() {
+    if cfg.method == Method::Imitate {
+        // Seconds of work: no resumable state (an interrupted run starts again, identically).
+        train_imitate(cfg, out, bar)
+    } else if cfg.method.is_reptile() {
         train_reptile(cfg, out, bar, saved)
     } else {
         train_single(cfg, out, bar, saved)
@@ -564,5 +570,107 @@ fn train_reptile(
         steps: reptile.steps_done(),
         seconds: clock.seconds(),
         last_mean_return: last_return,
+    })
+}
+
+pub const IMITATE_HEADER: &str = "iteration,phase,loss,accuracy,depth_distribution";
+
+/// Imitation (`--method imitate`): fit the policy to the solver's demonstrations, programs by a
+/// bilevel search, extraction and fine-tuning, as PPO's (see [`crate::algo::Fitter`]).
+fn train_imitate(cfg: &TrainConfig, out: &Path, bar: &ProgressBar) -> Result<TrainSummary> {
+    let variants = parse_variants(&cfg.env).map_err(|e| user_error(e.to_string()))?;
+    let data = Demonstrations::collect(&variants, cfg.steps, cfg.seed)?;
+    let policy = match cfg.imitate.policy {
+        ImitatePolicy::Mlp => PolicySpec::Mlp {
+            hidden: cfg.ppo.hidden.clone(),
+        },
+        ImitatePolicy::ProgramLinear => {
+            PolicySpec::Program(ProgramShape::search(CellKind::Linear, cfg.program.graph_depth))
+        }
+        ImitatePolicy::ProgramGru => PolicySpec::Program(ProgramShape::search(CellKind::Gru, cfg.program.graph_depth)),
+    };
+    let (mut actor, critic) = build(&policy, &variants[0].make(), &cfg.ppo.hidden, cfg.seed)?;
+    if let Some(p) = actor.program_mut() {
+        p.initialise(&cfg.program);
+        if cfg.program.uniform_depth_prior {
+            p.set_uniform_depth_prior();
+        }
+    }
+    let clock = Clock {
+        start: Instant::now(),
+        before: 0.0,
+    };
+    let mut logs = Logs::open(out, (IMITATE_HEADER, "iteration,seconds"), None)?;
+    let n = cfg.imitate.iterations;
+    bar.set_length(2 * n as u64);
+    let mut search_v = None;
+    let mut last = Default::default();
+    let mut fit = |actor: &mut AnyActor, phase: &str, iterations: usize, logs: &mut Logs| -> Result<()> {
+        let mut fitter = Fitter::new(actor, &data);
+        let groups: &[usize] = if searching(actor) { &[0, 1] } else { &[0] };
+        for i in 0..iterations {
+            last = fitter.step(actor, &data, groups, cfg.imitate.lr);
+            logs.metrics(&format!(
+                "{i},{phase},{},{},{}",
+                last.loss,
+                last.accuracy,
+                format_distribution(actor)
+            ))?;
+            logs.timing(&format!("{i},{:.3}", clock.seconds()))?;
+            bar.inc(1);
+            bar.set_message(format!("{phase}: loss {:.4} accuracy {:.3}", last.loss, last.accuracy));
+            if interrupted() {
+                return Err(Interrupted {
+                    dir: out.display().to_string(),
+                    steps: 0,
+                }
+                .into());
+            }
+        }
+        Ok(())
+    };
+    if searching(&actor) {
+        fit(&mut actor, "search", n, &mut logs)?;
+        let graph = actor.program().expect("a search graph");
+        let program = graph.extract(None, &mut ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x00E7_7AC7))?;
+        search_v = Some(graph.depth_distribution());
+        say(
+            bar,
+            format!(
+                "search done: v = {}; extracted the depth-{} program",
+                format_distribution(&actor),
+                program.shape().depths[0]
+            ),
+        );
+        actor = AnyActor::Program(program);
+        fit(&mut actor, "program", n, &mut logs)?;
+    } else {
+        fit(&mut actor, "fit", 2 * n, &mut logs)?;
+    }
+    let mut meta = CheckpointMeta::new(
+        cfg.method.name(),
+        &cfg.env,
+        &variants[0],
+        data.len() as u64,
+        cfg.seed,
+        actor.spec(),
+        &cfg.ppo.hidden,
+    );
+    meta.search_distribution = search_v;
+    checkpoint::save(out, &meta, &actor, &critic)?;
+    say(
+        bar,
+        format!(
+            "imitated {} solver steps ({} episodes): loss {:.4}, accuracy {:.4} on the demonstrations",
+            data.len(),
+            data.episodes,
+            last.loss,
+            last.accuracy
+        ),
+    );
+    Ok(TrainSummary {
+        steps: data.len() as u64,
+        seconds: clock.seconds(),
+        last_mean_return: f64::NAN,
     })
 }

@@ -1,0 +1,190 @@
+//! Imitation: a policy fitted by supervised learning to the exact solver's actions on the
+//! training variants (cross-entropy, Adam), with the same program graph, bilevel search and
+//! extraction as PPO's. It tells "the task can be learned from variants 1–4 by this policy
+//! class" apart from "PPO / Reptile finds it", and distils a planner into a readable program.
+//!
+//! Demonstrations are the solver's optimal episodes, with layouts drawn from training episode
+//! seeds (top bit set, see [`episode_seed`]: disjoint from evaluation seeds). A recurrent policy
+//! learns from chunks of [`CHUNK_EPISODES`] consecutive episodes of one variant, its state
+//! carried across their boundaries from zero, as evaluation carries it (SPEC §4).
+
+use anyhow::Result;
+use serde::{Deserialize, Serialize};
+
+use crate::env::{Env, EnvSpec, episode_seed};
+use crate::nn::{Adam, AdamConfig, clip_grad_norm};
+use crate::policy::{Actor, Sequences, argmax};
+
+/// How a policy is fitted to the solver (the `[imitate]` section).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, clap::Args)]
+#[serde(deny_unknown_fields, default)]
+pub struct ImitateConfig {
+    /// The policy fitted: mlp (the paper's actor), program-linear or program-gru (the search
+    /// graph of [program], then the extracted program).
+    #[arg(long = "policy", value_enum, default_value = "program-linear")]
+    pub policy: ImitatePolicy,
+    /// Full-batch Adam steps: programs search for this many (a cells step and an architecture
+    /// step each) and then fine-tune the extracted program for as many; the MLP trains for
+    /// twice as many.
+    #[arg(long = "imitate-iterations", default_value_t = 1500)]
+    pub iterations: usize,
+    /// Adam learning rate (constant).
+    #[arg(long = "imitate-lr", default_value_t = 1e-2)]
+    pub lr: f64,
+}
+
+crate::clap_defaults!(ImitateConfig);
+
+impl ImitateConfig {
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        if !(1..=1_000_000).contains(&self.iterations) {
+            return Err("imitate iterations must be between 1 and 1000000".into());
+        }
+        if !(self.lr.is_finite() && self.lr > 0.0 && self.lr <= 1.0) {
+            return Err("imitate lr must be in (0, 1]".into());
+        }
+        Ok(())
+    }
+}
+
+/// The policies imitation fits.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum ImitatePolicy {
+    Mlp,
+    ProgramLinear,
+    ProgramGru,
+}
+
+/// Consecutive episodes per chunk of a recurrent policy's data.
+pub const CHUNK_EPISODES: usize = 4;
+/// Global gradient-norm clip of every step (recurrent chunks can give large gradients).
+const MAX_GRAD_NORM: f64 = 1.0;
+
+/// The solver's optimal episodes: observations `[N, D]`, actions, and the chunks (lengths) of
+/// consecutive episodes of one variant.
+#[derive(Clone, Debug, Default)]
+pub struct Demonstrations {
+    pub obs_dim: usize,
+    pub obs: Vec<f32>,
+    pub actions: Vec<u32>,
+    pub chunks: Vec<usize>,
+    pub episodes: usize,
+}
+
+impl Demonstrations {
+    pub fn len(&self) -> usize {
+        self.actions.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.actions.is_empty()
+    }
+
+    /// Whole episodes of every variant in turn until each holds about `steps / variants` steps.
+    pub fn collect(variants: &[EnvSpec], steps: u64, seed: u64) -> Result<Demonstrations> {
+        let obs_dim = variants[0].make_obs_dim();
+        let mut d = Demonstrations {
+            obs_dim,
+            ..Default::default()
+        };
+        let per_variant = (steps / variants.len() as u64).max(1);
+        for (v, spec) in variants.iter().enumerate() {
+            let mut env = spec.make();
+            let mut obs = vec![0.0; obs_dim];
+            let (mut taken, mut episode, mut chunk) = (0u64, 0u64, 0usize);
+            while taken < per_variant {
+                env.reset(episode_seed(seed, v, episode), &mut obs);
+                let plan = env
+                    .solve()
+                    .ok_or_else(|| anyhow::anyhow!("{spec} has no exact solver to imitate"))?;
+                for &a in &plan {
+                    d.obs.extend_from_slice(&obs);
+                    d.actions.push(a as u32);
+                    env.step(a, &mut obs);
+                }
+                taken += plan.len() as u64;
+                chunk += plan.len();
+                episode += 1;
+                d.episodes += 1;
+                if (episode as usize).is_multiple_of(CHUNK_EPISODES) {
+                    d.chunks.push(std::mem::take(&mut chunk));
+                }
+            }
+            if chunk > 0 {
+                d.chunks.push(chunk);
+            }
+        }
+        Ok(d)
+    }
+}
+
+/// One fitting step's figures.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct FitStats {
+    /// Mean cross-entropy −log π(a* | s).
+    pub loss: f64,
+    /// Fraction of states where the greedy action is the solver's.
+    pub accuracy: f64,
+}
+
+/// Full-batch cross-entropy fitting of `actor`'s active group (or, for a search graph, one
+/// step of each group in turn), with one Adam per group.
+pub struct Fitter {
+    adams: Vec<Adam>,
+    grad: Vec<f32>,
+    d_log_probs: Vec<f32>,
+    seq: Option<Sequences>,
+}
+
+impl Fitter {
+    pub fn new(actor: &impl Actor, data: &Demonstrations) -> Fitter {
+        let adams = actor
+            .groups()
+            .iter()
+            .map(|g| Adam::new(g.len(), AdamConfig::default()))
+            .collect();
+        let state = actor.state().len();
+        let seq = (state > 0).then(|| Sequences {
+            lengths: data.chunks.clone(),
+            h0: vec![0.0; data.chunks.len() * state],
+        });
+        Fitter {
+            adams,
+            grad: vec![0.0; actor.params().len()],
+            d_log_probs: Vec::new(),
+            seq,
+        }
+    }
+
+    /// One Adam step of each group in `groups` (in order), at learning rate `lr`; reports the
+    /// first step's loss and accuracy.
+    pub fn step(&mut self, actor: &mut impl Actor, data: &Demonstrations, groups: &[usize], lr: f64) -> FitStats {
+        let mut first = None;
+        for &g in groups {
+            actor.set_active_group(g);
+            let lp = actor.forward(&data.obs, self.seq.as_ref());
+            let n = data.len();
+            let a = lp.len() / n;
+            let (mut loss, mut right) = (0.0f64, 0usize);
+            self.d_log_probs.clear();
+            self.d_log_probs.resize(lp.len(), 0.0);
+            for (i, &target) in data.actions.iter().enumerate() {
+                let row = &lp[i * a..(i + 1) * a];
+                loss -= f64::from(row[target as usize]);
+                right += usize::from(argmax(row) == target as usize);
+                self.d_log_probs[i * a + target as usize] = -1.0 / n as f32;
+            }
+            first.get_or_insert(FitStats {
+                loss: loss / n as f64,
+                accuracy: right as f64 / n as f64,
+            });
+            actor.backward(&self.d_log_probs, &mut self.grad);
+            let range = actor.groups()[g].clone();
+            let grad = &mut self.grad[range.clone()];
+            clip_grad_norm(grad, MAX_GRAD_NORM);
+            self.adams[g].step(&mut actor.params_mut().values_mut()[range], grad, lr);
+        }
+        actor.set_active_group(0);
+        first.unwrap_or_default()
+    }
+}
