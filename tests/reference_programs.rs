@@ -142,7 +142,8 @@ fn references_print_as_readable_programs() {
     for family in [Family::Hanoi, Family::Stacking, Family::Hiking] {
         let p = reference::for_family(family).unwrap();
         let env = EnvSpec::parse(&format!("{}:3", family.name())).unwrap().make();
-        let text = print::text(&p, &env.feature_names(), env.action_names()).unwrap();
+        let names = env.feature_names();
+        let text = print::text(&p, print::Features::all(&names), env.action_names()).unwrap();
         eprintln!("{}:\n{text}", family.name());
         match family {
             Family::Hiking => assert!(!text.contains("if ") && text.contains("cell_5_4"), "{text}"),

@@ -1,7 +1,7 @@
 //! A trained policy loaded from a run directory: acting, its program as text, evaluation.
 //!
 //! Only the crate's high-level APIs are used (`checkpoint::load`, `Actor::probs` and the state
-//! methods, `print::text`, `eval::evaluate`), so the binding does not depend on how policies are
+//! methods, `checkpoint::program_text`, `eval::evaluate`), so the binding does not depend on how policies are
 //! computed or stored.
 
 use std::path::PathBuf;
@@ -114,10 +114,8 @@ impl Policy {
         let Some(program) = actor.program() else {
             return Ok(None);
         };
-        let env = parse_variants(&self.meta.env).map_err(value_error)?[0].make();
-        let v = self.meta.search_distribution.as_deref().map(print::distribution_line);
-        let text = print::text(program, &env.feature_names(), env.action_names()).map_err(value_error)?;
-        Ok(Some(v.unwrap_or_default() + &text))
+        let text = checkpoint::program_text(&self.meta, program).map_err(value_error)?;
+        Ok(Some(text))
     }
 
     /// `metaprl eval DIR --env ENV --episodes N --seed S --json`: greedy episodes with seeds

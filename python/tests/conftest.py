@@ -15,14 +15,14 @@ import metaprl._native as native
 ROOT = Path(__file__).resolve().parents[2]
 
 # Layouts (Stacking, Hiking) and goals (Hanoi) to test, as the crate names them; None is the
-# family default. Names the crate's parser does not know yet are skipped, so adding one to the
-# crate is picked up here; the REQUIRED ones must parse.
+# family default. Every one must parse (REQUIRED); a name added here that the crate does not know
+# yet would be skipped.
 OPTIONS = {
     "hanoi": [None, "any", "b"],
     "stacking": [None, "fixed", "random", "route", "route-nested"],
     "hiking": [None, "fixed", "random", "trail", "trail-nested"],
 }
-REQUIRED = {"hanoi": {None}, "stacking": {None, "fixed", "random"}, "hiking": {None, "fixed", "random"}}
+REQUIRED = {family: set(options) for family, options in OPTIONS.items()}
 # The Gymnasium id and keyword names of each family.
 GYM = {
     "hanoi": ("metaprl/Hanoi-v0", "discs", "goal"),

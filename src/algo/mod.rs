@@ -6,6 +6,7 @@ mod imitate;
 mod loss;
 mod ppo;
 mod reptile;
+mod seen;
 
 pub use bilevel::{bilevel_update, searching};
 pub use buffer::RolloutBuffer;
@@ -16,8 +17,10 @@ pub use ppo::{
     chunk_bounds, sample,
 };
 pub use reptile::{
-    Iteration, MetaOptimizer, Outer, Reptile, ReptileConfig, ReptileState, adapt, set_theta, theta, variant_for,
+    Adapted, Iteration, MetaOptimizer, Outer, Reptile, ReptileConfig, ReptileState, adapt, set_theta, theta,
+    variant_for,
 };
+pub use seen::SeenFeatures;
 
 /// A configuration struct's defaults are its clap defaults: one source of truth for the
 /// `--help` text, the TOML documentation and `Default`.

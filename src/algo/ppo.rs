@@ -10,8 +10,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::RolloutBuffer;
 use super::loss::{LossInputs, ppo_loss};
+use super::{RolloutBuffer, SeenFeatures};
 use crate::env::{AnyEnv, Env, VecEnv, VecEnvState};
 use crate::nn::{Adam, AdamConfig, clip_grad_norm};
 use crate::policy::{Actor, Mlp, Sequences};
@@ -248,6 +248,8 @@ pub struct Ppo<A: Actor> {
     probs: Vec<f32>,
     value_out: [f32; 1],
     final_obs: Vec<f32>,
+    /// The range of every feature over the observations the policy acted on.
+    seen: SeenFeatures,
 }
 
 impl<A: Actor> Ppo<A> {
@@ -290,6 +292,7 @@ impl<A: Actor> Ppo<A> {
             probs: vec![0.0; n_actions],
             value_out: [0.0],
             final_obs: vec![0.0; obs_dim],
+            seen: SeenFeatures::new(obs_dim),
         })
     }
 
@@ -304,6 +307,10 @@ impl<A: Actor> Ppo<A> {
     }
     pub fn env(&self) -> &AnyEnv {
         &self.env.envs()[0]
+    }
+    /// The range of every feature over the observations the policy has acted on.
+    pub fn seen(&self) -> &SeenFeatures {
+        &self.seen
     }
     /// The actor's optimiser groups (see [`Actor::groups`]) and the critic's, with their Adam
     /// state.
@@ -335,6 +342,7 @@ impl<A: Actor> Ppo<A> {
         let mut obs = vec![0.0; self.env.obs_dim()];
         for _ in 0..self.cfg.buffer_size {
             obs.copy_from_slice(self.env.obs());
+            self.seen.observe(&obs);
             let value = self.value(&obs);
             // The recurrent state before this step, from which a chunk starting here replays.
             self.buffer.push_state(self.actor.state());
@@ -495,6 +503,8 @@ impl<A: Actor> Ppo<A> {
         arrays.insert("actor".into(), self.actor.params().to_flat());
         arrays.insert("critic".into(), self.critic.params().to_flat());
         arrays.insert("actor.state".into(), self.actor.state().to_vec());
+        arrays.insert("seen.lo".into(), self.seen.lo.clone());
+        arrays.insert("seen.hi".into(), self.seen.hi.clone());
         let groups = self.actor_groups.iter().chain([&self.critic_group]);
         let mut adam_steps = Vec::new();
         for (i, g) in groups.enumerate() {
@@ -535,6 +545,11 @@ impl<A: Actor> Ppo<A> {
         self.critic.params_mut().set_flat(&critic);
         let h = get("actor.state", self.actor.state().len())?.to_vec();
         self.actor.set_state(&h);
+        let d = self.seen.lo.len();
+        self.seen = SeenFeatures {
+            lo: get("seen.lo", d)?.to_vec(),
+            hi: get("seen.hi", d)?.to_vec(),
+        };
         let groups = self.actor_groups.iter_mut().chain([&mut self.critic_group]);
         for (i, g) in groups.enumerate() {
             let (m, v) = (

@@ -13,7 +13,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::{Arrays, Ppo, PpoConfig, RolloutStats, bilevel_update, searching};
+use super::{Arrays, Ppo, PpoConfig, RolloutStats, SeenFeatures, bilevel_update, searching};
 use crate::env::{EnvSpec, episode_seed};
 use crate::nn::{Adam, AdamConfig};
 use crate::policy::agent::{AnyActor, PolicySpec, build};
@@ -92,9 +92,18 @@ pub fn set_theta(actor: &mut AnyActor, critic: &mut Mlp, theta: &[f32]) {
     critic.params_mut().set_flat(&theta[n..]);
 }
 
+/// A copy of an actor and critic trained by [`adapt`].
+pub struct Adapted {
+    pub actor: AnyActor,
+    pub critic: Mlp,
+    /// Environment steps run (whole buffers).
+    pub steps: u64,
+    pub seen: SeenFeatures,
+}
+
 /// Train a copy of (actor, critic) with PPO on `env` for at least `steps` (whole buffers), the
-/// bilevel pair while the actor is a search graph; returns the trained copy and the steps run.
-/// Reptile's inner loop, and few-shot adaptation (SPEC §4).
+/// bilevel pair while the actor is a search graph. Reptile's inner loop, and few-shot adaptation
+/// (SPEC §4).
 pub fn adapt(
     actor: &AnyActor,
     critic: &Mlp,
@@ -103,15 +112,19 @@ pub fn adapt(
     seed: u64,
     steps: u64,
     mut on_update: impl FnMut(&RolloutStats, u64),
-) -> Result<(AnyActor, Mlp, u64)> {
+) -> Result<Adapted> {
     let mut learner = Ppo::new(actor.clone(), critic.clone(), env.make(), ppo.clone(), seed, steps)?;
     while learner.steps_done() < steps {
         let r = learner.collect();
         bilevel_update(&mut learner)?;
         on_update(&r, learner.cfg.buffer_size as u64);
     }
-    let done = learner.steps_done();
-    Ok((learner.actor, learner.critic, done))
+    Ok(Adapted {
+        steps: learner.steps_done(),
+        seen: learner.seen().clone(),
+        actor: learner.actor,
+        critic: learner.critic,
+    })
 }
 
 /// What one meta-iteration did.
@@ -160,6 +173,8 @@ pub struct Reptile {
     /// The meta-iteration that extracts the program (programs only).
     search_until: Option<usize>,
     search_distribution: Option<Vec<f32>>,
+    /// Every feature's range over the observations of every inner run.
+    seen: SeenFeatures,
 }
 
 impl Reptile {
@@ -200,6 +215,7 @@ impl Reptile {
             done_steps: 0,
             search_until,
             search_distribution: None,
+            seen: SeenFeatures::new(variants[0].make_obs_dim()),
         })
     }
 
@@ -210,6 +226,11 @@ impl Reptile {
     /// Environment steps of all meta-iterations so far.
     pub fn steps_done(&self) -> u64 {
         self.done_steps
+    }
+
+    /// Every feature's range over the observations of every inner run so far.
+    pub fn seen(&self) -> &SeenFeatures {
+        &self.seen
     }
 
     /// v at extraction, once the program has been extracted.
@@ -236,7 +257,7 @@ impl Reptile {
         }
         let v = variant_for(it, n, self.variants.len(), self.rcfg.curriculum_fraction, &mut self.rng);
         let mut last = RolloutStats::default();
-        let (fast_actor, fast_critic, steps) = adapt(
+        let fast = adapt(
             &self.actor,
             &self.critic,
             &self.variants[v],
@@ -248,8 +269,9 @@ impl Reptile {
                 on_update(r, s);
             },
         )?;
-        self.done_steps += steps;
-        let fast = theta(&fast_actor, &fast_critic);
+        self.done_steps += fast.steps;
+        self.seen.merge(&fast.seen);
+        let fast = theta(&fast.actor, &fast.critic);
         let lr = self.rcfg.meta_lr * (1.0 - it as f64 / n as f64);
         self.meta.step(&mut self.theta, &fast, lr);
         set_theta(&mut self.actor, &mut self.critic, &self.theta);
@@ -274,6 +296,8 @@ impl Reptile {
         if let Some(v) = &self.search_distribution {
             arrays.insert("search_v".into(), v.clone());
         }
+        arrays.insert("seen.lo".into(), self.seen.lo.clone());
+        arrays.insert("seen.hi".into(), self.seen.hi.clone());
         let state = ReptileState {
             next: self.next,
             done_steps: self.done_steps,
@@ -309,6 +333,16 @@ impl Reptile {
         self.done_steps = state.done_steps;
         self.rng = state.rng.clone();
         self.search_distribution = arrays.get("search_v").cloned();
+        let d = self.seen.lo.len();
+        match (arrays.get("seen.lo"), arrays.get("seen.hi")) {
+            (Some(lo), Some(hi)) if lo.len() == d && hi.len() == d => {
+                self.seen = SeenFeatures {
+                    lo: lo.clone(),
+                    hi: hi.clone(),
+                }
+            }
+            _ => anyhow::bail!("saved Reptile state lacks the features' ranges"),
+        }
         Ok(())
     }
 }

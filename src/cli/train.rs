@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 
 use crate::cli::out::{out, outln};
 use anyhow::Result;
-use metaprl::env::{Env, parse_variants};
+use metaprl::env::parse_variants;
 use metaprl::experiment::config::TrainConfig;
 use metaprl::experiment::{checkpoint, eval, train as run, user_error};
 use metaprl::policy::program::print::{self, Format};
@@ -99,16 +99,8 @@ pub fn program(dir: &Path, format: Format) -> Result<()> {
             meta.method
         )));
     };
-    let env = parse_variants(&meta.env).map_err(|e| user_error(e.to_string()))?[0].make();
     let text = match format {
-        Format::Text => {
-            let v = meta
-                .search_distribution
-                .as_deref()
-                .map(print::distribution_line)
-                .unwrap_or_default();
-            v + &print::text(program, &env.feature_names(), env.action_names())?
-        }
+        Format::Text => checkpoint::program_text(&meta, program)?,
         Format::Rust | Format::Python if program.shape().depths.len() > 1 => {
             return Err(user_error(format!(
                 "{}: the run stopped before extraction (a search graph); only extracted programs export",

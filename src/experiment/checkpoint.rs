@@ -38,6 +38,10 @@ pub struct CheckpointMeta {
     /// For an extracted program: the architecture distribution v over depths 1… at extraction.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub search_distribution: Option<Vec<f32>>,
+    /// For a program: the features that never varied over the states it was trained on, with
+    /// their one value (left out of the printed program, folded into its biases).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub constant_features: Vec<(usize, f32)>,
 }
 
 impl CheckpointMeta {
@@ -63,6 +67,7 @@ impl CheckpointMeta {
             policy,
             critic_hidden: critic_hidden.to_vec(),
             search_distribution: None,
+            constant_features: Vec::new(),
         }
     }
 
@@ -170,6 +175,30 @@ pub fn read_meta(dir: &Path) -> Result<CheckpointMeta> {
         )));
     }
     Ok(meta)
+}
+
+/// The program of a checkpoint as readable text: the distribution it was extracted from, then
+/// the program over the features it read in training (SPEC §2.2's printing).
+pub fn program_text(meta: &CheckpointMeta, program: &crate::policy::program::ProgramActor) -> Result<String> {
+    use crate::policy::program::print;
+    let env = crate::env::parse_variants(&meta.env).map_err(|e| user_error(e.to_string()))?[0].make();
+    let names = env.feature_names();
+    let constant: Vec<(usize, f32)> = meta
+        .constant_features
+        .iter()
+        .copied()
+        .filter(|&(i, _)| i < names.len())
+        .collect();
+    let v = meta
+        .search_distribution
+        .as_deref()
+        .map(print::distribution_line)
+        .unwrap_or_default();
+    let features = print::Features {
+        names: &names,
+        constant: &constant,
+    };
+    Ok(v + &print::text(program, features, env.action_names())?)
 }
 
 /// Widths of an MLP's hidden layers within the bounds training accepts.

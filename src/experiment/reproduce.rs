@@ -25,7 +25,7 @@ use super::train::{Found, find_run, resume, train};
 use super::{checkpoint, user_error};
 use crate::algo::{ImitateConfig, ImitatePolicy, PpoConfig, ReptileConfig, adapt};
 use crate::env::{EnvSpec, Family};
-use crate::policy::program::{CellKind, ProgramConfig, print};
+use crate::policy::program::{CellKind, ProgramConfig};
 
 /// Budgets of a reproduction.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -477,7 +477,7 @@ fn run_one(p: &RunPlan, dir: &Path, few_shot: u64, bar: &ProgressBar) -> Result<
     let start = Instant::now();
     let mut few = Vec::new();
     for v in adapt_specs(&p.train) {
-        let (mut adapted, _, _) = adapt(
+        let mut adapted = adapt(
             &actor,
             &critic,
             &v,
@@ -486,24 +486,15 @@ fn run_one(p: &RunPlan, dir: &Path, few_shot: u64, bar: &ProgressBar) -> Result<
             few_shot,
             |_, s| bar.inc(s),
         )?;
-        few.extend(evaluate_size(&mut adapted, &specs, v.size, base));
+        few.extend(evaluate_size(&mut adapted.actor, &specs, v.size, base));
         if interrupted() {
             return Err(user_error("interrupted"));
         }
     }
-    let program = match actor.program() {
-        Some(prog) => {
-            let env = specs[0].make();
-            use crate::env::Env;
-            let v = meta
-                .search_distribution
-                .as_deref()
-                .map(print::distribution_line)
-                .unwrap_or_default();
-            Some(v + &print::text(prog, &env.feature_names(), env.action_names())?)
-        }
-        None => None,
-    };
+    let program = actor
+        .program()
+        .map(|prog| checkpoint::program_text(&meta, prog))
+        .transpose()?;
     let result = RunResult {
         id: p.id.clone(),
         label: p.label.clone(),

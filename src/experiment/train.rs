@@ -21,8 +21,8 @@ use super::config::{Method, TrainConfig};
 use super::resume;
 use super::user_error;
 use crate::algo::{
-    Arrays, Demonstrations, Fitter, ImitatePolicy, Ppo, PpoState, Reptile, ReptileState, RolloutStats, UpdateStats,
-    bilevel_update, searching,
+    Arrays, Demonstrations, Fitter, ImitatePolicy, Ppo, PpoState, Reptile, ReptileState, RolloutStats, SeenFeatures,
+    UpdateStats, bilevel_update, searching,
 };
 use crate::env::{EnvSpec, parse_variants};
 use crate::policy::Actor;
@@ -374,6 +374,9 @@ fn train_single(
             &cfg.ppo.hidden,
         );
         meta.search_distribution = search_v.clone();
+        if ppo.actor.program().is_some() {
+            meta.constant_features = ppo.seen().constant();
+        }
         checkpoint::save(out, &meta, &ppo.actor, &ppo.critic)
     };
     let save_state =
@@ -564,6 +567,9 @@ fn train_reptile(
         &cfg.ppo.hidden,
     );
     meta.search_distribution = reptile.search_distribution().map(<[f32]>::to_vec);
+    if reptile.actor.program().is_some() {
+        meta.constant_features = reptile.seen().constant();
+    }
     checkpoint::save(out, &meta, &reptile.actor, &reptile.critic)?;
     resume::remove(out)?;
     Ok(TrainSummary {
@@ -657,6 +663,11 @@ fn train_imitate(cfg: &TrainConfig, out: &Path, bar: &ProgressBar) -> Result<Tra
         &cfg.ppo.hidden,
     );
     meta.search_distribution = search_v;
+    if actor.program().is_some() {
+        let mut seen = SeenFeatures::new(data.obs_dim);
+        data.obs.chunks(data.obs_dim).for_each(|o| seen.observe(o));
+        meta.constant_features = seen.constant();
+    }
     checkpoint::save(out, &meta, &actor, &critic)?;
     say(
         bar,

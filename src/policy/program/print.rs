@@ -55,6 +55,22 @@ pub fn affine(weights: &[f32], bias: f32, names: &[String]) -> String {
     if s.is_empty() { "0".into() } else { s }
 }
 
+/// `affine` after folding the features that never varied in training into the bias: their
+/// terms (weight × the one value they ever had) become constants, so the printed expression
+/// equals the program's on every state it was trained on and shows only what it reads.
+fn affine_seen(weights: &[f32], bias: f32, names: &[String], constant: &[(usize, f32)]) -> String {
+    if constant.is_empty() {
+        return affine(weights, bias, names);
+    }
+    let mut w = weights.to_vec();
+    let mut b = bias;
+    for &(i, value) in constant {
+        b += w[i] * value;
+        w[i] = 0.0;
+    }
+    affine(&w, b, names)
+}
+
 /// The values a program is made of, flat, as f32.
 struct Values {
     k: usize,
@@ -82,19 +98,26 @@ fn values_of(p: &ProgramActor) -> Values {
     }
 }
 
-fn leaf_text(
-    w: &[f32],
-    b: &[f32],
-    cell: usize,
-    v: &Values,
-    features: &[String],
-    actions: &[&str],
-    indent: &str,
-) -> String {
+/// What the printing knows about the features: their names, and those that never varied in
+/// training with the value they had (left out of the expressions, folded into the biases).
+#[derive(Clone, Copy, Debug)]
+pub struct Features<'a> {
+    pub names: &'a [String],
+    pub constant: &'a [(usize, f32)],
+}
+
+impl<'a> Features<'a> {
+    /// Every feature, none known to be constant.
+    pub fn all(names: &'a [String]) -> Self {
+        Features { names, constant: &[] }
+    }
+}
+
+fn leaf_text(w: &[f32], b: &[f32], cell: usize, v: &Values, f: Features, actions: &[&str], indent: &str) -> String {
     let mut s = format!("{indent}argmax {{\n");
     for (j, action) in actions.iter().enumerate() {
         let row = cell * v.a + j;
-        let expr = affine(&w[row * v.d..(row + 1) * v.d], b[row], features);
+        let expr = affine_seen(&w[row * v.d..(row + 1) * v.d], b[row], f.names, f.constant);
         let _ = writeln!(s, "{indent}    {action}: {expr},");
     }
     s + indent + "}"
@@ -102,7 +125,8 @@ fn leaf_text(
 
 /// The program as readable if / else-if code over feature and action names. A search graph
 /// prints its architecture distribution and its most likely program.
-pub fn text(p: &ProgramActor, features: &[String], actions: &[&str]) -> Result<String> {
+pub fn text(p: &ProgramActor, f: Features, actions: &[&str]) -> Result<String> {
+    let features = f.names;
     let mut out = String::new();
     if p.shape.depths.len() > 1 {
         let v: Vec<String> = p
@@ -115,7 +139,7 @@ pub fn text(p: &ProgramActor, features: &[String], actions: &[&str]) -> Result<S
         let _ = writeln!(out, "// search graph, architecture distribution v = [{}]", v.join(", "));
         let _ = writeln!(out, "// its most likely program (depth {}):", p.best_depth());
         let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
-        return Ok(out + &text(&p.extract(None, &mut rng)?, features, actions)?);
+        return Ok(out + &text(&p.extract(None, &mut rng)?, f, actions)?);
     }
     let v = values_of(p);
     let cells = match p.shape.cells {
@@ -132,9 +156,18 @@ pub fn text(p: &ProgramActor, features: &[String], actions: &[&str]) -> Result<S
         out,
         "// expression is positive (B = σ(expression) > 0.5); leaves act by argmax."
     );
+    if !f.constant.is_empty() {
+        let _ = writeln!(
+            out,
+            "// {} of {} features never varied in training and are left out (their values are",
+            f.constant.len(),
+            features.len()
+        );
+        let _ = writeln!(out, "// folded into the biases; the exports keep every feature).");
+    }
     let condition = |i: usize| -> String {
         match p.shape.cells {
-            CellKind::Linear => affine(&v.cond[0][i * v.d..(i + 1) * v.d], v.cond[1][i], features),
+            CellKind::Linear => affine_seen(&v.cond[0][i * v.d..(i + 1) * v.d], v.cond[1][i], features, f.constant),
             CellKind::Gru => affine(&[v.cond[4][i]], v.cond[5][i], &[format!("h{i}")]),
         }
     };
@@ -152,8 +185,8 @@ pub fn text(p: &ProgramActor, features: &[String], actions: &[&str]) -> Result<S
         for i in 0..v.k {
             let gate = |g: usize| {
                 let row = g * v.k + i;
-                let x = affine(&w_ih[row * v.d..(row + 1) * v.d], b_ih[row], features);
-                (x, format!("{:.2}·h{i} + {:.2}", w_hh[row], b_hh[row]))
+                let x = affine_seen(&w_ih[row * v.d..(row + 1) * v.d], b_ih[row], features, f.constant);
+                (x, affine(&[w_hh[row]], b_hh[row], &[format!("h{i}")]))
             };
             let ((xr, hr), (xz, hz), (xn, hn)) = (gate(0), gate(1), gate(2));
             let _ = writeln!(out, "//   r = σ({xr} + {hr})");
@@ -165,22 +198,14 @@ pub fn text(p: &ProgramActor, features: &[String], actions: &[&str]) -> Result<S
     for i in 0..v.k {
         let kw = if i == 0 { "if" } else { "} else if" };
         let _ = writeln!(out, "{kw} {} > 0 {{", condition(i));
-        let _ = writeln!(
-            out,
-            "{}",
-            leaf_text(&v.then_w, &v.then_b, i, &v, features, actions, "    ")
-        );
+        let _ = writeln!(out, "{}", leaf_text(&v.then_w, &v.then_b, i, &v, f, actions, "    "));
     }
     if v.k > 0 {
         let _ = writeln!(out, "}} else {{");
-        let _ = writeln!(
-            out,
-            "{}",
-            leaf_text(&v.else_w, &v.else_b, 0, &v, features, actions, "    ")
-        );
+        let _ = writeln!(out, "{}", leaf_text(&v.else_w, &v.else_b, 0, &v, f, actions, "    "));
         let _ = writeln!(out, "}}");
     } else {
-        let _ = writeln!(out, "{}", leaf_text(&v.else_w, &v.else_b, 0, &v, features, actions, ""));
+        let _ = writeln!(out, "{}", leaf_text(&v.else_w, &v.else_b, 0, &v, f, actions, ""));
     }
     Ok(out)
 }
