@@ -10,11 +10,10 @@ use std::sync::{Mutex, MutexGuard};
 use numpy::{PyArray1, PyReadonlyArray1};
 use pyo3::prelude::*;
 
-use metaprl::env::{Env as _, parse_variants};
+use metaprl::env::parse_variants;
 use metaprl::experiment::checkpoint::{self, CheckpointMeta};
 use metaprl::experiment::eval;
 use metaprl::policy::agent::AnyActor;
-use metaprl::policy::program::print;
 use metaprl::policy::{Actor, argmax};
 
 use crate::value_error;
