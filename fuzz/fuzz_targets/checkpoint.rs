@@ -27,6 +27,6 @@ fuzz_target!(|data: &[u8]| {
         }
     }
     if let Some(p) = actor.program() {
-        let _ = metaprl::policy::program::print::text(p, &env.feature_names(), env.action_names());
+        let _ = checkpoint::program_text(&meta, p);
     }
 });

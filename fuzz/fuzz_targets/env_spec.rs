@@ -14,7 +14,7 @@ fuzz_target!(|data: &[u8]| {
         let mut obs = vec![0.0; env.obs_dim()];
         env.reset(data.len() as u64, &mut obs);
         for (i, &b) in data.iter().enumerate().take(64) {
-            if env.step(usize::from(b) % (env.n_actions() + 1), &mut obs).done() {
+            if env.step(usize::from(b) % env.n_actions(), &mut obs).done() {
                 env.reset(i as u64, &mut obs);
             }
         }

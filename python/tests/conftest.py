@@ -52,13 +52,20 @@ def gym_kwargs(family: str, size: int, option: str | None) -> tuple[str, dict]:
 
 
 @pytest.fixture(scope="session")
-def cli():
-    """Run the CLI (`METAPRL_BIN`, or the workspace's release build) and return its stdout."""
+def metaprl_bin() -> str:
+    """The CLI's path: `METAPRL_BIN`, or the workspace's release build (built if needed)."""
     binary = os.environ.get("METAPRL_BIN")
     if binary is None:
         subprocess.run(["cargo", "build", "--release", "--quiet", "--bin", "metaprl"], cwd=ROOT, check=True)
         target = Path(os.environ.get("CARGO_TARGET_DIR", ROOT / "target"))
         binary = str(target / "release" / "metaprl")
+    return binary
+
+
+@pytest.fixture(scope="session")
+def cli(metaprl_bin):
+    """Run the CLI and return its stdout."""
+    binary = metaprl_bin
 
     def run(*args: str) -> str:
         done = subprocess.run([binary, *args], capture_output=True, text=True)
