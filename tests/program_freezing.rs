@@ -12,8 +12,13 @@ use metaprl::policy::agent::{AnyActor, PolicySpec, build};
 use metaprl::policy::program::{CellKind, Phase, ProgramShape};
 
 fn learner(cells: CellKind, seed: u64) -> Ppo<AnyActor> {
+    learner_with(cells, seed, 1.0)
+}
+
+fn learner_with(cells: CellKind, seed: u64, arch_lr_scale: f64) -> Ppo<AnyActor> {
     let cfg = PpoConfig {
         buffer_size: 256,
+        arch_lr_scale,
         ..Default::default()
     };
     let env = EnvSpec::parse("hanoi:2").unwrap().make();
@@ -158,4 +163,25 @@ fn extracted_program_has_no_architecture_phase() {
 fn set_phase_expect(ppo: &mut Ppo<AnyActor>, phase: Phase, expect: Phase) {
     ppo.actor.program_mut().unwrap().set_phase(phase);
     assert_eq!(ppo.actor.program().unwrap().phase(), expect);
+}
+
+/// `ppo.arch_lr_scale` sets W's learning rate apart from the cells': 0 freezes W (the cells
+/// still learn), a larger scale moves W further on the same buffer.
+#[test]
+fn the_architecture_learning_rate_scales_only_w() {
+    let max_w_change = |scale: f64| {
+        let mut ppo = learner_with(CellKind::Linear, 9, scale);
+        ppo.collect();
+        let (phi0, w0) = snapshot(&ppo);
+        bilevel_update(&mut ppo).unwrap();
+        let (phi1, w1) = snapshot(&ppo);
+        assert!(
+            changed(&phi0, &phi1).0 * 2 > phi0.len(),
+            "scale {scale}: the cells still learn"
+        );
+        changed(&w0, &w1)
+    };
+    assert_eq!(max_w_change(0.0), (0, 0.0), "arch_lr_scale 0 freezes W");
+    let (one, three) = (max_w_change(1.0).1, max_w_change(3.0).1);
+    assert!(three > 2.0 * one, "W moved {three} at scale 3, {one} at scale 1");
 }

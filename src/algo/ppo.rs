@@ -56,6 +56,10 @@ pub struct PpoConfig {
     /// Critic Adam learning rate (paper: 3e-4 for PPO).
     #[arg(long, default_value_t = 3e-4)]
     pub critic_lr: f64,
+    /// Learning rate of a search graph's architecture weights W (its second optimiser group),
+    /// as a multiple of actor_lr (SPEC §2.2 trains both with the actor's rate: 1).
+    #[arg(long, default_value_t = 1.0)]
+    pub arch_lr_scale: f64,
     /// Adam epsilon (SPEC: 1e-5).
     #[arg(long, default_value_t = 1e-5)]
     pub adam_eps: f64,
@@ -129,6 +133,10 @@ impl PpoConfig {
             (
                 unit(self.actor_lr) && unit(self.critic_lr),
                 "learning rates must be in [0, 1]".into(),
+            ),
+            (
+                finite(self.arch_lr_scale) && self.arch_lr_scale >= 0.0 && self.arch_lr_scale * self.actor_lr <= 1.0,
+                "arch_lr_scale must be ≥ 0, with arch_lr_scale × actor_lr ≤ 1".into(),
             ),
             (
                 finite(self.adam_eps) && self.adam_eps > 0.0 && self.adam_eps <= 1.0,
@@ -422,6 +430,12 @@ impl<A: Actor> Ppo<A> {
             ..Default::default()
         };
         let group = self.actor.active_group();
+        // A search graph's group 1 is W (SPEC §2.2), whose rate may differ from the cells'.
+        let actor_lr = if group == 1 {
+            actor_lr * self.cfg.arch_lr_scale
+        } else {
+            actor_lr
+        };
         let n_actions = self.probs.len();
         'epochs: for _ in 0..self.cfg.epochs {
             // Detail "mini-batch updates": a fresh shuffle each epoch.
