@@ -195,6 +195,12 @@ pub fn preset(method: Method, cells: CellKind) -> Vec<(&'static str, &'static st
     if method == Method::Imitate {
         out.push(("", "steps", I(8192)));
     }
+    // Single-task PRL with linear cells (issue 11, measured on `stacking:2`, seeds 100–104): at
+    // SPEC's PPO rate 3e-4 and 200k steps no seed solves its variant (1e6 steps: 0 of 5 optimal);
+    // at 2e-3, 500k steps make 5 of 5 optimal with conditions (200k: 0 of 5). 1e6 for margin.
+    if method == Method::Prl && cells == CellKind::Linear {
+        out.extend([("", "steps", I(1_000_000)), ("ppo", "actor_lr", F(2e-3))]);
+    }
     if let Some(lr) = lr {
         out.extend([
             ("ppo", "actor_lr", F(lr)),
