@@ -9,7 +9,19 @@ use common::{TempDir, metaprl, stderr, stdout};
 fn single_task_prl_with_defaults_solves_stacking_2_with_a_program_with_conditions() {
     let dir = TempDir::new("prl-defaults");
     let run = dir.path().join("run");
-    let o = metaprl(&["train", "--method", "prl", "--env", "stacking:2", "--seed", "1", "--out"], &[&run]);
+    let o = metaprl(
+        &[
+            "train",
+            "--method",
+            "prl",
+            "--env",
+            "stacking:2",
+            "--seed",
+            "1",
+            "--out",
+        ],
+        &[&run],
+    );
     assert!(o.status.success(), "{}", stderr(&o));
     let program = stdout(&metaprl(&["program"], &[&run]));
     assert!(program.contains("if "), "a program without conditions:\n{program}");
@@ -21,5 +33,9 @@ fn single_task_prl_with_defaults_solves_stacking_2_with_a_program_with_condition
         v[0]["optimal_steps"].as_f64().unwrap(),
         v[0]["success_rate"].as_f64().unwrap(),
     );
-    assert_eq!((steps, success), (optimal, 1.0), "stacking:2 over 50 placements:\n{program}");
+    assert_eq!(
+        (steps, success),
+        (optimal, 1.0),
+        "stacking:2 over 50 placements:\n{program}"
+    );
 }

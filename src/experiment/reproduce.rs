@@ -344,19 +344,20 @@ pub fn plan(spec: &PlanSpec) -> Result<Vec<RunPlan>> {
         let suffix = spec.option.as_ref().map_or(String::new(), |o| format!(":{o}"));
         let train =
             EnvSpec::parse(&format!("{}:{lo}{suffix}", family.name())).map_err(|e| user_error(e.to_string()))?;
+        let range = format!("{}:{lo}-{hi}{suffix}", family.name());
         for (si, setting) in spec.settings.iter().enumerate() {
             let overrides: Vec<Override> = setting.iter().map(|o| Override::parse(o)).collect::<Result<_>>()?;
             for &seed in &spec.seeds {
                 let mut runs: Vec<(Method, String, u64, usize)> = Vec::new();
                 for &method in &spec.methods {
                     match method {
-                        Method::Ppo | Method::Prl => runs
-                            .extend((lo..=hi).map(|size| (method, format!("{}:{size}", family.name()), b.ppo, size))),
-                        Method::ReptilePrlGru => {
-                            runs.push((method, format!("{}:{lo}-{hi}", family.name()), b.reptile_gru, 0))
-                        }
-                        Method::Imitate => runs.push((method, format!("{}:{lo}-{hi}", family.name()), b.imitate, 0)),
-                        _ => runs.push((method, format!("{}:{lo}-{hi}", family.name()), b.reptile, 0)),
+                        // The runs train on the layout / goal they are evaluated from.
+                        Method::Ppo | Method::Prl => runs.extend(
+                            (lo..=hi).map(|size| (method, format!("{}:{size}{suffix}", family.name()), b.ppo, size)),
+                        ),
+                        Method::ReptilePrlGru => runs.push((method, range.clone(), b.reptile_gru, 0)),
+                        Method::Imitate => runs.push((method, range.clone(), b.imitate, 0)),
+                        _ => runs.push((method, range.clone(), b.reptile, 0)),
                     }
                 }
                 for (method, env, steps, size) in runs {
@@ -738,6 +739,28 @@ mod tests {
         ids.sort();
         ids.dedup();
         assert_eq!(ids.len(), p.len());
+    }
+
+    #[test]
+    fn a_layout_or_goal_applies_to_training_and_evaluation() {
+        let mut s = spec(&["stacking"], &[]);
+        s.option = Some("fixed".into());
+        let p = plan(&s).unwrap();
+        assert!(
+            p.iter().all(|r| r.cfg.env.ends_with(":fixed")),
+            "{:?}",
+            p.iter().map(|r| &r.cfg.env).collect::<Vec<_>>()
+        );
+        assert_eq!(p[0].id, "stacking1fixed-ppo-s0");
+        assert_eq!(p[4].cfg.env, "stacking:1-4:fixed");
+        assert!(
+            eval_specs(&p[0].train)
+                .iter()
+                .all(|e| e.to_string().ends_with(":fixed"))
+        );
+        let mut s = spec(&["hanoi"], &[]);
+        s.option = Some("b".into());
+        assert!(plan(&s).unwrap().iter().all(|r| r.cfg.env.ends_with(":b")));
     }
 
     #[test]
