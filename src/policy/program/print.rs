@@ -23,6 +23,14 @@ pub enum Format {
 /// Weights below this fraction of a row's largest are dropped from printed expressions.
 const DROP: f32 = 0.01;
 
+/// `a + b` for two printed expressions, `a − …` when `b` starts with a minus sign.
+fn plus(a: &str, b: &str) -> String {
+    match b.strip_prefix('−').or_else(|| b.strip_prefix('-')) {
+        Some(rest) => format!("{a} − {}", rest.trim_start()),
+        None => format!("{a} + {b}"),
+    }
+}
+
 /// `w·x + b` over named features, e.g. `3.10·top_A − 2.90·top_C + 0.20`.
 pub fn affine(weights: &[f32], bias: f32, names: &[String]) -> String {
     let max = weights.iter().chain([&bias]).fold(0.0f32, |m, w| m.max(w.abs()));
@@ -189,8 +197,8 @@ pub fn text(p: &ProgramActor, f: Features, actions: &[&str]) -> Result<String> {
                 (x, affine(&[w_hh[row]], b_hh[row], &[format!("h{i}")]))
             };
             let ((xr, hr), (xz, hz), (xn, hn)) = (gate(0), gate(1), gate(2));
-            let _ = writeln!(out, "//   r = σ({xr} + {hr})");
-            let _ = writeln!(out, "//   z = σ({xz} + {hz})");
+            let _ = writeln!(out, "//   r = σ({})", plus(&xr, &hr));
+            let _ = writeln!(out, "//   z = σ({})", plus(&xz, &hz));
             let _ = writeln!(out, "//   n = tanh({xn} + r·({hn}))");
             let _ = writeln!(out, "//   h{i} ← (1 − z)·n + z·h{i}");
         }
