@@ -23,10 +23,12 @@ pub enum Method {
     Prl,
     /// Reptile around PPO with the MLP policy over the training variants (inner lr 1e-5).
     ReptilePpo,
-    /// Reptile around the programmatic policy with linear cells (inner lr 1e-4).
+    /// Reptile around the programmatic policy with linear cells (inner actor lr 2e-3, critic
+    /// 1e-4; search from a uniform depth prior: README, "Defaults that differ from SPEC").
     ReptilePrl,
-    /// The paper's method: Reptile around the programmatic policy with GRU conditions (inner lr
-    /// 4e-4, buffer 500 in 16 chunks, 2 chunks a minibatch).
+    /// The paper's method: Reptile around the programmatic policy with GRU conditions (inner
+    /// actor lr 2e-3, critic 4e-4, uniform depth prior, buffer 500 in 16 chunks, 2 chunks a
+    /// minibatch).
     ReptilePrlGru,
     /// Not reinforcement learning: fit a policy ([imitate] policy) to the exact solver's
     /// actions on the training variants (steps: demonstration steps), the upper reference.
@@ -183,10 +185,15 @@ fn chosen<T: for<'de> Deserialize<'de>>(flag: Option<T>, file: Option<&toml::Val
 pub fn preset(method: Method, cells: CellKind) -> Vec<(&'static str, &'static str, toml::Value)> {
     use toml::Value::{Boolean as B, Float as F, Integer as I, String as S};
     let mut out = Vec::new();
+    // (inner actor, inner critic) learning rates. SPEC §3.3 gives ReptilePRL 1e-4 and the GRU
+    // method 4e-4 for both; issue 11's screening (paper budgets, seeds 100–101) moved their
+    // actors to 2e-3 with a uniform depth prior (below): with SPEC's rates and prior ReptilePRL
+    // solves Stacking 1 only and the GRU method Hanoi 1–2; with these, Stacking 1–2 (1–3 in one
+    // seed) and Hanoi 1–3, optimally in both seeds. The critics keep SPEC's rates.
     let lr = match method {
-        Method::ReptilePpo => Some(1e-5),
-        Method::ReptilePrl => Some(1e-4),
-        Method::ReptilePrlGru => Some(4e-4),
+        Method::ReptilePpo => Some((1e-5, 1e-5)),
+        Method::ReptilePrl => Some((2e-3, 1e-4)),
+        Method::ReptilePrlGru => Some((2e-3, 4e-4)),
         Method::Ppo | Method::Prl | Method::Imitate => None,
     };
     if method.is_reptile() {
@@ -201,12 +208,15 @@ pub fn preset(method: Method, cells: CellKind) -> Vec<(&'static str, &'static st
     if method == Method::Prl && cells == CellKind::Linear {
         out.extend([("", "steps", I(1_000_000)), ("ppo", "actor_lr", F(2e-3))]);
     }
-    if let Some(lr) = lr {
+    if let Some((actor, critic)) = lr {
         out.extend([
-            ("ppo", "actor_lr", F(lr)),
-            ("ppo", "critic_lr", F(lr)),
+            ("ppo", "actor_lr", F(actor)),
+            ("ppo", "critic_lr", F(critic)),
             ("ppo", "lr_decay", B(false)),
         ]);
+    }
+    if matches!(method, Method::ReptilePrl | Method::ReptilePrlGru) {
+        out.push(("program", "uniform_depth_prior", B(true)));
     }
     let cells = if method == Method::ReptilePrlGru {
         CellKind::Gru
@@ -423,8 +433,9 @@ mod tests {
         let cfg = resolve_with(&["--env", "stacking:1-4", "--method", "reptile-prl-gru"], None).unwrap();
         assert_eq!(
             (cfg.ppo.actor_lr, cfg.ppo.buffer_size, cfg.program.cells),
-            (4e-4, 500, CellKind::Gru)
+            (2e-3, 500, CellKind::Gru)
         );
+        assert_eq!((cfg.ppo.critic_lr, cfg.program.uniform_depth_prior), (4e-4, true));
         assert_eq!((cfg.reptile.meta_iterations, cfg.reptile.meta_lr), (250, 2e-2));
         let cfg = resolve_with(
             &[
@@ -444,8 +455,13 @@ mod tests {
         );
         let cfg = resolve_with(&["--env", "hanoi:1-4", "--method", "reptile-prl"], None).unwrap();
         assert_eq!(
-            (cfg.ppo.actor_lr, cfg.program.cells, cfg.ppo.buffer_size),
-            (1e-4, CellKind::Linear, 2048)
+            (
+                cfg.ppo.actor_lr,
+                cfg.ppo.critic_lr,
+                cfg.program.cells,
+                cfg.ppo.buffer_size
+            ),
+            (2e-3, 1e-4, CellKind::Linear, 2048)
         );
         let e = resolve_with(&["--env", "hanoi:1-4"], None).unwrap_err().to_string();
         assert!(e.contains("names 4"), "{e}");

@@ -701,7 +701,7 @@ mod tests {
         assert_eq!(p[0].id, "hanoi1-ppo-s0");
         assert_eq!(p[4].id, "hanoi1to4-reptile-ppo-s0");
         assert_eq!(p[6].label, "ReptilePRL-GRU (ours)");
-        assert_eq!((p[6].cfg.ppo.buffer_size, p[6].cfg.ppo.actor_lr), (500, 4e-4));
+        assert_eq!((p[6].cfg.ppo.buffer_size, p[6].cfg.ppo.actor_lr), (500, 2e-3));
     }
 
     #[test]
