@@ -96,6 +96,7 @@ fn interrupted_run_resumes_identically(args: &[&str], signal: &str, exit: Option
 
 #[test]
 fn ppo_killed_resumes_byte_identically() {
+    // With reward scaling, whose running statistics are part of the resumable state.
     interrupted_run_resumes_identically(
         &[
             "train",
@@ -105,6 +106,8 @@ fn ppo_killed_resumes_byte_identically() {
             "120000",
             "--checkpoint-every",
             "3",
+            "--scale-rewards",
+            "true",
         ],
         "-KILL",
         None,

@@ -6,6 +6,7 @@ mod imitate;
 mod loss;
 mod ppo;
 mod reptile;
+mod reward_scale;
 mod seen;
 
 pub use bilevel::{bilevel_update, searching};
@@ -20,6 +21,7 @@ pub use reptile::{
     Adapted, Iteration, MetaOptimizer, Outer, Reptile, ReptileConfig, ReptileState, adapt, set_theta, theta,
     variant_for,
 };
+pub use reward_scale::RewardScaler;
 pub use seen::SeenFeatures;
 
 /// A configuration struct's defaults are its clap defaults: one source of truth for the

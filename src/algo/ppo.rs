@@ -11,7 +11,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::loss::{LossInputs, ppo_loss};
-use super::{RolloutBuffer, SeenFeatures};
+use super::{RewardScaler, RolloutBuffer, SeenFeatures};
 use crate::env::{AnyEnv, Env, VecEnv, VecEnvState};
 use crate::nn::{Adam, AdamConfig, clip_grad_norm};
 use crate::policy::{Actor, Mlp, Sequences};
@@ -75,6 +75,10 @@ pub struct PpoConfig {
     /// Normalise advantages per minibatch (SPEC: on).
     #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
     pub norm_adv: bool,
+    /// Divide rewards by the running std of the discounted return, clipped to ±10 (SB3's
+    /// VecNormalize, the authors' code; SPEC §3.1: an option, off).
+    #[arg(long, default_value_t = false, action = clap::ArgAction::Set)]
+    pub scale_rewards: bool,
     /// Hidden layer widths of the MLP actor and critic (paper: 64,64).
     #[arg(long, value_delimiter = ',', default_value = "64,64")]
     pub hidden: Vec<usize>,
@@ -229,6 +233,9 @@ pub struct PpoState {
     pub env: VecEnvState,
     /// Adam's step count per actor group, then the critic's.
     pub adam_steps: Vec<i32>,
+    /// The reward scaler's statistics (initial ones in checkpoints from before the option).
+    #[serde(default)]
+    pub reward_scale: RewardScaler,
 }
 
 /// A PPO learner: one environment, an actor, an MLP critic, their optimisers.
@@ -258,6 +265,8 @@ pub struct Ppo<A: Actor> {
     final_obs: Vec<f32>,
     /// The range of every feature over the observations the policy acted on.
     seen: SeenFeatures,
+    /// Used when `cfg.scale_rewards`.
+    reward_scale: RewardScaler,
 }
 
 impl<A: Actor> Ppo<A> {
@@ -301,6 +310,7 @@ impl<A: Actor> Ppo<A> {
             value_out: [0.0],
             final_obs: vec![0.0; obs_dim],
             seen: SeenFeatures::new(obs_dim),
+            reward_scale: RewardScaler::default(),
         })
     }
 
@@ -361,6 +371,9 @@ impl<A: Actor> Ppo<A> {
             self.env.step(&[action]);
             let mut reward = self.env.rewards()[0];
             let done = self.env.done(0);
+            if self.cfg.scale_rewards {
+                reward = self.reward_scale.scale(reward, self.cfg.gamma, done);
+            }
             if self.env.truncated()[0] {
                 // Detail "truncation": bootstrap from the final observation's value.
                 self.final_obs.copy_from_slice(self.env.final_obs(0));
@@ -533,6 +546,7 @@ impl<A: Actor> Ppo<A> {
             rng: self.rng.clone(),
             env: self.env.snapshot(),
             adam_steps,
+            reward_scale: self.reward_scale,
         };
         (state, arrays)
     }
@@ -577,6 +591,7 @@ impl<A: Actor> Ppo<A> {
         self.updates_done = state.updates_done;
         self.total_steps = state.total_steps;
         self.rng = state.rng.clone();
+        self.reward_scale = state.reward_scale;
         Ok(())
     }
 
@@ -671,5 +686,43 @@ impl Minibatch {
         for &(s, _) in &self.pieces {
             out.h0.extend_from_slice(buf.state_row(s));
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::env::EnvSpec;
+    use crate::policy::agent::{PolicySpec, build};
+
+    fn first_rollout(scale_rewards: bool) -> RolloutBuffer {
+        let cfg = PpoConfig {
+            scale_rewards,
+            ..PpoConfig::default()
+        };
+        let env = EnvSpec::parse("hanoi:2").unwrap().make();
+        let policy = PolicySpec::Mlp {
+            hidden: cfg.hidden.clone(),
+        };
+        let (actor, critic) = build(&policy, &env, &cfg.hidden, 3).unwrap();
+        let mut ppo = Ppo::new(actor, critic, env, cfg, 3, 1 << 20).unwrap();
+        ppo.collect();
+        ppo.buffer.clone()
+    }
+
+    /// The first rollout acts the same with and without scaling (the policy has not been
+    /// updated); the stored rewards are the raw ones passed through the running scaler, with
+    /// the return restarting at every episode end. (Random play finishes Hanoi-2 long before
+    /// the step limit, so no reward here carries a truncation bootstrap.)
+    #[test]
+    fn scaled_rollout_stores_the_scalers_rewards() {
+        let (raw, scaled) = (first_rollout(false), first_rollout(true));
+        assert_eq!(raw.actions, scaled.actions);
+        assert!(raw.dones.iter().filter(|&&d| d).count() >= 10, "several episodes");
+        let mut scaler = RewardScaler::default();
+        for ((&r, &s), &done) in raw.rewards.iter().zip(&scaled.rewards).zip(&raw.dones) {
+            assert_eq!(s.to_bits(), scaler.scale(r, 0.99, done).to_bits());
+        }
+        assert_ne!(raw.rewards, scaled.rewards);
     }
 }
