@@ -113,9 +113,10 @@ enum Command {
         /// Methods [default: ppo (one per training variant), reptile-ppo, reptile-prl, reptile-prl-gru].
         #[arg(long, value_enum, value_delimiter = ',')]
         methods: Vec<metaprl::experiment::config::Method>,
-        /// Seeds per method: first-seed, first-seed + 1, ….
-        #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..=1000))]
-        seeds: u64,
+        /// Seeds per method: first-seed, first-seed + 1, … [default: 5 for the paper profile, 1
+        /// for the others].
+        #[arg(long, value_parser = clap::value_parser!(u64).range(1..=1000))]
+        seeds: Option<u64>,
         /// The first seed.
         #[arg(long, default_value_t = 0, value_parser = metaprl::experiment::config::seed_parser())]
         first_seed: u64,
@@ -225,7 +226,7 @@ fn run(args: Args, matches: &clap::ArgMatches) -> anyhow::Result<()> {
             profile,
             envs,
             methods,
-            seeds,
+            seeds: seeds.unwrap_or(profile.default_seeds()),
             first_seed,
             sets: set,
             out,

@@ -125,3 +125,31 @@ fn deterministic_across_jobs_and_resumable() {
     }
     assert_eq!(std::fs::read_to_string(a.join("eval.csv")).unwrap(), csv);
 }
+
+/// The paper profile reports over 5 seeds unless told otherwise; the others default to one.
+#[test]
+fn paper_profile_defaults_to_five_seeds() {
+    let plan = |profile: &str, out: &Path| -> Vec<String> {
+        let o = Command::new(env!("CARGO_BIN_EXE_metaprl"))
+            .args([
+                "reproduce",
+                "--profile",
+                profile,
+                "--envs",
+                "hanoi",
+                "--methods",
+                "reptile-prl",
+            ])
+            .arg("--plan-only")
+            .arg("--out")
+            .arg(out)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8(o.stdout).unwrap().lines().map(String::from).collect()
+    };
+    let (p, q) = (TempDir::new("paper-seeds"), TempDir::new("quick-seeds"));
+    let want: Vec<String> = (0..5).map(|s| format!("hanoi1to4-reptile-prl-s{s}")).collect();
+    assert_eq!(plan("paper", p.path()), want);
+    assert_eq!(plan("quick", q.path()), ["hanoi1to4-reptile-prl-s0"]);
+}

@@ -92,7 +92,10 @@ mod tests {
             let m2 = seen.iter().map(|x| (x - mean).powi(2)).sum::<f64>() + 1e-4 * (1.0 + mean * mean);
             let var = m2 / n;
             let want = (f64::from(r) / (var + EPS).sqrt()).clamp(-CLIP, CLIP) as f32;
-            assert!((scaled - want).abs() <= 1e-5 * want.abs().max(1.0), "{scaled} vs {want}");
+            assert!(
+                (scaled - want).abs() <= 1e-5 * want.abs().max(1.0),
+                "{scaled} vs {want}"
+            );
         }
         // The return restarted from 0 after the episode that ended at step 6.
         assert_eq!(s.ret, f64::from(rewards[7]));

@@ -53,6 +53,15 @@ pub struct Budgets {
 }
 
 impl Profile {
+    /// Seeds per method when `--seeds` is not given: the paper profile reports over 5 (issue
+    /// 11), the others are for trying things out.
+    pub fn default_seeds(self) -> u64 {
+        match self {
+            Profile::Paper => 5,
+            Profile::Quick | Profile::Smoke => 1,
+        }
+    }
+
     pub fn name(self) -> &'static str {
         match self {
             Profile::Quick => "quick",
