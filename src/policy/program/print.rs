@@ -195,15 +195,27 @@ pub fn text(p: &ProgramActor, f: Features, actions: &[&str]) -> Result<String> {
         );
         let [w_ih, b_ih, w_hh, b_hh] = [&v.cond[0], &v.cond[1], &v.cond[2], &v.cond[3]];
         for i in 0..v.k {
+            let mut names = features.to_vec();
+            names.push(format!("h{i}"));
+            // The reset and update gates read one affine expression of (s, h): their input and
+            // recurrent biases add up, so they print as one.
             let gate = |g: usize| {
                 let row = g * v.k + i;
-                let x = affine_seen(&w_ih[row * v.d..(row + 1) * v.d], b_ih[row], features, f.constant);
-                (x, affine(&[w_hh[row]], b_hh[row], &[format!("h{i}")]))
+                let mut w = w_ih[row * v.d..(row + 1) * v.d].to_vec();
+                w.push(w_hh[row]);
+                affine_seen(&w, b_ih[row] + b_hh[row], &names, f.constant)
             };
-            let ((xr, hr), (xz, hz), (xn, hn)) = (gate(0), gate(1), gate(2));
-            let _ = writeln!(out, "//   r = σ({})", plus(&xr, &hr));
-            let _ = writeln!(out, "//   z = σ({})", plus(&xz, &hz));
-            let _ = writeln!(out, "//   n = tanh({xn} + r·({hn}))");
+            let row = 2 * v.k + i;
+            let xn = affine_seen(&w_ih[row * v.d..(row + 1) * v.d], b_ih[row], features, f.constant);
+            let hn = affine(&[w_hh[row]], b_hh[row], &[format!("h{i}")]);
+            let _ = writeln!(out, "//   r = σ({})", gate(0));
+            let _ = writeln!(out, "//   z = σ({})", gate(1));
+            let n = if hn == "0" {
+                xn
+            } else {
+                plus(&xn, &format!("r·({hn})"))
+            };
+            let _ = writeln!(out, "//   n = tanh({n})");
             let _ = writeln!(out, "//   h{i} ← (1 − z)·n + z·h{i}");
         }
     }
@@ -339,5 +351,40 @@ mod tests {
         );
         assert_eq!(affine(&[-1.0, 0.0, 0.0], 0.0, &names), "−1.00·top_A");
         assert_eq!(affine(&[0.0, 0.0, 0.0], 0.0, &names), "0");
+    }
+
+    /// One GRU condition over two features: the r and z gates print one bias (input plus
+    /// recurrent), n keeps its recurrent part apart (the reset gate scales it).
+    #[test]
+    fn gru_gates_print_their_summed_biases() {
+        use super::super::ProgramShape;
+        use super::super::reference::program_from_values;
+        let shape = ProgramShape {
+            cells: CellKind::Gru,
+            depths: vec![2],
+        };
+        let values = [
+            ("cond.gru.w_ih", vec![1.0, 0.0, 0.0, 2.0, 0.5, -0.5]),
+            ("cond.gru.b_ih", vec![0.25, -1.0, 0.75]),
+            ("cond.gru.w_hh", vec![-0.5, 0.0, 1.5]),
+            ("cond.gru.b_hh", vec![0.5, -0.25, -0.2]),
+            ("cond.read.a", vec![2.0]),
+            ("cond.read.b", vec![-1.0]),
+            ("then.weight", vec![0.0; 4]),
+            ("then.bias", vec![1.0, 0.0]),
+            ("else.weight", vec![0.0; 4]),
+            ("else.bias", vec![0.0, 1.0]),
+        ];
+        let p = program_from_values(shape, 2, 2, &values).unwrap();
+        let names = ["x".to_string(), "y".to_string()];
+        let text = text(&p, Features::all(&names), &["left", "right"]).unwrap();
+        for line in [
+            "//   r = σ(1.00·x − 0.50·h0 + 0.75)",
+            "//   z = σ(2.00·y − 1.25)",
+            "//   n = tanh(0.50·x − 0.50·y + 0.75 + r·(1.50·h0 − 0.20))",
+            "if 2.00·h0 − 1.00 > 0 {",
+        ] {
+            assert!(text.lines().any(|l| l == line), "no line {line:?} in\n{text}");
+        }
     }
 }
