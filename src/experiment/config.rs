@@ -27,8 +27,8 @@ pub enum Method {
     /// 1e-4; search from a uniform depth prior: README, "Defaults that differ from SPEC").
     ReptilePrl,
     /// The paper's method: Reptile around the programmatic policy with GRU conditions (inner
-    /// actor lr 2e-3, critic 4e-4, uniform depth prior, buffer 500 in 16 chunks, 2 chunks a
-    /// minibatch).
+    /// actor lr 2e-3, critic 4e-4, uniform depth prior, reward scaling, buffer 500 in 16
+    /// chunks, 2 chunks a minibatch).
     ReptilePrlGru,
     /// Not reinforcement learning: fit a policy ([imitate] policy) to the exact solver's
     /// actions on the training variants (steps: demonstration steps), the upper reference.
@@ -225,6 +225,11 @@ pub fn preset(method: Method, cells: CellKind) -> Vec<(&'static str, &'static st
     };
     if method == Method::ReptilePrlGru {
         out.push(("program", "cells", S("gru".into())));
+        // Reward scaling (SPEC §3.1 option; the authors' code), from issue 11's screening at
+        // paper budgets, seeds 100–101: without it the GRU method's inner runs never solve
+        // Stacking 1 (zero-shot: no variant in either seed); with it Stacking 1–4 / 1–2 (Hanoi
+        // 1–2 in both seeds, against 1–3 without). ReptilePRL was indifferent (kept off).
+        out.push(("ppo", "scale_rewards", B(true)));
     }
     if method.is_program() && cells == CellKind::Gru {
         out.extend([
@@ -436,6 +441,7 @@ mod tests {
             (2e-3, 500, CellKind::Gru)
         );
         assert_eq!((cfg.ppo.critic_lr, cfg.program.uniform_depth_prior), (4e-4, true));
+        assert!(cfg.ppo.scale_rewards, "the GRU method scales rewards");
         assert_eq!((cfg.reptile.meta_iterations, cfg.reptile.meta_lr), (250, 2e-2));
         let cfg = resolve_with(
             &[
