@@ -23,12 +23,8 @@ pub enum Format {
 /// Weights below this fraction of a row's largest are dropped from printed expressions.
 const DROP: f32 = 0.01;
 
-/// `a + b` for two printed expressions: `a − …` when `b` starts with a minus sign, `a` when
-/// `b` is 0.
+/// `a + b` for two printed expressions, `a − …` when `b` starts with a minus sign.
 fn plus(a: &str, b: &str) -> String {
-    if b == "0" {
-        return a.to_string();
-    }
     match b.strip_prefix('−').or_else(|| b.strip_prefix('-')) {
         Some(rest) => format!("{a} − {}", rest.trim_start()),
         None => format!("{a} + {b}"),
