@@ -15,6 +15,19 @@ pub enum BenchCommand {
     Envs(EnvBench),
     /// PPO end to end at the paper's settings (2048/64/5, 64-64 MLP): steps/s, rollout vs update.
     Ppo(PpoBench),
+    /// The training passes' matrix products (batch 64, the critic's and MLP's shapes): this
+    /// crate's kernel against matrixmultiply's, interleaved in one process, ns per product.
+    Gemm(GemmBench),
+}
+
+#[derive(Args)]
+pub struct GemmBench {
+    /// Products timed per shape and implementation in each of the repeats.
+    #[arg(long, default_value_t = 20_000)]
+    iters: usize,
+    /// Repeats, alternating the two implementations (the median is reported).
+    #[arg(long, default_value_t = 5)]
+    repeats: usize,
 }
 
 #[derive(Args)]
@@ -121,6 +134,7 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
     match cmd {
         BenchCommand::Envs(b) => envs(&b),
         BenchCommand::Ppo(b) => ppo(&b),
+        BenchCommand::Gemm(b) => gemm(&b),
     }
 }
 
@@ -195,5 +209,129 @@ fn envs(b: &EnvBench) -> Result<()> {
         );
         println!("{:<12} {:>14.1} {:>18.1}", spec.to_string(), s / 1e6, v / 1e6);
     }
+    Ok(())
+}
+
+/// One product `C ← A·B + β·C` of the passes, named by what it computes.
+struct GemmCase {
+    name: String,
+    m: usize,
+    k: usize,
+    n: usize,
+    /// A and B transposed views of row-major data (the affine layer's forms).
+    ta: bool,
+    tb: bool,
+    beta: f32,
+}
+
+type SgemmFn = unsafe fn(
+    usize,
+    usize,
+    usize,
+    f32,
+    *const f32,
+    isize,
+    isize,
+    *const f32,
+    isize,
+    isize,
+    f32,
+    *mut f32,
+    isize,
+    isize,
+);
+
+/// Nanoseconds per product of `f` on `case`.
+fn time_gemm(f: SgemmFn, case: &GemmCase, a: &[f32], b: &[f32], c: &mut [f32], iters: usize) -> f64 {
+    let (m, k, n) = (case.m, case.k, case.n);
+    let (rsa, csa) = if case.ta { (1, m as isize) } else { (k as isize, 1) };
+    let (rsb, csb) = if case.tb { (1, k as isize) } else { (n as isize, 1) };
+    let t = Instant::now();
+    for _ in 0..iters {
+        // SAFETY: the views lie inside the vectors, sized by the caller for this case.
+        unsafe {
+            f(
+                m,
+                k,
+                n,
+                1.0,
+                a.as_ptr(),
+                rsa,
+                csa,
+                b.as_ptr(),
+                rsb,
+                csb,
+                case.beta,
+                c.as_mut_ptr(),
+                n as isize,
+                1,
+            );
+        }
+        black_box(&mut *c);
+    }
+    t.elapsed().as_secs_f64() * 1e9 / iters as f64
+}
+
+fn gemm(b: &GemmBench) -> Result<()> {
+    let mut cases = Vec::new();
+    for (inp, out) in [(9, 64), (35, 64), (100, 64), (64, 64), (64, 1)] {
+        let tag = format!("{inp}→{out}");
+        cases.push(GemmCase {
+            name: format!("forward {tag}: Y = X·Wᵀ"),
+            m: 64,
+            k: inp,
+            n: out,
+            ta: false,
+            tb: true,
+            beta: 1.0,
+        });
+        cases.push(GemmCase {
+            name: format!("backward {tag}: dW += dYᵀ·X"),
+            m: out,
+            k: 64,
+            n: inp,
+            ta: true,
+            tb: false,
+            beta: 1.0,
+        });
+        if inp == 64 {
+            cases.push(GemmCase {
+                name: format!("backward {tag}: dX = dY·W"),
+                m: 64,
+                k: out,
+                n: inp,
+                ta: false,
+                tb: false,
+                beta: 0.0,
+            });
+        }
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    println!(
+        "{:<34} {:>12} {:>16} {:>7}",
+        "product (batch 64)", "metaprl ns", "matrixmultiply ns", "ratio"
+    );
+    let (mut ours_total, mut theirs_total) = (0.0, 0.0);
+    for case in &cases {
+        let a: Vec<f32> = (0..case.m * case.k).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let bm: Vec<f32> = (0..case.k * case.n).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let mut c = vec![0.0f32; case.m * case.n];
+        let (mut ours, mut theirs) = (Vec::new(), Vec::new());
+        for _ in 0..b.repeats.max(1) {
+            ours.push(time_gemm(metaprl::nn::sgemm, case, &a, &bm, &mut c, b.iters));
+            theirs.push(time_gemm(matrixmultiply::sgemm, case, &a, &bm, &mut c, b.iters));
+        }
+        let (o, t) = (median(ours), median(theirs));
+        ours_total += o;
+        theirs_total += t;
+        println!("{:<34} {:>12.0} {:>16.0} {:>6.2}×", case.name, o, t, t / o);
+    }
+    println!(
+        "{:<34} {:>12.0} {:>16.0} {:>6.2}×",
+        "all of the above",
+        ours_total,
+        theirs_total,
+        theirs_total / ours_total
+    );
     Ok(())
 }

@@ -134,5 +134,5 @@ macro_rules! float_impl {
     };
 }
 
-float_impl!(f32, matrixmultiply::sgemm, fast_tanh, super::tanh_in_place);
+float_impl!(f32, super::sgemm::sgemm, fast_tanh, super::tanh_in_place);
 float_impl!(f64, matrixmultiply::dgemm, f64::tanh);

@@ -1,12 +1,10 @@
 //! Matrix products of the training passes: a bounds-checked `gemm` over strided views, and the
 //! affine layer `Y = X Wᵀ + b` with its backward pass, on row-major flat slices.
 //!
-//! Products go to `matrixmultiply` (packing, register-blocked kernels for AVX2/FMA and AVX-512
-//! chosen at run time), where a plain loop in this crate, built for baseline x86-64, would get
-//! SSE2 only. Profiled after this change, its kernel and packing are a third (MLP) to a quarter
-//! (program graphs) of a PPO run; a hand-written blocked kernel for these 64 × 64 × 64 products
-//! was not tried. The one-observation rollout passes keep plain loops: there the packing would
-//! cost more than it saves.
+//! f32 products go to [`sgemm`](super::sgemm) (a kernel of this crate with matrixmultiply's
+//! exact arithmetic, without its per-call allocation and packing of both operands; it falls back
+//! to matrixmultiply where the CPU lacks FMA), f64 ones (the finite-difference tests) to
+//! matrixmultiply. The one-observation rollout passes keep plain loops.
 
 use super::Float;
 
