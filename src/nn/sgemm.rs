@@ -168,8 +168,9 @@ trait Lanes {
     type V: Copy;
     /// Floats per vector.
     const L: usize;
-    /// What matrixmultiply's kernel for this instruction set stores for β = 0.
-    fn zero_beta(ab: f32) -> f32;
+    /// Whether matrixmultiply's kernel for this instruction set stores `ab + 0` for β = 0
+    /// (AVX2: its fold is `fma(1, ab, 0)`) rather than `ab` (AVX-512).
+    const ZERO_BETA_ADDS_ZERO: bool;
     unsafe fn zero() -> Self::V;
     unsafe fn splat(x: f32) -> Self::V;
     unsafe fn load(p: *const f32) -> Self::V;
@@ -177,90 +178,98 @@ trait Lanes {
     unsafe fn fma(a: Self::V, b: Self::V, c: Self::V) -> Self::V;
     unsafe fn store(p: *mut f32, v: Self::V);
     unsafe fn mul(a: Self::V, b: Self::V) -> Self::V;
+    unsafe fn add(a: Self::V, b: Self::V) -> Self::V;
+
+    /// What matrixmultiply stores for β = 0, one element.
+    #[inline(always)]
+    fn zero_beta(ab: f32) -> f32 {
+        if Self::ZERO_BETA_ADDS_ZERO { ab + 0.0 } else { ab }
+    }
     /// [`zero_beta`](Lanes::zero_beta) of every lane.
-    unsafe fn zero_beta_v(ab: Self::V) -> Self::V;
+    #[inline(always)]
+    unsafe fn zero_beta_v(ab: Self::V) -> Self::V {
+        // SAFETY: the caller runs with this instruction set.
+        if Self::ZERO_BETA_ADDS_ZERO {
+            unsafe { Self::add(ab, Self::zero()) }
+        } else {
+            ab
+        }
+    }
+}
+
+/// Implement [`Lanes`] for `$name` from its instruction set's intrinsics.
+#[cfg(target_arch = "x86_64")]
+macro_rules! lanes {
+    ($name:ident, $v:ty, $l:literal, $adds_zero:literal,
+     $setzero:ident, $set1:ident, $loadu:ident, $fmadd:ident, $storeu:ident, $mul:ident, $add:ident) => {
+        pub struct $name;
+
+        impl super::Lanes for $name {
+            type V = $v;
+            const L: usize = $l;
+            const ZERO_BETA_ADDS_ZERO: bool = $adds_zero;
+            #[inline(always)]
+            unsafe fn zero() -> $v {
+                unsafe { $setzero() }
+            }
+            #[inline(always)]
+            unsafe fn splat(x: f32) -> $v {
+                unsafe { $set1(x) }
+            }
+            #[inline(always)]
+            unsafe fn load(p: *const f32) -> $v {
+                unsafe { $loadu(p) }
+            }
+            #[inline(always)]
+            unsafe fn fma(a: $v, b: $v, c: $v) -> $v {
+                unsafe { $fmadd(a, b, c) }
+            }
+            #[inline(always)]
+            unsafe fn store(p: *mut f32, v: $v) {
+                unsafe { $storeu(p, v) }
+            }
+            #[inline(always)]
+            unsafe fn mul(a: $v, b: $v) -> $v {
+                unsafe { $mul(a, b) }
+            }
+            #[inline(always)]
+            unsafe fn add(a: $v, b: $v) -> $v {
+                unsafe { $add(a, b) }
+            }
+        }
+    };
 }
 
 #[cfg(target_arch = "x86_64")]
 mod lanes {
     use std::arch::x86_64::*;
 
-    pub struct Avx512;
-    pub struct Avx2;
-
-    impl super::Lanes for Avx512 {
-        type V = __m512;
-        const L: usize = 16;
-        #[inline(always)]
-        fn zero_beta(ab: f32) -> f32 {
-            ab
-        }
-        #[inline(always)]
-        unsafe fn zero() -> __m512 {
-            unsafe { _mm512_setzero_ps() }
-        }
-        #[inline(always)]
-        unsafe fn splat(x: f32) -> __m512 {
-            unsafe { _mm512_set1_ps(x) }
-        }
-        #[inline(always)]
-        unsafe fn load(p: *const f32) -> __m512 {
-            unsafe { _mm512_loadu_ps(p) }
-        }
-        #[inline(always)]
-        unsafe fn fma(a: __m512, b: __m512, c: __m512) -> __m512 {
-            unsafe { _mm512_fmadd_ps(a, b, c) }
-        }
-        #[inline(always)]
-        unsafe fn store(p: *mut f32, v: __m512) {
-            unsafe { _mm512_storeu_ps(p, v) }
-        }
-        #[inline(always)]
-        unsafe fn mul(a: __m512, b: __m512) -> __m512 {
-            unsafe { _mm512_mul_ps(a, b) }
-        }
-        #[inline(always)]
-        unsafe fn zero_beta_v(ab: __m512) -> __m512 {
-            ab
-        }
-    }
-
-    impl super::Lanes for Avx2 {
-        type V = __m256;
-        const L: usize = 8;
-        #[inline(always)]
-        fn zero_beta(ab: f32) -> f32 {
-            ab + 0.0
-        }
-        #[inline(always)]
-        unsafe fn zero() -> __m256 {
-            unsafe { _mm256_setzero_ps() }
-        }
-        #[inline(always)]
-        unsafe fn splat(x: f32) -> __m256 {
-            unsafe { _mm256_set1_ps(x) }
-        }
-        #[inline(always)]
-        unsafe fn load(p: *const f32) -> __m256 {
-            unsafe { _mm256_loadu_ps(p) }
-        }
-        #[inline(always)]
-        unsafe fn fma(a: __m256, b: __m256, c: __m256) -> __m256 {
-            unsafe { _mm256_fmadd_ps(a, b, c) }
-        }
-        #[inline(always)]
-        unsafe fn store(p: *mut f32, v: __m256) {
-            unsafe { _mm256_storeu_ps(p, v) }
-        }
-        #[inline(always)]
-        unsafe fn mul(a: __m256, b: __m256) -> __m256 {
-            unsafe { _mm256_mul_ps(a, b) }
-        }
-        #[inline(always)]
-        unsafe fn zero_beta_v(ab: __m256) -> __m256 {
-            unsafe { _mm256_add_ps(ab, _mm256_setzero_ps()) }
-        }
-    }
+    lanes!(
+        Avx512,
+        __m512,
+        16,
+        false,
+        _mm512_setzero_ps,
+        _mm512_set1_ps,
+        _mm512_loadu_ps,
+        _mm512_fmadd_ps,
+        _mm512_storeu_ps,
+        _mm512_mul_ps,
+        _mm512_add_ps
+    );
+    lanes!(
+        Avx2,
+        __m256,
+        8,
+        true,
+        _mm256_setzero_ps,
+        _mm256_set1_ps,
+        _mm256_loadu_ps,
+        _mm256_fmadd_ps,
+        _mm256_storeu_ps,
+        _mm256_mul_ps,
+        _mm256_add_ps
+    );
 }
 
 /// Generate a kernel compiled for `$features`; its register tile is `MB` rows × `NV` vectors with
@@ -330,8 +339,8 @@ unsafe fn tile<S: Lanes, const NV: usize, const MB: usize>(v: &Operands, i0: usi
         let mut k0 = 0;
         while k0 < v.k {
             let k1 = (k0 + KC).min(v.k);
-            // SAFETY: A's (i0 + r, kk) and the padded B's row kk from j0 are inside their
-            // views; the instructions are the CPU's.
+            // SAFETY: A's (i0 + r, kk), the padded B's row kk from j0 and C's rows i0.. from j0
+            // are inside their views; the instructions are the CPU's.
             unsafe {
                 let mut acc = [[S::zero(); NV]; MB];
                 for kk in k0..k1 {
@@ -347,45 +356,39 @@ unsafe fn tile<S: Lanes, const NV: usize, const MB: usize>(v: &Operands, i0: usi
                         }
                     }
                 }
+                // The fold into C, as matrixmultiply's kernel does it: whole vectors of a
+                // row-major C, else element by element through `sums`.
                 let beta = if k0 == 0 { v.beta } else { 1.0 };
                 if width == nb && v.csc == 1 {
-                    // Whole vectors of a row-major C: the fold as matrixmultiply's kernel does it.
                     let (one, bv) = (S::splat(1.0), S::splat(beta));
                     for (r, acc) in acc.iter().enumerate() {
                         let row = v.c.offset((i0 + r) as isize * v.rsc + j0 as isize);
                         for (q, &ab) in acc.iter().enumerate() {
                             let cp = row.add(q * S::L);
-                            S::store(
-                                cp,
-                                if beta == 0.0 {
-                                    S::zero_beta_v(ab)
-                                } else {
-                                    S::fma(one, ab, S::mul(S::load(cp), bv))
-                                },
-                            );
+                            let folded = if beta == 0.0 {
+                                S::zero_beta_v(ab)
+                            } else {
+                                S::fma(one, ab, S::mul(S::load(cp), bv))
+                            };
+                            S::store(cp, folded);
                         }
                     }
-                    k0 = k1;
-                    continue;
-                }
-                for (out, acc) in sums.iter_mut().zip(&acc) {
-                    for (q, &s) in acc.iter().enumerate() {
-                        S::store(out.as_mut_ptr().add(q * S::L), s);
+                } else {
+                    for (out, acc) in sums.iter_mut().zip(&acc) {
+                        for (q, &s) in acc.iter().enumerate() {
+                            S::store(out.as_mut_ptr().add(q * S::L), s);
+                        }
                     }
-                }
-            }
-            let beta = if k0 == 0 { v.beta } else { 1.0 };
-            for (r, out) in sums.iter().enumerate() {
-                for (t, &ab) in out[..width].iter().enumerate() {
-                    let at = (i0 + r) as isize * v.rsc + (j0 + t) as isize * v.csc;
-                    // SAFETY: (i0 + r, j0 + t) is inside C's m × n view, not aliased by A or B.
-                    unsafe {
-                        let cp = v.c.offset(at);
-                        *cp = if beta == 0.0 {
-                            S::zero_beta(ab)
-                        } else {
-                            1.0f32.mul_add(ab, *cp * beta)
-                        };
+                    for (r, out) in sums.iter().enumerate() {
+                        for (t, &ab) in out[..width].iter().enumerate() {
+                            // (i0 + r, j0 + t) is inside C's m × n view, not aliased by A or B.
+                            let cp = v.c.offset((i0 + r) as isize * v.rsc + (j0 + t) as isize * v.csc);
+                            *cp = if beta == 0.0 {
+                                S::zero_beta(ab)
+                            } else {
+                                1.0f32.mul_add(ab, *cp * beta)
+                            };
+                        }
                     }
                 }
             }
