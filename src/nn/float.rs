@@ -33,6 +33,11 @@ pub trait Float:
     fn from_f32(x: f32) -> Self;
     fn to_f64(self) -> f64;
     fn exp(self) -> Self;
+    /// [`exp`](Float::exp) of each lane, the same values (vectorised for 8 f32 lanes).
+    #[inline]
+    fn exp_lanes<const L: usize>(x: [Self; L]) -> [Self; L] {
+        x.map(Self::exp)
+    }
     fn ln(self) -> Self;
     fn max(self, other: Self) -> Self;
     /// tanh as training computes it: the rational [`fast_tanh`] in f32 (what the rollout uses),
@@ -73,7 +78,7 @@ pub trait Float:
 }
 
 macro_rules! float_impl {
-    ($t:ty, $gemm:path, $tanh:expr $(, $tanh_slice:path)?) => {
+    ($t:ty, $gemm:path, $tanh:expr $(, $tanh_slice:path, $exp8:path)?) => {
         impl Float for $t {
             const ZERO: Self = 0.0;
             const ONE: Self = 1.0;
@@ -110,6 +115,14 @@ macro_rules! float_impl {
                 fn tanh_in_place(x: &mut [Self]) {
                     $tanh_slice(x)
                 }
+                #[inline]
+                fn exp_lanes<const L: usize>(x: [Self; L]) -> [Self; L] {
+                    if L != 8 {
+                        return x.map(Self::exp);
+                    }
+                    let y = $exp8(std::array::from_fn(|l| x[l]));
+                    std::array::from_fn(|l| y[l])
+                }
             )?
             unsafe fn gemm_raw(
                 m: usize,
@@ -134,5 +147,11 @@ macro_rules! float_impl {
     };
 }
 
-float_impl!(f32, super::sgemm::sgemm, fast_tanh, super::tanh_in_place);
+float_impl!(
+    f32,
+    super::sgemm::sgemm,
+    fast_tanh,
+    super::tanh_in_place,
+    super::expf::exp8
+);
 float_impl!(f64, matrixmultiply::dgemm, f64::tanh);

@@ -3,6 +3,7 @@
 //! flat parameter sets, and a flat Adam with global-norm clipping.
 
 mod adam;
+mod expf;
 mod float;
 mod init;
 mod linalg;
@@ -20,7 +21,10 @@ pub use params::{ParamSet, ParamView};
 pub use sgemm::sgemm;
 pub use simd::tanh_in_place;
 pub(crate) use simd::with_avx2;
-pub use softmax::{log_softmax, log_softmax_backward, log_softmax_backward_rows, log_softmax_rows};
+pub use softmax::{
+    log_softmax, log_softmax_backward, log_softmax_backward_lanes, log_softmax_backward_rows, log_softmax_lanes,
+    log_softmax_rows,
+};
 pub use tanh::fast_tanh;
 
 /// Pin rayon to one thread unless the user chose otherwise: runs get their parallelism from

@@ -18,26 +18,69 @@ pub fn log_softmax_rows<F: Float>(x: &[F], cols: usize, out: &mut [F], probs: &m
 /// exponentiating `out` again (exponentials were a fifth of a program minibatch, profiled).
 #[inline]
 pub fn log_softmax<F: Float>(x: &[F], out: &mut [F], probs: &mut [F]) {
-    let max = x.iter().copied().fold(F::NEG_INFINITY, F::max);
-    let mut sum = F::ZERO;
-    for (p, &v) in probs.iter_mut().zip(x) {
-        *p = (v - max).exp();
-        sum += *p;
+    log_softmax_lanes::<F, 1>(x, out, probs);
+}
+
+/// [`log_softmax`] of `L` rows at once, lane-interleaved (`x[j·L + l]` is entry j of row l).
+/// Each row gets the same operations in the same order as alone, so the result is bit for bit
+/// that of L one-row calls, while the compiler vectorises across the rows (the exponentials
+/// and logarithms are libm's or [`Float::exp_lanes`], which equals it).
+#[inline]
+pub fn log_softmax_lanes<F: Float, const L: usize>(x: &[F], out: &mut [F], probs: &mut [F]) {
+    let mut max = [F::NEG_INFINITY; L];
+    for xs in x.chunks_exact(L) {
+        for l in 0..L {
+            max[l] = max[l].max(xs[l]);
+        }
     }
-    let lse = max + sum.ln();
-    let inv = F::ONE / sum;
-    for ((o, p), &v) in out.iter_mut().zip(probs.iter_mut()).zip(x) {
-        *o = v - lse;
-        *p *= inv;
+    let mut sum = [F::ZERO; L];
+    for (ps, xs) in probs.chunks_exact_mut(L).zip(x.chunks_exact(L)) {
+        ps.copy_from_slice(&F::exp_lanes::<L>(std::array::from_fn(|l| xs[l] - max[l])));
+        for l in 0..L {
+            sum[l] += ps[l];
+        }
+    }
+    let (mut lse, mut inv) = ([F::ZERO; L], [F::ZERO; L]);
+    for l in 0..L {
+        lse[l] = max[l] + sum[l].ln();
+        inv[l] = F::ONE / sum[l];
+    }
+    for ((os, ps), xs) in out
+        .chunks_exact_mut(L)
+        .zip(probs.chunks_exact_mut(L))
+        .zip(x.chunks_exact(L))
+    {
+        for l in 0..L {
+            os[l] = xs[l] - lse[l];
+            ps[l] *= inv[l];
+        }
     }
 }
 
 /// Backward of [`log_softmax`] for one row: `dx = dy − softmax · Σ dy`.
 #[inline]
 pub fn log_softmax_backward<F: Float>(probs: &[F], dy: &[F], dx: &mut [F]) {
-    let total: F = dy.iter().copied().sum();
-    for ((d, &g), &p) in dx.iter_mut().zip(dy).zip(probs) {
-        *d = g - p * total;
+    log_softmax_backward_lanes::<F, 1>(probs, dy, dx);
+}
+
+/// [`log_softmax_backward`] of `L` lane-interleaved rows (see [`log_softmax_lanes`]).
+#[inline]
+pub fn log_softmax_backward_lanes<F: Float, const L: usize>(probs: &[F], dy: &[F], dx: &mut [F]) {
+    // −0 is the identity of addition (and where Rust's float `Sum` starts).
+    let mut total = [-F::ZERO; L];
+    for gs in dy.chunks_exact(L) {
+        for l in 0..L {
+            total[l] += gs[l];
+        }
+    }
+    for ((ds, gs), ps) in dx
+        .chunks_exact_mut(L)
+        .zip(dy.chunks_exact(L))
+        .zip(probs.chunks_exact(L))
+    {
+        for l in 0..L {
+            ds[l] = gs[l] - ps[l] * total[l];
+        }
     }
 }
 

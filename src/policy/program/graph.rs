@@ -8,7 +8,9 @@
 
 use super::cells::{Cells, CellsTape};
 use super::{BETA, ProgramShape};
-use crate::nn::{Float, affine, affine_backward, log_softmax, log_softmax_backward};
+use crate::nn::{
+    Float, affine, affine_backward, log_softmax, log_softmax_backward, log_softmax_backward_lanes, log_softmax_lanes,
+};
 use crate::policy::{ActorPass, Sequences};
 
 /// Sizes and parameter offsets of a derivation graph (or of one extracted program).
@@ -53,14 +55,28 @@ pub struct GraphTape<F> {
     d_then: Vec<F>,
     d_els: Vec<F>,
     d_b: Vec<F>,
+    /// The chain's inputs, its output and their gradients, lane-interleaved per block (see
+    /// [`blocks`]): what [`Graph::chain`] reads and writes; `reach`, `lpd`, `pd` and `post` are
+    /// kept in that layout too.
+    lanes: [Vec<F>; 4],
+    d_lanes: [Vec<F>; 4],
 }
 
-/// One row's inputs to the chain: condition values, then-leaf and else-leaf logits.
+/// A block of rows' inputs to the chain: condition values `[K]`, then-leaf logits `[K·A]` and
+/// else-leaf logits `[E·A]` per row, lane-interleaved (entry i of row l at `i·L + l`; one row
+/// alone is just its values).
 #[derive(Clone, Copy)]
 struct Row<'a, F> {
     b: &'a [F],
     then: &'a [F],
     els: &'a [F],
+}
+
+/// The gradients of a [`Row`], in the same layout.
+struct RowGrad<'a, F> {
+    b: &'a mut [F],
+    then: &'a mut [F],
+    els: &'a mut [F],
 }
 
 impl Graph {
@@ -122,12 +138,16 @@ impl Graph {
         log_v[e - 1] = acc;
     }
 
-    /// One row's log-probabilities: walk the chain (`reach` = Π_{j<i}(1 − B_j), mixed =
-    /// Σ_{j<i} B_j·reach_j·C_j), each depth's log-softmax into `lpd` (and softmax into `pd`),
-    /// then with `mix` = (log v, v) the mixture log Σ_d vᵈ πᵈ and the posterior weights
-    /// vᵈπᵈ / Σ_d vᵈπᵈ into `post`.
+    /// The log-probabilities of a block of `L` rows, lane-interleaved (see [`Row`]): walk the
+    /// chain (`reach` = Π_{j<i}(1 − B_j), mixed = Σ_{j<i} B_j·reach_j·C_j), each depth's
+    /// log-softmax into `lpd` (and softmax into `pd`), then with `mix` = (log v, v) the mixture
+    /// log Σ_d vᵈ πᵈ and the posterior weights vᵈπᵈ / Σ_d vᵈπᵈ into `post`.
+    ///
+    /// Every row gets the same operations in the same order whatever `L`, so a block of 8 rows
+    /// equals 8 one-row calls bit for bit; the compiler vectorises across the rows (the chain and
+    /// its backward were a third of a linear-graph update as scalar code, profiled).
     #[allow(clippy::too_many_arguments)]
-    fn chain<F: Float>(
+    fn chain<F: Float, const L: usize>(
         &self,
         row: Row<F>,
         mix: Option<(&[F], &[F])>,
@@ -138,113 +158,141 @@ impl Graph {
         out: &mut [F],
     ) {
         let a = self.a;
-        let mut mixed = [F::ZERO; MAX_ACTIONS];
-        let mut logits = [F::ZERO; MAX_ACTIONS];
-        reach[0] = F::ONE;
+        let mut mixed = [[F::ZERO; L]; MAX_ACTIONS];
+        let mut logits = [[F::ZERO; L]; MAX_ACTIONS];
+        reach[..L].fill(F::ONE);
         let mut next = 0;
         let beta = F::from_f32(BETA);
         for (pos, &depth) in self.depths.iter().enumerate() {
             while next < depth - 1 {
-                let w = reach[next] * row.b[next];
-                for (m, &c) in mixed[..a].iter_mut().zip(&row.then[next * a..(next + 1) * a]) {
-                    *m += c * w;
+                let (r, b) = (lanes::<F, L>(reach, next), lanes::<F, L>(row.b, next));
+                let w: [F; L] = std::array::from_fn(|l| r[l] * b[l]);
+                for (j, m) in mixed[..a].iter_mut().enumerate() {
+                    let c = lanes::<F, L>(row.then, next * a + j);
+                    for l in 0..L {
+                        m[l] += c[l] * w[l];
+                    }
                 }
-                reach[next + 1] = reach[next] * (F::ONE - row.b[next]);
+                for l in 0..L {
+                    reach[(next + 1) * L + l] = r[l] * (F::ONE - b[l]);
+                }
                 next += 1;
             }
-            for ((l, &m), &c) in logits[..a]
-                .iter_mut()
-                .zip(&mixed[..a])
-                .zip(&row.els[pos * a..(pos + 1) * a])
-            {
-                *l = (m + c * reach[next]) / beta;
+            let r = lanes::<F, L>(reach, next);
+            for (j, (lg, m)) in logits[..a].iter_mut().zip(&mixed[..a]).enumerate() {
+                let c = lanes::<F, L>(row.els, pos * a + j);
+                for l in 0..L {
+                    lg[l] = (m[l] + c[l] * r[l]) / beta;
+                }
             }
-            let at = pos * a..(pos + 1) * a;
-            log_softmax(&logits[..a], &mut lpd[at.clone()], &mut pd[at]);
+            let at = pos * a * L..(pos + 1) * a * L;
+            log_softmax_lanes::<F, L>(logits[..a].as_flattened(), &mut lpd[at.clone()], &mut pd[at]);
         }
         let Some((log_v, v)) = mix else {
-            out.copy_from_slice(&lpd[..a]);
+            out.copy_from_slice(&lpd[..a * L]);
             return;
         };
         let e = self.e();
         for j in 0..a {
             // Σ_d vᵈ πᵈ(a) in probability space (no exponential), unless it underflows: then
             // logsumexp_d (log vᵈ + log πᵈ(a)). Both give the same value to rounding.
-            let mut sum = F::ZERO;
+            let mut sum = [F::ZERO; L];
             for pos in 0..e {
-                let w = v[pos] * pd[pos * a + j];
-                post[pos * a + j] = w;
-                sum += w;
+                let p = lanes::<F, L>(pd, pos * a + j);
+                for l in 0..L {
+                    let w = v[pos] * p[l];
+                    post[(pos * a + j) * L + l] = w;
+                    sum[l] += w;
+                }
             }
-            if sum > F::from_f64(1e-30) {
-                out[j] = sum.ln();
-            } else {
-                let joint = |pos: usize| log_v[pos] + lpd[pos * a + j];
+            for l in 0..L {
+                if sum[l] > F::from_f64(1e-30) {
+                    out[j * L + l] = sum[l].ln();
+                    continue;
+                }
+                let joint = |pos: usize| log_v[pos] + lpd[(pos * a + j) * L + l];
                 let max = (0..e).map(joint).fold(F::NEG_INFINITY, F::max);
-                sum = F::ZERO;
+                sum[l] = F::ZERO;
                 for pos in 0..e {
                     let w = (joint(pos) - max).exp();
-                    post[pos * a + j] = w;
-                    sum += w;
+                    post[(pos * a + j) * L + l] = w;
+                    sum[l] += w;
                 }
-                out[j] = max + sum.ln();
+                out[j * L + l] = max + sum[l].ln();
             }
-            let inv = F::ONE / sum;
+            let inv: [F; L] = std::array::from_fn(|l| F::ONE / sum[l]);
             for pos in 0..e {
-                post[pos * a + j] *= inv;
+                for l in 0..L {
+                    post[(pos * a + j) * L + l] *= inv[l];
+                }
             }
         }
     }
 
-    /// Backward of [`chain`](Self::chain) for one row: gradients of its condition values,
-    /// leaf logits and log v, given the gradient `d_out` of its log-probabilities.
+    /// Backward of [`chain`](Self::chain) for a block of rows: gradients of their condition
+    /// values, leaf logits and log v, given the gradient `d_out` of their log-probabilities
+    /// (all lane-interleaved; `d_log_v` gets the rows' terms in row order).
     #[allow(clippy::too_many_arguments)]
-    fn chain_backward<F: Float>(
+    fn chain_backward<F: Float, const L: usize>(
         &self,
         row: Row<F>,
         reach: &[F],
         pd: &[F],
         post: Option<&[F]>,
         d_out: &[F],
-        d_b: &mut [F],
-        d_then: &mut [F],
-        d_els: &mut [F],
+        d: RowGrad<F>,
         d_log_v: &mut [F],
     ) {
         let a = self.a;
         let beta = F::from_f32(BETA);
         // Gradients of the running mixed logits and reach, walking the chain backwards.
-        let mut dm = [F::ZERO; MAX_ACTIONS];
-        let mut dr = F::ZERO;
-        let mut d_lpd = [F::ZERO; MAX_ACTIONS];
-        let mut d_logits = [F::ZERO; MAX_ACTIONS];
+        let mut dm = [[F::ZERO; L]; MAX_ACTIONS];
+        let mut dr = [F::ZERO; L];
+        let mut d_lpd = [[F::ZERO; L]; MAX_ACTIONS];
+        let mut d_logits = [[F::ZERO; L]; MAX_ACTIONS];
         let mut next = self.k();
+        let RowGrad {
+            b: d_b,
+            then: d_then,
+            els: d_els,
+        } = d;
         for (pos, &depth) in self.depths.iter().enumerate().rev() {
             while next > depth - 1 {
                 next -= 1;
-                condition_backward(next, a, row, reach, &dm, &mut dr, d_b, d_then);
+                condition_backward::<F, L>(next, a, row, reach, &dm, &mut dr, d_b, d_then);
             }
             match post {
                 Some(post) => {
-                    for j in 0..a {
-                        d_lpd[j] = d_out[j] * post[pos * a + j];
+                    // −0 is the identity of addition (and where Rust's float `Sum` starts).
+                    let mut total = [-F::ZERO; L];
+                    for (j, g) in d_lpd[..a].iter_mut().enumerate() {
+                        for l in 0..L {
+                            g[l] = d_out[j * L + l] * post[(pos * a + j) * L + l];
+                            total[l] += g[l];
+                        }
                     }
-                    d_log_v[pos] += d_lpd[..a].iter().copied().sum();
+                    for t in total {
+                        d_log_v[pos] += t;
+                    }
                 }
-                None => d_lpd[..a].copy_from_slice(d_out),
+                None => d_lpd[..a].as_flattened_mut().copy_from_slice(d_out),
             }
-            log_softmax_backward(&pd[pos * a..(pos + 1) * a], &d_lpd[..a], &mut d_logits[..a]);
-            let els = &row.els[pos * a..(pos + 1) * a];
-            for j in 0..a {
-                let g = d_logits[j] / beta;
-                d_els[pos * a + j] = g * reach[next];
-                dr += g * els[j];
-                dm[j] += g;
+            let at = pos * a * L..(pos + 1) * a * L;
+            log_softmax_backward_lanes::<F, L>(&pd[at], d_lpd[..a].as_flattened(), d_logits[..a].as_flattened_mut());
+            let r = lanes::<F, L>(reach, next);
+            for (j, (dl, m)) in d_logits[..a].iter().zip(&mut dm[..a]).enumerate() {
+                let c = lanes::<F, L>(row.els, pos * a + j);
+                for l in 0..L {
+                    let g = dl[l] / beta;
+                    d_els[(pos * a + j) * L + l] = g * r[l];
+                    dr[l] += g * c[l];
+                    m[l] += g;
+                }
             }
         }
         while next > 0 {
             next -= 1;
-            condition_backward(next, a, row, reach, &dm, &mut dr, d_b, d_then);
+            condition_backward::<F, L>(next, a, row, reach, &dm, &mut dr, d_b, d_then);
         }
     }
 
@@ -281,7 +329,7 @@ impl Graph {
         let (lpd, rest) = rest.split_at_mut(e * a);
         let (pd, post) = rest.split_at_mut(e * a);
         let mix = self.has_arch().then_some(v);
-        self.chain(Row { b, then, els }, mix, reach, lpd, pd, &mut post[..e * a], out);
+        self.chain::<f32, 1>(Row { b, then, els }, mix, reach, lpd, pd, &mut post[..e * a], out);
     }
     /// Length of [`row_log_probs`](Self::row_log_probs)'s scratch.
     pub fn rollout_scratch(&self) -> usize {
@@ -296,30 +344,73 @@ impl Graph {
 /// Largest number of actions the chain handles (stack arrays, no allocation per row).
 pub const MAX_ACTIONS: usize = 32;
 
-/// Backward of condition i's step: reach_{i+1} = reach_i(1 − B_i), mixed += reach_i·B_i·C_i;
-/// `dm`, `dr` hold the gradients after it and `dr` leaves holding the one before it.
+/// Backward of condition i's step for a block of `L` rows: reach_{i+1} = reach_i(1 − B_i),
+/// mixed += reach_i·B_i·C_i; `dm`, `dr` hold the gradients after it and `dr` leaves holding
+/// the one before it.
 #[allow(clippy::too_many_arguments)]
 #[inline]
-fn condition_backward<F: Float>(
+fn condition_backward<F: Float, const L: usize>(
     i: usize,
     a: usize,
     row: Row<F>,
     reach: &[F],
-    dm: &[F],
-    dr: &mut F,
+    dm: &[[F; L]],
+    dr: &mut [F; L],
     d_b: &mut [F],
     d_then: &mut [F],
 ) {
-    let (b, r) = (row.b[i], reach[i]);
-    let w = r * b;
-    let c = &row.then[i * a..(i + 1) * a];
-    let mut s = F::ZERO; // Σ_a dm·C_i
-    for j in 0..a {
-        d_then[i * a + j] = dm[j] * w;
-        s += dm[j] * c[j];
+    let (b, r) = (lanes::<F, L>(row.b, i), lanes::<F, L>(reach, i));
+    let w: [F; L] = std::array::from_fn(|l| r[l] * b[l]);
+    let mut s = [F::ZERO; L]; // Σ_a dm·C_i
+    for (j, m) in dm[..a].iter().enumerate() {
+        let c = lanes::<F, L>(row.then, i * a + j);
+        for l in 0..L {
+            d_then[(i * a + j) * L + l] = m[l] * w[l];
+            s[l] += m[l] * c[l];
+        }
     }
-    d_b[i] = r * s - *dr * r;
-    *dr = *dr * (F::ONE - b) + b * s;
+    for l in 0..L {
+        d_b[i * L + l] = r[l] * s[l] - dr[l] * r[l];
+        dr[l] = dr[l] * (F::ONE - b[l]) + b[l] * s[l];
+    }
+}
+
+/// Entry `i` of each of the `L` lane-interleaved rows in `x`.
+#[inline(always)]
+fn lanes<F: Float, const L: usize>(x: &[F], i: usize) -> [F; L] {
+    x[i * L..(i + 1) * L].try_into().expect("L lanes")
+}
+
+/// Rows per block of the training passes' chain: AVX2's 8 f32 lanes (a minibatch's last rows
+/// that do not fill a block go one at a time).
+const LANES: usize = 8;
+
+/// The blocks of a minibatch of `n` rows: `(first row, rows)`.
+fn blocks(n: usize) -> impl Iterator<Item = (usize, usize)> {
+    let full = n / LANES * LANES;
+    (0..full)
+        .step_by(LANES)
+        .map(|t| (t, LANES))
+        .chain((full..n).map(|t| (t, 1)))
+}
+
+/// Copy rows `t0 .. t0 + len` of the row-major `[_, width]` matrix `x` into `out`, lane-interleaved
+/// (`out[i·len + l]` = `x[t0 + l, i]`).
+fn to_lanes<F: Copy>(x: &[F], width: usize, t0: usize, len: usize, out: &mut [F]) {
+    for l in 0..len {
+        for (i, &v) in x[(t0 + l) * width..(t0 + l + 1) * width].iter().enumerate() {
+            out[i * len + l] = v;
+        }
+    }
+}
+
+/// The inverse of [`to_lanes`]: write the lane-interleaved block `x` back as rows `t0 ..`.
+fn from_lanes<F: Copy>(x: &[F], width: usize, t0: usize, len: usize, out: &mut [F]) {
+    for l in 0..len {
+        for (i, o) in out[(t0 + l) * width..(t0 + l + 1) * width].iter_mut().enumerate() {
+            *o = x[i * len + l];
+        }
+    }
 }
 
 fn sized<F: Float>(v: &mut Vec<F>, len: usize) -> &mut [F] {
@@ -367,22 +458,31 @@ impl ActorPass for Graph {
         sized(&mut tape.pd, n * e * a);
         sized(&mut tape.post, n * e * a);
         sized(&mut tape.out, n * a);
+        let widths = [k, k * a, e * a, a];
+        for (v, w) in tape.lanes.iter_mut().zip(widths) {
+            sized(v, n * w);
+        }
         let mix = self.has_arch().then_some((&tape.log_v[..], &tape.v[..]));
-        for t in 0..n {
+        let [lb, lthen, lels, lout] = &mut tape.lanes;
+        for (t0, len) in blocks(n) {
+            to_lanes(&tape.cells.b, k, t0, len, &mut lb[t0 * k..(t0 + len) * k]);
+            to_lanes(&tape.then, k * a, t0, len, &mut lthen[t0 * k * a..(t0 + len) * k * a]);
+            to_lanes(&tape.els, e * a, t0, len, &mut lels[t0 * e * a..(t0 + len) * e * a]);
             let row = Row {
-                b: &tape.cells.b[t * k..(t + 1) * k],
-                then: &tape.then[t * k * a..(t + 1) * k * a],
-                els: &tape.els[t * e * a..(t + 1) * e * a],
+                b: &lb[t0 * k..(t0 + len) * k],
+                then: &lthen[t0 * k * a..(t0 + len) * k * a],
+                els: &lels[t0 * e * a..(t0 + len) * e * a],
             };
-            self.chain(
-                row,
-                mix,
-                &mut tape.reach[t * (k + 1)..(t + 1) * (k + 1)],
-                &mut tape.lpd[t * e * a..(t + 1) * e * a],
-                &mut tape.pd[t * e * a..(t + 1) * e * a],
-                &mut tape.post[t * e * a..(t + 1) * e * a],
-                &mut tape.out[t * a..(t + 1) * a],
-            );
+            let reach = &mut tape.reach[t0 * (k + 1)..(t0 + len) * (k + 1)];
+            let ea = t0 * e * a..(t0 + len) * e * a;
+            let (lpd, pd, post) = (&mut tape.lpd[ea.clone()], &mut tape.pd[ea.clone()], &mut tape.post[ea]);
+            let out = &mut lout[t0 * a..(t0 + len) * a];
+            if len == LANES {
+                self.chain::<F, LANES>(row, mix, reach, lpd, pd, post, out);
+            } else {
+                self.chain::<F, 1>(row, mix, reach, lpd, pd, post, out);
+            }
+            from_lanes(out, a, t0, len, &mut tape.out);
         }
         &tape.out
     }
@@ -396,23 +496,40 @@ impl ActorPass for Graph {
         sized(&mut tape.d_b, n * k);
         sized(&mut tape.d_then, n * k * a);
         sized(&mut tape.d_els, n * e * a);
-        for t in 0..n {
-            let row = Row {
-                b: &tape.cells.b[t * k..(t + 1) * k],
-                then: &tape.then[t * k * a..(t + 1) * k * a],
-                els: &tape.els[t * e * a..(t + 1) * e * a],
-            };
-            self.chain_backward(
-                row,
-                &tape.reach[t * (k + 1)..(t + 1) * (k + 1)],
-                &tape.pd[t * e * a..(t + 1) * e * a],
-                self.has_arch().then(|| &tape.post[t * e * a..(t + 1) * e * a]),
-                &d_out[t * a..(t + 1) * a],
-                &mut tape.d_b[t * k..(t + 1) * k],
-                &mut tape.d_then[t * k * a..(t + 1) * k * a],
-                &mut tape.d_els[t * e * a..(t + 1) * e * a],
-                &mut d_log_v[..e],
+        let widths = [k, k * a, e * a, a];
+        for (v, w) in tape.d_lanes.iter_mut().zip(widths) {
+            sized(v, n * w);
+        }
+        let [lb, lthen, lels, _] = &tape.lanes;
+        let [db, dthen, dels, dout] = &mut tape.d_lanes;
+        for (t0, len) in blocks(n) {
+            let (kk, ka, ea) = (
+                t0 * k..(t0 + len) * k,
+                t0 * k * a..(t0 + len) * k * a,
+                t0 * e * a..(t0 + len) * e * a,
             );
+            let row = Row {
+                b: &lb[kk.clone()],
+                then: &lthen[ka.clone()],
+                els: &lels[ea.clone()],
+            };
+            let reach = &tape.reach[t0 * (k + 1)..(t0 + len) * (k + 1)];
+            let (pd, post) = (&tape.pd[ea.clone()], self.has_arch().then(|| &tape.post[ea.clone()]));
+            let d_out_l = &mut dout[t0 * a..(t0 + len) * a];
+            to_lanes(d_out, a, t0, len, d_out_l);
+            let d = RowGrad {
+                b: &mut db[kk.clone()],
+                then: &mut dthen[ka.clone()],
+                els: &mut dels[ea.clone()],
+            };
+            if len == LANES {
+                self.chain_backward::<F, LANES>(row, reach, pd, post, d_out_l, d, &mut d_log_v[..e]);
+            } else {
+                self.chain_backward::<F, 1>(row, reach, pd, post, d_out_l, d, &mut d_log_v[..e]);
+            }
+            from_lanes(&db[kk], k, t0, len, &mut tape.d_b);
+            from_lanes(&dthen[ka], k * a, t0, len, &mut tape.d_then);
+            from_lanes(&dels[ea], e * a, t0, len, &mut tape.d_els);
         }
         if self.has_arch() && group != Some(0) {
             self.log_v_backward(&tape.sm, &d_log_v[..e], grad);
