@@ -151,6 +151,12 @@ unsafe fn with_packed_b(v: &Operands, kernel: impl Fn(&Operands, *const f32, usi
     PACKED.with_borrow_mut(|packed| {
         packed.clear();
         packed.resize(v.k * np, 0.0);
+        #[cfg(target_arch = "x86_64")]
+        if v.rsb == 1 && v.csb > 0 && std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: AVX2 is present; B's view is the caller's promise, `packed` holds k·np.
+            unsafe { pack_columns(v, packed, np) };
+            return kernel(v, packed.as_ptr(), np, nb);
+        }
         for (kk, row) in packed.chunks_exact_mut(np).enumerate() {
             for (j, x) in row[..v.n].iter_mut().enumerate() {
                 // SAFETY: (kk, j) is inside B's k × n view.
@@ -159,6 +165,56 @@ unsafe fn with_packed_b(v: &Operands, kernel: impl Fn(&Operands, *const f32, usi
         }
         kernel(v, packed.as_ptr(), np, nb);
     })
+}
+
+/// Pack a B whose columns are contiguous (`rsb` = 1: the forward's Wᵀ) into `packed` (row
+/// stride `np`) in 8 × 8 blocks transposed in registers, the edges one element at a time: the
+/// element-wise copy reads B across its columns and was 8 % of a program PPO run (perf).
+///
+/// # Safety
+/// As [`sgemm`], with `packed` holding `k·np` floats.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn pack_columns(v: &Operands, packed: &mut [f32], np: usize) {
+    use std::arch::x86_64::*;
+    let (k8, n8) = (v.k / 8 * 8, v.n / 8 * 8);
+    // SAFETY (all blocks below): (kk, j) stays inside B's k × n view and packed's k × np.
+    let at = |kk: usize, j: usize| unsafe { v.b.add(j * v.csb as usize + kk) };
+    for j0 in (0..n8).step_by(8) {
+        for kk0 in (0..k8).step_by(8) {
+            let r: [__m256; 8] = std::array::from_fn(|c| unsafe { _mm256_loadu_ps(at(kk0, j0 + c)) });
+            let lo = |a, b| _mm256_unpacklo_ps(a, b);
+            let hi = |a, b| _mm256_unpackhi_ps(a, b);
+            let t = [lo(r[0], r[1]), hi(r[0], r[1]), lo(r[2], r[3]), hi(r[2], r[3])];
+            let u = [lo(r[4], r[5]), hi(r[4], r[5]), lo(r[6], r[7]), hi(r[6], r[7])];
+            let s = [
+                _mm256_shuffle_ps::<0x44>(t[0], t[2]),
+                _mm256_shuffle_ps::<0xEE>(t[0], t[2]),
+                _mm256_shuffle_ps::<0x44>(t[1], t[3]),
+                _mm256_shuffle_ps::<0xEE>(t[1], t[3]),
+            ];
+            let w = [
+                _mm256_shuffle_ps::<0x44>(u[0], u[2]),
+                _mm256_shuffle_ps::<0xEE>(u[0], u[2]),
+                _mm256_shuffle_ps::<0x44>(u[1], u[3]),
+                _mm256_shuffle_ps::<0xEE>(u[1], u[3]),
+            ];
+            let base = packed.as_mut_ptr();
+            let dst = |kk: usize| unsafe { base.add(kk * np + j0) };
+            for i in 0..4 {
+                unsafe {
+                    _mm256_storeu_ps(dst(kk0 + i), _mm256_permute2f128_ps::<0x20>(s[i], w[i]));
+                    _mm256_storeu_ps(dst(kk0 + 4 + i), _mm256_permute2f128_ps::<0x31>(s[i], w[i]));
+                }
+            }
+        }
+    }
+    for j in 0..v.n {
+        let from = if j < n8 { k8 } else { 0 };
+        for kk in from..v.k {
+            packed[kk * np + j] = unsafe { *at(kk, j) };
+        }
+    }
 }
 
 /// The vector operations a kernel needs, for one instruction set. (Written with intrinsics
