@@ -24,7 +24,8 @@ pub enum Method {
     /// Reptile around PPO with the MLP policy over the training variants (inner lr 1e-5).
     ReptilePpo,
     /// Reptile around the programmatic policy with linear cells (inner actor lr 2e-3, critic
-    /// 1e-4; search from a uniform depth prior: README, "Defaults that differ from SPEC").
+    /// 1e-4; search from a uniform depth prior, zero condition weights: README, "Defaults that
+    /// differ from SPEC").
     ReptilePrl,
     /// The paper's method: Reptile around the programmatic policy with GRU conditions (inner
     /// actor lr 2e-3, critic 4e-4, uniform depth prior, reward scaling, buffer 500 in 16
@@ -217,6 +218,14 @@ pub fn preset(method: Method, cells: CellKind) -> Vec<(&'static str, &'static st
     }
     if matches!(method, Method::ReptilePrl | Method::ReptilePrlGru) {
         out.push(("program", "uniform_depth_prior", B(true)));
+    }
+    // Zero condition weights for ReptilePRL, from issue 11's screening (paper budgets, seeds
+    // 100–104, `results/study/cond-init/`): on Hiking every seed then solves unseen variants
+    // zero-shot (1–8 in 2 of 5, random-subset success 0.38 on average against 0.12), on
+    // Stacking 1–3 in 3 of 5 seeds (against 1), on Hanoi the same. The GRU method was mixed
+    // (Hiking and Hanoi worse in some seeds): it keeps N(0, 1/D).
+    if method == Method::ReptilePrl {
+        out.push(("program", "cond_init", S("zero".into())));
     }
     let cells = if method == Method::ReptilePrlGru {
         CellKind::Gru
