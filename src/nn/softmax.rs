@@ -33,18 +33,20 @@ pub fn log_softmax_lanes<F: Float, const L: usize>(x: &[F], out: &mut [F], probs
             max[l] = max[l].max(xs[l]);
         }
     }
-    let mut sum = [F::ZERO; L];
+    // The exponentials: a row's entries 8 at a time (the padding's are dropped) when there is
+    // one row, else one entry of every row at a time.
     if L == 1 {
-        // One row: its entries' exponentials 8 at a time (the padding's are dropped).
         for (ps, xs) in probs.chunks_mut(8).zip(x.chunks(8)) {
             let e = F::exp_lanes::<8>(std::array::from_fn(|i| xs.get(i).map_or(F::ZERO, |&v| v - max[0])));
             ps.copy_from_slice(&e[..ps.len()]);
         }
-    }
-    for (ps, xs) in probs.chunks_exact_mut(L).zip(x.chunks_exact(L)) {
-        if L > 1 {
+    } else {
+        for (ps, xs) in probs.chunks_exact_mut(L).zip(x.chunks_exact(L)) {
             ps.copy_from_slice(&F::exp_lanes::<L>(std::array::from_fn(|l| xs[l] - max[l])));
         }
+    }
+    let mut sum = [F::ZERO; L];
+    for ps in probs.chunks_exact(L) {
         for l in 0..L {
             sum[l] += ps[l];
         }

@@ -335,6 +335,12 @@ impl Graph {
     pub fn rollout_scratch(&self) -> usize {
         self.k() + 1 + 3 * self.e() * self.a
     }
+    /// Per-row widths of the chain's lane-interleaved inputs (condition values, then- and
+    /// else-leaf logits) and output ([`GraphTape::lanes`]).
+    fn lane_widths(&self) -> [usize; 4] {
+        let (k, e, a) = (self.k(), self.e(), self.a);
+        [k, k * a, e * a, a]
+    }
     /// Offsets of the then- and else-leaf weights and biases.
     pub fn leaves(&self) -> [usize; 4] {
         [self.then_w, self.then_b(), self.else_w, self.else_b()]
@@ -458,25 +464,24 @@ impl ActorPass for Graph {
         sized(&mut tape.pd, n * e * a);
         sized(&mut tape.post, n * e * a);
         sized(&mut tape.out, n * a);
-        let widths = [k, k * a, e * a, a];
-        for (v, w) in tape.lanes.iter_mut().zip(widths) {
+        for (v, w) in tape.lanes.iter_mut().zip(self.lane_widths()) {
             sized(v, n * w);
         }
         let mix = self.has_arch().then_some((&tape.log_v[..], &tape.v[..]));
         let [lb, lthen, lels, lout] = &mut tape.lanes;
         for (t0, len) in blocks(n) {
-            to_lanes(&tape.cells.b, k, t0, len, &mut lb[t0 * k..(t0 + len) * k]);
-            to_lanes(&tape.then, k * a, t0, len, &mut lthen[t0 * k * a..(t0 + len) * k * a]);
-            to_lanes(&tape.els, e * a, t0, len, &mut lels[t0 * e * a..(t0 + len) * e * a]);
+            let [kk, ka, ea, aa] = self.lane_widths().map(|w| t0 * w..(t0 + len) * w);
+            to_lanes(&tape.cells.b, k, t0, len, &mut lb[kk.clone()]);
+            to_lanes(&tape.then, k * a, t0, len, &mut lthen[ka.clone()]);
+            to_lanes(&tape.els, e * a, t0, len, &mut lels[ea.clone()]);
             let row = Row {
-                b: &lb[t0 * k..(t0 + len) * k],
-                then: &lthen[t0 * k * a..(t0 + len) * k * a],
-                els: &lels[t0 * e * a..(t0 + len) * e * a],
+                b: &lb[kk],
+                then: &lthen[ka],
+                els: &lels[ea.clone()],
             };
             let reach = &mut tape.reach[t0 * (k + 1)..(t0 + len) * (k + 1)];
-            let ea = t0 * e * a..(t0 + len) * e * a;
             let (lpd, pd, post) = (&mut tape.lpd[ea.clone()], &mut tape.pd[ea.clone()], &mut tape.post[ea]);
-            let out = &mut lout[t0 * a..(t0 + len) * a];
+            let out = &mut lout[aa];
             if len == LANES {
                 self.chain::<F, LANES>(row, mix, reach, lpd, pd, post, out);
             } else {
@@ -496,18 +501,13 @@ impl ActorPass for Graph {
         sized(&mut tape.d_b, n * k);
         sized(&mut tape.d_then, n * k * a);
         sized(&mut tape.d_els, n * e * a);
-        let widths = [k, k * a, e * a, a];
-        for (v, w) in tape.d_lanes.iter_mut().zip(widths) {
+        for (v, w) in tape.d_lanes.iter_mut().zip(self.lane_widths()) {
             sized(v, n * w);
         }
         let [lb, lthen, lels, _] = &tape.lanes;
         let [db, dthen, dels, dout] = &mut tape.d_lanes;
         for (t0, len) in blocks(n) {
-            let (kk, ka, ea) = (
-                t0 * k..(t0 + len) * k,
-                t0 * k * a..(t0 + len) * k * a,
-                t0 * e * a..(t0 + len) * e * a,
-            );
+            let [kk, ka, ea, aa] = self.lane_widths().map(|w| t0 * w..(t0 + len) * w);
             let row = Row {
                 b: &lb[kk.clone()],
                 then: &lthen[ka.clone()],
@@ -515,7 +515,7 @@ impl ActorPass for Graph {
             };
             let reach = &tape.reach[t0 * (k + 1)..(t0 + len) * (k + 1)];
             let (pd, post) = (&tape.pd[ea.clone()], self.has_arch().then(|| &tape.post[ea.clone()]));
-            let d_out_l = &mut dout[t0 * a..(t0 + len) * a];
+            let d_out_l = &mut dout[aa];
             to_lanes(d_out, a, t0, len, d_out_l);
             let d = RowGrad {
                 b: &mut db[kk.clone()],
