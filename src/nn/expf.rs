@@ -13,7 +13,8 @@
 //! multiply-adds are the ones its `__expf_fma` executes (read from its machine code: the
 //! rounding step and r are both fused with the multiplication by 32/ln 2). Where the CPU lacks
 //! AVX2 and FMA (glibc then runs another build), or a lane has |x| ≥ 88 or is NaN (glibc's
-//! special cases), all 8 go to `f32::exp`. The test compares millions of inputs with `f32::exp`.
+//! special cases), all 8 go to `f32::exp`. The test compares every f32 input in [−104, 89] with
+//! `f32::exp`.
 
 /// 2^(i/32) as f64 bits, minus i·2⁴⁷ (so that adding k·2⁴⁷ puts k div 32 into the exponent).
 #[rustfmt::skip]
@@ -124,15 +125,13 @@ mod tests {
 
     #[test]
     fn equals_libm_bit_for_bit() {
-        // Every 61st f32 bit pattern from −104 to 89 (the whole range where exp is neither 0
-        // nor ∞ in f32, subnormal results included): about 35 million inputs, each f32
-        // exponent and a spread of mantissas. A wrong constant fails here; a wrong fusing is
-        // rarer (about one f32 rounding in 10⁸ moves): `EXPF_STEP=1` checks all 2.2·10⁹ inputs
-        // (70 s), which finds r computed without the fused multiply-subtract.
+        // Every f32 from −104 to 89 (the whole range where exp is neither 0 nor ∞ in f32,
+        // subnormal results included): 2.2·10⁹ inputs, about a minute. A sample would not do: a
+        // wrong fusing moves about one f32 rounding in 10⁸ (computing r without the fused
+        // multiply-subtract first differs at x = −63.09946; 35 million samples missed it).
         let (lo, hi) = ((-104.0f32).to_bits(), 89.0f32.to_bits());
-        let step: usize = std::env::var("EXPF_STEP").map_or(61, |s| s.parse().unwrap());
-        let negative = (0x8000_0000..=lo).step_by(step).map(f32::from_bits);
-        let positive = (0..=hi).step_by(step).map(f32::from_bits);
+        let negative = (0x8000_0000..=lo).map(f32::from_bits);
+        let positive = (0..=hi).map(f32::from_bits);
         let (bad, first) = mismatches(negative.chain(positive));
         assert_eq!(bad, 0, "first mismatch (x, ours, libm): {first:?}");
         // The special cases go to libm whole, mixed with ordinary lanes.
