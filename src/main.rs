@@ -99,6 +99,10 @@ enum Command {
         /// Print one JSON array, an object per variant.
         #[arg(long)]
         json: bool,
+        /// Play a program as it prints: each condition true or false (B > 0.5), the first true
+        /// condition's leaf acting alone, instead of the trained soft chain.
+        #[arg(long)]
+        crisp: bool,
     },
     /// Train every method on every environment, evaluate zero-shot and few-shot, and write
     /// eval.csv, the figures, programs/ and report.md (resumes an interrupted reproduction); with
@@ -244,7 +248,8 @@ fn run(args: Args, matches: &clap::ArgMatches) -> anyhow::Result<()> {
             episodes,
             seed,
             json,
-        } => cli::train::eval(&dir, env.as_deref(), episodes, seed, json),
+            crisp,
+        } => cli::train::eval(&dir, env.as_deref(), episodes, seed, json, crisp),
         Command::Envs => cli::envs::list(),
         Command::Show { env, seed } => cli::envs::show(&env, seed),
         Command::Solve { env, seed, json } => cli::envs::solve(&env, seed, json),

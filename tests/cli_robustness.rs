@@ -221,4 +221,6 @@ fn checkpoint_sidecars_are_checked_before_building() {
         std::fs::write(dir.join("policy.json"), saved).unwrap();
     }
     assert!(metaprl(&["eval"], &[&mlp]).status.success());
+    let err = user_error(&metaprl(&["eval", "--crisp"], &[&mlp]), "--crisp on an MLP");
+    assert!(err.contains("not a program"), "{err}");
 }

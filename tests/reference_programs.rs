@@ -86,7 +86,11 @@ fn optimal_on_every_subset(family: &str, mut p: ProgramActor) {
 fn stacking_reference_is_optimal_on_every_route_subset() {
     let p = reference::stacking().unwrap();
     assert_eq!(p.shape().depths, [5]);
+    let mut crisp = p.clone();
     optimal_on_every_subset("stacking", p);
+    // Its conditions are crisp (gain 100), so it plays the same as it prints (`eval --crisp`).
+    crisp.set_crisp(true);
+    optimal_on_every_subset("stacking", crisp);
 }
 
 #[test]

@@ -8,6 +8,8 @@
 //! [`Reptile`] runs one meta-iteration per [`step`](Reptile::step), so a caller can report,
 //! checkpoint ([`snapshot`](Reptile::snapshot)) and stop between them.
 
+use std::ops::Range;
+
 use anyhow::Result;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -33,6 +35,12 @@ pub struct ReptileConfig {
     /// Outer optimiser on θ − θ_fast: adam (authors' code) or sgd (θ ← θ − lr·(θ − θ_fast)).
     #[arg(long, value_enum, default_value = "adam")]
     pub outer: Outer,
+    /// Multiplies the meta learning rate on a program's condition cells (`cond.*`) only. Adam
+    /// moves each coordinate by about lr per meta-iteration, so at 2e-2 decayed to 0 over 250
+    /// meta-iterations no weight can travel more than 2.51 from its start, too little for a
+    /// crisp condition; a larger scale lifts that bound for the conditions alone (1: SPEC §3.2).
+    #[arg(long, default_value_t = 1.0)]
+    pub cond_meta_lr_scale: f64,
     /// Fraction of meta-iterations that visit the variants in equal consecutive blocks (a
     /// curriculum) before drawing them uniformly *(authors' code: 0.7)*.
     #[arg(long, default_value_t = 0.7)]
@@ -51,6 +59,10 @@ impl ReptileConfig {
         }
         if !(self.meta_lr.is_finite() && (0.0..=1.0).contains(&self.meta_lr)) {
             return Err("meta_lr must be in [0, 1]".into());
+        }
+        let scaled = self.meta_lr * self.cond_meta_lr_scale;
+        if !(self.cond_meta_lr_scale.is_finite() && self.cond_meta_lr_scale > 0.0 && scaled <= 1.0) {
+            return Err("cond_meta_lr_scale must be > 0, with cond_meta_lr_scale × meta_lr ≤ 1".into());
         }
         Ok(())
     }
@@ -83,6 +95,19 @@ pub fn theta(actor: &AnyActor, critic: &Mlp) -> Vec<f32> {
     let mut t = actor.params().to_flat();
     t.extend(critic.params().values());
     t
+}
+
+/// Where θ holds a program's condition cells, with the factor on their meta learning rate
+/// ([`ReptileConfig::cond_meta_lr_scale`]); none at the default 1 or for an MLP.
+pub fn conditions(actor: &AnyActor, rcfg: &ReptileConfig) -> Option<(Vec<Range<usize>>, f32)> {
+    let ranges: Vec<Range<usize>> = actor
+        .params()
+        .views()
+        .iter()
+        .filter(|v| v.name.starts_with("cond."))
+        .map(|v| v.range())
+        .collect();
+    (rcfg.cond_meta_lr_scale != 1.0 && !ranges.is_empty()).then(|| (ranges, rcfg.cond_meta_lr_scale as f32))
 }
 
 /// Write θ into an actor and critic.
@@ -201,7 +226,7 @@ impl Reptile {
         let search_until = searching(&actor).then(|| n.div_ceil(2));
         let theta = theta(&actor, &critic);
         Ok(Self {
-            meta: MetaOptimizer::new(theta.len(), rcfg.outer),
+            meta: MetaOptimizer::new(theta.len(), rcfg.outer, conditions(&actor, rcfg)),
             theta,
             actor,
             critic,
@@ -253,7 +278,7 @@ impl Reptile {
             // A fresh critic for the extracted program.
             self.critic = crate::policy::critic(self.variants[0].make_obs_dim(), &self.ppo.hidden, &mut self.rng);
             self.theta = theta(&self.actor, &self.critic);
-            self.meta = MetaOptimizer::new(self.theta.len(), self.rcfg.outer);
+            self.meta = MetaOptimizer::new(self.theta.len(), self.rcfg.outer, conditions(&self.actor, &self.rcfg));
         }
         let v = variant_for(it, n, self.variants.len(), self.rcfg.curriculum_fraction, &mut self.rng);
         let mut last = RolloutStats::default();
@@ -324,7 +349,7 @@ impl Reptile {
             }
         };
         self.theta = get("theta")?.to_vec();
-        self.meta = MetaOptimizer::new(len, self.rcfg.outer);
+        self.meta = MetaOptimizer::new(len, self.rcfg.outer, conditions(&self.actor, &self.rcfg));
         self.meta
             .adam
             .set_state(get("meta.m")?, get("meta.v")?, state.meta_steps);
@@ -353,10 +378,14 @@ pub struct MetaOptimizer {
     outer: Outer,
     adam: Adam,
     direction: Vec<f32>,
+    /// Ranges of θ whose step is multiplied by a factor (the conditions, see [`conditions`]),
+    /// and their values before the step.
+    scaled: Option<(Vec<Range<usize>>, f32)>,
+    before: Vec<f32>,
 }
 
 impl MetaOptimizer {
-    pub fn new(len: usize, outer: Outer) -> Self {
+    pub fn new(len: usize, outer: Outer, scaled: Option<(Vec<Range<usize>>, f32)>) -> Self {
         // Adam's defaults (eps 1e-8 as torch's) for the outer loop.
         let adam = Adam::new(
             len,
@@ -369,6 +398,8 @@ impl MetaOptimizer {
             outer,
             adam,
             direction: vec![0.0; len],
+            scaled,
+            before: Vec::new(),
         }
     }
 
@@ -378,12 +409,25 @@ impl MetaOptimizer {
         for ((d, t), f) in self.direction.iter_mut().zip(theta.iter()).zip(fast) {
             *d = t - f;
         }
+        if let Some((ranges, _)) = &self.scaled {
+            self.before.clear();
+            ranges
+                .iter()
+                .for_each(|r| self.before.extend_from_slice(&theta[r.clone()]));
+        }
         match self.outer {
             Outer::Adam => self.adam.step(theta, &self.direction, lr),
             Outer::Sgd => theta
                 .iter_mut()
                 .zip(&self.direction)
                 .for_each(|(t, d)| *t -= (lr as f32) * d),
+        }
+        // Neither optimiser's state depends on lr, so scaling the step scales lr exactly.
+        if let Some((ranges, factor)) = &self.scaled {
+            let before = ranges.iter().flat_map(|r| r.clone()).zip(&self.before);
+            for (i, &b) in before {
+                theta[i] = b + factor * (theta[i] - b);
+            }
         }
     }
 }
@@ -395,7 +439,7 @@ mod tests {
 
     #[test]
     fn sgd_with_meta_lr_one_lands_on_fast_weights() {
-        let mut m = MetaOptimizer::new(3, Outer::Sgd);
+        let mut m = MetaOptimizer::new(3, Outer::Sgd, None);
         let mut theta = [1.0f32, -2.0, 0.5];
         let fast = [1.5f32, -1.0, 0.25];
         m.step(&mut theta, &fast, 1.0);
@@ -404,7 +448,7 @@ mod tests {
 
     #[test]
     fn adam_moves_toward_fast_weights() {
-        let mut m = MetaOptimizer::new(3, Outer::Adam);
+        let mut m = MetaOptimizer::new(3, Outer::Adam, None);
         let mut theta = [1.0f32, -2.0, 0.5];
         let fast = [1.5f32, -1.0, 0.25];
         let dist = |t: &[f32]| t.iter().zip(&fast).map(|(a, b)| (a - b).abs()).sum::<f32>();
@@ -416,6 +460,40 @@ mod tests {
             m.step(&mut theta, &fast, 0.02);
         }
         assert!(dist(&theta) < 0.05, "{theta:?}");
+    }
+
+    #[test]
+    fn condition_scale_multiplies_only_their_step() {
+        // Adam's first step is lr·sign(θ − θ_fast) per coordinate; coordinates 1..3 get 5·lr.
+        let mut m = MetaOptimizer::new(4, Outer::Adam, Some((vec![1..3], 5.0)));
+        let mut theta = [1.0f32, -2.0, 0.5, 0.0];
+        let fast = [1.5f32, -1.0, 0.25, -3.0];
+        m.step(&mut theta, &fast, 0.02);
+        let moved: Vec<f32> = theta.iter().zip([1.0f32, -2.0, 0.5, 0.0]).map(|(a, b)| a - b).collect();
+        let want = [0.02, 0.1, -0.1, -0.02];
+        assert!(moved.iter().zip(want).all(|(m, w)| (m - w).abs() < 1e-5), "{moved:?}");
+    }
+
+    #[test]
+    fn conditions_are_the_cond_tensors_of_a_program() {
+        let env = EnvSpec::parse("stacking:2").unwrap();
+        let rcfg = ReptileConfig {
+            cond_meta_lr_scale: 4.0,
+            ..ReptileConfig::default()
+        };
+        let policy = PolicySpec::Program(crate::policy::program::ProgramShape::search(
+            crate::policy::program::CellKind::Linear,
+            6,
+        ));
+        let (actor, _) = build(&policy, &env.make(), &[64, 64], 0).unwrap();
+        let (ranges, factor) = conditions(&actor, &rcfg).expect("a program has conditions");
+        let p = actor.params();
+        assert_eq!(factor, 4.0);
+        assert_eq!(ranges, vec![p.range("cond.theta"), p.range("cond.bias")]);
+        // The default, and an MLP, scale nothing.
+        assert!(conditions(&actor, &ReptileConfig::default()).is_none());
+        let (mlp, _) = build(&PolicySpec::Mlp { hidden: vec![64, 64] }, &env.make(), &[64, 64], 0).unwrap();
+        assert!(conditions(&mlp, &rcfg).is_none());
     }
 
     #[test]

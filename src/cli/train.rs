@@ -62,11 +62,21 @@ pub fn resume(dir: &Path) -> Result<()> {
     )
 }
 
-pub fn eval(dir: &Path, env: Option<&str>, episodes: usize, seed: u64, json: bool) -> Result<()> {
+pub fn eval(dir: &Path, env: Option<&str>, episodes: usize, seed: u64, json: bool, crisp: bool) -> Result<()> {
     if episodes == 0 {
         return Err(user_error("--episodes must be at least 1"));
     }
     let (meta, mut actor, _) = checkpoint::load(dir)?;
+    if crisp {
+        let Some(program) = actor.program_mut() else {
+            return Err(user_error(format!(
+                "--crisp: {} holds a {} policy, not a program",
+                dir.display(),
+                meta.method
+            )));
+        };
+        program.set_crisp(true);
+    }
     let specs = parse_variants(env.unwrap_or(&meta.env)).map_err(|e| user_error(e.to_string()))?;
     for spec in &specs {
         meta.check_env(spec, dir)?;
@@ -79,11 +89,12 @@ pub fn eval(dir: &Path, env: Option<&str>, episodes: usize, seed: u64, json: boo
         outln!("{}", serde_json::to_string(&results)?)?;
     } else {
         outln!(
-            "{} policy from {} ({} steps on {}), greedy:",
+            "{} policy from {} ({} steps on {}), greedy{}:",
             meta.method,
             dir.display(),
             meta.steps,
-            meta.env
+            meta.env,
+            if crisp { ", conditions crisp" } else { "" }
         )?;
         out!("{}", eval::table(&results))?;
     }

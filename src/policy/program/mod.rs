@@ -143,6 +143,9 @@ pub struct ProgramActor {
     els: Vec<f32>,
     chain: Vec<f32>,
     lsm: Vec<f32>,
+    /// Rollouts read each condition as true or false (B > 0.5), as the printed program does,
+    /// instead of the trained soft chain ([`set_crisp`](Self::set_crisp)).
+    crisp: bool,
 }
 
 impl ProgramActor {
@@ -175,6 +178,7 @@ impl ProgramActor {
             els: vec![0.0; e * a],
             chain: vec![0.0; graph.rollout_scratch()],
             lsm: vec![0.0; 2 * e],
+            crisp: false,
             shape,
             graph,
             params,
@@ -209,6 +213,15 @@ impl ProgramActor {
                 self.params_mut().get_mut(name).fill(0.0);
             }
         }
+    }
+    /// Play as the printed program reads (`metaprl eval --crisp`): every condition is true or
+    /// false (B > 0.5), so the first true condition's leaf acts alone. Rollouts only; training
+    /// passes always use the soft chain the gradients are taken through (SPEC §2.2).
+    pub fn set_crisp(&mut self, crisp: bool) {
+        self.crisp = crisp;
+    }
+    pub fn crisp(&self) -> bool {
+        self.crisp
     }
     /// The layout and the generic training pass.
     pub fn graph(&self) -> &Graph {
@@ -354,6 +367,7 @@ impl Actor for ProgramActor {
             then: &mut self.then,
             els: &mut self.els,
             chain: &mut self.chain,
+            crisp: self.crisp,
         };
         rollout(
             &self.graph,
@@ -383,12 +397,16 @@ struct Scratch<'a> {
     then: &'a mut [f32],
     els: &'a mut [f32],
     chain: &'a mut [f32],
+    crisp: bool,
 }
 
 crate::nn::with_avx2! {
     /// [`ProgramActor::probs`] on parameters `p` with `v` = (log v, v).
     fn rollout(graph: &Graph, p: &[f32], v: (&[f32], &[f32]), obs: &[f32], s: Scratch, out: &mut [f32]) {
         graph.cells.step(p, obs, s.h, s.cond);
+        if s.crisp {
+            s.cond.iter_mut().for_each(|b| *b = if *b > 0.5 { 1.0 } else { 0.0 });
+        }
         let [tw, tb, ew, eb] = graph.leaves();
         let (k, e, a) = (graph.k(), graph.e(), graph.a);
         affine_one(&p[tw..tb], &p[tb..tb + k * a], obs, s.then);
@@ -519,5 +537,54 @@ mod tests {
             p1.iter().zip(&p2).all(|(a, b)| (a - b).abs() < 1e-5),
             "{p1:?} vs {p2:?}"
         );
+    }
+
+    /// Crisp play is the printed reading: the first condition with B > 0.5 (the soft policy's
+    /// own B, GRU state included) picks its then-leaf, else the final leaf, which acts alone.
+    fn check_crisp_plays_the_first_true_condition(cells: CellKind) {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let mut soft = random_actor(cells, 7).extract(Some(5), &mut rng).unwrap();
+        if cells == CellKind::Gru {
+            // Read-outs that follow the state's sign, so that every condition is sometimes true.
+            soft.params_mut()
+                .get_mut("cond.read.a")
+                .iter_mut()
+                .for_each(|a| *a = 5.0);
+            soft.params_mut().get_mut("cond.read.b").fill(0.0);
+        }
+        let mut crisp = soft.clone();
+        crisp.set_crisp(true);
+        let (k, a) = (soft.shape().conditions(), soft.n_actions());
+        let (mut ps, mut pc) = ([0.0f32; 6], [0.0f32; 6]);
+        let mut leaves_used = std::collections::BTreeSet::new();
+        for _ in 0..200 {
+            let obs: Vec<f32> = (0..9).map(|_| rng.random_range(-1.0..2.0)).collect();
+            soft.probs(&obs, &mut ps);
+            crisp.probs(&obs, &mut pc);
+            assert_eq!(soft.h, crisp.h, "crisp play must not change the GRU state");
+            let first = soft.cond.iter().position(|&b| b > 0.5);
+            leaves_used.insert(first.unwrap_or(k));
+            let leaf = match first {
+                Some(i) => &soft.then[i * a..(i + 1) * a],
+                None => &soft.els[..a],
+            };
+            let mut want: Vec<f32> = leaf.iter().map(|l| l / BETA).collect();
+            crate::policy::softmax_in_place(&mut want);
+            assert!(
+                pc.iter().zip(&want).all(|(x, y)| (x - y).abs() < 1e-6),
+                "{cells:?}: {pc:?} vs leaf {first:?} {want:?}"
+            );
+        }
+        assert!(leaves_used.len() >= 3, "{cells:?}: only leaves {leaves_used:?} tested");
+    }
+
+    #[test]
+    fn crisp_plays_the_first_true_condition_linear() {
+        check_crisp_plays_the_first_true_condition(CellKind::Linear);
+    }
+
+    #[test]
+    fn crisp_plays_the_first_true_condition_gru() {
+        check_crisp_plays_the_first_true_condition(CellKind::Gru);
     }
 }
