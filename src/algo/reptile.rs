@@ -107,7 +107,7 @@ pub fn conditions(actor: &AnyActor, rcfg: &ReptileConfig) -> Option<(Vec<Range<u
         .filter(|v| v.name.starts_with("cond."))
         .map(|v| v.range())
         .collect();
-    (rcfg.cond_meta_lr_scale != 1.0 && !ranges.is_empty()).then(|| (ranges, rcfg.cond_meta_lr_scale as f32))
+    (rcfg.cond_meta_lr_scale != 1.0 && !ranges.is_empty()).then_some((ranges, rcfg.cond_meta_lr_scale as f32))
 }
 
 /// Write θ into an actor and critic.
@@ -465,7 +465,7 @@ mod tests {
     #[test]
     fn condition_scale_multiplies_only_their_step() {
         // Adam's first step is lr·sign(θ − θ_fast) per coordinate; coordinates 1..3 get 5·lr.
-        let mut m = MetaOptimizer::new(4, Outer::Adam, Some((vec![1..3], 5.0)));
+        let mut m = MetaOptimizer::new(4, Outer::Adam, Some((vec![1..2, 2..3], 5.0)));
         let mut theta = [1.0f32, -2.0, 0.5, 0.0];
         let fast = [1.5f32, -1.0, 0.25, -3.0];
         m.step(&mut theta, &fast, 0.02);
