@@ -38,7 +38,8 @@ pub struct ReptileConfig {
     /// Multiplies the meta learning rate on a program's condition cells (`cond.*`) only. Adam
     /// moves each coordinate by about lr per meta-iteration, so at 2e-2 decayed to 0 over 250
     /// meta-iterations no weight can travel more than 2.51 from its start, too little for a
-    /// crisp condition; a larger scale lifts that bound for the conditions alone (1: SPEC §3.2).
+    /// crisp condition; a larger scale lifts that bound for the conditions alone (1: SPEC §3.2;
+    /// 5 and 20 solved no more variants, README).
     #[arg(long, default_value_t = 1.0)]
     pub cond_meta_lr_scale: f64,
     /// Fraction of meta-iterations that visit the variants in equal consecutive blocks (a
