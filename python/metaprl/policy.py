@@ -72,10 +72,13 @@ class Policy:
         """The learned program as ``metaprl program DIR`` prints it; None for an MLP policy."""
         return self._native.program_text()
 
-    def evaluate(self, env: str | None = None, episodes: int = 10, seed: int = 0) -> list[dict[str, Any]]:
+    def evaluate(
+        self, env: str | None = None, episodes: int = 10, seed: int = 0, crisp: bool = False
+    ) -> list[dict[str, Any]]:
         """``metaprl eval DIR --env ENV --episodes N --seed S --json``: one dict per variant
-        (episode j of variant v is seeded base + v + j; a GRU state carries across episodes)."""
-        return json.loads(self._native.evaluate(env, episodes, seed))
+        (episode j of variant v is seeded base + v + j; a GRU state carries across episodes).
+        ``crisp=True`` plays a program as it prints (``--crisp``: each condition true or false)."""
+        return json.loads(self._native.evaluate(env, episodes, seed, crisp))
 
 
 def load_policy(run_dir: str | os.PathLike) -> Policy:

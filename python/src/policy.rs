@@ -117,10 +117,10 @@ impl Policy {
         Ok(Some(text))
     }
 
-    /// `metaprl eval DIR --env ENV --episodes N --seed S --json`: greedy episodes with seeds
-    /// base + variant + j, as a JSON array (one object per variant).
-    #[pyo3(signature = (env = None, episodes = 10, seed = 0))]
-    fn evaluate(&self, env: Option<&str>, episodes: usize, seed: u64) -> PyResult<String> {
+    /// `metaprl eval DIR --env ENV --episodes N --seed S --json [--crisp]`: greedy episodes with
+    /// seeds base + variant + j, as a JSON array (one object per variant).
+    #[pyo3(signature = (env = None, episodes = 10, seed = 0, crisp = false))]
+    fn evaluate(&self, env: Option<&str>, episodes: usize, seed: u64, crisp: bool) -> PyResult<String> {
         if episodes == 0 {
             return Err(value_error("episodes must be at least 1"));
         }
@@ -131,10 +131,24 @@ impl Policy {
                 .map_err(|e| value_error(format!("{e:#}")))?;
         }
         let mut actor = self.actor();
+        if crisp {
+            let Some(program) = actor.program_mut() else {
+                return Err(value_error(format!(
+                    "crisp: {} holds a {} policy, not a program",
+                    self.dir.display(),
+                    self.meta.method
+                )));
+            };
+            program.set_crisp(true);
+        }
         let results: Vec<_> = specs
             .iter()
             .map(|s| eval::evaluate(&mut *actor, s, episodes, seed))
             .collect();
+        // Acting (`act`) keeps playing the trained soft chain.
+        if let Some(program) = actor.program_mut() {
+            program.set_crisp(false);
+        }
         serde_json::to_string(&results).map_err(value_error)
     }
 }

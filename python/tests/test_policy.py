@@ -57,6 +57,14 @@ def test_evaluation_equals_metaprl_eval(cli, run_dir):
     assert policy.evaluate("hanoi:1-3", episodes=3, seed=5) == expected
     assert [python_evaluate(policy, d, 3, 5) for d in (1, 2, 3)] == expected
     assert policy.evaluate() == cli.json("eval", str(run_dir))
+    if policy.method == "ppo":
+        with pytest.raises(ValueError, match="not a program"):
+            policy.evaluate(crisp=True)
+    else:
+        crisp = cli.json("eval", str(run_dir), "--env", "hanoi:1-3", "--episodes", "3", "--seed", "5", "--crisp")
+        assert policy.evaluate("hanoi:1-3", episodes=3, seed=5, crisp=True) == crisp
+        # Crisp evaluation leaves the policy playing its trained soft chain.
+        assert [python_evaluate(policy, d, 3, 5) for d in (1, 2, 3)] == expected
 
 
 def test_program_text_equals_metaprl_program(cli, run_dir):
