@@ -13,8 +13,8 @@
 //! multiply-adds are the ones its `__expf_fma` executes (read from its machine code: the
 //! rounding step and r are both fused with the multiplication by 32/ln 2). Where the CPU lacks
 //! AVX2 and FMA (glibc then runs another build), or a lane has |x| ≥ 88 or is NaN (glibc's
-//! special cases), all 8 go to `f32::exp`. The test compares every f32 input in [−104, 89] with
-//! `f32::exp`.
+//! special cases), all 8 go to `f32::exp`. `tests/expf_exhaustive.rs` compares every f32 input in
+//! [−104, 89] with `f32::exp`.
 
 /// 2^(i/32) as f64 bits, minus i·2⁴⁷ (so that adding k·2⁴⁷ puts k div 32 into the exponent).
 #[rustfmt::skip]
@@ -104,69 +104,13 @@ mod avx2 {
 mod tests {
     use super::*;
 
-    /// Compare with `f32::exp` on `xs`, 8 at a time (a last partial block padded with its first
-    /// entry); the number of mismatches and the first.
-    fn mismatches(xs: impl Iterator<Item = f32>) -> (usize, Option<(f32, f32, f32)>) {
-        let (mut bad, mut first, mut buf, mut n) = (0, None, [0.0f32; 8], 0);
-        let mut check = |buf: [f32; 8], bad: &mut usize| {
-            for (&x, y) in buf.iter().zip(exp8(buf)) {
-                if y.to_bits() != x.exp().to_bits() {
-                    *bad += 1;
-                    first.get_or_insert((x, y, x.exp()));
-                }
-            }
-        };
-        for x in xs {
-            buf[n] = x;
-            n += 1;
-            if n == 8 {
-                n = 0;
-                check(buf, &mut bad);
-            }
-        }
-        if n > 0 {
-            let pad = buf[0];
-            buf[n..].fill(pad);
-            check(buf, &mut bad);
-        }
-        (bad, first)
-    }
-
-    /// [`mismatches`] over the f32s whose bit patterns lie in `bits`, split over the machine's
-    /// cores (the test binary runs the other tests beside it, but this one dominates its time).
-    fn mismatches_in(bits: std::ops::RangeInclusive<u32>) -> (usize, Option<(f32, f32, f32)>) {
-        let threads = std::thread::available_parallelism().map_or(1, |n| n.get()) as u64;
-        let (lo, hi) = (*bits.start() as u64, *bits.end() as u64);
-        let per = (hi - lo + 1).div_ceil(threads);
-        std::thread::scope(|scope| {
-            let parts: Vec<_> = (0..threads)
-                .map(|t| lo + t * per)
-                .filter(|&a| a <= hi)
-                .map(|a| {
-                    let b = (a + per - 1).min(hi);
-                    scope.spawn(move || mismatches((a as u32..=b as u32).map(f32::from_bits)))
-                })
-                .collect();
-            parts
-                .into_iter()
-                .map(|p| p.join().expect("no panic"))
-                .fold((0, None), |(n, f), (m, g)| (n + m, f.or(g)))
-        })
-    }
-
+    /// A quick check on every 4093rd f32 of [−104, 89] and on the special cases mixed with
+    /// ordinary lanes; `tests/expf_exhaustive.rs` compares every input of the range (a wrong
+    /// fusing moves about one rounding in 10⁸, which a sample misses).
     #[test]
-    fn equals_libm_bit_for_bit() {
-        // Every f32 from −104 to 89 (the whole range where exp is neither 0 nor ∞ in f32,
-        // subnormal results included): 2.2·10⁹ inputs, about half a minute on 2 cores. A sample
-        // would not do: a wrong fusing moves about one f32 rounding in 10⁸ (computing r without
-        // the fused multiply-subtract first differs at x = −63.09946; 35 million samples missed
-        // it).
+    fn equals_libm_on_a_sample_and_the_special_cases() {
         let (lo, hi) = ((-104.0f32).to_bits(), 89.0f32.to_bits());
-        for bits in [0x8000_0000..=lo, 0..=hi] {
-            let (bad, first) = mismatches_in(bits);
-            assert_eq!(bad, 0, "first mismatch (x, ours, libm): {first:?}");
-        }
-        // The special cases go to libm whole, mixed with ordinary lanes.
+        let sample = (0x8000_0000..=lo).step_by(4093).chain((0..=hi).step_by(4093));
         let specials = [
             0.0,
             -0.0,
@@ -179,7 +123,17 @@ mod tests {
             f32::NEG_INFINITY,
             f32::NAN,
         ];
-        let (bad, first) = mismatches(specials.iter().flat_map(|&s| [s, 1.0, -1.0, 0.5, s, -2.0, 3.0, s]));
-        assert_eq!(bad, 0, "first mismatch (x, ours, libm): {first:?}");
+        let xs: Vec<f32> = sample
+            .map(f32::from_bits)
+            .chain(specials.iter().flat_map(|&s| [s, 1.0, -1.0, 0.5, s, -2.0, 3.0, s]))
+            .collect();
+        assert!(xs.len() > 500_000);
+        for block in xs.chunks(8) {
+            let mut x = [block[0]; 8];
+            x[..block.len()].copy_from_slice(block);
+            for (x, y) in x.iter().zip(exp8(x)) {
+                assert_eq!(y.to_bits(), x.exp().to_bits(), "exp({x}): ours {y}, libm {}", x.exp());
+            }
+        }
     }
 }

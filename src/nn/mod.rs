@@ -14,6 +14,7 @@ mod softmax;
 mod tanh;
 
 pub use adam::{Adam, AdamConfig, clip_grad_norm};
+pub use expf::exp8;
 pub use float::Float;
 pub use init::{orthogonal, uniform_like};
 pub use linalg::{Mat, affine, affine_backward, gemm};

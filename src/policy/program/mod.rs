@@ -220,9 +220,6 @@ impl ProgramActor {
     pub fn set_crisp(&mut self, crisp: bool) {
         self.crisp = crisp;
     }
-    pub fn crisp(&self) -> bool {
-        self.crisp
-    }
     /// The layout and the generic training pass.
     pub fn graph(&self) -> &Graph {
         &self.graph
