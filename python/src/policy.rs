@@ -131,24 +131,19 @@ impl Policy {
                 .map_err(|e| value_error(format!("{e:#}")))?;
         }
         let mut actor = self.actor();
-        if crisp {
-            let Some(program) = actor.program_mut() else {
-                return Err(value_error(format!(
-                    "crisp: {} holds a {} policy, not a program",
-                    self.dir.display(),
-                    self.meta.method
-                )));
-            };
-            program.set_crisp(true);
+        if crisp && !actor.set_crisp(true) {
+            return Err(value_error(format!(
+                "crisp: {} holds a {} policy, not a program",
+                self.dir.display(),
+                self.meta.method
+            )));
         }
         let results: Vec<_> = specs
             .iter()
             .map(|s| eval::evaluate(&mut *actor, s, episodes, seed))
             .collect();
         // Acting (`act`) keeps playing the trained soft chain.
-        if let Some(program) = actor.program_mut() {
-            program.set_crisp(false);
-        }
+        actor.set_crisp(false);
         serde_json::to_string(&results).map_err(value_error)
     }
 }

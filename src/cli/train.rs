@@ -67,15 +67,12 @@ pub fn eval(dir: &Path, env: Option<&str>, episodes: usize, seed: u64, json: boo
         return Err(user_error("--episodes must be at least 1"));
     }
     let (meta, mut actor, _) = checkpoint::load(dir)?;
-    if crisp {
-        let Some(program) = actor.program_mut() else {
-            return Err(user_error(format!(
-                "--crisp: {} holds a {} policy, not a program",
-                dir.display(),
-                meta.method
-            )));
-        };
-        program.set_crisp(true);
+    if crisp && !actor.set_crisp(true) {
+        return Err(user_error(format!(
+            "--crisp: {} holds a {} policy, not a program",
+            dir.display(),
+            meta.method
+        )));
     }
     let specs = parse_variants(env.unwrap_or(&meta.env)).map_err(|e| user_error(e.to_string()))?;
     for spec in &specs {

@@ -47,6 +47,11 @@ impl AnyActor {
             AnyActor::Mlp(_) => None,
         }
     }
+    /// Play a program as it prints ([`ProgramActor::set_crisp`]); false, and nothing changed,
+    /// for an MLP, which has no conditions.
+    pub fn set_crisp(&mut self, crisp: bool) -> bool {
+        self.program_mut().map(|p| p.set_crisp(crisp)).is_some()
+    }
     /// How to rebuild this actor.
     pub fn spec(&self) -> PolicySpec {
         match self {
