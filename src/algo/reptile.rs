@@ -42,6 +42,13 @@ pub struct ReptileConfig {
     /// 5 and 20 solved no more variants, README).
     #[arg(long, default_value_t = 1.0)]
     pub cond_meta_lr_scale: f64,
+    /// Sharpens a program's conditions after the search: their read-outs (linear θᵢ, cᵢ; GRU
+    /// aᵢ, bᵢ) are multiplied by this factor in all over the remaining meta-iterations, an equal
+    /// geometric share after each outer step, so the inner runs learn the leaves under ever
+    /// crisper conditions and the policy moves toward the crisp reading its printed text
+    /// describes (`eval --crisp`). 1: off (SPEC §3.2).
+    #[arg(long, default_value_t = 1.0)]
+    pub cond_sharpen: f64,
     /// Fraction of meta-iterations that visit the variants in equal consecutive blocks (a
     /// curriculum) before drawing them uniformly *(authors' code: 0.7)*.
     #[arg(long, default_value_t = 0.7)]
@@ -65,9 +72,15 @@ impl ReptileConfig {
         if !(self.cond_meta_lr_scale.is_finite() && self.cond_meta_lr_scale > 0.0 && scaled <= 1.0) {
             return Err("cond_meta_lr_scale must be > 0, with cond_meta_lr_scale × meta_lr ≤ 1".into());
         }
+        if !(self.cond_sharpen.is_finite() && (1.0..=MAX_SHARPEN).contains(&self.cond_sharpen)) {
+            return Err(format!("cond_sharpen must be between 1 and {MAX_SHARPEN}"));
+        }
         Ok(())
     }
 }
+
+/// Far beyond crisp: the reference programs' conditions have gain 100.
+pub const MAX_SHARPEN: f64 = 1e4;
 
 /// An upper bound far above the paper's 250.
 pub const MAX_META_ITERATIONS: usize = 1_000_000;
@@ -109,6 +122,20 @@ pub fn conditions(actor: &AnyActor, rcfg: &ReptileConfig) -> Option<(Vec<Range<u
         .map(|v| v.range())
         .collect();
     (rcfg.cond_meta_lr_scale != 1.0 && !ranges.is_empty()).then_some((ranges, rcfg.cond_meta_lr_scale as f32))
+}
+
+/// Where θ holds a program's condition read-outs (the tensors [`ReptileConfig::cond_sharpen`]
+/// multiplies): B = σ(logit) with a logit linear in them, so scaling them by g scales the logit
+/// by g and leaves the printed condition (logit > 0) as it was. None for an MLP.
+pub fn condition_readouts(actor: &AnyActor) -> Vec<Range<usize>> {
+    const READOUTS: [&str; 4] = ["cond.theta", "cond.bias", "cond.read.a", "cond.read.b"];
+    actor
+        .params()
+        .views()
+        .iter()
+        .filter(|v| READOUTS.contains(&v.name.as_str()))
+        .map(|v| v.range())
+        .collect()
 }
 
 /// Write θ into an actor and critic.
@@ -300,6 +327,7 @@ impl Reptile {
         let fast = theta(&fast.actor, &fast.critic);
         let lr = self.rcfg.meta_lr * (1.0 - it as f64 / n as f64);
         self.meta.step(&mut self.theta, &fast, lr);
+        self.sharpen(it);
         set_theta(&mut self.actor, &mut self.critic, &self.theta);
         self.next += 1;
         Ok(Iteration {
@@ -310,6 +338,23 @@ impl Reptile {
             last_rollout: last,
             extracted,
         })
+    }
+
+    /// [`ReptileConfig::cond_sharpen`]'s share for meta-iteration `it`: after the search (or
+    /// from the start for a program without one), multiply the condition read-outs in θ by
+    /// sharpen^(1 / meta-iterations left after the search).
+    fn sharpen(&mut self, it: usize) {
+        let first = self.search_until.unwrap_or(0);
+        if self.rcfg.cond_sharpen == 1.0 || it < first || self.actor.program().is_none() {
+            return;
+        }
+        let share = self
+            .rcfg
+            .cond_sharpen
+            .powf(1.0 / (self.rcfg.meta_iterations - first) as f64) as f32;
+        for r in condition_readouts(&self.actor) {
+            self.theta[r].iter_mut().for_each(|x| *x *= share);
+        }
     }
 
     /// The state between meta-iterations: the JSON part and the arrays (`theta`, `meta.m`,
@@ -436,6 +481,7 @@ impl MetaOptimizer {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::policy::program::{CellKind, ProgramShape};
     use rand::SeedableRng;
 
     #[test]
@@ -495,6 +541,85 @@ mod tests {
         assert!(conditions(&actor, &ReptileConfig::default()).is_none());
         let (mlp, _) = build(&PolicySpec::Mlp { hidden: vec![64, 64] }, &env.make(), &[64, 64], 0).unwrap();
         assert!(conditions(&mlp, &rcfg).is_none());
+    }
+
+    /// θ's condition read-outs and the rest of the actor's parameters after `steps` of a
+    /// 4-meta-iteration run with meta_lr 0 (so only the sharpening moves θ).
+    fn after_run(depths: Vec<usize>, cells: CellKind, sharpen: f64, steps: usize) -> (Vec<f32>, Vec<f32>) {
+        let env = EnvSpec::parse("stacking:2").unwrap();
+        let ppo = PpoConfig {
+            buffer_size: 64,
+            chunks: 2,
+            chunks_per_minibatch: 1,
+            epochs: 1,
+            ..PpoConfig::default()
+        };
+        let rcfg = ReptileConfig {
+            meta_iterations: 4,
+            meta_lr: 0.0,
+            cond_sharpen: sharpen,
+            ..ReptileConfig::default()
+        };
+        let policy = PolicySpec::Program(ProgramShape { cells, depths });
+        let mut r = Reptile::new(&policy, &[env], 4 * 64, 3, &ppo, &rcfg, &ProgramConfig::default()).unwrap();
+        for _ in 0..steps {
+            r.step(|_, _| {}).unwrap();
+        }
+        let readouts = condition_readouts(&r.actor);
+        let inside = |i: usize| readouts.iter().any(|x| x.contains(&i));
+        let (mut cond, mut rest) = (Vec::new(), Vec::new());
+        for (i, &x) in r.actor.params().to_flat().iter().enumerate() {
+            if inside(i) { cond.push(x) } else { rest.push(x) }
+        }
+        (cond, rest)
+    }
+
+    #[test]
+    fn sharpening_multiplies_the_condition_readouts_by_its_factor() {
+        // A program without a search: four shares of 8^(1/4) make 8 in all.
+        for cells in [CellKind::Linear, CellKind::Gru] {
+            let (plain, plain_rest) = after_run(vec![4], cells, 1.0, 4);
+            let (sharp, sharp_rest) = after_run(vec![4], cells, 8.0, 4);
+            assert!(
+                plain.iter().filter(|x| x.abs() > 0.1).count() >= 3,
+                "{cells:?}: read-outs near 0"
+            );
+            for (p, s) in plain.iter().zip(&sharp) {
+                assert!(
+                    (s - 8.0 * p).abs() <= 1e-5 * p.abs().max(1.0),
+                    "{cells:?}: {s} against 8·{p}"
+                );
+            }
+            assert_eq!(plain_rest, sharp_rest, "{cells:?}: only the read-outs change");
+        }
+    }
+
+    #[test]
+    fn sharpening_waits_for_the_end_of_the_search() {
+        // The search graph's 4 meta-iterations search for 2: θ is untouched until then.
+        let search = || ProgramShape::search(CellKind::Linear, 6).depths;
+        assert_eq!(
+            after_run(search(), CellKind::Linear, 1.0, 2),
+            after_run(search(), CellKind::Linear, 8.0, 2)
+        );
+    }
+
+    #[test]
+    fn condition_readouts_are_the_logits_linear_parameters() {
+        let env = EnvSpec::parse("stacking:2").unwrap();
+        let names = |cells| {
+            let policy = PolicySpec::Program(ProgramShape::search(cells, 6));
+            let (actor, _) = build(&policy, &env.make(), &[64, 64], 0).unwrap();
+            let p = actor.params();
+            condition_readouts(&actor)
+                .into_iter()
+                .map(|r| p.views().iter().find(|v| v.range() == r).unwrap().name.clone())
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(names(CellKind::Linear), ["cond.theta", "cond.bias"]);
+        assert_eq!(names(CellKind::Gru), ["cond.read.a", "cond.read.b"]);
+        let (mlp, _) = build(&PolicySpec::Mlp { hidden: vec![64, 64] }, &env.make(), &[64, 64], 0).unwrap();
+        assert!(condition_readouts(&mlp).is_empty());
     }
 
     #[test]
