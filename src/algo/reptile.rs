@@ -46,7 +46,7 @@ pub struct ReptileConfig {
     /// aᵢ, bᵢ) are multiplied by this factor in all over the remaining meta-iterations, an equal
     /// geometric share after each outer step, so the inner runs learn the leaves under ever
     /// crisper conditions and the policy moves toward the crisp reading its printed text
-    /// describes (`eval --crisp`). 1: off (SPEC §3.2).
+    /// describes (`eval --crisp`). 1: off (SPEC §3.2; 10 solved fewer variants, README).
     #[arg(long, default_value_t = 1.0)]
     pub cond_sharpen: f64,
     /// Fraction of meta-iterations that visit the variants in equal consecutive blocks (a

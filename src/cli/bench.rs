@@ -110,8 +110,41 @@ fn ppo(b: &PpoBench) -> Result<()> {
     if let Some(mib) = peak_memory_mib() {
         println!("peak memory: {mib:.1} MiB");
     }
+    let critic = critic_minibatch_us(spec.make_obs_dim(), &cfg)?;
+    println!(
+        "critic alone: {critic:.0} us per {}-row minibatch (forward, backward, clip, Adam), the part of every \
+         minibatch that no actor changes",
+        cfg.minibatch_size
+    );
     println!("metaprl {spec} steps/s: {:.1}", median(runs));
     Ok(())
+}
+
+/// The critic's share of a PPO minibatch, timed alone (median of 5 × 2000 minibatches): its
+/// forward, backward, gradient clipping and Adam step on random observations. A search graph
+/// trains the critic in both halves of its bilevel pair (SPEC §2.2), so this bounds how fast
+/// its update can get whatever the graph's own pass costs.
+fn critic_minibatch_us(obs_dim: usize, cfg: &metaprl::algo::PpoConfig) -> Result<f64> {
+    use metaprl::nn::{Adam, AdamConfig, clip_grad_norm};
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let mut critic = metaprl::policy::critic(obs_dim, &cfg.hidden, &mut rng);
+    let b = cfg.minibatch_size;
+    let obs: Vec<f32> = (0..b * obs_dim).map(|_| rng.random_range(-1.0..1.0)).collect();
+    let d_values: Vec<f32> = (0..b).map(|_| rng.random_range(-1.0..1.0)).collect();
+    let mut grad = vec![0.0f32; critic.params().len()];
+    let mut adam = Adam::new(grad.len(), AdamConfig::default());
+    let mut times = Vec::new();
+    for _ in 0..5 {
+        let t = Instant::now();
+        for _ in 0..2000 {
+            black_box(critic.forward(&obs, b));
+            critic.backward(&d_values, &mut grad);
+            clip_grad_norm(&mut grad, cfg.max_grad_norm);
+            adam.step(critic.params_mut().values_mut(), &grad, 1e-9);
+        }
+        times.push(1e6 * t.elapsed().as_secs_f64() / 2000.0);
+    }
+    Ok(median(times))
 }
 
 #[derive(Args)]
