@@ -55,7 +55,7 @@ fn a_closed_pipe_ends_quietly_and_a_full_disk_is_an_error() {
 fn numbers_out_of_range_are_clear_errors_naming_the_setting() {
     let run = TempDir::new("never");
     let out = run.path().to_str().unwrap();
-    let cases: [(&[&str], &str); 17] = [
+    let cases: [(&[&str], &str); 19] = [
         (&["--actor-lr", "inf"], "learning rates must be in [0, 1]"),
         (&["--actor-lr", "1e300"], "learning rates must be in [0, 1]"),
         (&["--actor-lr", "nan"], "learning rates must be in [0, 1]"),
@@ -80,6 +80,8 @@ fn numbers_out_of_range_are_clear_errors_naming_the_setting() {
             "minibatch_size must be between 1 and buffer_size",
         ),
         (&["--search-fraction", "nan"], "search_fraction must be in [0, 1]"),
+        (&["--cond-sharpen", "0.5"], "cond_sharpen must be between 1 and 10000"),
+        (&["--cond-sharpen", "nan"], "cond_sharpen must be between 1 and 10000"),
         (&["--steps", "0"], "--steps"),
         (&["--seed", "9223372036854775808"], "--seed"),
     ];
