@@ -126,7 +126,7 @@ pub fn conditions(actor: &AnyActor, rcfg: &ReptileConfig) -> Option<(Vec<Range<u
 
 /// Where θ holds a program's condition read-outs (the tensors [`ReptileConfig::cond_sharpen`]
 /// multiplies): B = σ(logit) with a logit linear in them, so scaling them by g scales the logit
-/// by g and leaves the printed condition (logit > 0) as it was. None for an MLP.
+/// by g and leaves the printed condition (logit > 0) as it was. Empty for an MLP.
 pub fn condition_readouts(actor: &AnyActor) -> Vec<Range<usize>> {
     const READOUTS: [&str; 4] = ["cond.theta", "cond.bias", "cond.read.a", "cond.read.b"];
     actor
