@@ -114,13 +114,7 @@ pub fn theta(actor: &AnyActor, critic: &Mlp) -> Vec<f32> {
 /// Where θ holds a program's condition cells, with the factor on their meta learning rate
 /// ([`ReptileConfig::cond_meta_lr_scale`]); none at the default 1 or for an MLP.
 pub fn conditions(actor: &AnyActor, rcfg: &ReptileConfig) -> Option<(Vec<Range<usize>>, f32)> {
-    let ranges: Vec<Range<usize>> = actor
-        .params()
-        .views()
-        .iter()
-        .filter(|v| v.name.starts_with("cond."))
-        .map(|v| v.range())
-        .collect();
+    let ranges = ranges_named(actor, |name| name.starts_with("cond."));
     (rcfg.cond_meta_lr_scale != 1.0 && !ranges.is_empty()).then_some((ranges, rcfg.cond_meta_lr_scale as f32))
 }
 
@@ -129,11 +123,16 @@ pub fn conditions(actor: &AnyActor, rcfg: &ReptileConfig) -> Option<(Vec<Range<u
 /// by g and leaves the printed condition (logit > 0) as it was. Empty for an MLP.
 pub fn condition_readouts(actor: &AnyActor) -> Vec<Range<usize>> {
     const READOUTS: [&str; 4] = ["cond.theta", "cond.bias", "cond.read.a", "cond.read.b"];
+    ranges_named(actor, |name| READOUTS.contains(&name))
+}
+
+/// Where θ holds the actor's tensors whose names pass `keep`.
+fn ranges_named(actor: &AnyActor, keep: impl Fn(&str) -> bool) -> Vec<Range<usize>> {
     actor
         .params()
         .views()
         .iter()
-        .filter(|v| READOUTS.contains(&v.name.as_str()))
+        .filter(|v| keep(&v.name))
         .map(|v| v.range())
         .collect()
 }

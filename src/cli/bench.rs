@@ -110,7 +110,7 @@ fn ppo(b: &PpoBench) -> Result<()> {
     if let Some(mib) = peak_memory_mib() {
         println!("peak memory: {mib:.1} MiB");
     }
-    let critic = critic_minibatch_us(spec.make_obs_dim(), &cfg)?;
+    let critic = critic_minibatch_us(spec.make_obs_dim(), &cfg);
     println!(
         "critic alone: {critic:.0} us per {}-row minibatch (forward, backward, clip, Adam), the part of every \
          minibatch that no actor changes",
@@ -124,7 +124,7 @@ fn ppo(b: &PpoBench) -> Result<()> {
 /// forward, backward, gradient clipping and Adam step on random observations. A search graph
 /// trains the critic in both halves of its bilevel pair (SPEC §2.2), so this bounds how fast
 /// its update can get whatever the graph's own pass costs.
-fn critic_minibatch_us(obs_dim: usize, cfg: &metaprl::algo::PpoConfig) -> Result<f64> {
+fn critic_minibatch_us(obs_dim: usize, cfg: &metaprl::algo::PpoConfig) -> f64 {
     use metaprl::nn::{Adam, AdamConfig, clip_grad_norm};
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     let mut critic = metaprl::policy::critic(obs_dim, &cfg.hidden, &mut rng);
@@ -144,7 +144,7 @@ fn critic_minibatch_us(obs_dim: usize, cfg: &metaprl::algo::PpoConfig) -> Result
         }
         times.push(1e6 * t.elapsed().as_secs_f64() / 2000.0);
     }
-    Ok(median(times))
+    median(times)
 }
 
 #[derive(Args)]
