@@ -19,7 +19,6 @@ use super::{Arrays, Ppo, PpoConfig, RolloutStats, SeenFeatures, bilevel_update, 
 use crate::env::{EnvSpec, episode_seed};
 use crate::nn::{Adam, AdamConfig};
 use crate::policy::agent::{AnyActor, PolicySpec, build};
-use crate::policy::program::ProgramConfig;
 use crate::policy::{Actor, Mlp};
 
 /// Reptile's hyper-parameters (SPEC §3.2, §3.3).
@@ -230,25 +229,19 @@ pub struct Reptile {
 }
 
 impl Reptile {
-    /// Reptile for `steps` environment steps in all over `variants`, from `seed`.
+    /// Reptile from `actor` and `critic` (θ's start: fresh, or a checkpoint's) for `steps`
+    /// environment steps in all over `variants`, from `seed`.
     pub fn new(
-        policy: &PolicySpec,
+        actor: AnyActor,
+        critic: Mlp,
         variants: &[EnvSpec],
         steps: u64,
         seed: u64,
         ppo: &PpoConfig,
         rcfg: &ReptileConfig,
-        program: &ProgramConfig,
     ) -> Result<Self> {
         anyhow::ensure!(!variants.is_empty(), "Reptile needs at least one training variant");
         let n = rcfg.meta_iterations;
-        let (mut actor, critic) = build(policy, &variants[0].make(), &ppo.hidden, seed)?;
-        if let Some(p) = actor.program_mut() {
-            p.initialise(program);
-            if program.uniform_depth_prior {
-                p.set_uniform_depth_prior();
-            }
-        }
         // Programs: the first half of the meta-iterations is the search (SPEC §3.2).
         let search_until = searching(&actor).then(|| n.div_ceil(2));
         let theta = theta(&actor, &critic);
@@ -560,7 +553,8 @@ mod tests {
             ..ReptileConfig::default()
         };
         let policy = PolicySpec::Program(ProgramShape { cells, depths });
-        let mut r = Reptile::new(&policy, &[env], 4 * 64, 3, &ppo, &rcfg, &ProgramConfig::default()).unwrap();
+        let (actor, critic) = build(&policy, &env.make(), &ppo.hidden, 3).unwrap();
+        let mut r = Reptile::new(actor, critic, &[env], 4 * 64, 3, &ppo, &rcfg).unwrap();
         for _ in 0..steps {
             r.step(|_, _| {}).unwrap();
         }

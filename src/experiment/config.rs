@@ -93,6 +93,14 @@ pub struct RunArgs {
     /// loses at most this much (`train --resume` continues from the last one).
     #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
     pub checkpoint_every: u64,
+    /// Start from this checkpoint's actor and critic (a directory `train`, `imitate` or
+    /// `reference` wrote) instead of fresh ones: fine-tune or meta-train a learned or hand-built
+    /// policy. It must be of the method's policy (a program with the method's cells, or an MLP of
+    /// its widths) for the family's observation and actions. An extracted program skips the
+    /// architecture search; the method's leaf and condition initialisation do not apply.
+    #[arg(long, value_name = "CHECKPOINT_DIR")]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub init: Option<String>,
 }
 
 fn default_checkpoint_every() -> usize {
@@ -116,6 +124,9 @@ pub struct TrainConfig {
     pub seed: u64,
     #[serde(default = "default_checkpoint_every")]
     pub checkpoint_every: usize,
+    /// The checkpoint the policy starts from ([`RunArgs::init`]); none: a fresh policy.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub init: Option<String>,
     #[serde(default)]
     pub ppo: PpoConfig,
     #[serde(default)]
@@ -349,6 +360,9 @@ impl TrainConfig {
             return Err(format!("seed must be at most {MAX_U64_SETTING}"));
         }
         let variants = crate::env::parse_variants(&self.env).map_err(|e| e.to_string())?;
+        if self.init.is_some() && self.method == Method::Imitate {
+            return Err("init starts a PPO or Reptile run from a checkpoint; imitate fits a fresh policy".into());
+        }
         if !self.method.multi_variant() && variants.len() != 1 {
             return Err(format!(
                 "{} trains on one variant; '{}' names {} (use a reptile method for several)",

@@ -185,6 +185,7 @@ fn base_config(method: Method, env: String, steps: u64, seed: u64, budgets: &Bud
         steps,
         seed,
         checkpoint_every: 10,
+        init: None,
         ppo: PpoConfig::default(),
         program: ProgramConfig::default(),
         reptile: ReptileConfig {

@@ -26,7 +26,8 @@ use crate::algo::{
 };
 use crate::env::{EnvSpec, parse_variants};
 use crate::policy::Actor;
-use crate::policy::agent::{AnyActor, PolicySpec, build};
+use crate::policy::agent::{AnyActor, PolicySpec, build, fresh};
+use crate::policy::Mlp;
 use crate::policy::program::{CellKind, ProgramShape};
 
 pub use super::interrupt::{Interrupted, interrupted};
@@ -119,9 +120,61 @@ pub fn policy_spec(cfg: &TrainConfig) -> PolicySpec {
     }
 }
 
+/// The actor and critic a run starts from: fresh ones of the method's policy, or `cfg.init`'s
+/// checkpoint, which must be of that policy (else the run would train something its
+/// configuration does not describe).
+pub fn initial_policy(cfg: &TrainConfig, env: &EnvSpec) -> Result<(AnyActor, Mlp)> {
+    let want = policy_spec(cfg);
+    let Some(dir) = &cfg.init else {
+        return fresh(&want, &env.make(), &cfg.ppo.hidden, cfg.seed, &cfg.program);
+    };
+    let dir = Path::new(dir);
+    if !checkpoint::exists(dir) {
+        return Err(user_error(format!(
+            "init: {} holds no checkpoint (a directory `metaprl train`, `imitate` or `reference` wrote)",
+            dir.display()
+        )));
+    }
+    let (meta, actor, critic) = checkpoint::load(dir)?;
+    meta.check_env(env, dir)?;
+    let matches = match (&want, &meta.policy) {
+        (PolicySpec::Mlp { hidden: a }, PolicySpec::Mlp { hidden: b }) => a == b,
+        (PolicySpec::Program(a), PolicySpec::Program(b)) => a.cells == b.cells,
+        _ => false,
+    };
+    let describe = |p: &PolicySpec| match p {
+        PolicySpec::Mlp { hidden } => format!("an MLP of hidden widths {hidden:?}"),
+        PolicySpec::Program(s) => format!("a program with {:?} cells", s.cells).to_lowercase(),
+    };
+    if !matches {
+        return Err(user_error(format!(
+            "init: {} holds {}, but {} trains {}",
+            dir.display(),
+            describe(&meta.policy),
+            cfg.method.name(),
+            describe(&want)
+        )));
+    }
+    if meta.critic_hidden != cfg.ppo.hidden {
+        return Err(user_error(format!(
+            "init: {}'s critic has hidden widths {:?}, the run's ppo.hidden is {:?}",
+            dir.display(),
+            meta.critic_hidden,
+            cfg.ppo.hidden
+        )));
+    }
+    Ok((actor, critic))
+}
+
 /// Train `cfg` into the fresh directory `out`, advancing `bar` by the environment steps done.
 pub fn train(cfg: &TrainConfig, out: &Path, bar: &ProgressBar) -> Result<TrainSummary> {
     ensure_fresh(out)?;
+    if cfg.init.is_some() {
+        // Refuse an unusable checkpoint before the run directory exists (it is read again, in
+        // microseconds, when the run starts).
+        let first = parse_variants(&cfg.env).map_err(|e| user_error(e.to_string()))?[0];
+        initial_policy(cfg, &first)?;
+    }
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     write_config(cfg, out)?;
     run(cfg, out, bar, None)
@@ -315,13 +368,7 @@ fn train_single(
 ) -> Result<TrainSummary> {
     let spec = EnvSpec::parse(&cfg.env).map_err(|e| user_error(e.to_string()))?;
     let env = spec.make();
-    let (mut actor, critic) = build(&policy_spec(cfg), &env, &cfg.ppo.hidden, cfg.seed)?;
-    if let Some(p) = actor.program_mut() {
-        p.initialise(&cfg.program);
-        if cfg.program.uniform_depth_prior {
-            p.set_uniform_depth_prior();
-        }
-    }
+    let (actor, critic) = initial_policy(cfg, &spec)?;
     // Programmatic policies search (bilevel) for this many steps, then extract d* and fine-tune.
     let search_until = if cfg.method.is_program() {
         (cfg.steps as f64 * cfg.program.search_fraction) as u64
@@ -466,15 +513,8 @@ fn train_reptile(
     saved: Option<(RunState, Arrays)>,
 ) -> Result<TrainSummary> {
     let variants = parse_variants(&cfg.env).map_err(|e| user_error(e.to_string()))?;
-    let mut reptile = Reptile::new(
-        &policy_spec(cfg),
-        &variants,
-        cfg.steps,
-        cfg.seed,
-        &cfg.ppo,
-        &cfg.reptile,
-        &cfg.program,
-    )?;
+    let (actor, critic) = initial_policy(cfg, &variants[0])?;
+    let mut reptile = Reptile::new(actor, critic, &variants, cfg.steps, cfg.seed, &cfg.ppo, &cfg.reptile)?;
     let mut last_return = f64::NAN;
     let mut before = 0.0;
     let mut logs = Logs::open(out, (META_HEADER, META_TIMING_HEADER), saved.as_ref().map(|(s, _)| s))?;

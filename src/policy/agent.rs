@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 use crate::env::{AnyEnv, Env};
 use crate::nn::ParamSet;
 use crate::policy::program::MAX_ACTIONS;
-use crate::policy::program::{ProgramActor, ProgramShape};
+use crate::policy::program::{ProgramActor, ProgramConfig, ProgramShape};
 use crate::policy::{Actor, Mlp, MlpActor, Sequences, critic};
 
 /// How to build a run's actor and critic.
@@ -130,5 +130,24 @@ pub fn build(spec: &PolicySpec, env: &AnyEnv, critic_hidden: &[usize], seed: u64
         }
     };
     let critic = critic(env.obs_dim(), critic_hidden, &mut rng);
+    Ok((actor, critic))
+}
+
+/// [`build`], then a program's weights re-initialised as `program` says (leaf and condition
+/// initialisation, the depth prior): the policy a fresh training run starts from.
+pub fn fresh(
+    spec: &PolicySpec,
+    env: &AnyEnv,
+    critic_hidden: &[usize],
+    seed: u64,
+    program: &ProgramConfig,
+) -> Result<(AnyActor, Mlp)> {
+    let (mut actor, critic) = build(spec, env, critic_hidden, seed)?;
+    if let Some(p) = actor.program_mut() {
+        p.initialise(program);
+        if program.uniform_depth_prior {
+            p.set_uniform_depth_prior();
+        }
+    }
     Ok((actor, critic))
 }

@@ -1,0 +1,83 @@
+//! `train --init DIR`: a run starts from a checkpoint's actor and critic (issue 11's question
+//! whether meta-training keeps a program that generalises), and refuses one it could not train.
+
+mod common;
+use common::{TempDir, metaprl, stdout, user_error};
+
+/// The reference Stacking program (linear cells, depth 5) in a fresh directory.
+fn reference(run: &TempDir) -> String {
+    let dir = run.path().join("ref").to_str().unwrap().to_string();
+    let o = metaprl(&["reference", "stacking", "--out", &dir], &[]);
+    assert!(o.status.success(), "{}", common::stderr(&o));
+    dir
+}
+
+#[test]
+fn a_run_with_learning_rates_zero_ends_on_its_init_weights() {
+    // Learning rates 0 leave every weight where it starts, so the final checkpoint's tensors must
+    // be the init checkpoint's, bit for bit: a fresh start (init ignored) would be a search
+    // graph of other shape and values. The extracted program also skips the search.
+    let run = TempDir::new("init");
+    let init = reference(&run);
+    let cases: [(&str, &[&str]); 2] = [
+        (
+            "reptile",
+            &[
+                "--method", "reptile-prl", "--env", "stacking:1-2", "--steps", "512", "--buffer-size", "256",
+                "--meta-iterations", "2", "--meta-lr", "0",
+            ],
+        ),
+        (
+            "single",
+            &[
+                "--method", "prl", "--env", "stacking:2", "--steps", "512", "--buffer-size", "256",
+                "--actor-lr", "0", "--critic-lr", "0",
+            ],
+        ),
+    ];
+    let weights = |dir: &str| std::fs::read(std::path::Path::new(dir).join("policy.safetensors")).unwrap();
+    for (name, args) in cases {
+        let out = run.path().join(name).to_str().unwrap().to_string();
+        let o = metaprl(&[&["train", "--init", &init, "--out", &out][..], args].concat(), &[]);
+        assert!(o.status.success(), "{name}: {}", common::stderr(&o));
+        assert!(!stdout(&o).contains("extracted"), "{name}: searched: {}", stdout(&o));
+        assert!(weights(&out) == weights(&init), "{name}: the weights moved from the init checkpoint's");
+        let meta = std::fs::read_to_string(std::path::Path::new(&out).join("policy.json")).unwrap();
+        assert!(meta.contains("\"depths\": [\n      5\n    ]"), "{name}: {meta}");
+        let config = std::fs::read_to_string(std::path::Path::new(&out).join("config.toml")).unwrap();
+        assert!(config.contains(&format!("init = \"{init}\"")), "{name}: {config}");
+    }
+}
+
+#[test]
+fn init_refuses_a_checkpoint_the_run_could_not_train() {
+    let run = TempDir::new("init-bad");
+    let init = reference(&run);
+    let missing = run.path().join("missing").to_str().unwrap().to_string();
+    let cases: [(&[&str], &str); 5] = [
+        (
+            &["--method", "reptile-prl-gru", "--env", "stacking:1-4", "--init", &init],
+            "holds a program with linear cells, but reptile-prl-gru trains a program with gru cells",
+        ),
+        (
+            &["--method", "ppo", "--env", "stacking:2", "--init", &init],
+            "holds a program with linear cells, but ppo trains an MLP of hidden widths [64, 64]",
+        ),
+        (
+            &["--method", "reptile-prl", "--env", "hanoi:1-4", "--init", &init],
+            "cannot act in hanoi:1",
+        ),
+        (&["--method", "prl", "--env", "stacking:2", "--init", &missing], "holds no checkpoint"),
+        (
+            &["--method", "imitate", "--env", "stacking:1-4", "--init", &init],
+            "imitate fits a fresh policy",
+        ),
+    ];
+    for (i, (args, want)) in cases.iter().enumerate() {
+        let out = run.path().join(format!("never{i}")).to_str().unwrap().to_string();
+        let o = metaprl(&[&["train", "--out", &out][..], args].concat(), &[]);
+        let err = user_error(&o, &format!("{args:?}"));
+        assert!(err.contains(want), "{args:?}: want '{want}' in: {err}");
+        assert!(!std::path::Path::new(&out).exists(), "{args:?}: left a run directory behind");
+    }
+}
