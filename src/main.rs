@@ -165,6 +165,11 @@ enum Command {
         /// Output directory (must not already hold a run).
         #[arg(long)]
         out: PathBuf,
+        /// Multiply every weight of the program by this factor: below 1 a softened reference,
+        /// less crisp in its conditions and leaves, as a start for `train --init` (how far from
+        /// the crisp program meta-training still finds its way back). Between 1e-3 and 1e3.
+        #[arg(long, default_value_t = 1.0)]
+        scale: f64,
     },
     /// Measure throughput.
     Bench {
@@ -241,7 +246,7 @@ fn run(args: Args, matches: &clap::ArgMatches) -> anyhow::Result<()> {
             collect,
         }),
         Command::Program { dir, format } => cli::train::program(&dir, format),
-        Command::Reference { family, out } => cli::train::reference(&family, &out),
+        Command::Reference { family, out, scale } => cli::train::reference(&family, &out, scale),
         Command::Eval {
             dir,
             env,

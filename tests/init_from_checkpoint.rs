@@ -81,3 +81,26 @@ fn init_refuses_a_checkpoint_the_run_could_not_train() {
         assert!(!std::path::Path::new(&out).exists(), "{args:?}: left a run directory behind");
     }
 }
+
+#[test]
+fn a_scaled_reference_is_the_reference_times_its_factor() {
+    use metaprl::policy::Actor;
+    let run = TempDir::new("scaled");
+    let plain = reference(&run);
+    let scaled = run.path().join("scaled");
+    let o = metaprl(&["reference", "stacking", "--scale", "0.3", "--out"], &[&scaled]);
+    assert!(o.status.success(), "{}", common::stderr(&o));
+    assert!(stdout(&o).contains("every weight × 0.3"), "{}", stdout(&o));
+    let (_, a, ca) = metaprl::experiment::checkpoint::load(std::path::Path::new(&plain)).unwrap();
+    let (_, b, cb) = metaprl::experiment::checkpoint::load(&scaled).unwrap();
+    let want: Vec<f32> = a.params().values().iter().map(|&w| (w as f64 * 0.3) as f32).collect();
+    assert_eq!(b.params().values(), &want[..]);
+    assert!(a.params().values().iter().any(|w| w.abs() >= 100.0), "the reference's crisp gains");
+    assert_eq!(ca.params().values(), cb.params().values(), "the critic is not scaled");
+    for bad in ["0", "-1", "nan", "1e4"] {
+        let out = run.path().join(format!("never-{bad}"));
+        let o = metaprl(&["reference", "stacking", &format!("--scale={bad}"), "--out"], &[&out]);
+        let err = user_error(&o, bad);
+        assert!(err.contains("between 1e-3 and 1e3"), "{bad}: {err}");
+    }
+}

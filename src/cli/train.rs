@@ -122,13 +122,22 @@ pub fn program(dir: &Path, format: Format) -> Result<()> {
     Ok(())
 }
 
-/// `metaprl reference FAMILY --out DIR`: the family's reference program as a checkpoint whose
-/// training variants are its evaluation variants (nested layout), so `eval DIR` plays them all.
-pub fn reference(family: &str, out: &Path) -> Result<()> {
+/// `metaprl reference FAMILY --out DIR [--scale A]`: the family's reference program (every
+/// weight times A) as a checkpoint whose training variants are its evaluation variants (nested
+/// layout), so `eval DIR` plays them all.
+pub fn reference(family: &str, out: &Path, scale: f64) -> Result<()> {
     use metaprl::policy::agent::{AnyActor, PolicySpec};
+    use metaprl::policy::Actor;
     use rand::SeedableRng;
+    if !(1e-3..=1e3).contains(&scale) {
+        return Err(user_error(format!(
+            "--scale {scale}: the factor must be between 1e-3 and 1e3"
+        )));
+    }
     let family = metaprl::experiment::reproduce::family_named(family)?;
-    let program = metaprl::policy::program::reference::for_family(family)?;
+    let mut program = metaprl::policy::program::reference::for_family(family)?;
+    // In f64, rounded once to f32: the same weights as any other tool's f64 product.
+    program.params_mut().values_mut().iter_mut().for_each(|w| *w = (*w as f64 * scale) as f32);
     let smallest = metaprl::env::EnvSpec::parse(&format!("{}:1", family.name()))?;
     let spec = metaprl::experiment::reproduce::eval_specs(&smallest)[0];
     let (lo, hi) = family.eval_sizes();
@@ -153,8 +162,9 @@ pub fn reference(family: &str, out: &Path) -> Result<()> {
     );
     checkpoint::save(out, &meta, &AnyActor::Program(program), &critic)?;
     outln!(
-        "the {} reference program is in {}: `metaprl program {}` prints it, `metaprl eval {}` plays {env_text}",
+        "the {} reference program{} is in {}: `metaprl program {}` prints it, `metaprl eval {}` plays {env_text}",
         family.name(),
+        if scale == 1.0 { String::new() } else { format!(" (every weight × {scale})") },
         out.display(),
         out.display(),
         out.display()
