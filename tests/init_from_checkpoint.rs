@@ -23,15 +23,35 @@ fn a_run_with_learning_rates_zero_ends_on_its_init_weights() {
         (
             "reptile",
             &[
-                "--method", "reptile-prl", "--env", "stacking:1-2", "--steps", "512", "--buffer-size", "256",
-                "--meta-iterations", "2", "--meta-lr", "0",
+                "--method",
+                "reptile-prl",
+                "--env",
+                "stacking:1-2",
+                "--steps",
+                "512",
+                "--buffer-size",
+                "256",
+                "--meta-iterations",
+                "2",
+                "--meta-lr",
+                "0",
             ],
         ),
         (
             "single",
             &[
-                "--method", "prl", "--env", "stacking:2", "--steps", "512", "--buffer-size", "256",
-                "--actor-lr", "0", "--critic-lr", "0",
+                "--method",
+                "prl",
+                "--env",
+                "stacking:2",
+                "--steps",
+                "512",
+                "--buffer-size",
+                "256",
+                "--actor-lr",
+                "0",
+                "--critic-lr",
+                "0",
             ],
         ),
     ];
@@ -41,11 +61,18 @@ fn a_run_with_learning_rates_zero_ends_on_its_init_weights() {
         let o = metaprl(&[&["train", "--init", &init, "--out", &out][..], args].concat(), &[]);
         assert!(o.status.success(), "{name}: {}", common::stderr(&o));
         assert!(!stdout(&o).contains("extracted"), "{name}: searched: {}", stdout(&o));
-        assert!(weights(&out) == weights(&init), "{name}: the weights moved from the init checkpoint's");
+        assert!(
+            weights(&out) == weights(&init),
+            "{name}: the weights moved from the init checkpoint's"
+        );
         let meta = std::fs::read_to_string(std::path::Path::new(&out).join("policy.json")).unwrap();
         assert!(meta.contains("\"depths\": [\n      5\n    ]"), "{name}: {meta}");
         let config = std::fs::read_to_string(std::path::Path::new(&out).join("config.toml")).unwrap();
-        assert!(config.contains(&format!("init = \"{init}\"")), "{name}: {config}");
+        let absolute = std::fs::canonicalize(&init).unwrap();
+        assert!(
+            config.contains(&format!("init = \"{}\"", absolute.display())),
+            "{name}: {config}"
+        );
     }
 }
 
@@ -67,7 +94,10 @@ fn init_refuses_a_checkpoint_the_run_could_not_train() {
             &["--method", "reptile-prl", "--env", "hanoi:1-4", "--init", &init],
             "cannot act in hanoi:1",
         ),
-        (&["--method", "prl", "--env", "stacking:2", "--init", &missing], "holds no checkpoint"),
+        (
+            &["--method", "prl", "--env", "stacking:2", "--init", &missing],
+            "holds no checkpoint",
+        ),
         (
             &["--method", "imitate", "--env", "stacking:1-4", "--init", &init],
             "imitate fits a fresh policy",
@@ -78,7 +108,10 @@ fn init_refuses_a_checkpoint_the_run_could_not_train() {
         let o = metaprl(&[&["train", "--out", &out][..], args].concat(), &[]);
         let err = user_error(&o, &format!("{args:?}"));
         assert!(err.contains(want), "{args:?}: want '{want}' in: {err}");
-        assert!(!std::path::Path::new(&out).exists(), "{args:?}: left a run directory behind");
+        assert!(
+            !std::path::Path::new(&out).exists(),
+            "{args:?}: left a run directory behind"
+        );
     }
 }
 
@@ -95,7 +128,10 @@ fn a_scaled_reference_is_the_reference_times_its_factor() {
     let (_, b, cb) = metaprl::experiment::checkpoint::load(&scaled).unwrap();
     let want: Vec<f32> = a.params().values().iter().map(|&w| (w as f64 * 0.3) as f32).collect();
     assert_eq!(b.params().values(), &want[..]);
-    assert!(a.params().values().iter().any(|w| w.abs() >= 100.0), "the reference's crisp gains");
+    assert!(
+        a.params().values().iter().any(|w| w.abs() >= 100.0),
+        "the reference's crisp gains"
+    );
     assert_eq!(ca.params().values(), cb.params().values(), "the critic is not scaled");
     for bad in ["0", "-1", "nan", "1e4"] {
         let out = run.path().join(format!("never-{bad}"));

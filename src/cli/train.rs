@@ -126,8 +126,8 @@ pub fn program(dir: &Path, format: Format) -> Result<()> {
 /// weight times A) as a checkpoint whose training variants are its evaluation variants (nested
 /// layout), so `eval DIR` plays them all.
 pub fn reference(family: &str, out: &Path, scale: f64) -> Result<()> {
-    use metaprl::policy::agent::{AnyActor, PolicySpec};
     use metaprl::policy::Actor;
+    use metaprl::policy::agent::{AnyActor, PolicySpec};
     use rand::SeedableRng;
     if !(1e-3..=1e3).contains(&scale) {
         return Err(user_error(format!(
@@ -137,7 +137,11 @@ pub fn reference(family: &str, out: &Path, scale: f64) -> Result<()> {
     let family = metaprl::experiment::reproduce::family_named(family)?;
     let mut program = metaprl::policy::program::reference::for_family(family)?;
     // In f64, rounded once to f32: the same weights as any other tool's f64 product.
-    program.params_mut().values_mut().iter_mut().for_each(|w| *w = (*w as f64 * scale) as f32);
+    program
+        .params_mut()
+        .values_mut()
+        .iter_mut()
+        .for_each(|w| *w = (*w as f64 * scale) as f32);
     let smallest = metaprl::env::EnvSpec::parse(&format!("{}:1", family.name()))?;
     let spec = metaprl::experiment::reproduce::eval_specs(&smallest)[0];
     let (lo, hi) = family.eval_sizes();
@@ -164,7 +168,11 @@ pub fn reference(family: &str, out: &Path, scale: f64) -> Result<()> {
     outln!(
         "the {} reference program{} is in {}: `metaprl program {}` prints it, `metaprl eval {}` plays {env_text}",
         family.name(),
-        if scale == 1.0 { String::new() } else { format!(" (every weight × {scale})") },
+        if scale == 1.0 {
+            String::new()
+        } else {
+            format!(" (every weight × {scale})")
+        },
         out.display(),
         out.display(),
         out.display()

@@ -26,8 +26,8 @@ use crate::algo::{
 };
 use crate::env::{EnvSpec, parse_variants};
 use crate::policy::Actor;
-use crate::policy::agent::{AnyActor, PolicySpec, build, fresh};
 use crate::policy::Mlp;
+use crate::policy::agent::{AnyActor, PolicySpec, build, fresh};
 use crate::policy::program::{CellKind, ProgramShape};
 
 pub use super::interrupt::{Interrupted, interrupted};
@@ -169,15 +169,19 @@ pub fn initial_policy(cfg: &TrainConfig, env: &EnvSpec) -> Result<(AnyActor, Mlp
 /// Train `cfg` into the fresh directory `out`, advancing `bar` by the environment steps done.
 pub fn train(cfg: &TrainConfig, out: &Path, bar: &ProgressBar) -> Result<TrainSummary> {
     ensure_fresh(out)?;
-    if cfg.init.is_some() {
+    let mut cfg = cfg.clone();
+    if let Some(dir) = &cfg.init {
         // Refuse an unusable checkpoint before the run directory exists (it is read again, in
-        // microseconds, when the run starts).
+        // microseconds, when the run starts), and record it absolute, so `train --resume`
+        // finds it from any directory.
         let first = parse_variants(&cfg.env).map_err(|e| user_error(e.to_string()))?[0];
-        initial_policy(cfg, &first)?;
+        initial_policy(&cfg, &first)?;
+        let absolute = std::fs::canonicalize(dir).with_context(|| format!("init: resolving {dir}"))?;
+        cfg.init = Some(absolute.display().to_string());
     }
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    write_config(cfg, out)?;
-    run(cfg, out, bar, None)
+    write_config(&cfg, out)?;
+    run(&cfg, out, bar, None)
 }
 
 fn write_config(cfg: &TrainConfig, out: &Path) -> Result<()> {
