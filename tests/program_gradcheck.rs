@@ -178,3 +178,40 @@ fn a_deliberately_wrong_gradient_fails() {
         }
     }
 }
+
+/// The W-only backward (the cells frozen) skips the chain's backward and sums d log v on its
+/// own: in the training precision, over a minibatch of 67 rows (eight full 8-row blocks and
+/// three single rows, the two paths of the chain), it equals the full backward's W entries bit
+/// for bit, and leaves every φ entry zero. Both cell kinds; the GRU over chunks of 30 and 37.
+#[test]
+fn architecture_only_backward_equals_the_full_one_bit_for_bit() {
+    const ROWS: usize = 67;
+    for cells in [CellKind::Linear, CellKind::Gru] {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let actor = ProgramActor::new(ProgramShape::search(cells, 6), OBS, ACTIONS, &mut rng);
+        let g = actor.graph();
+        let p: Vec<f32> = (0..actor.params().len()).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let obs: Vec<f32> = (0..ROWS * OBS).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let d_out: Vec<f32> = (0..ROWS * ACTIONS).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let k = actor.shape().conditions();
+        let seq = (cells == CellKind::Gru).then(|| Sequences {
+            lengths: vec![30, 37],
+            h0: (0..2 * k).map(|_| rng.random_range(-0.8..0.8)).collect(),
+        });
+        let grad = |group: Option<usize>| {
+            let mut tape = GraphTape::<f32>::default();
+            g.log_probs(&p, &obs, seq.as_ref(), &mut tape);
+            let mut out = vec![f32::NAN; p.len()];
+            g.backward(&p, &mut tape, &d_out, &mut out, group);
+            out
+        };
+        let (full, w_only) = (grad(None), grad(Some(1)));
+        let w = g.groups()[1].clone();
+        assert_eq!(w.len(), 8, "{cells:?}: four stop/continue pairs");
+        for i in 0..p.len() {
+            let want = if w.contains(&i) { full[i] } else { 0.0 };
+            assert_eq!(w_only[i].to_bits(), want.to_bits(), "{cells:?}: parameter {i}");
+        }
+        assert!(full[w].iter().all(|x| x.abs() > 1e-6), "{cells:?}: W has a gradient");
+    }
+}

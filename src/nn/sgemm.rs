@@ -328,8 +328,11 @@ mod lanes {
     );
 }
 
-/// Generate a kernel compiled for `$features`; its register tile is `MB` rows × `NV` vectors with
-/// MB·NV = 8 (enough independent chains to hide the multiply-add's latency).
+/// Generate a kernel compiled for `$features`; its register tile is `MB` rows × `NV` vectors:
+/// at least 8 independent chains to hide the multiply-add's latency, and for 64-wide blocks
+/// 4 × 4 (16 accumulators, 4 B vectors: 20 of AVX-512's 32 registers), which loads B once per 4
+/// rows instead of 2. Measured with `metaprl bench gemm` against the 2 × 4 tile, interleaved:
+/// the 64 × 64 × 64 products 1.35–1.5× faster, the whole critic pass 1.1×; 6 × 4 was slower.
 macro_rules! fma_kernel {
     ($name:ident, $features:literal, $lanes:ty) => {
         /// The product with B as `bp` (row stride `rsbp`, columns padded to blocks of `nb`).
@@ -340,7 +343,7 @@ macro_rules! fma_kernel {
                 match nb / <$lanes as Lanes>::L {
                     1 => rows::<$lanes, 1, 8>(v, bp, rsbp),
                     2 => rows::<$lanes, 2, 4>(v, bp, rsbp),
-                    4 => rows::<$lanes, 4, 2>(v, bp, rsbp),
+                    4 => rows::<$lanes, 4, 4>(v, bp, rsbp),
                     _ => rows::<$lanes, 8, 1>(v, bp, rsbp),
                 }
             }

@@ -296,6 +296,25 @@ impl Graph {
         }
     }
 
+    /// The rows' terms of d log v, Σ_a d_out · posterior, summed exactly as
+    /// [`chain_backward`](Self::chain_backward) sums them (per block, each lane's total over the
+    /// actions from −0, then the lanes in order), so the W-only backward is bit for bit the full
+    /// one's (about half a linear graph's backward, measured, is the chain that W does not need).
+    fn log_v_terms<F: Float>(&self, tape: &GraphTape<F>, d_out: &[F], d_log_v: &mut [F]) {
+        let (e, a) = (self.e(), self.a);
+        for (t0, len) in blocks(tape.n) {
+            for pos in (0..e).rev() {
+                for l in 0..len {
+                    let mut total = -F::ZERO;
+                    for j in 0..a {
+                        total += d_out[(t0 + l) * a + j] * tape.post[(t0 * e * a) + (pos * a + j) * len + l];
+                    }
+                    d_log_v[pos] += total;
+                }
+            }
+        }
+    }
+
     /// Backward of [`log_v`](Self::log_v): add to the gradient of the stop/continue logits.
     fn log_v_backward<F: Float>(&self, sm: &[F], d_log_v: &[F], grad: &mut [F]) {
         let e = self.e();
@@ -498,6 +517,12 @@ impl ActorPass for Graph {
         grad.fill(F::ZERO);
         let mut d_log_v = [F::ZERO; MAX_DEPTHS];
         assert!(e <= MAX_DEPTHS, "at most {MAX_DEPTHS} depths");
+        if self.has_arch() && group == Some(1) {
+            // W alone (the cells frozen): only d log v is needed, so skip the chain's backward.
+            self.log_v_terms(tape, d_out, &mut d_log_v[..e]);
+            self.log_v_backward(&tape.sm, &d_log_v[..e], grad);
+            return;
+        }
         sized(&mut tape.d_b, n * k);
         sized(&mut tape.d_then, n * k * a);
         sized(&mut tape.d_els, n * e * a);
