@@ -215,3 +215,59 @@ fn architecture_only_backward_equals_the_full_one_bit_for_bit() {
         assert!(full[w].iter().all(|x| x.abs() > 1e-6), "{cells:?}: W has a gradient");
     }
 }
+
+/// While W trains alone, PPO computes each depth's π of the whole buffer once
+/// (`precompute_depths`) and each minibatch only mixes them with the current W
+/// (`log_probs_frozen`): the log-probabilities and W's gradient equal, bit for bit, the full
+/// forward and backward on the same rows. A buffer of 4 chunks (GRU: each from its own start
+/// state) and a minibatch of chunks 2 and 0 in that order, 67 rows in all.
+#[test]
+fn precomputed_depths_give_the_full_forward_bit_for_bit() {
+    let chunks = [(0, 20), (20, 18), (38, 29), (67, 16)];
+    let rows = 83;
+    for cells in [CellKind::Linear, CellKind::Gru] {
+        let mut rng = ChaCha8Rng::seed_from_u64(12);
+        let actor = ProgramActor::new(ProgramShape::search(cells, 6), OBS, ACTIONS, &mut rng);
+        let g = actor.graph();
+        let k = actor.shape().conditions();
+        let mut p: Vec<f32> = (0..actor.params().len()).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let obs: Vec<f32> = (0..rows * OBS).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let h0: Vec<f32> = (0..chunks.len() * k).map(|_| rng.random_range(-0.8..0.8)).collect();
+        let recurrent = cells == CellKind::Gru;
+        let seq_of = |picked: &[usize]| {
+            recurrent.then(|| Sequences {
+                lengths: picked.iter().map(|&c| chunks[c].1).collect(),
+                h0: picked.iter().flat_map(|&c| h0[c * k..(c + 1) * k].to_vec()).collect(),
+            })
+        };
+        let mut frozen = GraphTape::<f32>::default();
+        g.precompute_depths(&p, &obs, seq_of(&[0, 1, 2, 3]).as_ref(), &mut frozen);
+        // W moves between minibatches; the cells do not.
+        for w in g.groups()[1].clone() {
+            p[w] = rng.random_range(-2.0..2.0);
+        }
+        let picked = [2, 0];
+        let batch_rows: Vec<usize> = picked
+            .iter()
+            .flat_map(|&c| chunks[c].0..chunks[c].0 + chunks[c].1)
+            .collect();
+        let batch_obs: Vec<f32> = batch_rows
+            .iter()
+            .flat_map(|&r| obs[r * OBS..(r + 1) * OBS].to_vec())
+            .collect();
+        let mut full = GraphTape::<f32>::default();
+        let want = g
+            .log_probs(&p, &batch_obs, seq_of(&picked).as_ref(), &mut full)
+            .to_vec();
+        let got = g.log_probs_frozen(&p, &batch_rows, &mut frozen).to_vec();
+        assert_eq!(got.len(), 49 * ACTIONS);
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&got), bits(&want), "{cells:?}: log-probabilities");
+        let d_out: Vec<f32> = (0..got.len()).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let (mut g_full, mut g_frozen) = (vec![0.0; p.len()], vec![0.0; p.len()]);
+        g.backward(&p, &mut full, &d_out, &mut g_full, Some(1));
+        g.backward(&p, &mut frozen, &d_out, &mut g_frozen, Some(1));
+        assert_eq!(bits(&g_frozen), bits(&g_full), "{cells:?}: W's gradient");
+        assert!(g_full[g.groups()[1].clone()].iter().any(|x| x.abs() > 1e-6));
+    }
+}

@@ -450,6 +450,17 @@ impl<A: Actor> Ppo<A> {
             actor_lr
         };
         let n_actions = self.probs.len();
+        // What the trained group leaves fixed (a search graph's cells, while W trains) is the
+        // same in every epoch: the actor may compute it once for the whole buffer.
+        let precomputed = {
+            let whole = recurrent.then(|| {
+                self.batch.pieces.clear();
+                self.batch.pieces.extend_from_slice(&pieces);
+                self.batch.sequences(&self.buffer, &mut self.seq);
+                &self.seq
+            });
+            self.actor.precompute_frozen(&self.buffer.obs, whole)
+        };
         'epochs: for _ in 0..self.cfg.epochs {
             // Detail "mini-batch updates": a fresh shuffle each epoch.
             order.shuffle(&mut self.rng);
@@ -457,11 +468,15 @@ impl<A: Actor> Ppo<A> {
                 let batch = &mut self.batch;
                 batch.gather(&self.buffer, chosen.iter().map(|&p| pieces[p]), self.cfg.norm_adv);
                 let b = batch.actions.len();
-                let seq = recurrent.then(|| {
-                    batch.sequences(&self.buffer, &mut self.seq);
-                    &self.seq
-                });
-                let log_probs = self.actor.forward(&batch.obs, seq);
+                let log_probs = if precomputed {
+                    self.actor.forward_rows(&batch.rows)
+                } else {
+                    let seq = recurrent.then(|| {
+                        batch.sequences(&self.buffer, &mut self.seq);
+                        &self.seq
+                    });
+                    self.actor.forward(&batch.obs, seq)
+                };
                 let values = self.critic.forward(&batch.obs, b);
                 self.d_log_probs.resize(b * n_actions, 0.0);
                 self.d_values.resize(b, 0.0);
@@ -626,6 +641,8 @@ struct Minibatch {
     advantages: Vec<f32>,
     returns: Vec<f32>,
     pieces: Vec<(usize, usize)>,
+    /// The buffer rows gathered, in order.
+    rows: Vec<usize>,
 }
 
 /// Cut `n` steps into `chunks` consecutive pieces (start, length) whose lengths differ by at
@@ -654,7 +671,9 @@ impl Minibatch {
         self.returns.clear();
         self.pieces.clear();
         self.pieces.extend(pieces);
-        for i in self.pieces.iter().flat_map(|&(s, l)| s..s + l) {
+        self.rows.clear();
+        self.rows.extend(self.pieces.iter().flat_map(|&(s, l)| s..s + l));
+        for &i in &self.rows {
             self.obs.extend_from_slice(buf.obs_row(i));
             self.actions.push(buf.actions[i]);
             self.old_log_probs.push(buf.log_probs[i]);

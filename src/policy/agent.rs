@@ -94,6 +94,12 @@ impl Actor for AnyActor {
     fn backward(&mut self, d_log_probs: &[f32], grad: &mut [f32]) {
         each!(self, a => a.backward(d_log_probs, grad))
     }
+    fn precompute_frozen(&mut self, obs: &[f32], seq: Option<&Sequences>) -> bool {
+        each!(self, a => a.precompute_frozen(obs, seq))
+    }
+    fn forward_rows(&mut self, rows: &[usize]) -> &[f32] {
+        each!(self, a => a.forward_rows(rows))
+    }
     #[inline]
     fn probs(&mut self, obs: &[f32], out: &mut [f32]) {
         each!(self, a => a.probs(obs, out))

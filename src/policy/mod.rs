@@ -44,6 +44,20 @@ pub trait Actor: Send {
     /// [`params`](Actor::params); other groups' entries are left zero), given its gradient
     /// `d_log_probs` with respect to the log-probabilities.
     fn backward(&mut self, d_log_probs: &[f32], grad: &mut [f32]);
+    /// Called before an update's epochs with the whole rollout buffer (`seq`: all its chunks):
+    /// an actor whose trained group leaves part of its forward pass fixed may compute that part
+    /// once here (a search graph training W with its cells frozen: each depth's π of every
+    /// row). Returns whether it did; if so, the update's forward passes are
+    /// [`forward_rows`](Actor::forward_rows).
+    fn precompute_frozen(&mut self, _obs: &[f32], _seq: Option<&Sequences>) -> bool {
+        false
+    }
+    /// The training forward of buffer rows `rows` (in this order) from what
+    /// [`precompute_frozen`](Actor::precompute_frozen) kept: bit for bit
+    /// [`forward`](Actor::forward) on those rows, for a backward of the active group.
+    fn forward_rows(&mut self, _rows: &[usize]) -> &[f32] {
+        unreachable!("forward_rows is only called after precompute_frozen returned true")
+    }
     /// Action probabilities for one observation (plain Rust, no allocation); a recurrent actor
     /// advances its state.
     fn probs(&mut self, obs: &[f32], out: &mut [f32]);

@@ -60,6 +60,13 @@ pub struct GraphTape<F> {
     /// kept in that layout too.
     lanes: [Vec<F>; 4],
     d_lanes: [Vec<F>; 4],
+    /// Each depth's log π and π `[rows, E·A]` of every row of a rollout buffer, kept by
+    /// [`Graph::precompute_depths`] while the cells are frozen.
+    frozen_lpd: Vec<F>,
+    frozen_pd: Vec<F>,
+    /// Whether the last forward was [`Graph::log_probs_frozen`] (whose tape only W's backward
+    /// can use).
+    frozen_forward: bool,
 }
 
 /// A block of rows' inputs to the chain: condition values `[K]`, then-leaf logits `[K·A]` and
@@ -188,11 +195,24 @@ impl Graph {
             let at = pos * a * L..(pos + 1) * a * L;
             log_softmax_lanes::<F, L>(logits[..a].as_flattened(), &mut lpd[at.clone()], &mut pd[at]);
         }
-        let Some((log_v, v)) = mix else {
-            out.copy_from_slice(&lpd[..a * L]);
-            return;
-        };
-        let e = self.e();
+        match mix {
+            Some(mix) => self.mix::<F, L>(mix, lpd, pd, post, out),
+            None => out.copy_from_slice(&lpd[..a * L]),
+        }
+    }
+
+    /// The end of [`chain`](Self::chain) for a search graph, on a block of `L` rows: from each
+    /// depth's log π and π (`lpd`, `pd`) and `mix` = (log v, v), the mixture log Σ_d vᵈ πᵈ
+    /// into `out` and the posterior weights vᵈπᵈ / Σ_d vᵈπᵈ into `post`.
+    fn mix<F: Float, const L: usize>(
+        &self,
+        (log_v, v): (&[F], &[F]),
+        lpd: &[F],
+        pd: &[F],
+        post: &mut [F],
+        out: &mut [F],
+    ) {
+        let (e, a) = (self.e(), self.a);
         for j in 0..a {
             // Σ_d vᵈ πᵈ(a) in probability space (no exponential), unless it underflows: then
             // logsumexp_d (log vᵈ + log πᵈ(a)). Both give the same value to rounding.
@@ -294,6 +314,69 @@ impl Graph {
             next -= 1;
             condition_backward::<F, L>(next, a, row, reach, &dm, &mut dr, d_b, d_then);
         }
+    }
+
+    /// Keep each depth's log π and π of every row of `obs` (a whole rollout buffer, its chunks
+    /// as `seq` describes), computed as [`log_probs`](ActorPass::log_probs) computes them: while
+    /// the cells are frozen (W's half of the bilevel pair) they are the same in every epoch, so
+    /// [`log_probs_frozen`](Self::log_probs_frozen) only mixes them with the current W. (The
+    /// cells and leaves were about half of a search graph's forward; the GRU's replay of its
+    /// chunks the larger part.)
+    pub fn precompute_depths<F: Float>(&self, p: &[F], obs: &[F], seq: Option<&Sequences>, tape: &mut GraphTape<F>) {
+        self.log_probs(p, obs, seq, tape);
+        let (n, ea) = (tape.n, self.e() * self.a);
+        sized(&mut tape.frozen_lpd, n * ea);
+        sized(&mut tape.frozen_pd, n * ea);
+        for (t0, len) in blocks(n) {
+            let at = t0 * ea..(t0 + len) * ea;
+            from_lanes(&tape.lpd[at.clone()], ea, t0, len, &mut tape.frozen_lpd);
+            from_lanes(&tape.pd[at], ea, t0, len, &mut tape.frozen_pd);
+        }
+        tape.frozen_forward = false;
+    }
+
+    /// The log-probabilities `[rows, A]` of the buffer rows `rows` (in this order) from what
+    /// [`precompute_depths`](Self::precompute_depths) kept and the current W: bit for bit what
+    /// [`log_probs`](ActorPass::log_probs) gives on those rows' observations with the same cells
+    /// (every row's chain is the same arithmetic whatever block it is in), for the W-only
+    /// backward.
+    pub fn log_probs_frozen<'t, F: Float>(&self, p: &[F], rows: &[usize], tape: &'t mut GraphTape<F>) -> &'t [F] {
+        assert!(self.has_arch(), "only a search graph has a W to train alone");
+        let (e, a, n) = (self.e(), self.a, rows.len());
+        let ea = e * a;
+        tape.n = n;
+        tape.frozen_forward = true;
+        sized(&mut tape.log_v, e);
+        sized(&mut tape.lsm, 2 * e);
+        sized(&mut tape.sm, 2 * e);
+        self.log_v(p, &mut tape.log_v, &mut tape.lsm, &mut tape.sm);
+        tape.v.clear();
+        tape.v.extend(tape.log_v.iter().map(|l| l.exp()));
+        sized(&mut tape.lpd, n * ea);
+        sized(&mut tape.pd, n * ea);
+        sized(&mut tape.post, n * ea);
+        sized(&mut tape.out, n * a);
+        sized(&mut tape.lanes[3], n * a);
+        let mix = (&tape.log_v[..], &tape.v[..]);
+        for (t0, len) in blocks(n) {
+            let at = t0 * ea..(t0 + len) * ea;
+            for (l, &r) in rows[t0..t0 + len].iter().enumerate() {
+                assert!((r + 1) * ea <= tape.frozen_pd.len(), "row {r} was not precomputed");
+                for i in 0..ea {
+                    tape.lpd[at.start + i * len + l] = tape.frozen_lpd[r * ea + i];
+                    tape.pd[at.start + i * len + l] = tape.frozen_pd[r * ea + i];
+                }
+            }
+            let (lpd, pd, post) = (&tape.lpd[at.clone()], &tape.pd[at.clone()], &mut tape.post[at]);
+            let out = &mut tape.lanes[3][t0 * a..(t0 + len) * a];
+            if len == LANES {
+                self.mix::<F, LANES>(mix, lpd, pd, post, out);
+            } else {
+                self.mix::<F, 1>(mix, lpd, pd, post, out);
+            }
+            from_lanes(out, a, t0, len, &mut tape.out);
+        }
+        &tape.out
     }
 
     /// The rows' terms of d log v, Σ_a d_out · posterior, summed exactly as
@@ -462,6 +545,7 @@ impl ActorPass for Graph {
         let (k, e, a, d) = (self.k(), self.e(), self.a, self.d);
         let n = obs.len() / d;
         tape.n = n;
+        tape.frozen_forward = false;
         tape.lengths.clear();
         match seq {
             Some(s) => tape.lengths.extend_from_slice(&s.lengths),
@@ -517,6 +601,10 @@ impl ActorPass for Graph {
         grad.fill(F::ZERO);
         let mut d_log_v = [F::ZERO; MAX_DEPTHS];
         assert!(e <= MAX_DEPTHS, "at most {MAX_DEPTHS} depths");
+        assert!(
+            !tape.frozen_forward || group == Some(1),
+            "after log_probs_frozen only W's gradient can be computed"
+        );
         if self.has_arch() && group == Some(1) {
             // W alone (the cells frozen): only d log v is needed, so skip the chain's backward.
             self.log_v_terms(tape, d_out, &mut d_log_v[..e]);

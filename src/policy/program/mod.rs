@@ -354,6 +354,19 @@ impl Actor for ProgramActor {
         );
     }
 
+    fn precompute_frozen(&mut self, obs: &[f32], seq: Option<&Sequences>) -> bool {
+        if self.phase != Phase::Arch || !self.graph.has_arch() {
+            return false;
+        }
+        self.graph
+            .precompute_depths(self.params.values(), obs, seq, &mut self.tape);
+        true
+    }
+
+    fn forward_rows(&mut self, rows: &[usize]) -> &[f32] {
+        self.graph.log_probs_frozen(self.params.values(), rows, &mut self.tape)
+    }
+
     /// The same computation as [`forward`](Actor::forward) for one state (plain Rust, no
     /// allocation): the cells' step, the leaves, and the chain the training pass uses.
     fn probs(&mut self, obs: &[f32], out: &mut [f32]) {
