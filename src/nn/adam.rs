@@ -101,9 +101,17 @@ pub fn clip_grad_norm(grads: &mut [f32], max_norm: f64) -> f64 {
     // torch: clip_coef = max_norm / (norm + 1e-6), applied when below 1.
     let coef = max_norm / (norm + 1e-6);
     if coef < 1.0 {
-        grads.iter_mut().for_each(|g| *g = (f64::from(*g) * coef) as f32);
+        scale(grads, coef);
     }
     norm
+}
+
+super::with_avx2! {
+    /// `g ← g · coef`, each product in f64 rounded once to f32 (compiled for AVX-512 it takes
+    /// 8 at a time: the scalar loop was 3 % of a search-graph PPO run, perf).
+    fn scale(grads: &mut [f32], coef: f64) {
+        grads.iter_mut().for_each(|g| *g = (f64::from(*g) * coef) as f32);
+    }
 }
 
 #[cfg(test)]
