@@ -123,7 +123,7 @@ pub fn policy_spec(cfg: &TrainConfig) -> PolicySpec {
 /// The actor and critic a run starts from: fresh ones of the method's policy, or `cfg.init`'s
 /// checkpoint, which must be of that policy (else the run would train something its
 /// configuration does not describe).
-pub fn initial_policy(cfg: &TrainConfig, env: &EnvSpec) -> Result<(AnyActor, Mlp)> {
+fn initial_policy(cfg: &TrainConfig, env: &EnvSpec) -> Result<(AnyActor, Mlp)> {
     let want = policy_spec(cfg);
     let Some(dir) = &cfg.init else {
         return fresh(&want, &env.make(), &cfg.ppo.hidden, cfg.seed, &cfg.program);
