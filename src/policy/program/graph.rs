@@ -145,6 +145,17 @@ impl Graph {
         log_v[e - 1] = acc;
     }
 
+    /// [`log_v`](Self::log_v) into the tape, with v = exp(log v).
+    fn tape_log_v<F: Float>(&self, p: &[F], tape: &mut GraphTape<F>) {
+        let e = self.e();
+        sized(&mut tape.log_v, e);
+        sized(&mut tape.lsm, 2 * e);
+        sized(&mut tape.sm, 2 * e);
+        self.log_v(p, &mut tape.log_v, &mut tape.lsm, &mut tape.sm);
+        tape.v.clear();
+        tape.v.extend(tape.log_v.iter().map(|l| l.exp()));
+    }
+
     /// The log-probabilities of a block of `L` rows, lane-interleaved (see [`Row`]): walk the
     /// chain (`reach` = Π_{j<i}(1 − B_j), mixed = Σ_{j<i} B_j·reach_j·C_j), each depth's
     /// log-softmax into `lpd` (and softmax into `pd`), then with `mix` = (log v, v) the mixture
@@ -346,12 +357,7 @@ impl Graph {
         let ea = e * a;
         tape.n = n;
         tape.frozen_forward = true;
-        sized(&mut tape.log_v, e);
-        sized(&mut tape.lsm, 2 * e);
-        sized(&mut tape.sm, 2 * e);
-        self.log_v(p, &mut tape.log_v, &mut tape.lsm, &mut tape.sm);
-        tape.v.clear();
-        tape.v.extend(tape.log_v.iter().map(|l| l.exp()));
+        self.tape_log_v(p, tape);
         sized(&mut tape.lpd, n * ea);
         sized(&mut tape.pd, n * ea);
         sized(&mut tape.post, n * ea);
@@ -556,12 +562,7 @@ impl ActorPass for Graph {
         let [tw, tb, ew, eb] = self.leaves();
         affine(obs, n, &p[tw..tb], &p[tb..ew], sized(&mut tape.then, n * k * a));
         affine(obs, n, &p[ew..eb], &p[eb..self.arch], sized(&mut tape.els, n * e * a));
-        sized(&mut tape.log_v, e);
-        sized(&mut tape.lsm, 2 * e);
-        sized(&mut tape.sm, 2 * e);
-        self.log_v(p, &mut tape.log_v, &mut tape.lsm, &mut tape.sm);
-        tape.v.clear();
-        tape.v.extend(tape.log_v.iter().map(|l| l.exp()));
+        self.tape_log_v(p, tape);
         sized(&mut tape.reach, n * (k + 1));
         sized(&mut tape.lpd, n * e * a);
         sized(&mut tape.pd, n * e * a);
