@@ -454,9 +454,7 @@ impl<A: Actor> Ppo<A> {
         // same in every epoch: the actor may compute it once for the whole buffer.
         let precomputed = {
             let whole = recurrent.then(|| {
-                self.batch.pieces.clear();
-                self.batch.pieces.extend_from_slice(&pieces);
-                self.batch.sequences(&self.buffer, &mut self.seq);
+                sequences(&pieces, &self.buffer, &mut self.seq);
                 &self.seq
             });
             self.actor.precompute_frozen(&self.buffer.obs, whole)
@@ -472,7 +470,7 @@ impl<A: Actor> Ppo<A> {
                     self.actor.forward_rows(&batch.rows)
                 } else {
                     let seq = recurrent.then(|| {
-                        batch.sequences(&self.buffer, &mut self.seq);
+                        sequences(&batch.pieces, &self.buffer, &mut self.seq);
                         &self.seq
                     });
                     self.actor.forward(&batch.obs, seq)
@@ -696,15 +694,16 @@ impl Minibatch {
                 .for_each(|a| *a = ((f64::from(*a) - mean) / (std + 1e-8)) as f32);
         }
     }
+}
 
-    /// The chunk layout and start states of a recurrent minibatch, into `out`.
-    fn sequences(&self, buf: &RolloutBuffer, out: &mut Sequences) {
-        out.lengths.clear();
-        out.lengths.extend(self.pieces.iter().map(|&(_, l)| l));
-        out.h0.clear();
-        for &(s, _) in &self.pieces {
-            out.h0.extend_from_slice(buf.state_row(s));
-        }
+/// The chunk layout and start states of the recurrent `pieces` (start, length) of `buf`, into
+/// `out`.
+fn sequences(pieces: &[(usize, usize)], buf: &RolloutBuffer, out: &mut Sequences) {
+    out.lengths.clear();
+    out.lengths.extend(pieces.iter().map(|&(_, l)| l));
+    out.h0.clear();
+    for &(s, _) in pieces {
+        out.h0.extend_from_slice(buf.state_row(s));
     }
 }
 
