@@ -31,6 +31,12 @@ pub struct ImitateConfig {
     /// Adam learning rate (constant).
     #[arg(long = "imitate-lr", default_value_t = 1e-2)]
     pub lr: f64,
+    /// Sparsity penalty l1·Σ|w| on an extracted program's leaf and condition weights (not
+    /// during the search, where it collapses v to depth 1), added to the mean
+    /// cross-entropy (0: off). Not in the paper: a prior toward programs of few terms, like the
+    /// reference programs (`metaprl reference`).
+    #[arg(long = "imitate-l1", default_value_t = 0.0)]
+    pub l1: f64,
 }
 
 crate::clap_defaults!(ImitateConfig);
@@ -42,6 +48,9 @@ impl ImitateConfig {
         }
         if !(self.lr.is_finite() && self.lr > 0.0 && self.lr <= 1.0) {
             return Err("imitate lr must be in (0, 1]".into());
+        }
+        if !(self.l1.is_finite() && (0.0..=1.0).contains(&self.l1)) {
+            return Err("imitate l1 must be in [0, 1]".into());
         }
         Ok(())
     }
@@ -156,9 +165,17 @@ impl Fitter {
         }
     }
 
-    /// One Adam step of each group in `groups` (in order), at learning rate `lr`; reports the
-    /// first step's loss and accuracy.
-    pub fn step(&mut self, actor: &mut impl Actor, data: &Demonstrations, groups: &[usize], lr: f64) -> FitStats {
+    /// One Adam step of each group in `groups` (in order), at learning rate `lr` with the
+    /// sparsity penalty `l1` ([`ImitateConfig::l1`]); reports the first step's loss (without
+    /// the penalty) and accuracy.
+    pub fn step(
+        &mut self,
+        actor: &mut impl Actor,
+        data: &Demonstrations,
+        groups: &[usize],
+        lr: f64,
+        l1: f64,
+    ) -> FitStats {
         let mut first = None;
         for &g in groups {
             actor.set_active_group(g);
@@ -179,6 +196,7 @@ impl Fitter {
                 accuracy: right as f64 / n as f64,
             });
             actor.backward(&self.d_log_probs, &mut self.grad);
+            actor.add_l1_grad(l1 as f32, &mut self.grad);
             let range = actor.groups()[g].clone();
             let grad = &mut self.grad[range.clone()];
             clip_grad_norm(grad, MAX_GRAD_NORM);

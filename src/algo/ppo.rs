@@ -47,6 +47,12 @@ pub struct PpoConfig {
     /// Entropy bonus coefficient (paper: 0.01).
     #[arg(long, default_value_t = 0.01)]
     pub ent_coef: f64,
+    /// Sparsity penalty l1·Σ|w| on an extracted program's leaf and condition weights (not
+    /// during the search, where it collapses v to depth 1), added to the actor's
+    /// loss (0: off; the MLP has none). Not in the paper: a prior toward programs of few terms,
+    /// like the reference programs (`metaprl reference`).
+    #[arg(long, default_value_t = 0.0)]
+    pub l1: f64,
     /// Value-loss coefficient: the critic minimises vf_coef · mean (V − R)².
     #[arg(long, default_value_t = 0.5)]
     pub vf_coef: f64,
@@ -126,6 +132,7 @@ impl PpoConfig {
                 finite(self.clip) && self.clip > 0.0 && self.clip < 1.0,
                 "clip must be in (0, 1)".into(),
             ),
+            (unit(self.l1), "l1 must be in [0, 1]".into()),
             (
                 finite(self.ent_coef) && self.ent_coef >= 0.0,
                 "ent_coef must be a finite number ≥ 0".into(),
@@ -497,6 +504,7 @@ impl<A: Actor> Ppo<A> {
                 // Detail "separate actor and critic optimisers", each clipped by its own norm;
                 // only the active group of the actor is trained (the other stays frozen).
                 self.actor.backward(&self.d_log_probs, &mut self.actor_grad);
+                self.actor.add_l1_grad(self.cfg.l1 as f32, &mut self.actor_grad);
                 let params = self.actor.params_mut().values_mut();
                 self.actor_groups[group].step(params, &mut self.actor_grad, self.cfg.max_grad_norm, actor_lr);
                 self.critic.backward(&self.d_values, &mut self.critic_grad);

@@ -659,7 +659,7 @@ fn train_imitate(cfg: &TrainConfig, out: &Path, bar: &ProgressBar) -> Result<Tra
         let mut fitter = Fitter::new(actor, &data);
         let groups: &[usize] = if searching(actor) { &[0, 1] } else { &[0] };
         for i in 0..iterations {
-            last = fitter.step(actor, &data, groups, cfg.imitate.lr);
+            last = fitter.step(actor, &data, groups, cfg.imitate.lr, cfg.imitate.l1);
             logs.metrics(&format!(
                 "{i},{phase},{},{},{}",
                 last.loss,

@@ -44,6 +44,11 @@ pub trait Actor: Send {
     /// [`params`](Actor::params); other groups' entries are left zero), given its gradient
     /// `d_log_probs` with respect to the log-probabilities.
     fn backward(&mut self, d_log_probs: &[f32], grad: &mut [f32]);
+    /// Add the gradient of the sparsity penalty `l1 · Σ|w|` over the active group's *weights*
+    /// (the subgradient `l1 · sign(w)`, 0 at w = 0) to `grad`, after a
+    /// [`backward`](Actor::backward). Which tensors count as weights is the policy's choice; the
+    /// default has none (the MLP: its hidden units have no printed meaning to make sparse).
+    fn add_l1_grad(&self, _l1: f32, _grad: &mut [f32]) {}
     /// Called before an update's epochs with the whole rollout buffer (`seq`: all its chunks):
     /// an actor whose trained group leaves part of its forward pass fixed may compute that part
     /// once here (a search graph training W with its cells frozen: each depth's π of every

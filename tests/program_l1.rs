@@ -1,0 +1,105 @@
+//! The sparsity penalty l1·Σ|w| (`ppo.l1`, `imitate.l1`): its gradient is l1·sign(w) on exactly
+//! an extracted program's printed weights (leaves, linear θ or GRU input weights) and nothing
+//! else, never in a search graph; and fitting with it gives a program with smaller weights that
+//! still fits.
+
+use metaprl::algo::{Demonstrations, Fitter};
+use metaprl::env::parse_variants;
+use metaprl::policy::program::{CellKind, ProgramActor, ProgramShape};
+use metaprl::policy::{Actor, argmax};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// A program of depth 3 (2 conditions) or the search graph of depth 4 over 5 features and 3
+/// actions, every parameter random in [−1, 1].
+fn random_program(cells: CellKind, search: bool, seed: u64) -> ProgramActor {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let shape = match search {
+        true => ProgramShape::search(cells, 4),
+        false => ProgramShape { cells, depths: vec![3] },
+    };
+    let mut p = ProgramActor::new(shape, 5, 3, &mut rng);
+    for w in p.params_mut().values_mut() {
+        *w = rng.random_range(-1.0..1.0);
+    }
+    // One exact zero: the subgradient there is 0 (a weight the data never moved stays put).
+    p.params_mut().get_mut("then.weight")[1] = 0.0;
+    p
+}
+
+#[test]
+fn the_penalty_gradient_is_l1_sign_w_on_the_printed_weights_only() {
+    for (cells, cond) in [(CellKind::Linear, "cond.theta"), (CellKind::Gru, "cond.gru.w_ih")] {
+        let p = random_program(cells, false, 7);
+        let penalised = ["then.weight", "else.weight", cond];
+        let mut grad = vec![0.25f32; p.params().len()];
+        p.add_l1_grad(0.125, &mut grad);
+        let mut penalised_count = 0;
+        for view in p.params().views() {
+            let r = p.params().range(&view.name);
+            for (g, w) in grad[r.clone()].iter().zip(&p.params().values()[r]) {
+                let expected = if penalised.contains(&view.name.as_str()) && *w != 0.0 {
+                    penalised_count += 1;
+                    0.25 + 0.125 * w.signum()
+                } else {
+                    0.25
+                };
+                assert_eq!(*g, expected, "{cells:?} {}: w = {w}", view.name);
+            }
+        }
+        // 2 then-leaves and 1 else leaf of 3 actions over 5 features, 2 conditions over 5
+        // (GRU: its input weights, 3 gates), less the zero.
+        let cond_weights = if cells == CellKind::Linear { 2 * 5 } else { 2 * 3 * 5 };
+        assert_eq!(penalised_count, (2 + 1) * 3 * 5 + cond_weights - 1);
+
+        let p = random_program(cells, true, 7);
+        let mut grad = vec![0.25f32; p.params().len()];
+        p.add_l1_grad(0.125, &mut grad);
+        assert!(grad.iter().all(|&g| g == 0.25), "a search graph has no penalty");
+    }
+}
+
+/// Σ|w| over the penalised tensors and the greedy accuracy on the demonstrations.
+fn fit(l1: f64, data: &Demonstrations) -> (f64, f64) {
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let shape = ProgramShape {
+        cells: CellKind::Linear,
+        depths: vec![3],
+    };
+    let mut p = ProgramActor::new(shape, data.obs_dim, 5, &mut rng);
+    let mut fitter = Fitter::new(&p, data);
+    for _ in 0..600 {
+        fitter.step(&mut p, data, &[0], 0.01, l1);
+    }
+    let lp = p.forward(&data.obs, None).to_vec();
+    let right = data
+        .actions
+        .iter()
+        .enumerate()
+        .filter(|&(i, &a)| argmax(&lp[i * 5..(i + 1) * 5]) == a as usize)
+        .count();
+    let norm: f64 = ["then.weight", "else.weight", "cond.theta"]
+        .iter()
+        .flat_map(|n| p.params().get(n).iter())
+        .map(|w| f64::from(w.abs()))
+        .sum();
+    (norm, right as f64 / data.len() as f64)
+}
+
+#[test]
+fn fitting_with_the_penalty_keeps_the_fit_with_smaller_weights() {
+    let variants = parse_variants("stacking:1-2").unwrap();
+    let data = Demonstrations::collect(&variants, 400, 5).unwrap();
+    let (plain, plain_accuracy) = fit(0.0, &data);
+    let (sparse, sparse_accuracy) = fit(1e-3, &data);
+    eprintln!("plain: Σ|w| {plain}, accuracy {plain_accuracy}; l1 1e-3: {sparse}, {sparse_accuracy}");
+    assert_eq!(plain_accuracy, 1.0, "the plain fit");
+    assert_eq!(
+        sparse_accuracy, 1.0,
+        "the penalised fit still plays the solver's actions"
+    );
+    assert!(
+        sparse < 0.5 * plain,
+        "Σ|w|: {sparse} with l1 = 1e-3 against {plain} without"
+    );
+}
