@@ -35,7 +35,7 @@ pub struct ImitateConfig {
     /// during the search, where it collapses v to depth 1), added to the mean
     /// cross-entropy (0: off). Not in the paper: a prior toward programs of few terms, like the
     /// reference programs (`metaprl reference`).
-    #[arg(long = "imitate-l1", default_value_t = 0.0)]
+    #[arg(id = "imitate_l1", long = "imitate-l1", default_value_t = 0.0)]
     pub l1: f64,
 }
 
