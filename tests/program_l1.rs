@@ -3,8 +3,9 @@
 //! else, never in a search graph; and fitting with it gives a program with smaller weights that
 //! still fits.
 
-use metaprl::algo::{Demonstrations, Fitter};
-use metaprl::env::parse_variants;
+use metaprl::algo::{Demonstrations, Fitter, Ppo, PpoConfig};
+use metaprl::env::{EnvSpec, parse_variants};
+use metaprl::policy::agent::{PolicySpec, build};
 use metaprl::policy::program::{CellKind, ProgramActor, ProgramShape};
 use metaprl::policy::{Actor, argmax};
 use rand::{Rng, SeedableRng};
@@ -101,5 +102,39 @@ fn fitting_with_the_penalty_keeps_the_fit_with_smaller_weights() {
     assert!(
         sparse < 0.5 * plain,
         "Σ|w|: {sparse} with l1 = 1e-3 against {plain} without"
+    );
+}
+
+/// Σ|w| of an extracted program's printed weights after one PPO update on Hanoi-2 from the same
+/// buffer (same seed), with `ppo.l1 = l1`.
+fn after_one_update(l1: f64) -> f64 {
+    let cfg = PpoConfig {
+        buffer_size: 256,
+        l1,
+        ..Default::default()
+    };
+    let env = EnvSpec::parse("hanoi:2").unwrap().make();
+    let spec = PolicySpec::Program(ProgramShape {
+        cells: CellKind::Linear,
+        depths: vec![3],
+    });
+    let (actor, critic) = build(&spec, &env, &cfg.hidden, 11).unwrap();
+    let mut ppo = Ppo::new(actor, critic, env, cfg, 11, 100_000).unwrap();
+    ppo.collect();
+    ppo.update().unwrap();
+    let p = ppo.actor.program().unwrap();
+    ["then.weight", "else.weight", "cond.theta"]
+        .iter()
+        .flat_map(|n| p.params().get(n).iter())
+        .map(|w| f64::from(w.abs()))
+        .sum()
+}
+
+#[test]
+fn ppo_applies_the_penalty_to_an_extracted_program() {
+    let (plain, penalised) = (after_one_update(0.0), after_one_update(0.5));
+    assert!(
+        penalised < plain - 1e-3,
+        "Σ|w| after one update: {penalised} with l1 = 0.5, {plain} without"
     );
 }
