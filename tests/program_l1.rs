@@ -60,6 +60,15 @@ fn the_penalty_gradient_is_l1_sign_w_on_the_printed_weights_only() {
     }
 }
 
+/// Σ|w| over a linear program's printed weights (the penalised tensors).
+fn printed_weight_norm(p: &ProgramActor) -> f64 {
+    ["then.weight", "else.weight", "cond.theta"]
+        .iter()
+        .flat_map(|n| p.params().get(n).iter())
+        .map(|w| f64::from(w.abs()))
+        .sum()
+}
+
 /// Σ|w| over the penalised tensors and the greedy accuracy on the demonstrations.
 fn fit(l1: f64, data: &Demonstrations) -> (f64, f64) {
     let mut rng = ChaCha8Rng::seed_from_u64(3);
@@ -79,12 +88,7 @@ fn fit(l1: f64, data: &Demonstrations) -> (f64, f64) {
         .enumerate()
         .filter(|&(i, &a)| argmax(&lp[i * 5..(i + 1) * 5]) == a as usize)
         .count();
-    let norm: f64 = ["then.weight", "else.weight", "cond.theta"]
-        .iter()
-        .flat_map(|n| p.params().get(n).iter())
-        .map(|w| f64::from(w.abs()))
-        .sum();
-    (norm, right as f64 / data.len() as f64)
+    (printed_weight_norm(&p), right as f64 / data.len() as f64)
 }
 
 #[test]
@@ -122,12 +126,7 @@ fn after_one_update(l1: f64) -> f64 {
     let mut ppo = Ppo::new(actor, critic, env, cfg, 11, 100_000).unwrap();
     ppo.collect();
     ppo.update().unwrap();
-    let p = ppo.actor.program().unwrap();
-    ["then.weight", "else.weight", "cond.theta"]
-        .iter()
-        .flat_map(|n| p.params().get(n).iter())
-        .map(|w| f64::from(w.abs()))
-        .sum()
+    printed_weight_norm(ppo.actor.program().unwrap())
 }
 
 #[test]
