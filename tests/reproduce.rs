@@ -1,6 +1,7 @@
 //! `metaprl reproduce`: the same seed gives a byte-identical eval.csv with one or two jobs, and
 //! run by run (`--plan-only`, `--run`, `--collect`); a second invocation resumes, redoing only
-//! unfinished runs; a directory made with another plan is refused.
+//! unfinished runs and ones finished under another configuration; a directory made with another
+//! plan is refused.
 
 mod common;
 
@@ -152,4 +153,49 @@ fn paper_profile_defaults_to_five_seeds() {
     let want: Vec<String> = (0..5).map(|s| format!("hanoi1to4-reptile-prl-s{s}")).collect();
     assert_eq!(plan("paper", p.path()), want);
     assert_eq!(plan("quick", q.path()), ["hanoi1to4-reptile-prl-s0"]);
+}
+
+/// A run that finished under another configuration than the plan's (its preset changed since,
+/// so the same id now means other settings) is not reported: `--collect` refuses it by name,
+/// and the next invocation trains it again, to the plan's result.
+#[test]
+fn a_run_finished_under_another_configuration_is_trained_again() {
+    let dir = TempDir::new("stale");
+    let out = dir.path();
+    let args = ["--envs", "stacking", "--methods", "ppo"];
+    reproduce(out, &args);
+    let csv = std::fs::read_to_string(out.join("eval.csv")).unwrap();
+    let (stale, kept) = (out.join("runs/stacking2-ppo-s0"), out.join("runs/stacking3-ppo-s0"));
+    let config = std::fs::read_to_string(stale.join("config.toml")).unwrap();
+    assert!(config.contains("ent_coef = 0.01\n"), "{config}");
+    std::fs::write(
+        stale.join("config.toml"),
+        config.replace("ent_coef = 0.01\n", "ent_coef = 0.02\n"),
+    )
+    .unwrap();
+    let time = |p: &Path| {
+        std::fs::metadata(p.join("policy.safetensors"))
+            .unwrap()
+            .modified()
+            .unwrap()
+    };
+    let (stale_time, kept_time) = (time(&stale), time(&kept));
+
+    let o = metaprl(&[&args[..], &["--collect"]].concat(), out);
+    assert_eq!(o.status.code(), Some(2), "collecting a stale run is an error");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("another configuration") && err.contains("stacking2-ppo-s0"),
+        "{err}"
+    );
+
+    std::thread::sleep(std::time::Duration::from_millis(20));
+    let o = metaprl(&args, out);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let said = String::from_utf8_lossy(&o.stderr) + String::from_utf8_lossy(&o.stdout);
+    assert!(said.contains("training them again: stacking2-ppo-s0"), "{said}");
+    assert_ne!(time(&stale), stale_time, "the stale run was not trained again");
+    assert_eq!(time(&kept), kept_time, "a current run was redone");
+    assert_eq!(std::fs::read_to_string(stale.join("config.toml")).unwrap(), config);
+    assert_eq!(std::fs::read_to_string(out.join("eval.csv")).unwrap(), csv);
 }

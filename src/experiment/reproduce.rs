@@ -3,8 +3,9 @@
 //! `--set`, a study over a grid of settings.
 //!
 //! A reproduction is a [`Plan`], stored as `plan.json` in its directory. Each run lives in
-//! `OUT/runs/<id>/` and is finished when its `eval.json` exists; invoking the same plan again
-//! skips finished runs and redoes unfinished ones, and a directory made with another plan is
+//! `OUT/runs/<id>/` and is finished when its `eval.json` exists and its `config.toml` is the
+//! plan's; invoking the same plan again skips finished runs and redoes unfinished ones (and ones
+//! finished under another configuration, saying so), and a directory made with another plan is
 //! refused. Runs are independent and seeded, so `eval.csv` (assembled in plan order) is the same
 //! whatever `--jobs` is, and every run can also be run alone (`--run ID`) on any machine that
 //! shares the directory, then `--collect`ed.
@@ -195,7 +196,8 @@ fn base_config(method: Method, env: String, steps: u64, seed: u64, budgets: &Bud
         imitate: ImitateConfig::default(),
     };
     let mut table = toml::Table::try_from(&cfg).expect("a config serialises");
-    for (section, key, value) in super::config::preset(method, CellKind::Linear) {
+    let family = super::config::family_of(&cfg.env);
+    for (section, key, value) in super::config::preset(method, CellKind::Linear, family) {
         if let Some(toml::Value::Table(t)) = table.get_mut(section) {
             t.insert(key.into(), value);
         }
@@ -530,6 +532,32 @@ pub fn read_result(out: &Path, id: &str) -> Option<RunResult> {
     serde_json::from_str(&std::fs::read_to_string(out.join("runs").join(id).join("eval.json")).ok()?).ok()
 }
 
+/// Whether run `p` finished in `out` with the plan's configuration. A run that finished under
+/// another one (a preset or default changed since, so the same id now means other settings) is
+/// not: its result would be stale, so it is trained again rather than reported.
+fn state(out: &Path, p: &RunPlan) -> RunStatus {
+    if read_result(out, &p.id).is_none() {
+        return RunStatus::Todo;
+    }
+    let path = out.join("runs").join(&p.id).join("config.toml");
+    let cfg = std::fs::read_to_string(path)
+        .ok()
+        .and_then(|t| toml::from_str::<TrainConfig>(&t).ok());
+    if cfg.as_ref() == Some(&p.cfg) {
+        RunStatus::Done
+    } else {
+        RunStatus::Stale
+    }
+}
+
+#[derive(Clone, Copy, PartialEq)]
+enum RunStatus {
+    Todo,
+    Done,
+    /// Finished under another configuration than the plan's.
+    Stale,
+}
+
 /// Write `plan.json` into `out`, or check that the one there is the same plan.
 pub fn claim(out: &Path, spec: &PlanSpec) -> Result<()> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
@@ -580,16 +608,32 @@ pub fn describe(spec: &PlanSpec) -> String {
 pub fn run_all(plan: &[RunPlan], out: &Path, few_shot: u64, jobs: usize, bar: &ProgressBar) -> Result<()> {
     let runs = out.join("runs");
     std::fs::create_dir_all(&runs).with_context(|| format!("creating {}", runs.display()))?;
+    let mut stale = Vec::new();
     let todo: Vec<&RunPlan> = plan
         .iter()
-        .filter(|p| {
-            let done = read_result(out, &p.id).is_some();
-            if done {
+        .filter(|p| match state(out, p) {
+            RunStatus::Done => {
                 bar.inc(planned_steps(p, few_shot));
+                false
             }
-            !done
+            RunStatus::Stale => {
+                stale.push(p.id.as_str());
+                true
+            }
+            RunStatus::Todo => true,
         })
         .collect();
+    if !stale.is_empty() {
+        // Not `bar.println`: a hidden bar (no terminal) drops it, and this must be seen.
+        bar.suspend(|| {
+            eprintln!(
+                "{} finished run(s) were trained with another configuration than this plan's \
+                 (changed defaults or presets?); training them again: {}",
+                stale.len(),
+                stale.join(", ")
+            )
+        });
+    }
     // Longest runs first, so that the last ones to finish are short (measured relative costs
     // per step: MLP 1, linear program ~2.5, GRU program ~6).
     let cost = |p: &RunPlan| {
@@ -650,7 +694,7 @@ pub fn run_single(plan: &[RunPlan], id: &str, out: &Path, few_shot: u64, bar: &P
             plan.first().map_or("-", |p| p.id.as_str())
         ))
     })?;
-    if read_result(out, id).is_some() {
+    if state(out, p) == RunStatus::Done {
         return Ok(());
     }
     std::fs::create_dir_all(out.join("runs"))?;
@@ -661,11 +705,21 @@ pub fn run_single(plan: &[RunPlan], id: &str, out: &Path, few_shot: u64, bar: &P
 pub fn collect(plan: &[RunPlan], out: &Path) -> Result<Vec<RunResult>> {
     let mut results = Vec::with_capacity(plan.len());
     let mut missing = Vec::new();
+    let mut stale = Vec::new();
     for p in plan {
-        match read_result(out, &p.id) {
-            Some(r) => results.push(r),
-            None => missing.push(p.id.as_str()),
+        match (state(out, p), read_result(out, &p.id)) {
+            (RunStatus::Done, Some(r)) => results.push(r),
+            (RunStatus::Stale, _) => stale.push(p.id.as_str()),
+            _ => missing.push(p.id.as_str()),
         }
+    }
+    if !stale.is_empty() {
+        return Err(user_error(format!(
+            "{} run(s) were trained with another configuration than this plan's (changed defaults \
+             or presets?): {}; run the plan again to train them anew",
+            stale.len(),
+            stale.join(", ")
+        )));
     }
     if !missing.is_empty() {
         return Err(user_error(format!(
