@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use super::user_error;
 use crate::algo::{ImitateConfig, PpoConfig, ReptileConfig};
+use crate::env::{Family, parse_variants};
 use crate::policy::program::{CellKind, ProgramConfig};
 
 /// The training methods.
@@ -193,8 +194,14 @@ fn chosen<T: for<'de> Deserialize<'de>>(flag: Option<T>, file: Option<&toml::Val
 /// for the top level), the keys it sets. Reptile methods train for the paper's 5e6 steps unless
 /// told otherwise: their 250 meta-iterations need at least 250 buffers. The GRU method's recurrent buffer (SPEC §3.1: 500 steps in 16 chunks, 2 chunks
 /// a minibatch) applies wherever GRU cells are used. Reptile's inner runs keep their learning
-/// rate constant: the meta learning rate is what decays *(authors' code)*.
-pub fn preset(method: Method, cells: CellKind) -> Vec<(&'static str, &'static str, toml::Value)> {
+/// rate constant: the meta learning rate is what decays *(authors' code)*. `family` is the
+/// environment family trained on, where a setting was chosen per family (`None`: no family
+/// preset, as for an environment that does not parse: its error comes later).
+pub fn preset(
+    method: Method,
+    cells: CellKind,
+    family: Option<Family>,
+) -> Vec<(&'static str, &'static str, toml::Value)> {
     use toml::Value::{Boolean as B, Float as F, Integer as I, String as S};
     let mut out = Vec::new();
     // (inner actor, inner critic) learning rates. SPEC §3.3 gives ReptilePRL 1e-4 and the GRU
@@ -238,6 +245,14 @@ pub fn preset(method: Method, cells: CellKind) -> Vec<(&'static str, &'static st
     if method == Method::ReptilePrl {
         out.push(("program", "cond_init", S("zero".into())));
     }
+    // A sparsity penalty on ReptilePRL's extracted program, on Stacking only, from issue 11's
+    // screening (paper budget, seeds 100–104, `results/study/l1/`): at l1 = 1e-4 every seed plays
+    // one to three variants more zero-shot (1–5 / 1–5 / 1–3,5 / 1–4 / 1–3 against 1–3 / 1–3 / 1,2
+    // / 1–3 / 1,2); 3e-4 gains less, 1e-3 loses variants. On Hiking it costs variants in 4 of 5
+    // seeds, on Hanoi and for the GRU method it changes nothing: they keep none.
+    if method == Method::ReptilePrl && family == Some(Family::Stacking) {
+        out.push(("ppo", "l1", F(1e-4)));
+    }
     let cells = if method == Method::ReptilePrlGru {
         CellKind::Gru
     } else {
@@ -259,6 +274,11 @@ pub fn preset(method: Method, cells: CellKind) -> Vec<(&'static str, &'static st
         ]);
     }
     out
+}
+
+/// The family an environment spec names (`None` if it names none: its error comes later).
+pub fn family_of(env: &str) -> Option<Family> {
+    parse_variants(env).ok().and_then(|v| v.first().map(|s| s.family))
 }
 
 /// Resolve defaults ← method preset ← `file` ← flags into a [`TrainConfig`].
@@ -305,7 +325,11 @@ fn resolve_table(
         program_table.get("cells"),
         program.cells,
     );
-    for (sec, key, value) in preset(method, cells) {
+    let env = match table.get("env").and_then(toml::Value::as_str) {
+        Some(file_env) if !flag("env") => Some(file_env.to_string()),
+        _ => run.env.clone(),
+    };
+    for (sec, key, value) in preset(method, cells, env.as_deref().and_then(family_of)) {
         let t = match sec {
             "" => &mut table,
             "ppo" => &mut ppo_table,
@@ -494,6 +518,27 @@ mod tests {
         );
         let e = resolve_with(&["--env", "hanoi:1-4"], None).unwrap_err().to_string();
         assert!(e.contains("names 4"), "{e}");
+    }
+
+    #[test]
+    fn the_sparsity_preset_is_reptile_prl_on_stacking_only() {
+        let l1 = |args: &[&str], file: Option<&str>| resolve_with(args, file).unwrap().ppo.l1;
+        let prl = ["--method", "reptile-prl", "--env"];
+        assert_eq!(l1(&[&prl[..], &["stacking:1-4"]].concat(), None), 1e-4);
+        for env in ["hiking:1-4", "hanoi:1-4"] {
+            assert_eq!(l1(&[&prl[..], &[env]].concat(), None), 0.0, "{env}");
+        }
+        let gru = ["--method", "reptile-prl-gru", "--env", "stacking:1-4"];
+        assert_eq!(l1(&gru, None), 0.0);
+        assert_eq!(l1(&["--method", "prl", "--env", "stacking:2"], None), 0.0);
+        // The family is the one trained on, wherever the environment is given.
+        let file = "method = \"reptile-prl\"\nenv = \"stacking:1-4\"\n";
+        assert_eq!(l1(&[], Some(file)), 1e-4);
+        assert_eq!(l1(&["--env", "hiking:1-4"], Some(file)), 0.0, "the flag's env wins");
+        // And it sits under the file and the flags like every preset.
+        assert_eq!(l1(&[&prl[..], &["stacking:1-4", "--l1", "0"]].concat(), None), 0.0);
+        let file0 = "method = \"reptile-prl\"\nenv = \"stacking:1-4\"\n[ppo]\nl1 = 0.0\n";
+        assert_eq!(l1(&[], Some(file0)), 0.0);
     }
 
     #[test]
