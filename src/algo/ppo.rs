@@ -50,7 +50,8 @@ pub struct PpoConfig {
     /// Sparsity penalty l1·Σ|w| on an extracted program's leaf and condition weights (not
     /// during the search, where it collapses v to depth 1), added to the actor's
     /// loss (0: off; the MLP has none). Not in the paper: a prior toward programs of few terms,
-    /// like the reference programs (`metaprl reference`).
+    /// like the reference programs (`metaprl reference`). ReptilePRL's preset on Stacking: 1e-4
+    /// (issue 11's screening, `results/study/l1/`).
     #[arg(long, default_value_t = 0.0)]
     pub l1: f64,
     /// Value-loss coefficient: the critic minimises vf_coef · mean (V − R)².
