@@ -51,9 +51,9 @@ pub fn log_softmax_lanes<F: Float, const L: usize>(x: &[F], out: &mut [F], probs
             sum[l] += ps[l];
         }
     }
-    let (mut lse, mut inv) = ([F::ZERO; L], [F::ZERO; L]);
+    let (mut lse, mut inv, logs) = ([F::ZERO; L], [F::ZERO; L], F::ln_lanes(sum));
     for l in 0..L {
-        lse[l] = max[l] + sum[l].ln();
+        lse[l] = max[l] + logs[l];
         inv[l] = F::ONE / sum[l];
     }
     for ((os, ps), xs) in out
