@@ -58,6 +58,16 @@ pub trait Float:
     fn sigmoid(self) -> Self {
         Self::ONE / (Self::ONE + (-self).exp())
     }
+    /// [`sigmoid`](Float::sigmoid) of every entry, the same values (its exponentials 8 at a
+    /// time through [`exp_lanes`](Float::exp_lanes)).
+    fn sigmoid_in_place(x: &mut [Self]) {
+        for xs in x.chunks_mut(8) {
+            let e = Self::exp_lanes::<8>(std::array::from_fn(|i| xs.get(i).map_or(Self::ZERO, |&v| -v)));
+            for (v, e) in xs.iter_mut().zip(e) {
+                *v = Self::ONE / (Self::ONE + e);
+            }
+        }
+    }
     /// `C ← α·A·B + β·C` for an (m × k) A and a (k × n) B given by row and column strides
     /// (matrixmultiply's convention; see [`gemm`](super::gemm)).
     ///
