@@ -62,13 +62,10 @@ pub fn ppo_loss<F: Float>(inp: &LossInputs<F>, cfg: &PpoConfig, d_log_probs: &mu
         // Detail "entropy bonus": H = −Σ p log p; the loss carries −ent_coef·mean H, whose
         // gradient with respect to log p (p = e^{log p}) is ent_coef/N · p·(log p + 1).
         let mut h = F::ZERO;
-        // The probabilities 8 at a time (`exp_lanes` gives `exp`'s values).
-        for (gs, ls) in d.chunks_mut(8).zip(lp.chunks(8)) {
-            let ps = F::exp_lanes::<8>(std::array::from_fn(|i| ls.get(i).copied().unwrap_or(F::ZERO)));
-            for ((g, &l), p) in gs.iter_mut().zip(ls).zip(ps) {
-                h -= p * l;
-                *g = ent_coef * inv_n * p * (l + F::ONE);
-            }
+        for (g, &l) in d.iter_mut().zip(lp) {
+            let p = l.exp();
+            h -= p * l;
+            *g = ent_coef * inv_n * p * (l + F::ONE);
         }
         entropy += h;
         // Detail "clipped surrogate objective": max of the two negated surrogates. The

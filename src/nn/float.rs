@@ -39,11 +39,6 @@ pub trait Float:
         x.map(Self::exp)
     }
     fn ln(self) -> Self;
-    /// [`ln`](Float::ln) of each lane, the same values (vectorised for 8 f32 lanes).
-    #[inline]
-    fn ln_lanes<const L: usize>(x: [Self; L]) -> [Self; L] {
-        x.map(Self::ln)
-    }
     fn max(self, other: Self) -> Self;
     /// tanh as training computes it: the rational [`fast_tanh`] in f32 (what the rollout uses),
     /// the exact function in f64 (whose derivative is exactly 1 − tanh², as the backward passes
@@ -57,16 +52,6 @@ pub trait Float:
     #[inline]
     fn sigmoid(self) -> Self {
         Self::ONE / (Self::ONE + (-self).exp())
-    }
-    /// [`sigmoid`](Float::sigmoid) of every entry, the same values (its exponentials 8 at a
-    /// time through [`exp_lanes`](Float::exp_lanes)).
-    fn sigmoid_in_place(x: &mut [Self]) {
-        for xs in x.chunks_mut(8) {
-            let e = Self::exp_lanes::<8>(std::array::from_fn(|i| xs.get(i).map_or(Self::ZERO, |&v| -v)));
-            for (v, e) in xs.iter_mut().zip(e) {
-                *v = Self::ONE / (Self::ONE + e);
-            }
-        }
     }
     /// `C ← α·A·B + β·C` for an (m × k) A and a (k × n) B given by row and column strides
     /// (matrixmultiply's convention; see [`gemm`](super::gemm)).
@@ -93,7 +78,7 @@ pub trait Float:
 }
 
 macro_rules! float_impl {
-    ($t:ty, $gemm:path, $tanh:expr $(, $tanh_slice:path, $exp8:path, $ln8:path)?) => {
+    ($t:ty, $gemm:path, $tanh:expr $(, $tanh_slice:path, $exp8:path)?) => {
         impl Float for $t {
             const ZERO: Self = 0.0;
             const ONE: Self = 1.0;
@@ -138,14 +123,6 @@ macro_rules! float_impl {
                     let y = $exp8(std::array::from_fn(|l| x[l]));
                     std::array::from_fn(|l| y[l])
                 }
-                #[inline]
-                fn ln_lanes<const L: usize>(x: [Self; L]) -> [Self; L] {
-                    if L != 8 {
-                        return x.map(Self::ln);
-                    }
-                    let y = $ln8(std::array::from_fn(|l| x[l]));
-                    std::array::from_fn(|l| y[l])
-                }
             )?
             unsafe fn gemm_raw(
                 m: usize,
@@ -175,7 +152,6 @@ float_impl!(
     super::sgemm::sgemm,
     fast_tanh,
     super::tanh_in_place,
-    super::expf::exp8,
-    super::lnf::ln8
+    super::expf::exp8
 );
 float_impl!(f64, matrixmultiply::dgemm, f64::tanh);

@@ -51,9 +51,9 @@ pub fn log_softmax_lanes<F: Float, const L: usize>(x: &[F], out: &mut [F], probs
             sum[l] += ps[l];
         }
     }
-    let (mut lse, mut inv, logs) = ([F::ZERO; L], [F::ZERO; L], F::ln_lanes(sum));
+    let (mut lse, mut inv) = ([F::ZERO; L], [F::ZERO; L]);
     for l in 0..L {
-        lse[l] = max[l] + logs[l];
+        lse[l] = max[l] + sum[l].ln();
         inv[l] = F::ONE / sum[l];
     }
     for ((os, ps), xs) in out

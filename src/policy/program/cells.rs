@@ -223,7 +223,7 @@ impl Cells {
             CellKind::Linear => {
                 let (theta, c) = (&p[self.at..self.at + k * d], &p[self.at + k * d..self.at + k * d + k]);
                 affine(obs, n, theta, c, &mut tape.b);
-                F::sigmoid_in_place(&mut tape.b);
+                tape.b.iter_mut().for_each(|z| *z = z.sigmoid());
             }
             CellKind::Gru => {
                 let g = self.gru_at();

@@ -236,10 +236,9 @@ impl Graph {
                     sum[l] += w;
                 }
             }
-            let logs = F::ln_lanes(sum);
             for l in 0..L {
                 if sum[l] > F::from_f64(1e-30) {
-                    out[j * L + l] = logs[l];
+                    out[j * L + l] = sum[l].ln();
                     continue;
                 }
                 let joint = |pos: usize| log_v[pos] + lpd[(pos * a + j) * L + l];
