@@ -532,28 +532,27 @@ pub fn read_result(out: &Path, id: &str) -> Option<RunResult> {
     serde_json::from_str(&std::fs::read_to_string(out.join("runs").join(id).join("eval.json")).ok()?).ok()
 }
 
-/// Whether run `p` finished in `out` with the plan's configuration. A run that finished under
+/// Whether run `p` finished in `out` with the plan's configuration (then its result). A run that finished under
 /// another one (a preset or default changed since, so the same id now means other settings) is
 /// not: its result would be stale, so it is trained again rather than reported.
 fn state(out: &Path, p: &RunPlan) -> RunStatus {
-    if read_result(out, &p.id).is_none() {
+    let Some(result) = read_result(out, &p.id) else {
         return RunStatus::Todo;
-    }
+    };
     let path = out.join("runs").join(&p.id).join("config.toml");
     let cfg = std::fs::read_to_string(path)
         .ok()
         .and_then(|t| toml::from_str::<TrainConfig>(&t).ok());
     if cfg.as_ref() == Some(&p.cfg) {
-        RunStatus::Done
+        RunStatus::Done(Box::new(result))
     } else {
         RunStatus::Stale
     }
 }
 
-#[derive(Clone, Copy, PartialEq)]
 enum RunStatus {
     Todo,
-    Done,
+    Done(Box<RunResult>),
     /// Finished under another configuration than the plan's.
     Stale,
 }
@@ -612,7 +611,7 @@ pub fn run_all(plan: &[RunPlan], out: &Path, few_shot: u64, jobs: usize, bar: &P
     let todo: Vec<&RunPlan> = plan
         .iter()
         .filter(|p| match state(out, p) {
-            RunStatus::Done => {
+            RunStatus::Done(_) => {
                 bar.inc(planned_steps(p, few_shot));
                 false
             }
@@ -694,7 +693,7 @@ pub fn run_single(plan: &[RunPlan], id: &str, out: &Path, few_shot: u64, bar: &P
             plan.first().map_or("-", |p| p.id.as_str())
         ))
     })?;
-    if state(out, p) == RunStatus::Done {
+    if matches!(state(out, p), RunStatus::Done(_)) {
         return Ok(());
     }
     std::fs::create_dir_all(out.join("runs"))?;
@@ -707,10 +706,10 @@ pub fn collect(plan: &[RunPlan], out: &Path) -> Result<Vec<RunResult>> {
     let mut missing = Vec::new();
     let mut stale = Vec::new();
     for p in plan {
-        match (state(out, p), read_result(out, &p.id)) {
-            (RunStatus::Done, Some(r)) => results.push(r),
-            (RunStatus::Stale, _) => stale.push(p.id.as_str()),
-            _ => missing.push(p.id.as_str()),
+        match state(out, p) {
+            RunStatus::Done(r) => results.push(*r),
+            RunStatus::Stale => stale.push(p.id.as_str()),
+            RunStatus::Todo => missing.push(p.id.as_str()),
         }
     }
     if !stale.is_empty() {
