@@ -52,6 +52,17 @@ pub struct ReptileConfig {
     /// curriculum) before drawing them uniformly *(authors' code: 0.7)*.
     #[arg(long, default_value_t = 0.7)]
     pub curriculum_fraction: f64,
+    /// Model selection on the training variants (not in the paper): from the second half of the
+    /// meta-iterations on (after the search, for a program), every this many meta-iterations and
+    /// after the last, θ plays `select_episodes` greedy episodes of each training variant on
+    /// training layouts (never an evaluation seed), scores the mean over variants of success ×
+    /// optimum / steps (1: optimal on every episode), and the run ends on the best-scoring θ
+    /// (the latest among equals) instead of the last. 0: off, the last θ (SPEC §3.2).
+    #[arg(long, default_value_t = 0)]
+    pub select_every: usize,
+    /// Greedy episodes per training variant for each score of `select_every`.
+    #[arg(long, default_value_t = 10)]
+    pub select_episodes: usize,
 }
 
 crate::clap_defaults!(ReptileConfig);
@@ -71,12 +82,18 @@ impl ReptileConfig {
         if !(self.cond_meta_lr_scale.is_finite() && self.cond_meta_lr_scale > 0.0 && scaled <= 1.0) {
             return Err("cond_meta_lr_scale must be > 0, with cond_meta_lr_scale × meta_lr ≤ 1".into());
         }
+        if !(1..=MAX_SELECT_EPISODES).contains(&self.select_episodes) {
+            return Err(format!("select_episodes must be between 1 and {MAX_SELECT_EPISODES}"));
+        }
         if !(self.cond_sharpen.is_finite() && (1.0..=MAX_SHARPEN).contains(&self.cond_sharpen)) {
             return Err(format!("cond_sharpen must be between 1 and {MAX_SHARPEN}"));
         }
         Ok(())
     }
 }
+
+/// Far more than a score needs: each episode of a failing θ runs to the step limit.
+pub const MAX_SELECT_EPISODES: usize = 1000;
 
 /// Far beyond crisp: the reference programs' conditions have gain 100.
 pub const MAX_SHARPEN: f64 = 1e4;

@@ -31,14 +31,21 @@ impl VariantResult {
 /// Run `episodes` greedy episodes of `actor` on `spec`. A recurrent actor's state is reset once
 /// at the start and carried across the episodes of the variant (SPEC §4).
 pub fn evaluate(actor: &mut impl Actor, spec: &EnvSpec, episodes: usize, base_seed: u64) -> VariantResult {
+    // Evaluation seeds never have the training seeds' top bit (see `episode_seed`).
+    let seeds = (0..episodes).map(|j| base_seed.wrapping_add(spec.size as u64 + j as u64) & !crate::env::TRAINING_SEED_BIT);
+    evaluate_seeds(actor, spec, seeds)
+}
+
+/// [`evaluate`] on episodes with the given seeds, in order.
+pub fn evaluate_seeds(actor: &mut impl Actor, spec: &EnvSpec, seeds: impl IntoIterator<Item = u64>) -> VariantResult {
     let mut env = spec.make();
     let mut obs = vec![0.0; env.obs_dim()];
     let mut probs = vec![0.0; env.n_actions()];
     actor.reset_state();
     let (mut steps, mut returns, mut successes, mut optimum) = (0u64, 0.0f64, 0usize, 0.0f64);
-    for j in 0..episodes {
-        // Evaluation seeds never have the training seeds' top bit (see `episode_seed`).
-        let seed = base_seed.wrapping_add(spec.size as u64 + j as u64) & !crate::env::TRAINING_SEED_BIT;
+    let mut episodes = 0;
+    for seed in seeds {
+        episodes += 1;
         env.reset(seed, &mut obs);
         optimum += env.optimal_steps().map_or(0.0, f64::from);
         loop {

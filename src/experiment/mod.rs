@@ -7,6 +7,7 @@ pub mod eval;
 pub mod interrupt;
 pub mod reproduce;
 pub mod resume;
+pub mod select;
 pub mod train;
 
 /// An error the user can act on (bad flag, bad file): `metaprl` exits with code 2.

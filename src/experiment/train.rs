@@ -19,6 +19,7 @@ use serde::{Deserialize, Serialize};
 use super::checkpoint::{self, CheckpointMeta};
 use super::config::{Method, TrainConfig};
 use super::resume;
+use super::select::{Selection, SelectionState};
 use super::user_error;
 use crate::algo::{
     Arrays, Demonstrations, Fitter, ImitatePolicy, Ppo, PpoState, Reptile, ReptileState, RolloutStats, SeenFeatures,
@@ -242,6 +243,9 @@ pub struct RunState {
     pub seconds: f64,
     pub last_return: f64,
     pub learner: LearnerState,
+    /// A Reptile run's model selection so far, when it selects.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub selection: Option<SelectionState>,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -446,6 +450,7 @@ fn train_single(
                     policy: ppo.actor.spec(),
                     extract_rng: extract_rng.clone(),
                 },
+                selection: None,
             };
             resume::save(out, &state, &arrays)
         };
@@ -519,6 +524,7 @@ fn train_reptile(
     let variants = parse_variants(&cfg.env).map_err(|e| user_error(e.to_string()))?;
     let (actor, critic) = initial_policy(cfg, &variants[0])?;
     let mut reptile = Reptile::new(actor, critic, &variants, cfg.steps, cfg.seed, &cfg.ppo, &cfg.reptile)?;
+    let mut selection = Selection::new(&cfg.reptile, cfg.seed);
     let mut last_return = f64::NAN;
     let mut before = 0.0;
     let mut logs = Logs::open(out, (META_HEADER, META_TIMING_HEADER), saved.as_ref().map(|(s, _)| s))?;
@@ -532,6 +538,9 @@ fn train_reptile(
         reptile
             .restore(rs, arrays)
             .map_err(|e| user_error(format!("{}: {e:#}", out.display())))?;
+        if let Some(sel) = &mut selection {
+            sel.restore(state.selection.as_ref().unwrap_or(&SelectionState::default()), arrays);
+        }
         last_return = state.last_return;
         before = state.seconds;
         bar.set_position(reptile.steps_done());
@@ -540,14 +549,15 @@ fn train_reptile(
         start: Instant::now(),
         before,
     };
-    let save_state = |reptile: &Reptile, logs: &Logs, last: f64| {
-        let (rs, arrays) = reptile.snapshot();
+    let save_state = |reptile: &Reptile, selection: &Option<Selection>, logs: &Logs, last: f64| {
+        let (rs, mut arrays) = reptile.snapshot();
         let state = RunState {
             metrics_bytes: logs.metrics_bytes,
             timing_bytes: logs.timing_bytes,
             seconds: clock.seconds(),
             last_return: last,
             learner: LearnerState::Reptile(rs),
+            selection: selection.as_ref().map(|s| s.snapshot(&mut arrays)),
         };
         resume::save(out, &state, &arrays)
     };
@@ -592,13 +602,22 @@ fn train_reptile(
         if r.episodes > 0 {
             last_return = r.mean_return;
         }
+        let scored = selection.as_mut().and_then(|s| s.consider(it.index, &reptile, &variants));
+        let scored = scored.map_or(String::new(), |s| format!(", θ's score on the training variants {s:.3}"));
         bar.set_message(format!(
-            "meta-it {} on {}: return {:.1}",
+            "meta-it {} on {}: return {:.1}{scored}",
             it.index, it.variant, r.mean_return
         ));
-        stop_if_interrupted(out, it.steps, || save_state(&reptile, &logs, last_return))?;
+        stop_if_interrupted(out, it.steps, || save_state(&reptile, &selection, &logs, last_return))?;
         if (it.index + 1) % cfg.checkpoint_every == 0 && !reptile.finished() {
-            save_state(&reptile, &logs, last_return)?;
+            save_state(&reptile, &selection, &logs, last_return)?;
+        }
+    }
+    if let Some(sel) = &selection {
+        sel.apply(&mut reptile);
+        sel.write_csv(out)?;
+        if let Some(i) = sel.best_index() {
+            say(bar, format!("kept θ of meta-iteration {i}, the best on the training variants (selection.csv)"));
         }
     }
     let mut meta = CheckpointMeta::new(

@@ -1,0 +1,127 @@
+//! Model selection on the training variants for Reptile runs ([`ReptileConfig::select_every`],
+//! not in the paper): the meta-learned θ moves with every inner run, and a θ that plays one
+//! training variant can lose another to the next inner run, so the run may end on the θ that
+//! scored best on the training variants instead of the last one. Only training variants and
+//! training layouts are played: what the evaluation variants make of θ is never looked at, so
+//! the evaluation stays zero-shot.
+
+use std::path::Path;
+
+use anyhow::Result;
+use serde::{Deserialize, Serialize};
+
+use super::eval::{VariantResult, evaluate_seeds};
+use crate::algo::{Arrays, Reptile, ReptileConfig, set_theta, theta};
+use crate::env::{EnvSpec, episode_seed};
+
+/// Keeps the best-scoring θ seen so far.
+pub struct Selection {
+    every: usize,
+    episodes: usize,
+    /// The first meta-iteration scored (the second half's first).
+    from: usize,
+    last: usize,
+    /// The layouts' seeds: training seeds (top bit set) from a stream of their own.
+    seed: u64,
+    /// (meta-iteration, score) of every θ scored.
+    history: Vec<(usize, f64)>,
+    best: Option<Vec<f32>>,
+}
+
+/// The JSON part of a [`Selection`]'s resumable state (the best θ is an array).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SelectionState {
+    pub history: Vec<(usize, f64)>,
+}
+
+/// A training variant's score: success × optimum / steps, 1 when every episode was optimal.
+pub fn score(r: &VariantResult) -> f64 {
+    let ratio = r.optimal_steps.map_or(1.0, |o| (o / r.mean_steps.max(1e-9)).min(1.0));
+    r.success_rate * ratio
+}
+
+impl Selection {
+    /// None when selection is off.
+    pub fn new(rcfg: &ReptileConfig, seed: u64) -> Option<Self> {
+        (rcfg.select_every > 0).then(|| Self {
+            every: rcfg.select_every,
+            episodes: rcfg.select_episodes,
+            from: rcfg.meta_iterations.div_ceil(2),
+            last: rcfg.meta_iterations - 1,
+            seed: seed ^ 0x5E1E_C7ED,
+            history: Vec::new(),
+            best: None,
+        })
+    }
+
+    /// Score θ after meta-iteration `it` if it is one to score; returns the score.
+    pub fn consider(&mut self, it: usize, reptile: &Reptile, variants: &[EnvSpec]) -> Option<f64> {
+        let due = it >= self.from && ((it - self.from + 1) % self.every == 0 || it == self.last);
+        if !due {
+            return None;
+        }
+        let mut actor = reptile.actor.clone();
+        let total: f64 = variants
+            .iter()
+            .enumerate()
+            .map(|(v, spec)| {
+                let seeds = (0..self.episodes as u64).map(|j| episode_seed(self.seed, v, j));
+                score(&evaluate_seeds(&mut actor, spec, seeds))
+            })
+            .sum();
+        let s = total / variants.len() as f64;
+        // The latest among equals: later θ trained longer.
+        if self.best_score().is_none_or(|b| s >= b) {
+            self.best = Some(theta(&reptile.actor, &reptile.critic));
+        }
+        self.history.push((it, s));
+        Some(s)
+    }
+
+    fn best_score(&self) -> Option<f64> {
+        let best = self.best_index()?;
+        self.history.iter().find(|(i, _)| *i == best).map(|&(_, s)| s)
+    }
+
+    /// The meta-iteration whose θ is kept (the latest of the highest score).
+    pub fn best_index(&self) -> Option<usize> {
+        self.history
+            .iter()
+            .fold(None, |b: Option<(usize, f64)>, &(i, s)| match b {
+                Some((_, bs)) if bs > s => b,
+                _ => Some((i, s)),
+            })
+            .map(|(i, _)| i)
+    }
+
+    /// Put the kept θ into the run's actor and critic (at the end of the run).
+    pub fn apply(&self, reptile: &mut Reptile) {
+        if let Some(best) = &self.best {
+            set_theta(&mut reptile.actor, &mut reptile.critic, best);
+        }
+    }
+
+    pub fn snapshot(&self, arrays: &mut Arrays) -> SelectionState {
+        if let Some(best) = &self.best {
+            arrays.insert("select.theta".into(), best.clone());
+        }
+        SelectionState {
+            history: self.history.clone(),
+        }
+    }
+
+    pub fn restore(&mut self, state: &SelectionState, arrays: &Arrays) {
+        self.history = state.history.clone();
+        self.best = arrays.get("select.theta").cloned();
+    }
+
+    /// `selection.csv`: every θ scored, and which one the run kept.
+    pub fn write_csv(&self, out: &Path) -> Result<()> {
+        let best = self.best_index();
+        let mut text = String::from("meta_iteration,score,kept\n");
+        for &(i, s) in &self.history {
+            text += &format!("{i},{s},{}\n", u8::from(Some(i) == best));
+        }
+        super::checkpoint::write_atomically(&out.join("selection.csv"), |p| Ok(std::fs::write(p, &text)?))
+    }
+}
