@@ -85,6 +85,12 @@ fn interrupted_run_resumes_identically(args: &[&str], signal: &str, exit: Option
             "{args:?} after {signal}: {f} differs"
         );
     }
+    if whole.join("selection.csv").exists() {
+        assert!(
+            read(&whole.join("selection.csv")) == read(&cut.join("selection.csv")),
+            "{args:?} after {signal}: selection.csv differs"
+        );
+    }
     assert_eq!(eval_json(whole.path()), eval_json(cut.path()));
     assert!(!cut.join("resume.safetensors").exists());
     // Resuming a finished run changes nothing.
@@ -173,6 +179,33 @@ fn reptile_ppo_interrupted_resumes_byte_identically() {
         ],
         "-INT",
         Some(130),
+    );
+}
+
+#[test]
+fn reptile_prl_selecting_killed_after_its_first_scores_resumes_byte_identically() {
+    // 12 meta-iterations, scored from 6 on; the first checkpoint (after 8) holds two scores and
+    // the best θ so far, which the resumed run must carry on from.
+    interrupted_run_resumes_identically(
+        &[
+            "train",
+            "--method",
+            "reptile-prl",
+            "--env",
+            "stacking:1-2",
+            "--steps",
+            "24576",
+            "--meta-iterations",
+            "12",
+            "--checkpoint-every",
+            "8",
+            "--select-every",
+            "1",
+            "--select-episodes",
+            "3",
+        ],
+        "-KILL",
+        None,
     );
 }
 

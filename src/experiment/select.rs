@@ -125,3 +125,96 @@ impl Selection {
         super::checkpoint::write_atomically(&out.join("selection.csv"), |p| Ok(std::fs::write(p, &text)?))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::algo::PpoConfig;
+    use crate::env::Family;
+    use crate::policy::Actor;
+    use crate::policy::agent::AnyActor;
+    use crate::policy::program::reference;
+    use rand::SeedableRng;
+
+    fn result(success: f64, steps: f64, optimum: Option<f64>) -> VariantResult {
+        VariantResult {
+            env: "stacking".into(),
+            variant: "stacking:2".into(),
+            episodes: 10,
+            mean_steps: steps,
+            success_rate: success,
+            mean_return: 0.0,
+            optimal_steps: optimum,
+        }
+    }
+
+    #[test]
+    fn a_score_is_success_times_optimum_over_steps() {
+        assert_eq!(score(&result(1.0, 7.0, Some(7.0))), 1.0);
+        assert_eq!(score(&result(0.5, 14.0, Some(7.0))), 0.25);
+        assert_eq!(score(&result(0.0, 500.0, Some(7.0))), 0.0);
+        // No optimum (CartPole): the success alone.
+        assert_eq!(score(&result(0.8, 400.0, None)), 0.8);
+    }
+
+    /// A Reptile run on Stacking 1–2 whose actor is the reference program, 8 meta-iterations,
+    /// selection every 2 from the second half (iterations 4..8).
+    fn setup() -> (Reptile, Vec<EnvSpec>, Selection) {
+        let variants = vec![EnvSpec::parse("stacking:1").unwrap(), EnvSpec::parse("stacking:2").unwrap()];
+        let rcfg = ReptileConfig {
+            meta_iterations: 8,
+            select_every: 2,
+            select_episodes: 4,
+            ..ReptileConfig::default()
+        };
+        let ppo = PpoConfig::default();
+        let actor = AnyActor::Program(reference::for_family(Family::Stacking).unwrap());
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+        let critic = crate::policy::critic(variants[0].make_obs_dim(), &ppo.hidden, &mut rng);
+        let reptile = Reptile::new(actor, critic, &variants, 8 * 2048, 7, &ppo, &rcfg).unwrap();
+        (reptile, variants, Selection::new(&rcfg, 7).unwrap())
+    }
+
+    #[test]
+    fn selection_scores_the_second_half_and_keeps_the_best_theta() {
+        let (mut reptile, variants, mut sel) = setup();
+        let good = reptile.actor.params().to_flat();
+        // A broken program: every leaf weight and bias negated.
+        let bad: Vec<f32> = good.iter().map(|w| -w).collect();
+        let mut scored = Vec::new();
+        for it in 0..8 {
+            let params = if it == 5 { &good } else { &bad };
+            reptile.actor.params_mut().set_flat(params);
+            scored.push(sel.consider(it, &reptile, &variants));
+        }
+        // Due: 5 and 7 (every 2 from 4), and 7 as the last.
+        assert!(scored[..5].iter().all(Option::is_none), "{scored:?}");
+        assert_eq!(scored[5], Some(1.0), "the reference is optimal on every training layout");
+        assert!(scored[6].is_none());
+        assert!(scored[7].unwrap() < 0.5, "{scored:?}");
+        assert_eq!(sel.best_index(), Some(5));
+        sel.apply(&mut reptile);
+        assert_eq!(reptile.actor.params().to_flat(), good);
+    }
+
+    #[test]
+    fn the_latest_of_equal_scores_is_kept_and_the_state_round_trips() {
+        let (mut reptile, variants, mut sel) = setup();
+        let good = reptile.actor.params().to_flat();
+        // Equally optimal, different parameters: the reference's weights doubled.
+        let doubled: Vec<f32> = good.iter().map(|w| 2.0 * w).collect();
+        for it in 0..8 {
+            reptile.actor.params_mut().set_flat(if it == 7 { &doubled } else { &good });
+            sel.consider(it, &reptile, &variants);
+        }
+        assert_eq!(sel.history, vec![(5, 1.0), (7, 1.0)]);
+        assert_eq!(sel.best_index(), Some(7));
+        let mut arrays = Arrays::new();
+        let state = sel.snapshot(&mut arrays);
+        let (mut fresh, _, mut restored) = setup();
+        restored.restore(&state, &arrays);
+        assert_eq!(restored.history, sel.history);
+        restored.apply(&mut fresh);
+        assert_eq!(fresh.actor.params().to_flat(), doubled);
+    }
+}
