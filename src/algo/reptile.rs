@@ -57,7 +57,8 @@ pub struct ReptileConfig {
     /// after the last, θ plays `select_episodes` greedy episodes of each training variant on
     /// training layouts (never an evaluation seed), scores the mean over variants of success ×
     /// optimum / steps (1: optimal on every episode), and the run ends on the best-scoring θ
-    /// (the latest among equals) instead of the last. 0: off, the last θ (SPEC §3.2).
+    /// (the latest among equals) instead of the last. 0: off, the last θ (SPEC §3.2). Preset:
+    /// 1 for ReptilePRL and the GRU method on Hanoi and Hiking (README).
     #[arg(long, default_value_t = 0)]
     pub select_every: usize,
     /// Greedy episodes per training variant for each score of `select_every`.

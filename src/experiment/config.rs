@@ -253,6 +253,19 @@ pub fn preset(
     if method == Method::ReptilePrl && family == Some(Family::Stacking) {
         out.push(("ppo", "l1", F(1e-4)));
     }
+    // Model selection on the training variants (`reptile.select_every`, not in the paper) for the
+    // program methods on Hanoi and Hiking, from issue 11's screening (paper budget, seeds 100–104,
+    // `results/study/select/`): on Hiking ReptilePRL's random-subset success on 5–8 rises from
+    // 0.38 to 0.48 on average and the GRU method's from 0.02 to 0.28; on Hanoi the GRU method
+    // gains a variant in one seed and ReptilePRL plays the same. On Stacking θ fails part of
+    // the random training layouts of nearly every training variant (scores 0–0.25 for
+    // ReptilePRL), so the score chooses among failing θs by chance: ReptilePRL loses variants
+    // in 5 of 5 seeds; it stays off there.
+    if matches!(method, Method::ReptilePrl | Method::ReptilePrlGru)
+        && matches!(family, Some(Family::Hanoi | Family::Hiking))
+    {
+        out.push(("reptile", "select_every", I(1)));
+    }
     let cells = if method == Method::ReptilePrlGru {
         CellKind::Gru
     } else {
@@ -539,6 +552,24 @@ mod tests {
         assert_eq!(l1(&[&prl[..], &["stacking:1-4", "--l1", "0"]].concat(), None), 0.0);
         let file0 = "method = \"reptile-prl\"\nenv = \"stacking:1-4\"\n[ppo]\nl1 = 0.0\n";
         assert_eq!(l1(&[], Some(file0)), 0.0);
+    }
+
+    #[test]
+    fn selection_is_preset_for_the_program_methods_on_hanoi_and_hiking() {
+        let every = |args: &[&str]| resolve_with(args, None).unwrap().reptile.select_every;
+        for method in ["reptile-prl", "reptile-prl-gru"] {
+            for env in ["hanoi:1-4", "hiking:1-4"] {
+                assert_eq!(every(&["--method", method, "--env", env]), 1, "{method} on {env}");
+            }
+            assert_eq!(every(&["--method", method, "--env", "stacking:1-4"]), 0, "{method}");
+            assert_eq!(
+                every(&["--method", method, "--env", "hiking:1-4", "--select-every", "0"]),
+                0
+            );
+        }
+        assert_eq!(every(&["--method", "reptile-ppo", "--env", "hiking:1-4"]), 0);
+        let file = "method = \"reptile-prl\"\nenv = \"hiking:1-4\"\n[reptile]\nselect_every = 5\n";
+        assert_eq!(resolve_with(&[], Some(file)).unwrap().reptile.select_every, 5);
     }
 
     #[test]

@@ -32,7 +32,8 @@ impl VariantResult {
 /// at the start and carried across the episodes of the variant (SPEC §4).
 pub fn evaluate(actor: &mut impl Actor, spec: &EnvSpec, episodes: usize, base_seed: u64) -> VariantResult {
     // Evaluation seeds never have the training seeds' top bit (see `episode_seed`).
-    let seeds = (0..episodes).map(|j| base_seed.wrapping_add(spec.size as u64 + j as u64) & !crate::env::TRAINING_SEED_BIT);
+    let seeds =
+        (0..episodes).map(|j| base_seed.wrapping_add(spec.size as u64 + j as u64) & !crate::env::TRAINING_SEED_BIT);
     evaluate_seeds(actor, spec, seeds)
 }
 

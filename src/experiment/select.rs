@@ -160,7 +160,10 @@ mod tests {
     /// A Reptile run on Stacking 1–2 whose actor is the reference program, 8 meta-iterations,
     /// selection every 2 from the second half (iterations 4..8).
     fn setup() -> (Reptile, Vec<EnvSpec>, Selection) {
-        let variants = vec![EnvSpec::parse("stacking:1").unwrap(), EnvSpec::parse("stacking:2").unwrap()];
+        let variants = vec![
+            EnvSpec::parse("stacking:1").unwrap(),
+            EnvSpec::parse("stacking:2").unwrap(),
+        ];
         let rcfg = ReptileConfig {
             meta_iterations: 8,
             select_every: 2,
@@ -189,7 +192,11 @@ mod tests {
         }
         // Due: 5 and 7 (every 2 from 4), and 7 as the last.
         assert!(scored[..5].iter().all(Option::is_none), "{scored:?}");
-        assert_eq!(scored[5], Some(1.0), "the reference is optimal on every training layout");
+        assert_eq!(
+            scored[5],
+            Some(1.0),
+            "the reference is optimal on every training layout"
+        );
         assert!(scored[6].is_none());
         assert!(scored[7].unwrap() < 0.5, "{scored:?}");
         assert_eq!(sel.best_index(), Some(5));
@@ -204,7 +211,10 @@ mod tests {
         // Equally optimal, different parameters: the reference's weights doubled.
         let doubled: Vec<f32> = good.iter().map(|w| 2.0 * w).collect();
         for it in 0..8 {
-            reptile.actor.params_mut().set_flat(if it == 7 { &doubled } else { &good });
+            reptile
+                .actor
+                .params_mut()
+                .set_flat(if it == 7 { &doubled } else { &good });
             sel.consider(it, &reptile, &variants);
         }
         assert_eq!(sel.history, vec![(5, 1.0), (7, 1.0)]);

@@ -602,8 +602,12 @@ fn train_reptile(
         if r.episodes > 0 {
             last_return = r.mean_return;
         }
-        let scored = selection.as_mut().and_then(|s| s.consider(it.index, &reptile, &variants));
-        let scored = scored.map_or(String::new(), |s| format!(", θ's score on the training variants {s:.3}"));
+        let scored = selection
+            .as_mut()
+            .and_then(|s| s.consider(it.index, &reptile, &variants));
+        let scored = scored.map_or(String::new(), |s| {
+            format!(", θ's score on the training variants {s:.3}")
+        });
         bar.set_message(format!(
             "meta-it {} on {}: return {:.1}{scored}",
             it.index, it.variant, r.mean_return
@@ -617,7 +621,10 @@ fn train_reptile(
         sel.apply(&mut reptile);
         sel.write_csv(out)?;
         if let Some(i) = sel.best_index() {
-            say(bar, format!("kept θ of meta-iteration {i}, the best on the training variants (selection.csv)"));
+            say(
+                bar,
+                format!("kept θ of meta-iteration {i}, the best on the training variants (selection.csv)"),
+            );
         }
     }
     let mut meta = CheckpointMeta::new(
