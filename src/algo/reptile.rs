@@ -64,6 +64,20 @@ pub struct ReptileConfig {
     /// Greedy episodes per training variant for each score of `select_every`.
     #[arg(long, default_value_t = 10)]
     pub select_episodes: usize,
+    /// How `select_every` scores a variant: `steps`, success × optimum / mean steps (the
+    /// evaluation's steps over the optimum, a failed episode counted at the step limit), or
+    /// `episodes`, the mean over episodes of optimum / steps for a success and 0 for a failure
+    /// (one failure costs 1/episodes, not most of the score).
+    #[arg(long, value_enum, default_value = "steps")]
+    pub select_score: SelectScore,
+}
+
+/// [`ReptileConfig::select_score`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum SelectScore {
+    Steps,
+    Episodes,
 }
 
 crate::clap_defaults!(ReptileConfig);

@@ -34,11 +34,25 @@ pub fn evaluate(actor: &mut impl Actor, spec: &EnvSpec, episodes: usize, base_se
     // Evaluation seeds never have the training seeds' top bit (see `episode_seed`).
     let seeds =
         (0..episodes).map(|j| base_seed.wrapping_add(spec.size as u64 + j as u64) & !crate::env::TRAINING_SEED_BIT);
-    evaluate_seeds(actor, spec, seeds)
+    evaluate_seeds(actor, spec, seeds, |_| {})
 }
 
-/// [`evaluate`] on episodes with the given seeds, in order.
-pub fn evaluate_seeds(actor: &mut impl Actor, spec: &EnvSpec, seeds: impl IntoIterator<Item = u64>) -> VariantResult {
+/// One greedy episode of [`evaluate_seeds`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Episode {
+    pub steps: u64,
+    pub success: bool,
+    /// The optimum of its layout; none for CartPole.
+    pub optimum: Option<f64>,
+}
+
+/// [`evaluate`] on episodes with the given seeds, in order, each also handed to `on_episode`.
+pub fn evaluate_seeds(
+    actor: &mut impl Actor,
+    spec: &EnvSpec,
+    seeds: impl IntoIterator<Item = u64>,
+    mut on_episode: impl FnMut(Episode),
+) -> VariantResult {
     let mut env = spec.make();
     let mut obs = vec![0.0; env.obs_dim()];
     let mut probs = vec![0.0; env.n_actions()];
@@ -48,7 +62,9 @@ pub fn evaluate_seeds(actor: &mut impl Actor, spec: &EnvSpec, seeds: impl IntoIt
     for seed in seeds {
         episodes += 1;
         env.reset(seed, &mut obs);
-        optimum += env.optimal_steps().map_or(0.0, f64::from);
+        let this_optimum = env.optimal_steps().map(f64::from);
+        optimum += this_optimum.unwrap_or(0.0);
+        let start = steps;
         loop {
             actor.probs(&obs, &mut probs);
             let s = env.step(argmax(&probs), &mut obs);
@@ -61,6 +77,11 @@ pub fn evaluate_seeds(actor: &mut impl Actor, spec: &EnvSpec, seeds: impl IntoIt
                     s.terminated
                 };
                 successes += usize::from(success);
+                on_episode(Episode {
+                    steps: steps - start,
+                    success,
+                    optimum: this_optimum,
+                });
                 break;
             }
         }

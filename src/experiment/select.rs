@@ -10,14 +10,15 @@ use std::path::Path;
 use anyhow::Result;
 use serde::{Deserialize, Serialize};
 
-use super::eval::{VariantResult, evaluate_seeds};
-use crate::algo::{Arrays, Reptile, ReptileConfig, set_theta, theta};
+use super::eval::{Episode, VariantResult, evaluate_seeds};
+use crate::algo::{Arrays, Reptile, ReptileConfig, SelectScore, set_theta, theta};
 use crate::env::{EnvSpec, episode_seed};
 
 /// Keeps the best-scoring θ seen so far.
 pub struct Selection {
     every: usize,
     episodes: usize,
+    score: SelectScore,
     /// The first meta-iteration scored (the second half's first).
     from: usize,
     last: usize,
@@ -34,10 +35,20 @@ pub struct SelectionState {
     pub history: Vec<(usize, f64)>,
 }
 
-/// A training variant's score: success × optimum / steps, 1 when every episode was optimal.
+/// A training variant's score ([`SelectScore::Steps`]): success × optimum / mean steps, 1 when
+/// every episode was optimal.
 pub fn score(r: &VariantResult) -> f64 {
     let ratio = r.optimal_steps.map_or(1.0, |o| (o / r.mean_steps.max(1e-9)).min(1.0));
     r.success_rate * ratio
+}
+
+/// One episode's share of [`SelectScore::Episodes`]: optimum / steps if it succeeded, else 0.
+pub fn episode_score(e: &Episode) -> f64 {
+    match (e.success, e.optimum) {
+        (false, _) => 0.0,
+        (true, None) => 1.0,
+        (true, Some(o)) => (o / (e.steps.max(1) as f64)).min(1.0),
+    }
 }
 
 impl Selection {
@@ -46,6 +57,7 @@ impl Selection {
         (rcfg.select_every > 0).then(|| Self {
             every: rcfg.select_every,
             episodes: rcfg.select_episodes,
+            score: rcfg.select_score,
             from: rcfg.meta_iterations.div_ceil(2),
             last: rcfg.meta_iterations - 1,
             seed: seed ^ 0x5E1E_C7ED,
@@ -66,7 +78,12 @@ impl Selection {
             .enumerate()
             .map(|(v, spec)| {
                 let seeds = (0..self.episodes as u64).map(|j| episode_seed(self.seed, v, j));
-                score(&evaluate_seeds(&mut actor, spec, seeds))
+                let mut per_episode = 0.0;
+                let r = evaluate_seeds(&mut actor, spec, seeds, |e| per_episode += episode_score(&e));
+                match self.score {
+                    SelectScore::Steps => score(&r),
+                    SelectScore::Episodes => per_episode / self.episodes as f64,
+                }
             })
             .sum();
         let s = total / variants.len() as f64;
@@ -149,6 +166,22 @@ mod tests {
     }
 
     #[test]
+    fn an_episode_scores_its_optimum_over_its_steps_if_it_succeeded() {
+        let e = |steps, success, optimum| {
+            episode_score(&Episode {
+                steps,
+                success,
+                optimum,
+            })
+        };
+        assert_eq!(e(7, true, Some(7.0)), 1.0);
+        assert_eq!(e(14, true, Some(7.0)), 0.5);
+        assert_eq!(e(500, false, Some(7.0)), 0.0);
+        assert_eq!(e(7, false, Some(7.0)), 0.0, "a failure scores 0 however short");
+        assert_eq!(e(500, true, None), 1.0);
+    }
+
+    #[test]
     fn a_score_is_success_times_optimum_over_steps() {
         assert_eq!(score(&result(1.0, 7.0, Some(7.0))), 1.0);
         assert_eq!(score(&result(0.5, 14.0, Some(7.0))), 0.25);
@@ -160,6 +193,10 @@ mod tests {
     /// A Reptile run on Stacking 1–2 whose actor is the reference program, 8 meta-iterations,
     /// selection every 2 from the second half (iterations 4..8).
     fn setup() -> (Reptile, Vec<EnvSpec>, Selection) {
+        setup_scored(SelectScore::Steps)
+    }
+
+    fn setup_scored(score: SelectScore) -> (Reptile, Vec<EnvSpec>, Selection) {
         let variants = vec![
             EnvSpec::parse("stacking:1").unwrap(),
             EnvSpec::parse("stacking:2").unwrap(),
@@ -168,6 +205,7 @@ mod tests {
             meta_iterations: 8,
             select_every: 2,
             select_episodes: 4,
+            select_score: score,
             ..ReptileConfig::default()
         };
         let ppo = PpoConfig::default();
@@ -180,7 +218,13 @@ mod tests {
 
     #[test]
     fn selection_scores_the_second_half_and_keeps_the_best_theta() {
-        let (mut reptile, variants, mut sel) = setup();
+        for score in [SelectScore::Steps, SelectScore::Episodes] {
+            keeps_the_best_theta(score);
+        }
+    }
+
+    fn keeps_the_best_theta(score: SelectScore) {
+        let (mut reptile, variants, mut sel) = setup_scored(score);
         let good = reptile.actor.params().to_flat();
         // A broken program: every leaf weight and bias negated.
         let bad: Vec<f32> = good.iter().map(|w| -w).collect();
