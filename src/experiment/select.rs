@@ -68,7 +68,7 @@ impl Selection {
 
     /// Score θ after meta-iteration `it` if it is one to score; returns the score.
     pub fn consider(&mut self, it: usize, reptile: &Reptile, variants: &[EnvSpec]) -> Option<f64> {
-        let due = it >= self.from && ((it - self.from + 1) % self.every == 0 || it == self.last);
+        let due = it >= self.from && ((it - self.from + 1).is_multiple_of(self.every) || it == self.last);
         if !due {
             return None;
         }
