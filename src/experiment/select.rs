@@ -95,9 +95,9 @@ impl Selection {
         Some(s)
     }
 
+    /// The kept θ's score: the highest so far.
     fn best_score(&self) -> Option<f64> {
-        let best = self.best_index()?;
-        self.history.iter().find(|(i, _)| *i == best).map(|&(_, s)| s)
+        self.history.iter().map(|&(_, s)| s).reduce(f64::max)
     }
 
     /// The meta-iteration whose θ is kept (the latest of the highest score).
