@@ -249,6 +249,35 @@ mod tests {
     }
 
     #[test]
+    fn a_worse_theta_after_the_best_does_not_replace_it() {
+        // Scored at every iteration from 4: broken, reference, broken, broken. The third and
+        // fourth tie the first and score below the kept one, so the kept θ stays the reference.
+        let (mut reptile, variants, _) = setup();
+        let rcfg = ReptileConfig {
+            meta_iterations: 8,
+            select_every: 1,
+            select_episodes: 4,
+            ..ReptileConfig::default()
+        };
+        let mut sel = Selection::new(&rcfg, 7).unwrap();
+        let good = reptile.actor.params().to_flat();
+        let bad: Vec<f32> = good.iter().map(|w| -w).collect();
+        for it in 0..8 {
+            reptile.actor.params_mut().set_flat(if it == 5 { &good } else { &bad });
+            sel.consider(it, &reptile, &variants);
+        }
+        let scores: Vec<f64> = sel.history.iter().map(|&(_, s)| s).collect();
+        assert_eq!(scores.len(), 4, "{:?}", sel.history);
+        assert!(
+            scores[1] == 1.0 && scores[0] < 0.5 && scores[2] == scores[0],
+            "{scores:?}"
+        );
+        assert_eq!(sel.best_index(), Some(5));
+        sel.apply(&mut reptile);
+        assert_eq!(reptile.actor.params().to_flat(), good);
+    }
+
+    #[test]
     fn the_latest_of_equal_scores_is_kept_and_the_state_round_trips() {
         let (mut reptile, variants, mut sel) = setup();
         let good = reptile.actor.params().to_flat();
