@@ -10,14 +10,14 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
 use metaprl::algo::{Ppo, PpoConfig};
-use metaprl::env::EnvSpec;
+use metaprl::env::{EnvSpec, make_training_env, parse_variants};
 use metaprl::experiment::eval::{VariantResult, evaluate};
 use metaprl::policy::agent::{AnyActor, PolicySpec, build};
 
-/// Train PPO with `cfg` on `env` for `steps` steps from `seed`, through the library API.
+/// Train PPO with `cfg` on `env` (one variant, or the mixture of several) for `steps` steps from
+/// `seed`, through the library API.
 fn train(env: &str, steps: u64, seed: u64, cfg: &PpoConfig) -> AnyActor {
-    let spec = EnvSpec::parse(env).unwrap();
-    let env = spec.make();
+    let env = make_training_env(&parse_variants(env).unwrap()).unwrap();
     let (actor, critic) = build(
         &PolicySpec::Mlp {
             hidden: cfg.hidden.clone(),
@@ -148,4 +148,22 @@ fn stacking_2_solved_optimally() {
 #[test]
 fn hiking_2_solved_optimally() {
     assert_solved("hiking:2:fixed", 80_000, &[0, 1, 2], &PpoConfig::default());
+}
+
+/// One policy on the mixture of Stacking 1–3 (`route-nested`, one start state each; optima 2, 4
+/// and 6 steps), each episode playing the variant its seed draws: it must tell the variants
+/// apart and solve each. Measured, seeds 0-5: 0 of 6 solve all three at 30k steps, 6 of 6 at 50k
+/// and at 80k; the test uses 80k for a margin.
+#[test]
+fn one_policy_solves_each_variant_of_a_mixture_optimally() {
+    let cfg = PpoConfig::default();
+    let results = per_seed(&[0, 1, 2], |seed| {
+        let mut actor = train("stacking:1-3:route-nested", 80_000, seed, &cfg);
+        let specs = parse_variants("stacking:1-3:route-nested").unwrap();
+        specs.iter().map(|s| evaluate(&mut actor, s, 10, 0)).collect::<Vec<_>>()
+    });
+    for (seed, per_variant) in results.iter().enumerate() {
+        let steps: Vec<f64> = per_variant.iter().map(|r| r.mean_steps).collect();
+        assert_eq!(steps, [2.0, 4.0, 6.0], "seed {seed}: {per_variant:?}");
+    }
 }

@@ -13,6 +13,7 @@ mod cartpole;
 mod clock;
 mod hanoi;
 mod hiking;
+mod mixture;
 mod spec;
 mod stacking;
 mod vec_env;
@@ -21,7 +22,8 @@ pub use cartpole::{CartPole, CartPoleState};
 pub use clock::{EpisodeClock, Reward};
 pub use hanoi::Hanoi;
 pub use hiking::{Hiking, HikingMap, TRAIL, TRAIL_SLOTS};
-pub use spec::{EnvSpec, Family, Goal, Layout, SpecError, parse_variants};
+pub use mixture::Mixture;
+pub use spec::{EnvSpec, Family, Goal, Layout, SpecError, make_training_env, parse_variants};
 pub use stacking::{ROUTE, Stacking};
 pub use vec_env::{TRAINING_SEED_BIT, VecEnv, VecEnvState, episode_seed};
 
@@ -97,6 +99,8 @@ pub enum AnyEnv {
     Stacking(Stacking),
     Hiking(Hiking),
     CartPole(CartPole),
+    /// Several variants of one family, one per episode (multi-task training).
+    Mixture(Mixture),
 }
 
 macro_rules! dispatch {
@@ -106,6 +110,7 @@ macro_rules! dispatch {
             AnyEnv::Stacking($e) => $body,
             AnyEnv::Hiking($e) => $body,
             AnyEnv::CartPole($e) => $body,
+            AnyEnv::Mixture($e) => $body,
         }
     };
 }

@@ -3,7 +3,7 @@
 
 use std::fmt;
 
-use super::{AnyEnv, CartPole, Hanoi, Hiking, Stacking};
+use super::{AnyEnv, CartPole, Hanoi, Hiking, Mixture, Stacking};
 
 /// The four environment families.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -287,6 +287,15 @@ impl fmt::Display for EnvSpec {
             (family, None) => write!(f, "{}:{}", family.name(), self.size),
             (family, Some(opt)) => write!(f, "{}:{}:{opt}", family.name(), self.size),
         }
+    }
+}
+
+/// The environment that trains on `specs`: the one variant's, or the [`Mixture`] of several (one
+/// family's, as [`parse_variants`] returns them), each episode playing one.
+pub fn make_training_env(specs: &[EnvSpec]) -> Result<AnyEnv, String> {
+    match specs {
+        [one] => Ok(one.make()),
+        _ => Mixture::new(specs.iter().map(EnvSpec::make).collect()).map(AnyEnv::Mixture),
     }
 }
 

@@ -67,11 +67,6 @@ impl Method {
     pub fn is_program(self) -> bool {
         matches!(self, Method::Prl | Method::ReptilePrl | Method::ReptilePrlGru)
     }
-
-    /// Whether the method trains on several variants at once.
-    pub fn multi_variant(self) -> bool {
-        self.is_reptile() || self == Method::Imitate
-    }
 }
 
 /// What every run names: method, environment, budget, seed.
@@ -80,7 +75,9 @@ pub struct RunArgs {
     /// Training method.
     #[arg(long, value_enum, default_value = "ppo")]
     pub method: Method,
-    /// Variant to train on, e.g. hanoi:3, stacking:2, cartpole.
+    /// Variant to train on, e.g. hanoi:3, stacking:2, cartpole. Several (stacking:1-4) are
+    /// Reptile's tasks and imitation's data; ppo and prl train one policy on their mixture, each
+    /// episode playing the variant its seed draws (multi-task training).
     #[arg(long)]
     #[serde(skip_serializing_if = "Option::is_none")]
     pub env: Option<String>,
@@ -396,17 +393,9 @@ impl TrainConfig {
         if self.seed > MAX_U64_SETTING {
             return Err(format!("seed must be at most {MAX_U64_SETTING}"));
         }
-        let variants = crate::env::parse_variants(&self.env).map_err(|e| e.to_string())?;
+        crate::env::parse_variants(&self.env).map_err(|e| e.to_string())?;
         if self.init.is_some() && self.method == Method::Imitate {
             return Err("init starts a PPO or Reptile run from a checkpoint; imitate fits a fresh policy".into());
-        }
-        if !self.method.multi_variant() && variants.len() != 1 {
-            return Err(format!(
-                "{} trains on one variant; '{}' names {} (use a reptile method for several)",
-                self.method.name(),
-                self.env,
-                variants.len()
-            ));
         }
         if self.method.is_reptile() {
             // Each meta-iteration's inner run collects whole buffers: fewer steps than one

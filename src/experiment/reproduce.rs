@@ -25,7 +25,7 @@ use super::interrupt::interrupted;
 use super::train::{Found, find_run, resume, train};
 use super::{checkpoint, user_error};
 use crate::algo::{ImitateConfig, ImitatePolicy, PpoConfig, ReptileConfig, adapt};
-use crate::env::{EnvSpec, Family};
+use crate::env::{EnvSpec, Family, parse_variants};
 use crate::policy::program::{CellKind, ProgramConfig};
 
 /// Budgets of a reproduction.
@@ -164,7 +164,18 @@ fn label(cfg: &TrainConfig, family: Family, size: usize) -> String {
             let f = family.name();
             let cap = f[..1].to_uppercase() + &f[1..];
             let prefix = if method == Method::Ppo { "PPO" } else { "PRL" };
-            format!("{prefix}-{cap}{size}")
+            // Trained on the mixture of several variants (a setting of `env`): e.g. PRL-Stacking1–4.
+            let sizes: Vec<usize> = parse_variants(&cfg.env)
+                .map(|v| v.iter().map(|s| s.size).collect())
+                .unwrap_or_default();
+            match sizes.as_slice() {
+                [lo, .., hi] if sizes.windows(2).all(|w| w[1] == w[0] + 1) => format!("{prefix}-{cap}{lo}–{hi}"),
+                [_, _, ..] => format!(
+                    "{prefix}-{cap}{}",
+                    sizes.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(",")
+                ),
+                _ => format!("{prefix}-{cap}{size}"),
+            }
         }
         Method::ReptilePpo => "ReptilePPO".into(),
         Method::ReptilePrl => "ReptilePRL".into(),
@@ -373,7 +384,6 @@ pub fn plan(spec: &PlanSpec) -> Result<Vec<RunPlan>> {
                     }
                 }
                 for (method, env, steps, size) in runs {
-                    let base_id = format!("{}-{}-s{seed}", env.replace(':', "").replace("-", "to"), method.name());
                     let base = base_config(method, env, steps, seed, &b);
                     let mut table = base.clone();
                     for o in &overrides {
@@ -383,8 +393,23 @@ pub fn plan(spec: &PlanSpec) -> Result<Vec<RunPlan>> {
                         .clone()
                         .try_into()
                         .map_err(|e| user_error(format!("setting {setting:?}: {e}")))?;
+                    // Named by the variants it trains on, so a setting of `env` (`prl.env=stacking:1-4`:
+                    // one policy on the mixture of the training variants) makes one run, not one per size.
+                    let base_id = format!(
+                        "{}-{}-s{seed}",
+                        cfg.env.replace(':', "").replace("-", "to"),
+                        method.name()
+                    );
                     cfg.validate()
                         .map_err(|e| user_error(format!("setting {setting:?} for {base_id}: {e}")))?;
+                    if super::config::family_of(&cfg.env) != Some(family) {
+                        return Err(user_error(format!(
+                            "setting {setting:?}: env '{}' is not a {} variant (a setting of env applies to every \
+                             family: give --envs only its family)",
+                            cfg.env,
+                            family.name()
+                        )));
+                    }
                     let id = if table == base {
                         base_id
                     } else {
@@ -392,7 +417,9 @@ pub fn plan(spec: &PlanSpec) -> Result<Vec<RunPlan>> {
                     };
                     // A run no override changed, or that another setting also makes, is shared.
                     match out.iter_mut().find(|p| p.id == id) {
-                        Some(p) => p.settings.push(si),
+                        // (Once per setting: a setting of env folds a method's per-variant runs into one.)
+                        Some(p) if !p.settings.contains(&si) => p.settings.push(si),
+                        Some(_) => {}
                         None => out.push(RunPlan {
                             id,
                             label: label(&cfg, family, size),
@@ -802,6 +829,31 @@ mod tests {
         ids.sort();
         ids.dedup();
         assert_eq!(ids.len(), p.len());
+    }
+
+    #[test]
+    fn a_setting_of_env_trains_one_policy_on_the_mixture_of_the_variants() {
+        let mut s = spec(&["stacking"], &["ppo.env=stacking:1-4", "prl.env=stacking:2-3"]);
+        s.methods = vec![Method::Ppo, Method::Prl];
+        let p = plan(&s).unwrap();
+        // One joint run per method and seed instead of one per variant.
+        let runs: Vec<(&str, &str, &str)> = p
+            .iter()
+            .filter(|r| r.cfg.seed == 0)
+            .map(|r| (r.id.split("-x").next().unwrap(), r.label.as_str(), r.cfg.env.as_str()))
+            .collect();
+        assert_eq!(
+            runs,
+            [
+                ("stacking1to4-ppo-s0", "PPO-Stacking1–4", "stacking:1-4"),
+                ("stacking2to3-prl-s0", "PRL-Stacking2–3", "stacking:2-3"),
+            ]
+        );
+        assert_eq!(p.len(), 4);
+        assert!(p.iter().all(|r| r.settings == [0]), "each run once in its one setting");
+        // A setting of env applies to every family: one of another family is refused.
+        let err = plan(&spec(&["stacking", "hiking"], &["ppo.env=stacking:1-4"])).unwrap_err();
+        assert!(err.to_string().contains("not a hiking variant"), "{err}");
     }
 
     #[test]

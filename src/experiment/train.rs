@@ -25,7 +25,7 @@ use crate::algo::{
     Arrays, Demonstrations, Fitter, ImitatePolicy, Ppo, PpoState, Reptile, ReptileState, RolloutStats, SeenFeatures,
     UpdateStats, bilevel_update, searching,
 };
-use crate::env::{EnvSpec, parse_variants};
+use crate::env::{EnvSpec, make_training_env, parse_variants};
 use crate::policy::Actor;
 use crate::policy::Mlp;
 use crate::policy::agent::{AnyActor, PolicySpec, build, fresh};
@@ -374,8 +374,11 @@ fn train_single(
     bar: &ProgressBar,
     saved: Option<(RunState, Arrays)>,
 ) -> Result<TrainSummary> {
-    let spec = EnvSpec::parse(&cfg.env).map_err(|e| user_error(e.to_string()))?;
-    let env = spec.make();
+    // Several variants train one policy on their mixture (multi-task); `spec`, the first, names
+    // the family's observation and actions for the policy and its checkpoint.
+    let specs = parse_variants(&cfg.env).map_err(|e| user_error(e.to_string()))?;
+    let spec = specs[0];
+    let env = make_training_env(&specs).map_err(user_error)?;
     let (actor, critic) = initial_policy(cfg, &spec)?;
     // Programmatic policies search (bilevel) for this many steps, then extract d* and fine-tune.
     let search_until = if cfg.method.is_program() {
