@@ -78,12 +78,17 @@ impl Env for Mixture {
     fn elapsed_steps(&self) -> u32 {
         self.env().elapsed_steps()
     }
-    #[inline]
+    // Never inlined: the mixture's environments are `AnyEnv`s, so inlining this into
+    // `AnyEnv`'s dispatch makes that dispatch recursive. Measured (`bench envs`, Stacking-8 and
+    // Hiking-8, one pinned core, against the build without `Mixture`): inlined, one environment
+    // steps at 0.73–0.77× the speed; like this at 0.87–0.91×, and the vectorised stepper that
+    // training uses at 0.95–1.00× (an environment step is about 2 % of a training step).
+    #[inline(never)]
     fn reset(&mut self, seed: u64, obs: &mut [f32]) {
         self.active = self.pick(seed);
         self.envs[self.active].reset(seed, obs)
     }
-    #[inline]
+    #[inline(never)]
     fn step(&mut self, action: usize, obs: &mut [f32]) -> Step {
         self.envs[self.active].step(action, obs)
     }
