@@ -141,6 +141,26 @@ fn prl_killed_during_its_search_resumes_byte_identically() {
 }
 
 #[test]
+fn prl_on_a_mixture_of_variants_killed_resumes_byte_identically() {
+    // Each slot's episode is rebuilt from its seed, which also picks its variant.
+    interrupted_run_resumes_identically(
+        &[
+            "train",
+            "--method",
+            "prl",
+            "--env",
+            "stacking:1-4",
+            "--steps",
+            "61440",
+            "--checkpoint-every",
+            "2",
+        ],
+        "-KILL",
+        None,
+    );
+}
+
+#[test]
 fn gru_method_terminated_resumes_byte_identically() {
     interrupted_run_resumes_identically(
         &[
