@@ -518,8 +518,12 @@ mod tests {
             ),
             (2e-3, 1e-4, CellKind::Linear, 2048)
         );
-        let e = resolve_with(&["--env", "hanoi:1-4"], None).unwrap_err().to_string();
-        assert!(e.contains("names 4"), "{e}");
+        // PPO on several variants trains one policy on their mixture (`env::Mixture`).
+        let cfg = resolve_with(&["--env", "hanoi:1-4"], None).unwrap();
+        assert_eq!(
+            (cfg.method, cfg.env.as_str(), cfg.ppo.actor_lr),
+            (Method::Ppo, "hanoi:1-4", 3e-4)
+        );
     }
 
     #[test]
