@@ -164,16 +164,10 @@ fn label(cfg: &TrainConfig, family: Family, size: usize) -> String {
             let f = family.name();
             let cap = f[..1].to_uppercase() + &f[1..];
             let prefix = if method == Method::Ppo { "PPO" } else { "PRL" };
-            // Trained on the mixture of several variants (a setting of `env`): e.g. PRL-Stacking1–4.
-            let sizes: Vec<usize> = parse_variants(&cfg.env)
-                .map(|v| v.iter().map(|s| s.size).collect())
-                .unwrap_or_default();
-            match sizes.as_slice() {
-                [lo, .., hi] if sizes.windows(2).all(|w| w[1] == w[0] + 1) => format!("{prefix}-{cap}{lo}–{hi}"),
-                [_, _, ..] => format!(
-                    "{prefix}-{cap}{}",
-                    sizes.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(",")
-                ),
+            // Trained on the mixture of several variants (a setting of `env`, one range since
+            // `--set` splits its values at commas): e.g. PRL-Stacking1–4.
+            match parse_variants(&cfg.env).unwrap_or_default().as_slice() {
+                [lo, .., hi] => format!("{prefix}-{cap}{}–{}", lo.size, hi.size),
                 _ => format!("{prefix}-{cap}{size}"),
             }
         }
