@@ -16,7 +16,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::{Arrays, Ppo, PpoConfig, RolloutStats, SeenFeatures, bilevel_update, searching};
-use crate::env::{EnvSpec, episode_seed};
+use crate::env::{AnyEnv, EnvSpec, episode_seed, make_training_env};
 use crate::nn::{Adam, AdamConfig};
 use crate::policy::agent::{AnyActor, PolicySpec, build};
 use crate::policy::{Actor, Mlp};
@@ -52,6 +52,13 @@ pub struct ReptileConfig {
     /// curriculum) before drawing them uniformly *(authors' code: 0.7)*.
     #[arg(long, default_value_t = 0.7)]
     pub curriculum_fraction: f64,
+    /// What each inner run trains on: `one` training variant, as the curriculum picks it (SPEC
+    /// §3.2), or the `mixture` of all of them, each episode a variant drawn from its seed (not
+    /// in the paper; the curriculum is then unused). The mixture makes every inner run the
+    /// multi-task training that generalises on Stacking and Hiking (`results/study/joint/`) and
+    /// keeps Reptile's outer step on top.
+    #[arg(long, value_enum, default_value = "one")]
+    pub inner_task: InnerTask,
     /// Model selection on the training variants (not in the paper): from the second half of the
     /// meta-iterations on (after the search, for a program), every this many meta-iterations and
     /// after the last, θ plays `select_episodes` greedy episodes of each training variant on
@@ -70,6 +77,14 @@ pub struct ReptileConfig {
     /// (one failure costs 1/episodes, not most of the score).
     #[arg(long, value_enum, default_value = "steps")]
     pub select_score: SelectScore,
+}
+
+/// [`ReptileConfig::inner_task`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum InnerTask {
+    One,
+    Mixture,
 }
 
 /// [`ReptileConfig::select_score`].
@@ -135,6 +150,19 @@ pub fn variant_for(it: usize, total: usize, variants: usize, curriculum: f64, rn
     }
 }
 
+/// `family:a-b` for consecutive sizes of one layout, else the variants joined by `+`.
+fn mixture_label(variants: &[EnvSpec]) -> String {
+    let (first, last) = (variants[0], variants[variants.len() - 1]);
+    let consecutive = variants
+        .windows(2)
+        .all(|w| w[1].family == w[0].family && w[1].size == w[0].size + 1 && w[1].option() == w[0].option());
+    if !consecutive || variants.len() == 1 {
+        return variants.iter().map(ToString::to_string).collect::<Vec<_>>().join("+");
+    }
+    let option = first.option().map_or(String::new(), |o| format!(":{o}"));
+    format!("{}:{}-{}{option}", first.family.name(), first.size, last.size)
+}
+
 /// θ: the actor's parameters followed by the critic's.
 pub fn theta(actor: &AnyActor, critic: &Mlp) -> Vec<f32> {
     let mut t = actor.params().to_flat();
@@ -190,13 +218,13 @@ pub struct Adapted {
 pub fn adapt(
     actor: &AnyActor,
     critic: &Mlp,
-    env: &EnvSpec,
+    env: AnyEnv,
     ppo: &PpoConfig,
     seed: u64,
     steps: u64,
     mut on_update: impl FnMut(&RolloutStats, u64),
 ) -> Result<Adapted> {
-    let mut learner = Ppo::new(actor.clone(), critic.clone(), env.make(), ppo.clone(), seed, steps)?;
+    let mut learner = Ppo::new(actor.clone(), critic.clone(), env, ppo.clone(), seed, steps)?;
     while learner.steps_done() < steps {
         let r = learner.collect();
         bilevel_update(&mut learner)?;
@@ -214,7 +242,8 @@ pub fn adapt(
 #[derive(Clone, Debug)]
 pub struct Iteration {
     pub index: usize,
-    pub variant: EnvSpec,
+    /// What the inner run trained on: one variant (`stacking:3`) or the mixture (`stacking:1-4`).
+    pub variant: String,
     /// Environment steps of all meta-iterations so far.
     pub steps: u64,
     pub meta_lr: f64,
@@ -332,12 +361,23 @@ impl Reptile {
             self.theta = theta(&self.actor, &self.critic);
             self.meta = MetaOptimizer::new(self.theta.len(), self.rcfg.outer, conditions(&self.actor, &self.rcfg));
         }
-        let v = variant_for(it, n, self.variants.len(), self.rcfg.curriculum_fraction, &mut self.rng);
+        let (env, task, v) = match self.rcfg.inner_task {
+            InnerTask::One => {
+                let v = variant_for(it, n, self.variants.len(), self.rcfg.curriculum_fraction, &mut self.rng);
+                (self.variants[v].make(), self.variants[v].to_string(), v)
+            }
+            // One index past the variants' own, so its episode seeds are its own.
+            InnerTask::Mixture => (
+                make_training_env(&self.variants).map_err(anyhow::Error::msg)?,
+                mixture_label(&self.variants),
+                self.variants.len(),
+            ),
+        };
         let mut last = RolloutStats::default();
         let fast = adapt(
             &self.actor,
             &self.critic,
-            &self.variants[v],
+            env,
             &self.ppo,
             episode_seed(self.seed, v, it as u64),
             self.inner,
@@ -356,7 +396,7 @@ impl Reptile {
         self.next += 1;
         Ok(Iteration {
             index: it,
-            variant: self.variants[v],
+            variant: task,
             steps: self.done_steps,
             meta_lr: lr,
             last_rollout: last,
@@ -645,6 +685,49 @@ mod tests {
         assert_eq!(names(CellKind::Gru), ["cond.read.a", "cond.read.b"]);
         let (mlp, _) = build(&PolicySpec::Mlp { hidden: vec![64, 64] }, &env.make(), &[64, 64], 0).unwrap();
         assert!(condition_readouts(&mlp).is_empty());
+    }
+
+    #[test]
+    fn a_mixture_inner_task_trains_on_every_variant_at_once() {
+        let variants = crate::env::parse_variants("stacking:1-3:route-nested").unwrap();
+        let ppo = PpoConfig {
+            buffer_size: 64,
+            chunks: 2,
+            chunks_per_minibatch: 1,
+            epochs: 1,
+            ..PpoConfig::default()
+        };
+        // SGD with ε = 1 at the first meta-iteration: θ becomes the inner run's weights.
+        let rcfg = ReptileConfig {
+            meta_iterations: 2,
+            meta_lr: 1.0,
+            outer: Outer::Sgd,
+            inner_task: InnerTask::Mixture,
+            ..ReptileConfig::default()
+        };
+        let (actor, critic) = build(&PolicySpec::Mlp { hidden: vec![8] }, &variants[0].make(), &[8], 5).unwrap();
+        // Inner runs of 1,024 steps: more than two episodes at the 500-step limit.
+        let inner = 1024;
+        let mut r = Reptile::new(actor.clone(), critic.clone(), &variants, 2 * inner, 5, &ppo, &rcfg).unwrap();
+        let it = r.step(|_, _| {}).unwrap();
+        assert_eq!(it.variant, "stacking:1-3:route-nested");
+        let run = |env| {
+            let fast = adapt(&actor, &critic, env, &ppo, episode_seed(5, 3, 0), inner, |_, _| {}).unwrap();
+            theta(&fast.actor, &fast.critic)
+        };
+        // θ − 1·(θ − θ_fast) rounds twice in f32: equal to θ_fast within an ulp or so.
+        let near = |a: &[f32], b: &[f32]| a.iter().zip(b).all(|(x, y)| (x - y).abs() <= 1e-6 * y.abs().max(1.0));
+        assert!(near(&r.theta, &run(make_training_env(&variants).unwrap())));
+        // The same inner run on any one variant alone ends elsewhere.
+        for v in &variants {
+            assert!(!near(&r.theta, &run(v.make())), "the mixture is not {v} alone");
+        }
+        assert_eq!(mixture_label(&variants[..1]), "stacking:1:route-nested");
+        let scattered = [variants[0], variants[2]];
+        assert_eq!(
+            mixture_label(&scattered),
+            "stacking:1:route-nested+stacking:3:route-nested"
+        );
     }
 
     #[test]

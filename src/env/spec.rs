@@ -269,7 +269,7 @@ impl EnvSpec {
     }
 
     /// The name of the third part of the spec ("route", "b", …), `None` where it is the default.
-    fn option(&self) -> Option<&'static str> {
+    pub fn option(&self) -> Option<&'static str> {
         match self.family {
             Family::CartPole => None,
             Family::Hanoi => (self.goal == Goal::B).then_some("b"),

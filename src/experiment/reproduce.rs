@@ -514,7 +514,7 @@ fn run_one(p: &RunPlan, dir: &Path, few_shot: u64, bar: &ProgressBar) -> Result<
         let mut adapted = adapt(
             &actor,
             &critic,
-            &v,
+            v.make(),
             &p.cfg.ppo,
             base + v.size as u64,
             few_shot,
