@@ -18,8 +18,8 @@ pub use ppo::{
     chunk_bounds, sample,
 };
 pub use reptile::{
-    Adapted, Iteration, MetaOptimizer, Outer, Reptile, ReptileConfig, ReptileState, SelectScore, adapt, set_theta,
-    theta, variant_for,
+    Adapted, InnerTask, Iteration, MetaOptimizer, Outer, Reptile, ReptileConfig, ReptileState, SelectScore, adapt,
+    set_theta, theta, variant_for,
 };
 pub use reward_scale::RewardScaler;
 pub use seen::SeenFeatures;

@@ -250,6 +250,21 @@ pub fn preset(
     if method == Method::ReptilePrl && family == Some(Family::Stacking) {
         out.push(("ppo", "l1", F(1e-4)));
     }
+    // Inner runs on the mixture of the training variants, with Nichol et al.'s SGD outer step
+    // θ ← θ + ε·(θ_fast − θ), ε = 1 decayed to 0 (not in the paper), for ReptilePRL, from issue
+    // 11's screening (paper budget, seeds 100–104, `results/study/inner-mixture/`): on Hiking
+    // 1–8 zero-shot in 5 of 5 seeds with every random subset of 5–8 played (success 1.00,
+    // 1.00–1.03 × optimal), against 1–8 in 2 of 5 (random .48 on average); on Stacking 1–4 or
+    // more in 5 of 5 (1–8 in one) with random-subset success .52 on average, against .02; on
+    // Hanoi 1–3 in 4 of 5 against 1,2 in 5 of 5. Adam's outer step on the same inner runs stays
+    // within its travel bound and plays less (Stacking: variant 1 alone in 4 of 5 seeds).
+    if method == Method::ReptilePrl {
+        out.extend([
+            ("reptile", "inner_task", S("mixture".into())),
+            ("reptile", "outer", S("sgd".into())),
+            ("reptile", "meta_lr", F(1.0)),
+        ]);
+    }
     // Model selection on the training variants (`reptile.select_every`, not in the paper) for the
     // program methods on Hanoi and Hiking, from issue 11's screening (paper budget, seeds 100–104,
     // `results/study/select/`): on Hiking ReptilePRL's random-subset success on 5–8 rises from
@@ -545,6 +560,35 @@ mod tests {
         assert_eq!(l1(&[&prl[..], &["stacking:1-4", "--l1", "0"]].concat(), None), 0.0);
         let file0 = "method = \"reptile-prl\"\nenv = \"stacking:1-4\"\n[ppo]\nl1 = 0.0\n";
         assert_eq!(l1(&[], Some(file0)), 0.0);
+    }
+
+    #[test]
+    fn mixture_inner_runs_are_preset_for_reptile_prl() {
+        use crate::algo::{InnerTask, Outer};
+        let reptile = |args: &[&str]| {
+            let r = resolve_with(args, None).unwrap().reptile;
+            (r.inner_task, r.outer, r.meta_lr)
+        };
+        for env in ["hanoi:1-4", "stacking:1-4", "hiking:1-4"] {
+            assert_eq!(
+                reptile(&["--method", "reptile-prl", "--env", env]),
+                (InnerTask::Mixture, Outer::Sgd, 1.0),
+                "{env}"
+            );
+            assert_eq!(
+                reptile(&["--method", "reptile-prl-gru", "--env", env]),
+                (InnerTask::One, Outer::Adam, 2e-2),
+                "{env}"
+            );
+        }
+        assert_eq!(
+            reptile(&["--method", "reptile-ppo", "--env", "hanoi:1-4"]),
+            (InnerTask::One, Outer::Adam, 2e-2)
+        );
+        assert_eq!(
+            reptile(&["--method", "reptile-prl", "--env", "hiking:1-4", "--inner-task", "one"]).0,
+            InnerTask::One
+        );
     }
 
     #[test]
