@@ -258,12 +258,13 @@ pub fn preset(
     // more in 5 of 5 (1–8 in one) with random-subset success .52 on average, against .02; on
     // Hanoi 1–3 in 4 of 5 against 1,2 in 5 of 5. Adam's outer step on the same inner runs stays
     // within its travel bound and plays less (Stacking: variant 1 alone in 4 of 5 seeds).
-    // The GRU method has it on Hiking only: there 1–8 in 4 of 5 screening seeds with every random
-    // subset played (against 1–8 in none; random .28); on Stacking its inner runs on the mixture
-    // never finish an episode (mean length 500, the step limit), so no variant is played.
+    // The GRU method has it on Hanoi and Hiking: on Hiking 1–8 in 4 of 5 screening seeds with
+    // every random subset played (against 1–8 in none; random .28), on Hanoi 1–3 / 1–4 / 1–4 /
+    // 1–3 / 1–3 (against 1,2 in 4 of 5, 1–3); on Stacking its inner runs on the mixture never
+    // finish an episode (mean length 500, the step limit), so no variant is played.
     let mixture_inner = match method {
         Method::ReptilePrl => true,
-        Method::ReptilePrlGru => family == Some(Family::Hiking),
+        Method::ReptilePrlGru => matches!(family, Some(Family::Hanoi | Family::Hiking)),
         _ => false,
     };
     if mixture_inner {
@@ -571,7 +572,7 @@ mod tests {
     }
 
     #[test]
-    fn mixture_inner_runs_are_preset_for_reptile_prl_and_the_gru_method_on_hiking() {
+    fn mixture_inner_runs_are_preset_for_reptile_prl_and_the_gru_method_but_on_stacking() {
         use crate::algo::{InnerTask, Outer};
         let reptile = |args: &[&str]| {
             let r = resolve_with(args, None).unwrap().reptile;
@@ -584,17 +585,17 @@ mod tests {
                 "{env}"
             );
         }
-        assert_eq!(
-            reptile(&["--method", "reptile-prl-gru", "--env", "hiking:1-4"]),
-            (InnerTask::Mixture, Outer::Sgd, 1.0)
-        );
-        for env in ["hanoi:1-4", "stacking:1-4"] {
+        for env in ["hanoi:1-4", "hiking:1-4"] {
             assert_eq!(
                 reptile(&["--method", "reptile-prl-gru", "--env", env]),
-                (InnerTask::One, Outer::Adam, 2e-2),
+                (InnerTask::Mixture, Outer::Sgd, 1.0),
                 "{env}"
             );
         }
+        assert_eq!(
+            reptile(&["--method", "reptile-prl-gru", "--env", "stacking:1-4"]),
+            (InnerTask::One, Outer::Adam, 2e-2)
+        );
         assert_eq!(
             reptile(&["--method", "reptile-ppo", "--env", "hanoi:1-4"]),
             (InnerTask::One, Outer::Adam, 2e-2)
