@@ -607,17 +607,23 @@ mod tests {
         assert!(conditions(&mlp, &rcfg).is_none());
     }
 
-    /// θ's condition read-outs and the rest of the actor's parameters after `steps` of a
-    /// 4-meta-iteration run with meta_lr 0 (so only the sharpening moves θ).
-    fn after_run(depths: Vec<usize>, cells: CellKind, sharpen: f64, steps: usize) -> (Vec<f32>, Vec<f32>) {
-        let env = EnvSpec::parse("stacking:2").unwrap();
-        let ppo = PpoConfig {
+    /// PPO with 64-step buffers and one epoch: inner runs of a few updates, for tests of the
+    /// meta loop rather than of learning.
+    fn tiny_ppo() -> PpoConfig {
+        PpoConfig {
             buffer_size: 64,
             chunks: 2,
             chunks_per_minibatch: 1,
             epochs: 1,
             ..PpoConfig::default()
-        };
+        }
+    }
+
+    /// θ's condition read-outs and the rest of the actor's parameters after `steps` of a
+    /// 4-meta-iteration run with meta_lr 0 (so only the sharpening moves θ).
+    fn after_run(depths: Vec<usize>, cells: CellKind, sharpen: f64, steps: usize) -> (Vec<f32>, Vec<f32>) {
+        let env = EnvSpec::parse("stacking:2").unwrap();
+        let ppo = tiny_ppo();
         let rcfg = ReptileConfig {
             meta_iterations: 4,
             meta_lr: 0.0,
@@ -690,13 +696,7 @@ mod tests {
     #[test]
     fn a_mixture_inner_task_trains_on_every_variant_at_once() {
         let variants = crate::env::parse_variants("stacking:1-3:route-nested").unwrap();
-        let ppo = PpoConfig {
-            buffer_size: 64,
-            chunks: 2,
-            chunks_per_minibatch: 1,
-            epochs: 1,
-            ..PpoConfig::default()
-        };
+        let ppo = tiny_ppo();
         // SGD with ε = 1 at the first meta-iteration: θ becomes the inner run's weights.
         let rcfg = ReptileConfig {
             meta_iterations: 2,
