@@ -115,13 +115,14 @@ fn assert_prl_solves(env: &'static str, steps: u64, seeds: &[u64], extra: &[&str
             failures.push(format!("seed {}: mean steps {steps_taken}, success {success}", r.seed));
             continue;
         }
-        // The checkpoint holds the extracted program (one depth, no W), of linear cells, and it
-        // plays the same through the library.
+        // The checkpoint holds the extracted program (one depth, no W), of the cells asked for,
+        // and it plays the same through the library.
         let (meta, mut actor, _) = checkpoint::load(r.dir.path()).unwrap();
         assert_eq!(meta.method, "prl");
         let p = actor.program().expect("a programmatic policy");
         assert_eq!(p.shape().depths.len(), 1, "{env} seed {}: not extracted", r.seed);
-        assert_eq!(p.shape().cells, CellKind::Linear);
+        let cells = if extra.contains(&"gru") { CellKind::Gru } else { CellKind::Linear };
+        assert_eq!(p.shape().cells, cells);
         assert!(p.arch_params().is_empty());
         let depth = p.shape().depths[0];
         let lib = evaluate(&mut actor, &EnvSpec::parse(env).unwrap(), 10, 0);
@@ -172,4 +173,21 @@ fn prl_linear_solves_hanoi_2_optimally() {
 #[test]
 fn prl_linear_solves_stacking_2_optimally() {
     assert_prl_solves("stacking:2:fixed", 200_000, &[0, 1], &["--actor-lr", "2e-3"], 9.0);
+}
+
+/// The same with GRU conditions, under the GRU programs' preset (buffer 500, each step
+/// replayed from its stored state: `experiment::config::gru_chunks`). Measured (200k steps,
+/// actor lr 2e-3): greedy-optimal for 4 of 4 seeds (0–3), 5 s a run on an idle core. With
+/// SPEC's 16 chunks of 31–32 steps (backpropagation through time over each) the same runs on
+/// `stacking:2` unlearn: success falls to 0 by 80k steps in 3 of 3 seeds (issue 11,
+/// `results/study/one-step-replay/`).
+#[test]
+fn prl_gru_solves_stacking_2_optimally() {
+    assert_prl_solves(
+        "stacking:2:fixed",
+        200_000,
+        &[0, 1],
+        &["--cells", "gru", "--actor-lr", "2e-3"],
+        9.0,
+    );
 }

@@ -26,10 +26,13 @@ pub struct PpoConfig {
     /// Steps per minibatch of a feed-forward policy (paper: 64).
     #[arg(long, default_value_t = 64)]
     pub minibatch_size: usize,
-    /// Chunks the buffer is cut into for a recurrent policy (paper: 16).
+    /// Chunks the buffer is cut into for a recurrent policy, each replayed from the state stored
+    /// at its start with backpropagation through time over it (SPEC: 16). As many as the buffer
+    /// has steps: no gradient through time (the GRU programs' preset, 500).
     #[arg(long, default_value_t = 16)]
     pub chunks: usize,
-    /// Chunks per minibatch for a recurrent policy (paper: 2).
+    /// Chunks per minibatch for a recurrent policy (SPEC: 2; the GRU programs' preset 63, the same
+    /// steps per minibatch with one-step chunks).
     #[arg(long, default_value_t = 2)]
     pub chunks_per_minibatch: usize,
     /// Passes over the buffer per update (authors' code: 5).
@@ -121,11 +124,19 @@ impl PpoConfig {
             ),
             (
                 (1..=self.buffer_size).contains(&self.chunks),
-                "chunks must be between 1 and buffer_size".into(),
+                format!(
+                    "chunks ({}) must be between 1 and buffer_size ({}; as many chunks as steps \
+                     replays every step from its stored state, the GRU programs' preset)",
+                    self.chunks, self.buffer_size
+                ),
             ),
             (
                 (1..=self.chunks).contains(&self.chunks_per_minibatch),
-                "chunks_per_minibatch must be between 1 and chunks".into(),
+                format!(
+                    "chunks_per_minibatch ({}) must be between 1 and chunks ({}): set both, e.g. \
+                     SPEC's chunks 16, chunks_per_minibatch 2",
+                    self.chunks_per_minibatch, self.chunks
+                ),
             ),
             (unit(self.gamma), "gamma must be in [0, 1]".into()),
             (unit(self.gae_lambda), "gae_lambda must be in [0, 1]".into()),

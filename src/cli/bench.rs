@@ -42,9 +42,16 @@ pub struct PpoBench {
     #[arg(long, default_value_t = 1)]
     repeats: usize,
     /// Policy: the paper's MLP, or the program search graph (depth 6) with linear or GRU cells
-    /// (GRU: buffer 500 in 16 chunks, 2 chunks a minibatch, as the paper's method).
+    /// (GRU: the GRU programs' preset, buffer 500 in one-step chunks, 63 a minibatch, and SPEC's
+    /// 16 chunks, 2 a minibatch, on Hanoi; `--chunks` and `--chunks-per-minibatch` change it).
     #[arg(long, value_enum, default_value = "mlp")]
     policy: BenchPolicy,
+    /// Chunks of a GRU graph's buffer (default: the GRU programs' preset for the family).
+    #[arg(long)]
+    chunks: Option<usize>,
+    /// Chunks per minibatch of a GRU graph (default: the GRU programs' preset for the family).
+    #[arg(long)]
+    chunks_per_minibatch: Option<usize>,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -76,7 +83,10 @@ fn ppo(b: &PpoBench) -> Result<()> {
         },
         BenchPolicy::ProgramLinear => PolicySpec::Program(ProgramShape::search(CellKind::Linear, 6)),
         BenchPolicy::ProgramGru => {
-            cfg.buffer_size = 500;
+            cfg.buffer_size = metaprl::experiment::config::GRU_BUFFER;
+            let (chunks, per_minibatch) = metaprl::experiment::config::gru_chunks(Some(spec.family));
+            cfg.chunks = b.chunks.unwrap_or(chunks);
+            cfg.chunks_per_minibatch = b.chunks_per_minibatch.unwrap_or(per_minibatch);
             PolicySpec::Program(ProgramShape::search(CellKind::Gru, 6))
         }
     };

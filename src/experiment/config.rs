@@ -29,8 +29,8 @@ pub enum Method {
     /// differ from SPEC").
     ReptilePrl,
     /// The paper's method: Reptile around the programmatic policy with GRU conditions (inner
-    /// actor lr 2e-3, critic 4e-4, uniform depth prior, reward scaling, buffer 500 in 16
-    /// chunks, 2 chunks a minibatch).
+    /// actor lr 2e-3, critic 4e-4, uniform depth prior, reward scaling, buffer 500, each step
+    /// replayed from its stored state: README, "Defaults that differ from SPEC").
     ReptilePrlGru,
     /// Not reinforcement learning: fit a policy ([imitate] policy) to the exact solver's
     /// actions on the training variants (steps: demonstration steps), the upper reference.
@@ -189,9 +189,9 @@ fn chosen<T: for<'de> Deserialize<'de>>(flag: Option<T>, file: Option<&toml::Val
 
 /// Method presets (SPEC §3.3), applied under the file and the flags: for each section (`""`
 /// for the top level), the keys it sets. Reptile methods train for the paper's 5e6 steps unless
-/// told otherwise: their 250 meta-iterations need at least 250 buffers. The GRU method's recurrent buffer (SPEC §3.1: 500 steps in 16 chunks, 2 chunks
-/// a minibatch) applies wherever GRU cells are used. Reptile's inner runs keep their learning
-/// rate constant: the meta learning rate is what decays *(authors' code)*. `family` is the
+/// told otherwise: their 250 meta-iterations need at least 250 buffers. The GRU method's
+/// recurrent buffer (SPEC §3.1: 500 steps; chunks: [`gru_chunks`]) applies wherever GRU cells
+/// are used. Reptile's inner runs keep their learning rate constant: the meta learning rate is what decays *(authors' code)*. `family` is the
 /// environment family trained on, where a setting was chosen per family (`None`: no family
 /// preset, as for an environment that does not parse: its error comes later).
 pub fn preset(
@@ -258,15 +258,14 @@ pub fn preset(
     // more in 5 of 5 (1–8 in one) with random-subset success .52 on average, against .02; on
     // Hanoi 1–3 in 4 of 5 against 1,2 in 5 of 5. Adam's outer step on the same inner runs stays
     // within its travel bound and plays less (Stacking: variant 1 alone in 4 of 5 seeds).
-    // The GRU method has it on Hanoi and Hiking: on Hiking 1–8 in 4 of 5 screening seeds with
-    // every random subset played (against 1–8 in none; random .28), on Hanoi 1–3 / 1–4 / 1–4 /
-    // 1–3 / 1–3 (against 1,2 in 4 of 5, 1–3); on Stacking its inner runs on the mixture never
-    // finish an episode (mean length 500, the step limit), so no variant is played.
-    let mixture_inner = match method {
-        Method::ReptilePrl => true,
-        Method::ReptilePrlGru => matches!(family, Some(Family::Hanoi | Family::Hiking)),
-        _ => false,
-    };
+    // The GRU method has it too: on Hiking 1–8 in 4 of 5 screening seeds with every random
+    // subset played (against 1–8 in none; random .28), on Hanoi 1–3 / 1–4 / 1–4 / 1–3 / 1–3
+    // (against 1,2 in 4 of 5, 1–3). On Stacking its inner runs on the mixture never finished an
+    // episode while it backpropagated through time (no variant played); with one-step replay
+    // ([`gru_chunks`], `results/study/one-step-replay/`) it plays 1–4 / none / 1–4 / 1–4 / 1–5
+    // (random subsets of 5–8: .33 / 0 / .30 / .17 / .22), against 1,2 / 1,2 / 1,3 / 1–3 / 1,2
+    // (random 0) with one variant per inner run.
+    let mixture_inner = matches!(method, Method::ReptilePrl | Method::ReptilePrlGru);
     if mixture_inner {
         out.extend([
             ("reptile", "inner_task", S("mixture".into())),
@@ -301,13 +300,39 @@ pub fn preset(
         out.push(("ppo", "scale_rewards", B(true)));
     }
     if method.is_program() && cells == CellKind::Gru {
+        let (chunks, per_minibatch) = gru_chunks(family);
         out.extend([
-            ("ppo", "buffer_size", I(500)),
-            ("ppo", "chunks", I(16)),
-            ("ppo", "chunks_per_minibatch", I(2)),
+            ("ppo", "buffer_size", I(GRU_BUFFER as i64)),
+            ("ppo", "chunks", I(chunks as i64)),
+            ("ppo", "chunks_per_minibatch", I(per_minibatch as i64)),
         ]);
     }
     out
+}
+
+/// The GRU programs' rollout buffer (SPEC §3.1: 500 steps).
+pub const GRU_BUFFER: usize = 500;
+
+/// How the GRU programs' buffer is cut for training on `family`: (chunks, chunks per
+/// minibatch). Each chunk is replayed from the state the rollout stored at its start, with
+/// backpropagation through time over the chunk.
+///
+/// SPEC §3.1: 16 chunks of 31–32 steps, 2 a minibatch. Measured in issue 11
+/// (`results/study/one-step-replay/`): with those chunks PRL with GRU conditions unlearns
+/// Stacking-2 (success falls from the random policy's 0.1–0.3 to 0 by 80k steps in 3 of 3
+/// seeds, with one epoch and without gradient clipping alike; chunks of 2 steps learn, of 8
+/// unlearn), while one-step chunks, which replay every step from its stored state and pass no
+/// gradient back through time, solve it in 3 of 3. So on Stacking and Hiking the buffer is cut
+/// into one-step chunks, 63 a minibatch (the 62–63 steps of SPEC's two chunks, so an epoch keeps
+/// its 8 minibatches): the GRU method's inner runs on the Stacking mixture then finish their
+/// episodes in 4 of 5 screening seeds (against 0 of 5) and it plays Hiking 1–8 with every random
+/// subset of 5–8 in 5 of 5 (against 4 of 5). On Hanoi, whose GRU programs need a memory, SPEC's
+/// chunks play more: 1–3 / 1–4 / 1–4 / 1–3 / 1–3 against 1–3 / 1,2 / 1–3 / 1–3 / 1–3.
+pub fn gru_chunks(family: Option<Family>) -> (usize, usize) {
+    match family {
+        Some(Family::Hanoi) => (16, 2),
+        _ => (GRU_BUFFER, 63),
+    }
 }
 
 /// The family an environment spec names (`None` if it names none: its error comes later).
@@ -479,11 +504,14 @@ mod tests {
 
     #[test]
     fn gru_preset_sits_under_file_and_flags() {
-        let cfg = resolve_with(&["--env", "hanoi:2", "--method", "prl", "--cells", "gru"], None).unwrap();
-        assert_eq!(
-            (cfg.ppo.buffer_size, cfg.ppo.chunks, cfg.ppo.chunks_per_minibatch),
-            (500, 16, 2)
-        );
+        let chunking = |env: &str| {
+            let cfg = resolve_with(&["--env", env, "--method", "prl", "--cells", "gru"], None).unwrap();
+            (cfg.ppo.buffer_size, cfg.ppo.chunks, cfg.ppo.chunks_per_minibatch)
+        };
+        assert_eq!(chunking("hanoi:2"), (500, 16, 2), "SPEC's chunks on Hanoi");
+        for env in ["stacking:2", "hiking:1-4"] {
+            assert_eq!(chunking(env), (500, 500, 63), "{env}: one-step chunks, SPEC's steps per minibatch");
+        }
         let cfg = resolve_with(
             &[
                 "--env",
@@ -499,9 +527,15 @@ mod tests {
         )
         .unwrap();
         assert_eq!(cfg.ppo.buffer_size, 640);
-        let file = "env = \"hanoi:2\"\nmethod = \"prl\"\n[program]\ncells = \"gru\"\n[ppo]\nchunks = 8\n";
-        let cfg = resolve_with(&[], Some(file)).unwrap();
-        assert_eq!((cfg.ppo.buffer_size, cfg.ppo.chunks), (500, 8));
+        let file = "env = \"stacking:2\"\nmethod = \"prl\"\n[program]\ncells = \"gru\"\n[ppo]\nchunks = 8\n";
+        let err = resolve_with(&[], Some(file)).unwrap_err().to_string();
+        assert!(
+            err.contains("chunks_per_minibatch (63) must be between 1 and chunks (8): set both"),
+            "{err}"
+        );
+        let file = format!("{file}chunks_per_minibatch = 2\n");
+        let cfg = resolve_with(&[], Some(&file)).unwrap();
+        assert_eq!((cfg.ppo.buffer_size, cfg.ppo.chunks, cfg.ppo.chunks_per_minibatch), (500, 8, 2));
         let cfg = resolve_with(&["--env", "hanoi:2", "--method", "prl"], None).unwrap();
         assert_eq!(cfg.ppo.buffer_size, 2048, "linear cells keep PPO's buffer");
     }
@@ -515,7 +549,8 @@ mod tests {
         );
         assert_eq!((cfg.ppo.critic_lr, cfg.program.uniform_depth_prior), (4e-4, true));
         assert!(cfg.ppo.scale_rewards, "the GRU method scales rewards");
-        assert_eq!((cfg.reptile.meta_iterations, cfg.reptile.meta_lr), (250, 2e-2));
+        // The SGD outer step of the mixture preset, ε = 1 → 0 (SPEC: 2e-2).
+        assert_eq!((cfg.reptile.meta_iterations, cfg.reptile.meta_lr), (250, 1.0));
         let cfg = resolve_with(
             &[
                 "--env",
@@ -572,7 +607,7 @@ mod tests {
     }
 
     #[test]
-    fn mixture_inner_runs_are_preset_for_reptile_prl_and_the_gru_method_but_on_stacking() {
+    fn mixture_inner_runs_are_preset_for_reptile_prl_and_the_gru_method() {
         use crate::algo::{InnerTask, Outer};
         let reptile = |args: &[&str]| {
             let r = resolve_with(args, None).unwrap().reptile;
@@ -585,17 +620,13 @@ mod tests {
                 "{env}"
             );
         }
-        for env in ["hanoi:1-4", "hiking:1-4"] {
+        for env in ["hanoi:1-4", "stacking:1-4", "hiking:1-4"] {
             assert_eq!(
                 reptile(&["--method", "reptile-prl-gru", "--env", env]),
                 (InnerTask::Mixture, Outer::Sgd, 1.0),
                 "{env}"
             );
         }
-        assert_eq!(
-            reptile(&["--method", "reptile-prl-gru", "--env", "stacking:1-4"]),
-            (InnerTask::One, Outer::Adam, 2e-2)
-        );
         assert_eq!(
             reptile(&["--method", "reptile-ppo", "--env", "hanoi:1-4"]),
             (InnerTask::One, Outer::Adam, 2e-2)
