@@ -121,7 +121,11 @@ fn assert_prl_solves(env: &'static str, steps: u64, seeds: &[u64], extra: &[&str
         assert_eq!(meta.method, "prl");
         let p = actor.program().expect("a programmatic policy");
         assert_eq!(p.shape().depths.len(), 1, "{env} seed {}: not extracted", r.seed);
-        let cells = if extra.contains(&"gru") { CellKind::Gru } else { CellKind::Linear };
+        let cells = if extra.contains(&"gru") {
+            CellKind::Gru
+        } else {
+            CellKind::Linear
+        };
         assert_eq!(p.shape().cells, cells);
         assert!(p.arch_params().is_empty());
         let depth = p.shape().depths[0];
@@ -178,9 +182,9 @@ fn prl_linear_solves_stacking_2_optimally() {
 /// The same with GRU conditions, under the GRU programs' preset (buffer 500, each step
 /// replayed from its stored state: `experiment::config::gru_chunks`). Measured (200k steps,
 /// actor lr 2e-3): greedy-optimal for 4 of 4 seeds (0–3), 5 s a run on an idle core. With
-/// SPEC's 16 chunks of 31–32 steps (backpropagation through time over each) the same runs on
-/// `stacking:2` unlearn: success falls to 0 by 80k steps in 3 of 3 seeds (issue 11,
-/// `results/study/one-step-replay/`).
+/// SPEC's 16 chunks of 31–32 steps (backpropagation through time over each) such runs on
+/// `stacking:2` unlearn in 3 of 5 seeds: success falls to 0 by 80k steps (issue 11,
+/// `results/study/one-step-replay/single-runs.txt`).
 #[test]
 fn prl_gru_solves_stacking_2_optimally() {
     assert_prl_solves(

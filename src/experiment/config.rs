@@ -318,13 +318,14 @@ pub const GRU_BUFFER: usize = 500;
 /// backpropagation through time over the chunk.
 ///
 /// SPEC §3.1: 16 chunks of 31–32 steps, 2 a minibatch. Measured in issue 11
-/// (`results/study/one-step-replay/`): with those chunks PRL with GRU conditions unlearns
-/// Stacking-2 (success falls from the random policy's 0.1–0.3 to 0 by 80k steps in 3 of 3
-/// seeds, with one epoch and without gradient clipping alike; chunks of 2 steps learn, of 8
-/// unlearn), while one-step chunks, which replay every step from its stored state and pass no
-/// gradient back through time, solve it in 3 of 3. So on Stacking and Hiking the buffer is cut
-/// into one-step chunks, 63 a minibatch (the 62–63 steps of SPEC's two chunks, so an epoch keeps
-/// its 8 minibatches): the GRU method's inner runs on the Stacking mixture then finish their
+/// (`results/study/one-step-replay/single-runs.txt`): with those chunks PRL with GRU conditions
+/// (the GRU method's inner settings) unlearns Stacking-2 in 3 of 5 seeds (success falls from
+/// the random policy's 0.1–0.3 to 0 by 80k steps, with one epoch or without gradient clipping
+/// too) and stalls at 0.6 in a fourth; chunks of 2 steps learn, of 8 unlearn. One-step chunks,
+/// which replay every step from its stored state and pass no gradient back through time, reach
+/// success 1.00 by 80k steps in 5 of 5 (mean length 8–9 at 200k). So on Stacking and Hiking the
+/// buffer is cut into one-step chunks, 63 a minibatch (the 62–63 steps of SPEC's two chunks, so
+/// an epoch keeps its 8 minibatches): the GRU method's inner runs on the Stacking mixture then finish their
 /// episodes in 4 of 5 screening seeds (against 0 of 5) and it plays Hiking 1–8 with every random
 /// subset of 5–8 in 5 of 5 (against 4 of 5). On Hanoi, whose GRU programs need a memory, SPEC's
 /// chunks play more: 1–3 / 1–4 / 1–4 / 1–3 / 1–3 against 1–3 / 1,2 / 1–3 / 1–3 / 1–3.
@@ -510,7 +511,11 @@ mod tests {
         };
         assert_eq!(chunking("hanoi:2"), (500, 16, 2), "SPEC's chunks on Hanoi");
         for env in ["stacking:2", "hiking:1-4"] {
-            assert_eq!(chunking(env), (500, 500, 63), "{env}: one-step chunks, SPEC's steps per minibatch");
+            assert_eq!(
+                chunking(env),
+                (500, 500, 63),
+                "{env}: one-step chunks, SPEC's steps per minibatch"
+            );
         }
         let cfg = resolve_with(
             &[
@@ -535,7 +540,10 @@ mod tests {
         );
         let file = format!("{file}chunks_per_minibatch = 2\n");
         let cfg = resolve_with(&[], Some(&file)).unwrap();
-        assert_eq!((cfg.ppo.buffer_size, cfg.ppo.chunks, cfg.ppo.chunks_per_minibatch), (500, 8, 2));
+        assert_eq!(
+            (cfg.ppo.buffer_size, cfg.ppo.chunks, cfg.ppo.chunks_per_minibatch),
+            (500, 8, 2)
+        );
         let cfg = resolve_with(&["--env", "hanoi:2", "--method", "prl"], None).unwrap();
         assert_eq!(cfg.ppo.buffer_size, 2048, "linear cells keep PPO's buffer");
     }
