@@ -133,8 +133,9 @@ fi
 
 # ---- program policies (metaprl only) ----------------------------------------------------------
 # The search graph of depth 6 with the bilevel pair of updates per buffer; GRU cells at the
-# paper's settings (buffer 500 in 16 chunks, 2 a minibatch). Beside them the MLP's figure on
-# the same environment, where it was measured above.
+# GRU programs' preset (buffer 500; on Hanoi SPEC's 16 chunks, 2 a minibatch; on Stacking and
+# Hiking one-step chunks, 63 a minibatch). Beside them the MLP's figure on the same
+# environment, where it was measured above.
 if [ "$MP_OK" = 1 ] && [ -n "$PROGRAMS" ]; then
     echo
     echo "metaprl program policies, steps/s (median of $REPEATS, $STEPS steps, 1 thread; SB3 has no counterpart)"
