@@ -191,9 +191,10 @@ fn chosen<T: for<'de> Deserialize<'de>>(flag: Option<T>, file: Option<&toml::Val
 /// for the top level), the keys it sets. Reptile methods train for the paper's 5e6 steps unless
 /// told otherwise: their 250 meta-iterations need at least 250 buffers. The GRU method's
 /// recurrent buffer (SPEC §3.1: 500 steps; chunks: [`gru_chunks`]) applies wherever GRU cells
-/// are used. Reptile's inner runs keep their learning rate constant: the meta learning rate is what decays *(authors' code)*. `family` is the
-/// environment family trained on, where a setting was chosen per family (`None`: no family
-/// preset, as for an environment that does not parse: its error comes later).
+/// are used. Reptile's inner runs keep their learning rate constant: the meta learning rate is
+/// what decays *(authors' code)*. `family` is the environment family trained on, where a
+/// setting was chosen per family (`None`: no family preset, as for an environment that does not
+/// parse: its error comes later).
 pub fn preset(
     method: Method,
     cells: CellKind,
@@ -325,9 +326,9 @@ pub const GRU_BUFFER: usize = 500;
 /// which replay every step from its stored state and pass no gradient back through time, reach
 /// success 1.00 by 80k steps in 5 of 5 (mean length 8–9 at 200k). So on Stacking and Hiking the
 /// buffer is cut into one-step chunks, 63 a minibatch (the 62–63 steps of SPEC's two chunks, so
-/// an epoch keeps its 8 minibatches): the GRU method's inner runs on the Stacking mixture then finish their
-/// episodes in 4 of 5 screening seeds (against 0 of 5) and it plays Hiking 1–8 with every random
-/// subset of 5–8 in 5 of 5 (against 4 of 5). On Hanoi, whose GRU programs need a memory, SPEC's
+/// an epoch keeps its 8 minibatches): the GRU method's inner runs on the Stacking mixture then
+/// finish their episodes in 4 of 5 screening seeds (against 0 of 5) and it plays Hiking 1–8
+/// with every random subset of 5–8 in 5 of 5 (against 4 of 5). On Hanoi, whose GRU programs need a memory, SPEC's
 /// chunks play more: 1–3 / 1–4 / 1–4 / 1–3 / 1–3 against 1–3 / 1,2 / 1–3 / 1–3 / 1–3.
 pub fn gru_chunks(family: Option<Family>) -> (usize, usize) {
     match family {
