@@ -28,11 +28,11 @@ pub struct PpoConfig {
     pub minibatch_size: usize,
     /// Chunks the buffer is cut into for a recurrent policy, each replayed from the state stored
     /// at its start with backpropagation through time over it (SPEC: 16). As many as the buffer
-    /// has steps: no gradient through time (the GRU programs' preset, 500).
+    /// has steps: no gradient through time (the GRU programs' preset on Stacking and Hiking).
     #[arg(long, default_value_t = 16)]
     pub chunks: usize,
-    /// Chunks per minibatch for a recurrent policy (SPEC: 2; the GRU programs' preset 63, the same
-    /// steps per minibatch with one-step chunks).
+    /// Chunks per minibatch for a recurrent policy (SPEC: 2; the GRU programs' preset on Stacking
+    /// and Hiking: 63, SPEC's steps per minibatch in one-step chunks).
     #[arg(long, default_value_t = 2)]
     pub chunks_per_minibatch: usize,
     /// Passes over the buffer per update (authors' code: 5).

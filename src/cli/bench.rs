@@ -76,6 +76,10 @@ fn ppo(b: &PpoBench) -> Result<()> {
     use metaprl::policy::program::{CellKind, ProgramShape};
     let spec = EnvSpec::parse(&b.env)?;
     anyhow::ensure!(b.steps > 0 && b.repeats > 0, "--steps and --repeats must be at least 1");
+    anyhow::ensure!(
+        b.policy == BenchPolicy::ProgramGru || (b.chunks.is_none() && b.chunks_per_minibatch.is_none()),
+        "--chunks and --chunks-per-minibatch apply to --policy program-gru only"
+    );
     let mut cfg = PpoConfig::default();
     let policy = match b.policy {
         BenchPolicy::Mlp => PolicySpec::Mlp {

@@ -332,7 +332,10 @@ pub const GRU_BUFFER: usize = 500;
 /// chunks play more: 1–3 / 1–4 / 1–4 / 1–3 / 1–3 against 1–3 / 1,2 / 1–3 / 1–3 / 1–3.
 pub fn gru_chunks(family: Option<Family>) -> (usize, usize) {
     match family {
-        Some(Family::Hanoi) => (16, 2),
+        Some(Family::Hanoi) => {
+            let spec = PpoConfig::default();
+            (spec.chunks, spec.chunks_per_minibatch)
+        }
         _ => (GRU_BUFFER, 63),
     }
 }
