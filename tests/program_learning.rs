@@ -181,7 +181,8 @@ fn prl_linear_solves_stacking_2_optimally() {
 
 /// The same with GRU conditions, under the GRU programs' preset (buffer 500, each step
 /// replayed from its stored state: `experiment::config::gru_chunks`). Measured (200k steps,
-/// actor lr 2e-3): greedy-optimal for 4 of 4 seeds (0–3), 5 s a run on an idle core. With
+/// actor lr 2e-3): greedy-optimal for 4 of 4 seeds (0–3), 5 s a run on an idle core; the same
+/// two runs with `--chunks 16 --chunks-per-minibatch 2` (SPEC's) end at 500 steps, success 0. With
 /// SPEC's 16 chunks of 31–32 steps (backpropagation through time over each) such runs on
 /// `stacking:2` unlearn in 3 of 5 seeds: success falls to 0 by 80k steps (issue 11,
 /// `results/study/one-step-replay/single-runs.txt`).
