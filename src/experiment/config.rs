@@ -247,9 +247,23 @@ pub fn preset(
     // screening (paper budget, seeds 100–104, `results/study/l1/`): at l1 = 1e-4 every seed plays
     // one to three variants more zero-shot (1–5 / 1–5 / 1–3,5 / 1–4 / 1–3 against 1–3 / 1–3 / 1,2
     // / 1–3 / 1,2); 3e-4 gains less, 1e-3 loses variants. On Hiking it costs variants in 4 of 5
-    // seeds, on Hanoi and for the GRU method it changes nothing: they keep none.
+    // seeds, on Hanoi it changes nothing: it keeps none.
     if method == Method::ReptilePrl && family == Some(Family::Stacking) {
         out.push(("ppo", "l1", F(1e-4)));
+    }
+    // The same penalty for the GRU method on Stacking, stronger, from issue 11's screening of
+    // its mixture inner runs with one-step replay (paper budget, seeds 100–104,
+    // `results/study/l1-mixture/`). What it answers: on an unseen nested variant the greedy
+    // program's first wrong move is `stack` on a cell without the next plate in all 15 failing
+    // variants of the four seeds that learn (`deviations.txt`): leaves that read every route
+    // cell and pile slot see more plates and larger pile values than any training state held.
+    // Zero-shot, nested: 1–4 / none / 1–4 / 1–4 / 1–5 without it (random subsets of 5–8 .33 /
+    // 0 / .30 / .17 / .22), 1–8 / none / 1–8 / 1–5,8 / 1–5 at 3e-4 (random .90 / 0 / 1.00 / .95
+    // / .40); 1e-4 plays fewer variants, 1e-3 and 3e-3 lose training variants; on Hanoi 3e-4
+    // and 1e-3 play what no penalty does. (With one variant per inner run it had changed
+    // nothing.) ReptilePRL at 3e-4 or 1e-3 was no clear gain over its 1e-4.
+    if method == Method::ReptilePrlGru && family == Some(Family::Stacking) {
+        out.push(("ppo", "l1", F(3e-4)));
     }
     // Inner runs on the mixture of the training variants, with Nichol et al.'s SGD outer step
     // θ ← θ + ε·(θ_fast − θ), ε = 1 decayed to 0 (not in the paper), for ReptilePRL, from issue
@@ -598,15 +612,18 @@ mod tests {
     }
 
     #[test]
-    fn the_sparsity_preset_is_reptile_prl_on_stacking_only() {
+    fn the_sparsity_preset_is_the_program_methods_on_stacking_only() {
         let l1 = |args: &[&str], file: Option<&str>| resolve_with(args, file).unwrap().ppo.l1;
         let prl = ["--method", "reptile-prl", "--env"];
         assert_eq!(l1(&[&prl[..], &["stacking:1-4"]].concat(), None), 1e-4);
         for env in ["hiking:1-4", "hanoi:1-4"] {
             assert_eq!(l1(&[&prl[..], &[env]].concat(), None), 0.0, "{env}");
         }
-        let gru = ["--method", "reptile-prl-gru", "--env", "stacking:1-4"];
-        assert_eq!(l1(&gru, None), 0.0);
+        let gru = ["--method", "reptile-prl-gru", "--env"];
+        assert_eq!(l1(&[&gru[..], &["stacking:1-4"]].concat(), None), 3e-4);
+        for env in ["hiking:1-4", "hanoi:1-4"] {
+            assert_eq!(l1(&[&gru[..], &[env]].concat(), None), 0.0, "{env}");
+        }
         assert_eq!(l1(&["--method", "prl", "--env", "stacking:2"], None), 0.0);
         // The family is the one trained on, wherever the environment is given.
         let file = "method = \"reptile-prl\"\nenv = \"stacking:1-4\"\n";
