@@ -1,6 +1,7 @@
 """First deviation from the solver's plan on the nested Stacking variants: step, gripper cell,
 action taken / planned, plates left on the table. A GRU state carries across episodes as in
-`metaprl eval`; one episode per variant from the initial state here."""
+`metaprl eval`; one episode per variant from the initial state here.
+Usage (needs the Python package: pip install ./python): python deviate.py RUN_DIR..."""
 import sys, numpy as np, metaprl
 names = ['up', 'down', 'left', 'right', 'stack']
 for d in sys.argv[1:]:

@@ -1,3 +1,6 @@
+"""p(stack) of a Stacking program on the empty first route cell, right after its first stack, with
+2-8 plates (route-nested): how the leaves' `stack` logit grows with the plates left.
+Usage (needs the Python package: pip install ./python): python pstack.py RUN_DIR"""
 import sys, numpy as np, metaprl
 d = sys.argv[1]
 p = metaprl.load_policy(d)
