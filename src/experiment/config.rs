@@ -311,7 +311,16 @@ pub fn preset(
         // Reward scaling (SPEC §3.1 option; the authors' code), from issue 11's screening at
         // paper budgets, seeds 100–101: without it the GRU method's inner runs never solve
         // Stacking 1 (zero-shot: no variant in either seed); with it Stacking 1–4 / 1–2 (Hanoi
-        // 1–2 in both seeds, against 1–3 without). ReptilePRL was indifferent (kept off).
+        // 1–2 in both seeds, against 1–3 without). ReptilePRL was indifferent then (next).
+        out.push(("ppo", "scale_rewards", B(true)));
+    }
+    // Reward scaling for ReptilePRL on Stacking, from issue 11's screening with the mixture
+    // inner runs (paper budget, seeds 100–104, `results/study/l1-mixture/prl-scale/`):
+    // zero-shot, nested, 1–8 / 1–6 / 1–4 / 1–5 / 1–8 (random subsets of 5–8 1.00 / .55 / .28 /
+    // .57 / 1.00) against 1–4 / 1–8 / 1–4 / 1–5 / 1–4 (.35 / 1.00 / .42 / .60 / .25): every goal
+    // of issue 11 met in two seeds against one, 31 nested variants against 25, two seeds worse.
+    // Other families not screened: they keep SPEC's off.
+    if method == Method::ReptilePrl && family == Some(Family::Stacking) {
         out.push(("ppo", "scale_rewards", B(true)));
     }
     if method.is_program() && cells == CellKind::Gru {
@@ -633,6 +642,18 @@ mod tests {
         assert_eq!(l1(&[&prl[..], &["stacking:1-4", "--l1", "0"]].concat(), None), 0.0);
         let file0 = "method = \"reptile-prl\"\nenv = \"stacking:1-4\"\n[ppo]\nl1 = 0.0\n";
         assert_eq!(l1(&[], Some(file0)), 0.0);
+    }
+
+    #[test]
+    fn reward_scaling_is_preset_for_the_gru_method_and_reptile_prl_on_stacking() {
+        let scale = |args: &[&str]| resolve_with(args, None).unwrap().ppo.scale_rewards;
+        for env in ["stacking:1-4", "hanoi:1-4", "hiking:1-4"] {
+            assert!(scale(&["--method", "reptile-prl-gru", "--env", env]), "{env}");
+            assert_eq!(scale(&["--method", "reptile-prl", "--env", env]), env.starts_with("stacking"), "{env}");
+            assert!(!scale(&["--method", "reptile-ppo", "--env", env]), "{env}");
+        }
+        assert!(!scale(&["--method", "prl", "--env", "stacking:2"]));
+        assert!(!scale(&["--method", "reptile-prl", "--env", "stacking:1-4", "--scale-rewards", "false"]));
     }
 
     #[test]
