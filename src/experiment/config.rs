@@ -649,11 +649,22 @@ mod tests {
         let scale = |args: &[&str]| resolve_with(args, None).unwrap().ppo.scale_rewards;
         for env in ["stacking:1-4", "hanoi:1-4", "hiking:1-4"] {
             assert!(scale(&["--method", "reptile-prl-gru", "--env", env]), "{env}");
-            assert_eq!(scale(&["--method", "reptile-prl", "--env", env]), env.starts_with("stacking"), "{env}");
+            assert_eq!(
+                scale(&["--method", "reptile-prl", "--env", env]),
+                env.starts_with("stacking"),
+                "{env}"
+            );
             assert!(!scale(&["--method", "reptile-ppo", "--env", env]), "{env}");
         }
         assert!(!scale(&["--method", "prl", "--env", "stacking:2"]));
-        assert!(!scale(&["--method", "reptile-prl", "--env", "stacking:1-4", "--scale-rewards", "false"]));
+        assert!(!scale(&[
+            "--method",
+            "reptile-prl",
+            "--env",
+            "stacking:1-4",
+            "--scale-rewards",
+            "false"
+        ]));
     }
 
     #[test]
