@@ -1,0 +1,24 @@
+"""Usage: python3 summary.py DIR/eval.csv [zero-shot|few-shot]
+
+Per setting x method x seed: the nested variants played optimally, and the random-subset success of
+5-8 with mean steps over the optimum (a failure counted at the step limit)."""
+import csv, sys, collections
+def ranges(vs):
+    vs = sorted(vs); out = []; i = 0
+    while i < len(vs):
+        j = i
+        while j + 1 < len(vs) and vs[j + 1] == vs[j] + 1: j += 1
+        out.append(str(vs[i]) if i == j else (f"{vs[i]},{vs[j]}" if j == i + 1 else f"{vs[i]}-{vs[j]}")); i = j + 1
+    return ",".join(out) or "none"
+mode = sys.argv[2] if len(sys.argv) > 2 else "zero-shot"
+rows = list(csv.DictReader(open(sys.argv[1])))
+g = collections.defaultdict(list)
+for r in rows:
+    if r["mode"] == mode: g[(r["setting"], r["method"], r["env"], r["seed"])].append(r)
+for k in sorted(g):
+    rs = g[k]
+    opt = [int(r["variant"]) for r in rs if r["layout"] == "nested" and float(r["success"]) == 1 and float(r["mean_steps"]) <= float(r["optimal"]) + 1e-9]
+    rnd = [r for r in rs if r["layout"] == "random" and int(r["variant"]) >= 5]
+    succ = sum(float(r["success"]) for r in rnd) / max(len(rnd), 1)
+    ratio = sum(float(r["mean_steps"]) / float(r["optimal"]) for r in rnd) / max(len(rnd), 1)
+    print(f"{k[0][:40]:40s} {k[1][:22]:22s} {k[2]:9s} s{k[3]:>3s}  nested {ranges(opt):14s} random5-8 {succ:.2f} ({ratio:.2f}x)")
