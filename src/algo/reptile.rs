@@ -25,7 +25,8 @@ use crate::policy::{Actor, Mlp};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, clap::Args)]
 #[serde(deny_unknown_fields, default)]
 pub struct ReptileConfig {
-    /// Meta-iterations; each trains on one variant for steps / meta_iterations (paper: 250).
+    /// Meta-iterations; each runs `inner_runs` inner runs of steps / (meta_iterations ·
+    /// inner_runs) steps (paper: 250, one inner run).
     #[arg(long, default_value_t = 250)]
     pub meta_iterations: usize,
     /// Meta learning rate, decayed linearly to 0 (paper: 2e-2).
@@ -59,6 +60,12 @@ pub struct ReptileConfig {
     /// keeps Reptile's outer step on top.
     #[arg(long, value_enum, default_value = "one")]
     pub inner_task: InnerTask,
+    /// Inner runs per meta-iteration, each from θ with its own episode seeds (and, for `one`,
+    /// its own draw of a variant), θ then moved toward the mean of their fast weights: Nichol et
+    /// al.'s batched Reptile (their Algorithm 2; not in the paper). The total steps stay the
+    /// same, so each inner run is this many times shorter. 1: SPEC §3.2.
+    #[arg(long, default_value_t = 1)]
+    pub inner_runs: usize,
     /// Model selection on the training variants (not in the paper): from the second half of the
     /// meta-iterations on (after the search, for a program), every this many meta-iterations and
     /// after the last, θ plays `select_episodes` greedy episodes of each training variant on
@@ -112,6 +119,9 @@ impl ReptileConfig {
         if !(self.cond_meta_lr_scale.is_finite() && self.cond_meta_lr_scale > 0.0 && scaled <= 1.0) {
             return Err("cond_meta_lr_scale must be > 0, with cond_meta_lr_scale × meta_lr ≤ 1".into());
         }
+        if !(1..=MAX_INNER_RUNS).contains(&self.inner_runs) {
+            return Err(format!("inner_runs must be between 1 and {MAX_INNER_RUNS}"));
+        }
         if !(1..=MAX_SELECT_EPISODES).contains(&self.select_episodes) {
             return Err(format!("select_episodes must be between 1 and {MAX_SELECT_EPISODES}"));
         }
@@ -121,6 +131,9 @@ impl ReptileConfig {
         Ok(())
     }
 }
+
+/// Far more than any batch needs (Nichol et al. used 5 to 10 tasks).
+pub const MAX_INNER_RUNS: usize = 64;
 
 /// Far more than a score needs: each episode of a failing θ runs to the step limit.
 pub const MAX_SELECT_EPISODES: usize = 1000;
@@ -315,7 +328,7 @@ impl Reptile {
             seed,
             ppo: ppo.clone(),
             rcfg: rcfg.clone(),
-            inner: (steps / n as u64).max(ppo.buffer_size as u64),
+            inner: (steps / (n * rcfg.inner_runs) as u64).max(ppo.buffer_size as u64),
             rng: ChaCha8Rng::seed_from_u64(seed ^ 0x0E7A_11CE),
             next: 0,
             done_steps: 0,
@@ -361,34 +374,53 @@ impl Reptile {
             self.theta = theta(&self.actor, &self.critic);
             self.meta = MetaOptimizer::new(self.theta.len(), self.rcfg.outer, conditions(&self.actor, &self.rcfg));
         }
-        let (env, task, v) = match self.rcfg.inner_task {
-            InnerTask::One => {
-                let v = variant_for(it, n, self.variants.len(), self.rcfg.curriculum_fraction, &mut self.rng);
-                (self.variants[v].make(), self.variants[v].to_string(), v)
-            }
-            // One index past the variants' own, so its episode seeds are its own.
-            InnerTask::Mixture => (
-                make_training_env(&self.variants).map_err(anyhow::Error::msg)?,
-                mixture_label(&self.variants),
-                self.variants.len(),
-            ),
-        };
         let mut last = RolloutStats::default();
-        let fast = adapt(
-            &self.actor,
-            &self.critic,
-            env,
-            &self.ppo,
-            episode_seed(self.seed, v, it as u64),
-            self.inner,
-            |r, s| {
-                last = r.clone();
-                on_update(r, s);
-            },
-        )?;
-        self.done_steps += fast.steps;
-        self.seen.merge(&fast.seen);
-        let fast = theta(&fast.actor, &fast.critic);
+        let mut tasks = Vec::new();
+        let mut mean_fast = vec![0.0f32; self.theta.len()];
+        for run in 0..self.rcfg.inner_runs {
+            let (env, task, v) = match self.rcfg.inner_task {
+                InnerTask::One => {
+                    let v = variant_for(it, n, self.variants.len(), self.rcfg.curriculum_fraction, &mut self.rng);
+                    (self.variants[v].make(), self.variants[v].to_string(), v)
+                }
+                // One index past the variants' own, so its episode seeds are its own.
+                InnerTask::Mixture => (
+                    make_training_env(&self.variants).map_err(anyhow::Error::msg)?,
+                    mixture_label(&self.variants),
+                    self.variants.len(),
+                ),
+            };
+            // Run 0 keeps SPEC's seeds; run r > 0 takes episode indices past every meta-iteration's.
+            let fast = adapt(
+                &self.actor,
+                &self.critic,
+                env,
+                &self.ppo,
+                episode_seed(self.seed, v, (it + run * n) as u64),
+                self.inner,
+                |r, s| {
+                    last = r.clone();
+                    on_update(r, s);
+                },
+            )?;
+            self.done_steps += fast.steps;
+            self.seen.merge(&fast.seen);
+            let fast = theta(&fast.actor, &fast.critic);
+            if run == 0 {
+                // A copy, not 0 + f, which would turn −0 into +0.
+                mean_fast.copy_from_slice(&fast);
+            } else {
+                mean_fast.iter_mut().zip(&fast).for_each(|(m, f)| *m += f);
+            }
+            if !tasks.contains(&task) {
+                tasks.push(task);
+            }
+        }
+        // The mean of the fast weights (for one run, exactly its weights: x / 1 = x).
+        let runs = self.rcfg.inner_runs as f32;
+        mean_fast.iter_mut().for_each(|m| *m /= runs);
+        let fast = mean_fast;
+        let task = tasks.join("+");
         let lr = self.rcfg.meta_lr * (1.0 - it as f64 / n as f64);
         self.meta.step(&mut self.theta, &fast, lr);
         self.sharpen(it);
@@ -728,6 +760,67 @@ mod tests {
             mixture_label(&scattered),
             "stacking:1:route-nested+stacking:3:route-nested"
         );
+    }
+
+    #[test]
+    fn batched_inner_runs_average_their_fast_weights() {
+        let variants = crate::env::parse_variants("stacking:1-2:route-nested").unwrap();
+        let ppo = tiny_ppo();
+        let (actor, critic) = build(&PolicySpec::Mlp { hidden: vec![8] }, &variants[0].make(), &[8], 3).unwrap();
+        let rcfg = ReptileConfig {
+            meta_iterations: 2,
+            meta_lr: 1.0,
+            outer: Outer::Sgd,
+            inner_task: InnerTask::Mixture,
+            inner_runs: 2,
+            ..ReptileConfig::default()
+        };
+        // 4,096 steps over 2 meta-iterations of 2 inner runs: 1,024 steps each.
+        let inner = 1024;
+        let mut r = Reptile::new(actor.clone(), critic.clone(), &variants, 4 * inner, 3, &ppo, &rcfg).unwrap();
+        let it = r.step(|_, _| {}).unwrap();
+        assert_eq!(it.variant, "stacking:1-2:route-nested");
+        assert_eq!(it.steps, 2 * inner);
+        // Run 0 on SPEC's seeds for meta-iteration 0, run 1 on those of index 0 + 1·2.
+        let run = |episode: u64| {
+            let env = make_training_env(&variants).unwrap();
+            let fast = adapt(
+                &actor,
+                &critic,
+                env,
+                &ppo,
+                episode_seed(3, 2, episode),
+                inner,
+                |_, _| {},
+            )
+            .unwrap();
+            theta(&fast.actor, &fast.critic)
+        };
+        let (a, b) = (run(0), run(2));
+        let mean: Vec<f32> = a.iter().zip(&b).map(|(x, y)| (x + y) / 2.0).collect();
+        let near = |x: &[f32], y: &[f32]| x.iter().zip(y).all(|(p, q)| (p - q).abs() <= 1e-6 * q.abs().max(1.0));
+        assert!(
+            !near(&a, &b),
+            "the two inner runs must differ for the test to mean anything"
+        );
+        assert!(near(&r.theta, &mean), "θ is the mean of the two runs' fast weights");
+        assert!(!near(&r.theta, &a) && !near(&r.theta, &b));
+        // One inner run is SPEC's Reptile, bit for bit, at the same steps per inner run.
+        let one = ReptileConfig {
+            inner_runs: 1,
+            ..rcfg.clone()
+        };
+        let mut r1 = Reptile::new(actor.clone(), critic.clone(), &variants, 2 * inner, 3, &ppo, &one).unwrap();
+        r1.step(|_, _| {}).unwrap();
+        let sgd_on_a: Vec<f32> = actor_theta_after_sgd(&theta(&actor, &critic), &a);
+        assert_eq!(r1.theta, sgd_on_a);
+        let bad = ReptileConfig { inner_runs: 0, ..rcfg };
+        assert!(bad.validate().unwrap_err().contains("inner_runs"));
+    }
+
+    /// θ − 1·(θ − fast) in f32, as the SGD outer step computes it.
+    fn actor_theta_after_sgd(theta: &[f32], fast: &[f32]) -> Vec<f32> {
+        theta.iter().zip(fast).map(|(t, f)| t - 1.0f32 * (t - f)).collect()
     }
 
     #[test]
