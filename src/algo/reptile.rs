@@ -375,21 +375,10 @@ impl Reptile {
             self.meta = MetaOptimizer::new(self.theta.len(), self.rcfg.outer, conditions(&self.actor, &self.rcfg));
         }
         let mut last = RolloutStats::default();
-        let mut tasks = Vec::new();
-        let mut mean_fast = vec![0.0f32; self.theta.len()];
+        let mut tasks: Vec<String> = Vec::new();
+        let mut sum: Option<Vec<f32>> = None;
         for run in 0..self.rcfg.inner_runs {
-            let (env, task, v) = match self.rcfg.inner_task {
-                InnerTask::One => {
-                    let v = variant_for(it, n, self.variants.len(), self.rcfg.curriculum_fraction, &mut self.rng);
-                    (self.variants[v].make(), self.variants[v].to_string(), v)
-                }
-                // One index past the variants' own, so its episode seeds are its own.
-                InnerTask::Mixture => (
-                    make_training_env(&self.variants).map_err(anyhow::Error::msg)?,
-                    mixture_label(&self.variants),
-                    self.variants.len(),
-                ),
-            };
+            let (env, task, v) = self.inner_env(it)?;
             // Run 0 keeps SPEC's seeds; run r > 0 takes episode indices past every meta-iteration's.
             let fast = adapt(
                 &self.actor,
@@ -406,20 +395,19 @@ impl Reptile {
             self.done_steps += fast.steps;
             self.seen.merge(&fast.seen);
             let fast = theta(&fast.actor, &fast.critic);
-            if run == 0 {
-                // A copy, not 0 + f, which would turn −0 into +0.
-                mean_fast.copy_from_slice(&fast);
-            } else {
-                mean_fast.iter_mut().zip(&fast).for_each(|(m, f)| *m += f);
+            // The first run's weights as they are (not 0 + f, which would turn −0 into +0).
+            match &mut sum {
+                None => sum = Some(fast),
+                Some(sum) => sum.iter_mut().zip(&fast).for_each(|(m, f)| *m += f),
             }
             if !tasks.contains(&task) {
                 tasks.push(task);
             }
         }
         // The mean of the fast weights (for one run, exactly its weights: x / 1 = x).
+        let mut fast = sum.expect("inner_runs ≥ 1 (validated)");
         let runs = self.rcfg.inner_runs as f32;
-        mean_fast.iter_mut().for_each(|m| *m /= runs);
-        let fast = mean_fast;
+        fast.iter_mut().for_each(|m| *m /= runs);
         let task = tasks.join("+");
         let lr = self.rcfg.meta_lr * (1.0 - it as f64 / n as f64);
         self.meta.step(&mut self.theta, &fast, lr);
@@ -433,6 +421,24 @@ impl Reptile {
             meta_lr: lr,
             last_rollout: last,
             extracted,
+        })
+    }
+
+    /// One inner run's environment, its label and its variant index for the episode seeds:
+    /// the variant the curriculum picks for meta-iteration `it`, or the mixture of all of them.
+    fn inner_env(&mut self, it: usize) -> Result<(AnyEnv, String, usize)> {
+        Ok(match self.rcfg.inner_task {
+            InnerTask::One => {
+                let (n, k) = (self.rcfg.meta_iterations, self.variants.len());
+                let v = variant_for(it, n, k, self.rcfg.curriculum_fraction, &mut self.rng);
+                (self.variants[v].make(), self.variants[v].to_string(), v)
+            }
+            // One index past the variants' own, so its episode seeds are its own.
+            InnerTask::Mixture => (
+                make_training_env(&self.variants).map_err(anyhow::Error::msg)?,
+                mixture_label(&self.variants),
+                self.variants.len(),
+            ),
         })
     }
 
@@ -812,14 +818,14 @@ mod tests {
         };
         let mut r1 = Reptile::new(actor.clone(), critic.clone(), &variants, 2 * inner, 3, &ppo, &one).unwrap();
         r1.step(|_, _| {}).unwrap();
-        let sgd_on_a: Vec<f32> = actor_theta_after_sgd(&theta(&actor, &critic), &a);
+        let sgd_on_a: Vec<f32> = sgd_step_to(&theta(&actor, &critic), &a);
         assert_eq!(r1.theta, sgd_on_a);
         let bad = ReptileConfig { inner_runs: 0, ..rcfg };
         assert!(bad.validate().unwrap_err().contains("inner_runs"));
     }
 
     /// θ − 1·(θ − fast) in f32, as the SGD outer step computes it.
-    fn actor_theta_after_sgd(theta: &[f32], fast: &[f32]) -> Vec<f32> {
+    fn sgd_step_to(theta: &[f32], fast: &[f32]) -> Vec<f32> {
         theta.iter().zip(fast).map(|(t, f)| t - 1.0f32 * (t - f)).collect()
     }
 
