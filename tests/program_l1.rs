@@ -6,7 +6,7 @@
 use metaprl::algo::{Demonstrations, Fitter, Ppo, PpoConfig};
 use metaprl::env::{EnvSpec, parse_variants};
 use metaprl::policy::agent::{PolicySpec, build};
-use metaprl::policy::program::{CellKind, ProgramActor, ProgramShape};
+use metaprl::policy::program::{CellKind, Phase, ProgramActor, ProgramShape};
 use metaprl::policy::{Actor, argmax};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -31,32 +31,54 @@ fn random_program(cells: CellKind, search: bool, seed: u64) -> ProgramActor {
 #[test]
 fn the_penalty_gradient_is_l1_sign_w_on_the_printed_weights_only() {
     for (cells, cond) in [(CellKind::Linear, "cond.theta"), (CellKind::Gru, "cond.gru.w_ih")] {
-        let p = random_program(cells, false, 7);
-        let penalised = ["then.weight", "else.weight", cond];
-        let mut grad = vec![0.25f32; p.params().len()];
-        p.add_l1_grad(0.125, &mut grad);
-        let mut penalised_count = 0;
-        for view in p.params().views() {
-            let r = p.params().range(&view.name);
-            for (g, w) in grad[r.clone()].iter().zip(&p.params().values()[r]) {
-                let expected = if penalised.contains(&view.name.as_str()) && *w != 0.0 {
-                    penalised_count += 1;
-                    0.25 + 0.125 * w.signum()
-                } else {
-                    0.25
+        // One penalty on every printed weight, the leaves alone, and the conditions alone.
+        for (leaves, conditions) in [(0.125f32, 0.125f32), (0.125, 0.0), (0.0, 0.5)] {
+            let p = random_program(cells, false, 7);
+            let mut grad = vec![0.25f32; p.params().len()];
+            p.add_l1_grad(leaves, conditions, &mut grad);
+            let mut penalised_count = 0;
+            for view in p.params().views() {
+                let r = p.params().range(&view.name);
+                let l1 = match view.name.as_str() {
+                    "then.weight" | "else.weight" => leaves,
+                    n if n == cond => conditions,
+                    _ => 0.0,
                 };
-                assert_eq!(*g, expected, "{cells:?} {}: w = {w}", view.name);
+                for (g, w) in grad[r.clone()].iter().zip(&p.params().values()[r]) {
+                    let expected = if l1 > 0.0 && *w != 0.0 {
+                        penalised_count += 1;
+                        0.25 + l1 * w.signum()
+                    } else {
+                        0.25
+                    };
+                    assert_eq!(*g, expected, "{cells:?} {}: w = {w}", view.name);
+                }
             }
+            // 2 then-leaves and 1 else leaf of 3 actions over 5 features (less the zero), 2
+            // conditions over 5 (GRU: its input weights, 3 gates).
+            let leaf_weights = if leaves > 0.0 { (2 + 1) * 3 * 5 - 1 } else { 0 };
+            let cond_weights = match (conditions > 0.0, cells) {
+                (false, _) => 0,
+                (true, CellKind::Linear) => 2 * 5,
+                (true, CellKind::Gru) => 2 * 3 * 5,
+            };
+            assert_eq!(penalised_count, leaf_weights + cond_weights, "{leaves} {conditions}");
         }
-        // 2 then-leaves and 1 else leaf of 3 actions over 5 features, 2 conditions over 5
-        // (GRU: its input weights, 3 gates), less the zero.
-        let cond_weights = if cells == CellKind::Linear { 2 * 5 } else { 2 * 3 * 5 };
-        assert_eq!(penalised_count, (2 + 1) * 3 * 5 + cond_weights - 1);
 
-        let p = random_program(cells, true, 7);
+        // A search graph: its cells are penalised while they train, W never; PPO and imitation
+        // ask for it only with `ppo.l1_search` (never, in imitation).
+        let mut p = random_program(cells, true, 7);
+        assert!(p.is_search() && !random_program(cells, false, 7).is_search());
         let mut grad = vec![0.25f32; p.params().len()];
-        p.add_l1_grad(0.125, &mut grad);
-        assert!(grad.iter().all(|&g| g == 0.25), "a search graph has no penalty");
+        p.add_l1_grad(0.125, 0.125, &mut grad);
+        let arch = p.params().range("arch.logits");
+        assert!(grad[arch.clone()].iter().all(|&g| g == 0.25), "W is never penalised");
+        let moved = grad.iter().filter(|&&g| g != 0.25).count();
+        assert!(moved > 0, "the search graph's cells are penalised while they train");
+        p.set_phase(Phase::Arch);
+        let mut grad = vec![0.25f32; p.params().len()];
+        p.add_l1_grad(0.125, 0.125, &mut grad);
+        assert!(grad.iter().all(|&g| g == 0.25), "nothing while W trains");
     }
 }
 
@@ -109,31 +131,54 @@ fn fitting_with_the_penalty_keeps_the_fit_with_smaller_weights() {
     );
 }
 
-/// Σ|w| of an extracted program's printed weights after one PPO update on Hanoi-2 from the same
-/// buffer (same seed), with `ppo.l1 = l1`.
-fn after_one_update(l1: f64) -> f64 {
+/// The actor's parameters after one PPO update on Hanoi-2 from the same buffer (same seed), a
+/// linear program of depth 3 or (`search`) the search graph of depth 4, with `ppo.l1 = l1`.
+fn after_one_update(l1: f64, search: bool, l1_search: bool) -> ProgramActor {
     let cfg = PpoConfig {
         buffer_size: 256,
         l1,
+        l1_search,
         ..Default::default()
     };
     let env = EnvSpec::parse("hanoi:2").unwrap().make();
-    let spec = PolicySpec::Program(ProgramShape {
-        cells: CellKind::Linear,
-        depths: vec![3],
+    let spec = PolicySpec::Program(match search {
+        true => ProgramShape::search(CellKind::Linear, 4),
+        false => ProgramShape {
+            cells: CellKind::Linear,
+            depths: vec![3],
+        },
     });
     let (actor, critic) = build(&spec, &env, &cfg.hidden, 11).unwrap();
     let mut ppo = Ppo::new(actor, critic, env, cfg, 11, 100_000).unwrap();
     ppo.collect();
     ppo.update().unwrap();
-    printed_weight_norm(ppo.actor.program().unwrap())
+    ppo.actor.program().unwrap().clone()
 }
 
 #[test]
 fn ppo_applies_the_penalty_to_an_extracted_program() {
-    let (plain, penalised) = (after_one_update(0.0), after_one_update(0.5));
+    let plain = printed_weight_norm(&after_one_update(0.0, false, false));
+    let penalised = printed_weight_norm(&after_one_update(0.5, false, false));
     assert!(
         penalised < plain - 1e-3,
         "Σ|w| after one update: {penalised} with l1 = 0.5, {plain} without"
+    );
+}
+
+#[test]
+fn ppo_penalises_a_search_graph_only_with_l1_search() {
+    let values = |p: ProgramActor| p.params().values().to_vec();
+    let plain = values(after_one_update(0.0, true, false));
+    assert_eq!(values(after_one_update(0.5, true, false)), plain, "off by default");
+    let penalised = after_one_update(0.5, true, true);
+    assert!(
+        printed_weight_norm(&penalised) < printed_weight_norm(&after_one_update(0.0, true, true)) - 1e-3,
+        "with l1_search the search graph's cells shrink"
+    );
+    let arch = penalised.params().range("arch.logits");
+    assert_eq!(
+        values(penalised)[arch.clone()],
+        plain[arch],
+        "W never is (and its phase did not train)"
     );
 }

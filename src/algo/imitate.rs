@@ -196,7 +196,10 @@ impl Fitter {
                 accuracy: right as f64 / n as f64,
             });
             actor.backward(&self.d_log_probs, &mut self.grad);
-            actor.add_l1_grad(l1 as f32, &mut self.grad);
+            // Never on a search graph: there it moved v to depth 1 (`results/study/l1/`).
+            if !actor.is_search() {
+                actor.add_l1_grad(l1 as f32, l1 as f32, &mut self.grad);
+            }
             let range = actor.groups()[g].clone();
             let grad = &mut self.grad[range.clone()];
             clip_grad_norm(grad, MAX_GRAD_NORM);

@@ -57,6 +57,16 @@ pub struct PpoConfig {
     /// (issue 11's screening, `results/study/l1/`).
     #[arg(long, default_value_t = 0.0)]
     pub l1: f64,
+    /// The conditions' share of the sparsity penalty: their input weights get l1 × this, the
+    /// leaves l1 (1: one penalty on every printed weight; 0: the leaves alone). Not in the paper:
+    /// a study knob for which half of a program the penalty must make sparse (issue 11).
+    #[arg(long, default_value_t = 1.0)]
+    pub l1_cond_scale: f64,
+    /// Apply the sparsity penalty to the search graph's cells too (while φ trains; never to
+    /// W), not only to the extracted program. Off: in imitation on Stacking 1–4 a penalised
+    /// search moved v to depth 1, a program with no condition (`results/study/l1/`).
+    #[arg(long, default_value_t = false, action = clap::ArgAction::Set)]
+    pub l1_search: bool,
     /// Value-loss coefficient: the critic minimises vf_coef · mean (V − R)².
     #[arg(long, default_value_t = 0.5)]
     pub vf_coef: f64,
@@ -145,6 +155,10 @@ impl PpoConfig {
                 "clip must be in (0, 1)".into(),
             ),
             (unit(self.l1), "l1 must be in [0, 1]".into()),
+            (
+                finite(self.l1_cond_scale) && self.l1_cond_scale >= 0.0 && self.l1 * self.l1_cond_scale <= 1.0,
+                "l1_cond_scale must be ≥ 0, with l1 × l1_cond_scale ≤ 1".into(),
+            ),
             (
                 finite(self.ent_coef) && self.ent_coef >= 0.0,
                 "ent_coef must be a finite number ≥ 0".into(),
@@ -516,7 +530,12 @@ impl<A: Actor> Ppo<A> {
                 // Detail "separate actor and critic optimisers", each clipped by its own norm;
                 // only the active group of the actor is trained (the other stays frozen).
                 self.actor.backward(&self.d_log_probs, &mut self.actor_grad);
-                self.actor.add_l1_grad(self.cfg.l1 as f32, &mut self.actor_grad);
+                let search = self.actor.is_search();
+                if self.cfg.l1_search || !search {
+                    let (leaves, conditions) = (self.cfg.l1, self.cfg.l1 * self.cfg.l1_cond_scale);
+                    self.actor
+                        .add_l1_grad(leaves as f32, conditions as f32, &mut self.actor_grad);
+                }
                 let params = self.actor.params_mut().values_mut();
                 self.actor_groups[group].step(params, &mut self.actor_grad, self.cfg.max_grad_norm, actor_lr);
                 self.critic.backward(&self.d_values, &mut self.critic_grad);

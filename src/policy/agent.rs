@@ -94,8 +94,11 @@ impl Actor for AnyActor {
     fn backward(&mut self, d_log_probs: &[f32], grad: &mut [f32]) {
         each!(self, a => a.backward(d_log_probs, grad))
     }
-    fn add_l1_grad(&self, l1: f32, grad: &mut [f32]) {
-        each!(self, a => a.add_l1_grad(l1, grad))
+    fn add_l1_grad(&self, leaves: f32, conditions: f32, grad: &mut [f32]) {
+        each!(self, a => a.add_l1_grad(leaves, conditions, grad))
+    }
+    fn is_search(&self) -> bool {
+        each!(self, a => a.is_search())
     }
     fn precompute_frozen(&mut self, obs: &[f32], seq: Option<&Sequences>) -> bool {
         each!(self, a => a.precompute_frozen(obs, seq))

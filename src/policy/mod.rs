@@ -46,9 +46,16 @@ pub trait Actor: Send {
     fn backward(&mut self, d_log_probs: &[f32], grad: &mut [f32]);
     /// Add the gradient of the sparsity penalty `l1 · Σ|w|` over the active group's *weights*
     /// (the subgradient `l1 · sign(w)`, 0 at w = 0) to `grad`, after a
-    /// [`backward`](Actor::backward). Which tensors count as weights is the policy's choice; the
-    /// default has none (the MLP: its hidden units have no printed meaning to make sparse).
-    fn add_l1_grad(&self, _l1: f32, _grad: &mut [f32]) {}
+    /// [`backward`](Actor::backward), with `l1 = leaves` on a program's leaf weights and
+    /// `l1 = conditions` on its conditions' input weights. Which tensors count as weights is the
+    /// policy's choice; the default has none (the MLP: its hidden units have no printed meaning
+    /// to make sparse).
+    fn add_l1_grad(&self, _leaves: f32, _conditions: f32, _grad: &mut [f32]) {}
+    /// A program search graph (architecture weights W over several depths), where the
+    /// sparsity penalty is off unless asked for (`ppo.l1_search`).
+    fn is_search(&self) -> bool {
+        false
+    }
     /// Called before an update's epochs with the whole rollout buffer (`seq`: all its chunks):
     /// an actor whose trained group leaves part of its forward pass fixed may compute that part
     /// once here (a search graph training W with its cells frozen: each depth's π of every

@@ -356,19 +356,22 @@ impl Actor for ProgramActor {
 
     /// The weights are the leaves' (`then.weight`, `else.weight`) and the conditions' input
     /// weights (linear θ, GRU `w_ih`): the terms a printed program shows. Biases, the GRU's
-    /// recurrent weights and read-outs are not penalised. Only an extracted program is: in a
-    /// search graph the penalty moved v to depth 1 in every imitation run tried (Stacking 1–4,
-    /// l1 = 1e-3 and 1e-2; results/study/README.md, `l1/`), a program with no condition.
-    fn add_l1_grad(&self, l1: f32, grad: &mut [f32]) {
-        if self.graph.has_arch() || l1 == 0.0 {
+    /// recurrent weights and read-outs are not penalised. In a search graph, only while its
+    /// cells train (W has no weights to make sparse); whether a search graph is penalised at
+    /// all is the caller's choice ([`Actor::is_search`], `ppo.l1_search`).
+    fn add_l1_grad(&self, leaves: f32, conditions: f32, grad: &mut [f32]) {
+        if self.phase == Phase::Arch || (leaves == 0.0 && conditions == 0.0) {
             return;
         }
-        let names: &[&str] = match self.shape.cells {
-            CellKind::Linear => &["then.weight", "else.weight", "cond.theta"],
-            CellKind::Gru => &["then.weight", "else.weight", "cond.gru.w_ih"],
+        let cond = match self.shape.cells {
+            CellKind::Linear => "cond.theta",
+            CellKind::Gru => "cond.gru.w_ih",
         };
         let values = self.params.values();
-        for name in names {
+        for (name, l1) in [("then.weight", leaves), ("else.weight", leaves), (cond, conditions)] {
+            if l1 == 0.0 {
+                continue;
+            }
             let r = self.params.range(name);
             for (g, &w) in grad[r.clone()].iter_mut().zip(&values[r]) {
                 if w != 0.0 {
@@ -376,6 +379,10 @@ impl Actor for ProgramActor {
                 }
             }
         }
+    }
+
+    fn is_search(&self) -> bool {
+        self.graph.has_arch()
     }
 
     fn precompute_frozen(&mut self, obs: &[f32], seq: Option<&Sequences>) -> bool {
