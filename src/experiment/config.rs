@@ -265,6 +265,14 @@ pub fn preset(
     if method == Method::ReptilePrlGru && family == Some(Family::Stacking) {
         out.push(("ppo", "l1", F(3e-4)));
     }
+    // A smaller entropy bonus for the GRU method on Stacking (SPEC §3.1: 0.01), from issue 11's
+    // probes around the penalty above (paper budget, `results/study/gru-stacking-probes/`): on
+    // the ten screening seeds 100–109, entropy 0.005 plays 1–8 nested zero-shot in 6 seeds
+    // against 4, with random-subset success on 5–8 .72 on average against .60 (every Stacking
+    // goal met in 2 seeds against 1); 0, 0.02 and 0.03 play less than 0.01 on seeds 100–104.
+    if method == Method::ReptilePrlGru && family == Some(Family::Stacking) {
+        out.push(("ppo", "ent_coef", F(0.005)));
+    }
     // Inner runs on the mixture of the training variants, with Nichol et al.'s SGD outer step
     // θ ← θ + ε·(θ_fast − θ), ε = 1 decayed to 0 (not in the paper), for ReptilePRL, from issue
     // 11's screening (paper budget, seeds 100–104, `results/study/inner-mixture/`): on Hiking
@@ -642,6 +650,21 @@ mod tests {
         assert_eq!(l1(&[&prl[..], &["stacking:1-4", "--l1", "0"]].concat(), None), 0.0);
         let file0 = "method = \"reptile-prl\"\nenv = \"stacking:1-4\"\n[ppo]\nl1 = 0.0\n";
         assert_eq!(l1(&[], Some(file0)), 0.0);
+    }
+
+    #[test]
+    fn the_gru_method_has_a_smaller_entropy_bonus_on_stacking_only() {
+        let ent = |args: &[&str]| resolve_with(args, None).unwrap().ppo.ent_coef;
+        let gru = ["--method", "reptile-prl-gru", "--env"];
+        assert_eq!(ent(&[&gru[..], &["stacking:1-4"]].concat()), 0.005);
+        for env in ["hiking:1-4", "hanoi:1-4"] {
+            assert_eq!(ent(&[&gru[..], &[env]].concat()), 0.01, "{env}");
+        }
+        for method in ["reptile-prl", "reptile-ppo", "ppo"] {
+            assert_eq!(ent(&["--method", method, "--env", "stacking:1-4"]), 0.01, "{method}");
+        }
+        let flag = [&gru[..], &["stacking:1-4", "--ent-coef", "0.01"]].concat();
+        assert_eq!(ent(&flag), 0.01, "a flag overrides the preset");
     }
 
     #[test]
