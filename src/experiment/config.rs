@@ -269,7 +269,8 @@ pub fn preset(
     // probes around the penalty above (paper budget, `results/study/gru-stacking-probes/`): on
     // the ten screening seeds 100–109, entropy 0.005 plays 1–8 nested zero-shot in 6 seeds
     // against 4, with random-subset success on 5–8 .72 on average against .60 (every Stacking
-    // goal met in 2 seeds against 1); 0, 0.02 and 0.03 play less than 0.01 on seeds 100–104.
+    // goal met in 2 seeds against 1); 0, 0.02 and 0.03 play less than 0.01 on seeds 100–104,
+    // and so do 0.0025 and 0.0075 on 100–109 (.52, .50): a narrow optimum, partly the draw.
     if method == Method::ReptilePrlGru && family == Some(Family::Stacking) {
         out.push(("ppo", "ent_coef", F(0.005)));
     }
