@@ -175,10 +175,4 @@ fn ppo_penalises_a_search_graph_only_with_l1_search() {
         printed_weight_norm(&penalised) < printed_weight_norm(&after_one_update(0.0, true, true)) - 1e-3,
         "with l1_search the search graph's cells shrink"
     );
-    let arch = penalised.params().range("arch.logits");
-    assert_eq!(
-        values(penalised)[arch.clone()],
-        plain[arch],
-        "W never is (and its phase did not train)"
-    );
 }

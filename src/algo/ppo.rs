@@ -530,8 +530,7 @@ impl<A: Actor> Ppo<A> {
                 // Detail "separate actor and critic optimisers", each clipped by its own norm;
                 // only the active group of the actor is trained (the other stays frozen).
                 self.actor.backward(&self.d_log_probs, &mut self.actor_grad);
-                let search = self.actor.is_search();
-                if self.cfg.l1_search || !search {
+                if self.cfg.l1_search || !self.actor.is_search() {
                     let (leaves, conditions) = (self.cfg.l1, self.cfg.l1 * self.cfg.l1_cond_scale);
                     self.actor
                         .add_l1_grad(leaves as f32, conditions as f32, &mut self.actor_grad);

@@ -262,17 +262,14 @@ pub fn preset(
     // / .40); 1e-4 plays fewer variants, 1e-3 and 3e-3 lose training variants; on Hanoi 3e-4
     // and 1e-3 play what no penalty does. (With one variant per inner run it had changed
     // nothing.) ReptilePRL at 3e-4 or 1e-3 was no clear gain over its 1e-4.
-    if method == Method::ReptilePrlGru && family == Some(Family::Stacking) {
-        out.push(("ppo", "l1", F(3e-4)));
-    }
-    // A smaller entropy bonus for the GRU method on Stacking (SPEC §3.1: 0.01), from issue 11's
-    // probes around the penalty above (paper budget, `results/study/gru-stacking-probes/`): on
-    // the ten screening seeds 100–109, entropy 0.005 plays 1–8 nested zero-shot in 6 seeds
+    // With it, a smaller entropy bonus for the GRU method on Stacking (SPEC §3.1: 0.01), from
+    // issue 11's probes around that penalty (paper budget, `results/study/gru-stacking-probes/`):
+    // on the ten screening seeds 100–109, entropy 0.005 plays 1–8 nested zero-shot in 6 seeds
     // against 4, with random-subset success on 5–8 .72 on average against .60 (every Stacking
     // goal met in 2 seeds against 1); 0, 0.02 and 0.03 play less than 0.01 on seeds 100–104,
     // and so do 0.0025 and 0.0075 on 100–109 (.52, .50): a narrow optimum, partly the draw.
     if method == Method::ReptilePrlGru && family == Some(Family::Stacking) {
-        out.push(("ppo", "ent_coef", F(0.005)));
+        out.extend([("ppo", "l1", F(3e-4)), ("ppo", "ent_coef", F(0.005))]);
     }
     // Inner runs on the mixture of the training variants, with Nichol et al.'s SGD outer step
     // θ ← θ + ε·(θ_fast − θ), ε = 1 decayed to 0 (not in the paper), for ReptilePRL, from issue
