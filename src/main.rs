@@ -107,6 +107,10 @@ enum Command {
         /// condition's leaf acting alone, instead of the trained soft chain.
         #[arg(long)]
         crisp: bool,
+        /// Play a program with the features that never varied in training folded into its
+        /// biases (as it prints): it no longer reads them on unseen states.
+        #[arg(long)]
+        fold_unseen: bool,
     },
     /// Train every method on every environment, evaluate zero-shot and few-shot, and write
     /// eval.csv, the figures, programs/ and report.md (resumes an interrupted reproduction); with
@@ -258,7 +262,15 @@ fn run(args: Args, matches: &clap::ArgMatches) -> anyhow::Result<()> {
             seed,
             json,
             crisp,
-        } => cli::train::eval(&dir, env.as_deref(), episodes, seed, json, crisp),
+            fold_unseen,
+        } => cli::train::eval(
+            &dir,
+            env.as_deref(),
+            episodes,
+            seed,
+            json,
+            cli::train::PlayAs { crisp, fold_unseen },
+        ),
         Command::Envs => cli::envs::list(),
         Command::Show { env, seed } => cli::envs::show(&env, seed),
         Command::Solve { env, seed, json } => cli::envs::solve(&env, seed, json),

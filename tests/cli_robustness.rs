@@ -180,7 +180,25 @@ fn checkpoint_sidecars_are_checked_before_building() {
         std::fs::write(&path, v.to_string()).unwrap();
     };
     type Edit<'a> = (&'a std::path::Path, &'a dyn Fn(&mut serde_json::Value), &'a str);
-    let cases: [Edit; 6] = [
+    let cases: [Edit; 9] = [
+        (
+            &mlp,
+            &|v| v["input_clip"] = serde_json::json!({"lo": vec![0.0; 9], "hi": vec![1.0; 9]}),
+            "input_clip is for a program policy only",
+        ),
+        (
+            &prl,
+            &|v| v["input_clip"] = serde_json::json!({"lo": vec![0.0; 8], "hi": vec![1.0; 8]}),
+            "one (lo, hi) per feature",
+        ),
+        (
+            &prl,
+            &|v| {
+                v["input_clip"] =
+                    serde_json::json!({"lo": [0.0, 2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], "hi": vec![1.0; 9]})
+            },
+            "feature 1 has lo 2 > hi 1",
+        ),
         (
             &prl,
             &|v| v["policy"]["depths"] = serde_json::json!([]),
@@ -225,4 +243,54 @@ fn checkpoint_sidecars_are_checked_before_building() {
     assert!(metaprl(&["eval"], &[&mlp]).status.success());
     let err = user_error(&metaprl(&["eval", "--crisp"], &[&mlp]), "--crisp on an MLP");
     assert!(err.contains("not a program"), "{err}");
+    let err = user_error(&metaprl(&["eval", "--fold-unseen"], &[&mlp]), "--fold-unseen on an MLP");
+    assert!(err.contains("--fold-unseen") && err.contains("not a program"), "{err}");
+}
+
+/// `--clip-to-seen true` saves the range of every feature over the states training saw, and the
+/// program plays and prints with it; without it the sidecar has none.
+#[test]
+fn a_program_trained_with_clip_to_seen_keeps_its_training_range() {
+    let run = TempDir::new("clip");
+    let (on, off) = (run.join("on"), run.join("off"));
+    for (dir, clip) in [(&on, "true"), (&off, "false")] {
+        let o = metaprl(
+            &[
+                "train",
+                "--env",
+                "stacking:2",
+                "--steps",
+                "4096",
+                "--method",
+                "prl",
+                "--clip-to-seen",
+                clip,
+                "--out",
+            ],
+            &[dir],
+        );
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let sidecar = |dir: &std::path::Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(dir.join("policy.json")).unwrap()).unwrap()
+    };
+    assert!(sidecar(&off).get("input_clip").is_none());
+    let clip = sidecar(&on)["input_clip"].clone();
+    let (lo, hi) = (clip["lo"].as_array().unwrap(), clip["hi"].as_array().unwrap());
+    assert_eq!((lo.len(), hi.len()), (35, 35));
+    let f = |v: &serde_json::Value| v.as_f64().unwrap();
+    // Two plates: sizes 1/2 and 2/2 on the table and at the bottom of the pile; the second
+    // pile slot is filled only by the last stack, which ends the episode; the gripper can
+    // reach every row and column.
+    assert_eq!((f(&lo[25]), f(&hi[25])), (0.0, 1.0), "pile_0");
+    assert_eq!((f(&lo[26]), f(&hi[26])), (0.0, 0.0), "pile_1");
+    assert_eq!(
+        (f(&lo[33]), f(&hi[33]), f(&lo[34]), f(&hi[34])),
+        (0.0, 1.0, 0.0, 1.0),
+        "gripper"
+    );
+    let text = String::from_utf8(metaprl(&["program"], &[&on]).stdout).unwrap();
+    assert!(text.contains("clipped to the range seen in training"), "{text}");
+    let o = metaprl(&["eval", "--env", "stacking:5"], &[&on]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }

@@ -1,5 +1,6 @@
 //! The exported Rust and Python functions return the same greedy action as the policy, on
-//! 10,000 states from random-walk rollouts (GRU state carried along, as in evaluation).
+//! 10,000 states from random-walk rollouts (GRU state carried along, as in evaluation); the GRU
+//! programs play with an input clip (`program.clip_to_seen`) that binds on most states.
 
 use std::io::Write;
 use std::process::{Command, Stdio};
@@ -24,6 +25,12 @@ fn setup(cells: CellKind, env: &str) -> (ProgramActor, Vec<Vec<f32>>, String) {
         .values_mut()
         .iter_mut()
         .for_each(|w| *w = rng.random_range(-2.0..2.0));
+    if cells == CellKind::Gru {
+        let d = e.obs_dim();
+        let lo: Vec<f32> = (0..d).map(|i| 0.05 * (i % 3) as f32).collect();
+        let hi: Vec<f32> = (0..d).map(|i| 0.3 + 0.1 * (i % 4) as f32).collect();
+        actor.set_input_clip(Some((lo, hi)));
+    }
     let mut obs = vec![0.0; e.obs_dim()];
     e.reset(0, &mut obs);
     let mut states = Vec::with_capacity(STATES);

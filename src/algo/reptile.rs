@@ -237,7 +237,13 @@ pub fn adapt(
     steps: u64,
     mut on_update: impl FnMut(&RolloutStats, u64),
 ) -> Result<Adapted> {
-    let mut learner = Ppo::new(actor.clone(), critic.clone(), env, ppo.clone(), seed, steps)?;
+    // A policy that learns again plays its features unclipped (`program.clip_to_seen`): its
+    // rollouts reach states beyond the range it was trained on.
+    let mut actor = actor.clone();
+    if let Some(program) = actor.program_mut() {
+        program.set_input_clip(None);
+    }
+    let mut learner = Ppo::new(actor, critic.clone(), env, ppo.clone(), seed, steps)?;
     while learner.steps_done() < steps {
         let r = learner.collect();
         bilevel_update(&mut learner)?;

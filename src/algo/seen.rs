@@ -33,6 +33,12 @@ impl SeenFeatures {
         self.observe(&other.hi);
     }
 
+    /// Per feature (smallest, largest) as two vectors, if every feature was seen at least once.
+    pub fn range(&self) -> Option<(Vec<f32>, Vec<f32>)> {
+        let seen = self.lo.iter().zip(&self.hi).all(|(lo, hi)| lo <= hi);
+        seen.then(|| (self.lo.clone(), self.hi.clone()))
+    }
+
     /// The features that took one value only, with that value (none if nothing was seen).
     pub fn constant(&self) -> Vec<(usize, f32)> {
         self.lo
@@ -58,6 +64,8 @@ mod tests {
         let mut t = SeenFeatures::new(3);
         t.observe(&[0.0, 1.0, 0.25]);
         assert_eq!(s.constant(), [(1, 1.0), (2, -1.0)]);
+        assert_eq!(s.range(), Some((vec![0.0, 1.0, -1.0], vec![0.5, 1.0, -1.0])));
+        assert_eq!(SeenFeatures::new(2).range(), None, "nothing seen: no range");
         s.merge(&t);
         assert_eq!(s.constant(), [(1, 1.0)]);
         assert_eq!((s.lo[2], s.hi[2]), (-1.0, 0.25));

@@ -62,17 +62,33 @@ pub fn resume(dir: &Path) -> Result<()> {
     )
 }
 
-pub fn eval(dir: &Path, env: Option<&str>, episodes: usize, seed: u64, json: bool, crisp: bool) -> Result<()> {
+/// How `eval` plays a program: as trained, or as it prints.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct PlayAs {
+    /// `--crisp`: each condition true or false.
+    pub crisp: bool,
+    /// `--fold-unseen`: the features that never varied in training folded into the biases.
+    pub fold_unseen: bool,
+}
+
+pub fn eval(dir: &Path, env: Option<&str>, episodes: usize, seed: u64, json: bool, play: PlayAs) -> Result<()> {
     if episodes == 0 {
         return Err(user_error("--episodes must be at least 1"));
     }
     let (meta, mut actor, _) = checkpoint::load(dir)?;
-    if crisp && !actor.set_crisp(true) {
-        return Err(user_error(format!(
-            "--crisp: {} holds a {} policy, not a program",
+    let not_a_program = |flag: &str| {
+        user_error(format!(
+            "{flag}: {} holds a {} policy, not a program",
             dir.display(),
             meta.method
-        )));
+        ))
+    };
+    if play.crisp && !actor.set_crisp(true) {
+        return Err(not_a_program("--crisp"));
+    }
+    if play.fold_unseen {
+        let program = actor.program_mut().ok_or_else(|| not_a_program("--fold-unseen"))?;
+        program.fold_constant_features(&meta.constant_features);
     }
     let specs = parse_variants(env.unwrap_or(&meta.env)).map_err(|e| user_error(e.to_string()))?;
     for spec in &specs {
@@ -86,12 +102,17 @@ pub fn eval(dir: &Path, env: Option<&str>, episodes: usize, seed: u64, json: boo
         outln!("{}", serde_json::to_string(&results)?)?;
     } else {
         outln!(
-            "{} policy from {} ({} steps on {}), greedy{}:",
+            "{} policy from {} ({} steps on {}), greedy{}{}:",
             meta.method,
             dir.display(),
             meta.steps,
             meta.env,
-            if crisp { ", conditions crisp" } else { "" }
+            if play.crisp { ", conditions crisp" } else { "" },
+            if play.fold_unseen {
+                ", features unseen in training folded"
+            } else {
+                ""
+            }
         )?;
         out!("{}", eval::table(&results))?;
     }

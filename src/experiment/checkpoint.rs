@@ -42,6 +42,24 @@ pub struct CheckpointMeta {
     /// their one value (left out of the printed program, folded into its biases).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub constant_features: Vec<(usize, f32)>,
+    /// For a program trained with `program.clip_to_seen`: the range of every feature over
+    /// the states seen in training, to which it clips its inputs when it plays.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub input_clip: Option<InputClip>,
+}
+
+/// Per feature, the smallest and the largest value seen in training.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InputClip {
+    pub lo: Vec<f32>,
+    pub hi: Vec<f32>,
+}
+
+impl From<(Vec<f32>, Vec<f32>)> for InputClip {
+    fn from((lo, hi): (Vec<f32>, Vec<f32>)) -> Self {
+        Self { lo, hi }
+    }
 }
 
 impl CheckpointMeta {
@@ -68,6 +86,7 @@ impl CheckpointMeta {
             critic_hidden: critic_hidden.to_vec(),
             search_distribution: None,
             constant_features: Vec::new(),
+            input_clip: None,
         }
     }
 
@@ -247,6 +266,23 @@ fn validate(meta: &CheckpointMeta, env: &EnvSpec, file: &SafeTensors) -> std::re
         ));
     }
     check_hidden(&meta.critic_hidden, "critic_hidden")?;
+    if let Some(InputClip { lo, hi }) = &meta.input_clip {
+        if !matches!(meta.policy, PolicySpec::Program(_)) {
+            return Err("input_clip is for a program policy only".into());
+        }
+        if lo.len() != meta.obs_dim || hi.len() != meta.obs_dim {
+            return Err(format!(
+                "input_clip: {} features, one (lo, hi) per feature",
+                meta.obs_dim
+            ));
+        }
+        if let Some(i) = (0..lo.len()).find(|&i| !(lo[i].is_finite() && hi[i].is_finite() && lo[i] <= hi[i])) {
+            return Err(format!(
+                "input_clip: feature {i} has lo {} > hi {} or not finite",
+                lo[i], hi[i]
+            ));
+        }
+    }
     let with_ends = |hidden: &[usize], out: usize| -> Vec<usize> {
         std::iter::once(meta.obs_dim)
             .chain(hidden.iter().copied())
@@ -295,5 +331,8 @@ pub fn load(dir: &Path) -> Result<(CheckpointMeta, AnyActor, Mlp)> {
     let (mut actor, mut critic) = build(&meta.policy, &env[0].make(), &meta.critic_hidden, 0)?;
     load_into(actor.params_mut(), "actor", &tensors, &file)?;
     load_into(critic.params_mut(), "critic", &tensors, &file)?;
+    if let Some(program) = actor.program_mut() {
+        program.set_input_clip(meta.input_clip.clone().map(|c| (c.lo, c.hi)));
+    }
     Ok((meta, actor, critic))
 }

@@ -271,6 +271,21 @@ pub fn preset(
     if method == Method::ReptilePrlGru && family == Some(Family::Stacking) {
         out.extend([("ppo", "l1", F(3e-4)), ("ppo", "ent_coef", F(0.005))]);
     }
+    // The trained program plays each feature clipped to the range it took in training
+    // (`program.clip_to_seen`, not in the paper), for both Reptile program methods, from issue
+    // 11's screening (the same checkpoints played with and without it, `results/study/clip/`).
+    // On Stacking an unseen variant's pile reads larger values than training saw (pile_1 =
+    // (k−1)/k > 3/4), which the linear expressions extrapolate into `stack` on an empty cell;
+    // clipped, they read the nearest value seen. The GRU method at its preset, screening seeds
+    // 100–114: 1–8 nested zero-shot in 10 seeds against 9, random-subset success on 5–8 .85 on
+    // average against .77, every Stacking goal met in 5 against 4, no seed worse; ReptilePRL at
+    // its preset, seeds 100–109: .48 against .46, no seed worse. On Hanoi and Hiking (seeds
+    // 100–104, both methods) every variant plays the same either way. Training is unchanged
+    // (the clip applies once it has stopped), and so are few-shot results (fine-tuning plays
+    // unclipped).
+    if matches!(method, Method::ReptilePrl | Method::ReptilePrlGru) {
+        out.push(("program", "clip_to_seen", B(true)));
+    }
     // Inner runs on the mixture of the training variants, with Nichol et al.'s SGD outer step
     // θ ← θ + ε·(θ_fast − θ), ε = 1 decayed to 0 (not in the paper), for ReptilePRL, from issue
     // 11's screening (paper budget, seeds 100–104, `results/study/inner-mixture/`): on Hiking
@@ -663,6 +678,21 @@ mod tests {
         }
         let flag = [&gru[..], &["stacking:1-4", "--ent-coef", "0.01"]].concat();
         assert_eq!(ent(&flag), 0.01, "a flag overrides the preset");
+    }
+
+    #[test]
+    fn the_reptile_program_methods_clip_their_inputs() {
+        let clip = |args: &[&str]| resolve_with(args, None).unwrap().program.clip_to_seen;
+        for method in ["reptile-prl", "reptile-prl-gru"] {
+            for env in ["stacking:1-4", "hiking:1-4", "hanoi:1-4"] {
+                assert!(clip(&["--method", method, "--env", env]), "{method} {env}");
+            }
+            let flag = ["--method", method, "--env", "stacking:1-4", "--clip-to-seen", "false"];
+            assert!(!clip(&flag), "a flag overrides the preset");
+        }
+        for method in ["prl", "imitate", "reptile-ppo", "ppo"] {
+            assert!(!clip(&["--method", method, "--env", "stacking:2"]), "{method}");
+        }
     }
 
     #[test]

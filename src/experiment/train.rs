@@ -16,7 +16,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::checkpoint::{self, CheckpointMeta};
+use super::checkpoint::{self, CheckpointMeta, InputClip};
 use super::config::{Method, TrainConfig};
 use super::resume;
 use super::select::{Selection, SelectionState};
@@ -136,8 +136,12 @@ fn initial_policy(cfg: &TrainConfig, env: &EnvSpec) -> Result<(AnyActor, Mlp)> {
             dir.display()
         )));
     }
-    let (meta, actor, critic) = checkpoint::load(dir)?;
+    let (meta, mut actor, critic) = checkpoint::load(dir)?;
     meta.check_env(env, dir)?;
+    // Training starts again: the clip of `program.clip_to_seen` is for a policy that stopped.
+    if let Some(program) = actor.program_mut() {
+        program.set_input_clip(None);
+    }
     let matches = match (&want, &meta.policy) {
         (PolicySpec::Mlp { hidden: a }, PolicySpec::Mlp { hidden: b }) => a == b,
         (PolicySpec::Program(a), PolicySpec::Program(b)) => a.cells == b.cells,
@@ -195,7 +199,7 @@ pub enum Found {
     /// A resumable state: continue from it.
     Resumable(TrainConfig),
     /// The final checkpoint and no resumable state: nothing to do.
-    Finished(TrainConfig, CheckpointMeta),
+    Finished(TrainConfig, Box<CheckpointMeta>),
     /// A configuration but no checkpoint yet (stopped before the first one): start it again.
     Unstarted(TrainConfig),
 }
@@ -215,7 +219,7 @@ pub fn find_run(dir: &Path) -> Result<Found> {
     if dir.join(resume::FILE).exists() {
         Ok(Found::Resumable(cfg))
     } else if checkpoint::exists(dir) {
-        Ok(Found::Finished(cfg, checkpoint::read_meta(dir)?))
+        Ok(Found::Finished(cfg, Box::new(checkpoint::read_meta(dir)?)))
     } else {
         Ok(Found::Unstarted(cfg))
     }
@@ -434,6 +438,12 @@ fn train_single(
         meta.search_distribution = search_v.clone();
         if ppo.actor.program().is_some() {
             meta.constant_features = ppo.seen().constant();
+            meta.input_clip = cfg
+                .program
+                .clip_to_seen
+                .then(|| ppo.seen().range())
+                .flatten()
+                .map(InputClip::from);
         }
         checkpoint::save(out, &meta, &ppo.actor, &ppo.critic)
     };
@@ -642,6 +652,12 @@ fn train_reptile(
     meta.search_distribution = reptile.search_distribution().map(<[f32]>::to_vec);
     if reptile.actor.program().is_some() {
         meta.constant_features = reptile.seen().constant();
+        meta.input_clip = cfg
+            .program
+            .clip_to_seen
+            .then(|| reptile.seen().range())
+            .flatten()
+            .map(InputClip::from);
     }
     checkpoint::save(out, &meta, &reptile.actor, &reptile.critic)?;
     resume::remove(out)?;
@@ -740,6 +756,12 @@ fn train_imitate(cfg: &TrainConfig, out: &Path, bar: &ProgressBar) -> Result<Tra
         let mut seen = SeenFeatures::new(data.obs_dim);
         data.obs.chunks(data.obs_dim).for_each(|o| seen.observe(o));
         meta.constant_features = seen.constant();
+        meta.input_clip = cfg
+            .program
+            .clip_to_seen
+            .then(|| seen.range())
+            .flatten()
+            .map(InputClip::from);
     }
     checkpoint::save(out, &meta, &actor, &critic)?;
     say(

@@ -52,6 +52,13 @@ pub struct ProgramConfig {
     /// symmetry).
     #[arg(long, value_enum, default_value = "normal")]
     pub cond_init: CondInit,
+    /// The trained program plays with each feature clipped to the range it took over the
+    /// states seen in training (not in the paper): an unseen variant's larger values (a taller
+    /// pile, plates of size k/8) read as the nearest values training saw, instead of being
+    /// extrapolated by the linear expressions. Saved with the checkpoint; fine-tuning plays
+    /// unclipped.
+    #[arg(long, default_value_t = false, action = clap::ArgAction::Set)]
+    pub clip_to_seen: bool,
 }
 
 crate::clap_defaults!(ProgramConfig);
@@ -146,6 +153,10 @@ pub struct ProgramActor {
     /// Rollouts read each condition as true or false (B > 0.5), as the printed program does,
     /// instead of the trained soft chain ([`set_crisp`](Self::set_crisp)).
     crisp: bool,
+    /// Rollouts read each feature clipped to this range, (lo, hi) per feature
+    /// ([`set_input_clip`](Self::set_input_clip)), into `clipped`.
+    clip: Option<(Vec<f32>, Vec<f32>)>,
+    clipped: Vec<f32>,
 }
 
 impl ProgramActor {
@@ -179,6 +190,8 @@ impl ProgramActor {
             chain: vec![0.0; graph.rollout_scratch()],
             lsm: vec![0.0; 2 * e],
             crisp: false,
+            clip: None,
+            clipped: vec![0.0; d],
             shape,
             graph,
             params,
@@ -219,6 +232,60 @@ impl ProgramActor {
     /// passes always use the soft chain the gradients are taken through (SPEC §2.2).
     pub fn set_crisp(&mut self, crisp: bool) {
         self.crisp = crisp;
+    }
+    /// Play with each feature clipped to `range` = (lo, hi) per feature, the range seen in
+    /// training (`program.clip_to_seen`; `None` plays the features as they are). Rollouts only:
+    /// on every state seen in training the clip changes nothing, so the training passes need
+    /// none; an unseen state reads as the nearest corner of what training saw, where the linear
+    /// expressions are what training made them rather than extrapolations.
+    pub fn set_input_clip(&mut self, range: Option<(Vec<f32>, Vec<f32>)>) {
+        if let Some((lo, hi)) = &range {
+            assert!(
+                lo.len() == self.obs_dim() && hi.len() == self.obs_dim(),
+                "one range per feature"
+            );
+        }
+        self.clip = range;
+    }
+    pub fn input_clip(&self) -> Option<&(Vec<f32>, Vec<f32>)> {
+        self.clip.as_ref()
+    }
+    /// Fold the features that never varied in training into the biases (`constant`: feature,
+    /// its one value), in every affine map over the observation: the conditions' weights (linear
+    /// θ, GRU input weights) and the leaves'. On every state seen in training the program acts
+    /// bit for bit as before up to rounding; on an unseen state it no longer reads those
+    /// features, whose weights no gradient ever reached (they kept their initial values), so
+    /// it acts as the printed program reads (`print::text`).
+    pub fn fold_constant_features(&mut self, constant: &[(usize, f32)]) {
+        let d = self.obs_dim();
+        let pairs: &[(&str, &str)] = match self.shape.cells {
+            CellKind::Linear => &[
+                ("cond.theta", "cond.bias"),
+                ("then.weight", "then.bias"),
+                ("else.weight", "else.bias"),
+            ],
+            CellKind::Gru => &[
+                ("cond.gru.w_ih", "cond.gru.b_ih"),
+                ("then.weight", "then.bias"),
+                ("else.weight", "else.bias"),
+            ],
+        };
+        for &(w_name, b_name) in pairs {
+            let mut w = self.params().get(w_name).to_vec();
+            let mut b = self.params().get(b_name).to_vec();
+            for (row, bias) in b.iter_mut().enumerate() {
+                let row_w = &mut w[row * d..(row + 1) * d];
+                // In f64, rounded once: the fold's sum does not depend on the features' order.
+                let mut sum = *bias as f64;
+                for &(i, value) in constant {
+                    sum += row_w[i] as f64 * value as f64;
+                    row_w[i] = 0.0;
+                }
+                *bias = sum as f32;
+            }
+            self.params_mut().get_mut(w_name).copy_from_slice(&w);
+            self.params_mut().get_mut(b_name).copy_from_slice(&b);
+        }
     }
     /// The layout and the generic training pass.
     pub fn graph(&self) -> &Graph {
@@ -402,6 +469,16 @@ impl Actor for ProgramActor {
     /// allocation): the cells' step, the leaves, and the chain the training pass uses.
     fn probs(&mut self, obs: &[f32], out: &mut [f32]) {
         self.refresh_log_v();
+        let obs = match &self.clip {
+            Some((lo, hi)) => {
+                for (((c, &x), &l), &h) in self.clipped.iter_mut().zip(obs).zip(lo).zip(hi) {
+                    // max then min, not `clamp`: a feature never seen (lo > hi) must not panic.
+                    *c = x.max(l).min(h);
+                }
+                &self.clipped[..]
+            }
+            None => obs,
+        };
         let scratch = Scratch {
             h: &mut self.h,
             cond: &mut self.cond,
@@ -627,5 +704,96 @@ mod tests {
     #[test]
     fn crisp_plays_the_first_true_condition_gru() {
         check_crisp_plays_the_first_true_condition(CellKind::Gru);
+    }
+
+    /// An input clip plays every state as its clipped copy, which on a state inside the range
+    /// is the state itself (bit for bit), and changes nothing in the GRU state's evolution but
+    /// through the clipped inputs; removing it plays the features as they are again.
+    fn check_input_clip_plays_the_clipped_state(cells: CellKind) {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(12);
+        let plain = random_actor(cells, 7).extract(Some(4), &mut rng).unwrap();
+        let (lo, hi): (Vec<f32>, Vec<f32>) = (0..9).map(|i| (-0.5 + 0.05 * i as f32, 0.5 + 0.1 * i as f32)).unzip();
+        let mut clipped = plain.clone();
+        clipped.set_input_clip(Some((lo.clone(), hi.clone())));
+        let (mut reference, mut changed) = (plain.clone(), 0);
+        let (mut pc, mut pr) = ([0.0f32; 6], [0.0f32; 6]);
+        for step in 0..300 {
+            // Every third state inside the range, the others anywhere.
+            let obs: Vec<f32> = (0..9)
+                .map(|i| {
+                    if step % 3 == 0 {
+                        rng.random_range(lo[i]..hi[i])
+                    } else {
+                        rng.random_range(-2.0..3.0)
+                    }
+                })
+                .collect();
+            let inside: Vec<f32> = obs
+                .iter()
+                .zip(lo.iter().zip(&hi))
+                .map(|(x, (l, h))| x.max(*l).min(*h))
+                .collect();
+            changed += usize::from(inside != obs);
+            clipped.probs(&obs, &mut pc);
+            reference.probs(&inside, &mut pr);
+            assert_eq!(pc, pr, "{cells:?}: the clipped policy plays the clipped state");
+            assert_eq!(clipped.h, reference.h, "{cells:?}: the same GRU state");
+        }
+        assert!(changed >= 150, "{cells:?}: only {changed} states were clipped");
+        let mut unclipped = clipped.clone();
+        unclipped.set_input_clip(None);
+        let mut fresh = plain.clone();
+        fresh.set_state(&unclipped.h.clone());
+        let obs = [3.0f32; 9];
+        unclipped.probs(&obs, &mut pc);
+        fresh.probs(&obs, &mut pr);
+        assert_eq!(pc, pr, "{cells:?}: without the clip the features play as they are");
+    }
+
+    #[test]
+    fn input_clip_plays_the_clipped_state_linear() {
+        check_input_clip_plays_the_clipped_state(CellKind::Linear);
+    }
+
+    #[test]
+    fn input_clip_plays_the_clipped_state_gru() {
+        check_input_clip_plays_the_clipped_state(CellKind::Gru);
+    }
+
+    /// Folding the features that never varied plays as before wherever they keep their value,
+    /// and ignores them elsewhere: a state reads as if they had it.
+    fn check_fold_ignores_the_constant_features(cells: CellKind) {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(13);
+        let plain = random_actor(cells, 7).extract(Some(4), &mut rng).unwrap();
+        let constant = [(2usize, 0.0f32), (5, 0.7)];
+        let mut folded = plain.clone();
+        folded.fold_constant_features(&constant);
+        for &(i, _) in &constant {
+            assert!(folded.params().get("then.weight").chunks(9).all(|row| row[i] == 0.0));
+        }
+        let mut reference = plain.clone();
+        let (mut pf, mut pr) = ([0.0f32; 6], [0.0f32; 6]);
+        for _ in 0..200 {
+            let mut obs: Vec<f32> = (0..9).map(|_| rng.random_range(-1.0..2.0)).collect();
+            folded.probs(&obs, &mut pf);
+            for &(i, v) in &constant {
+                obs[i] = v;
+            }
+            reference.probs(&obs, &mut pr);
+            assert!(
+                pf.iter().zip(&pr).all(|(a, b)| (a - b).abs() < 1e-5),
+                "{cells:?}: {pf:?} vs {pr:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn fold_ignores_the_constant_features_linear() {
+        check_fold_ignores_the_constant_features(CellKind::Linear);
+    }
+
+    #[test]
+    fn fold_ignores_the_constant_features_gru() {
+        check_fold_ignores_the_constant_features(CellKind::Gru);
     }
 }

@@ -173,6 +173,19 @@ pub fn text(p: &ProgramActor, f: Features, actions: &[&str]) -> Result<String> {
         );
         let _ = writeln!(out, "// folded into the biases; the exports keep every feature).");
     }
+    if let Some((lo, hi)) = p.input_clip() {
+        let ranges: Vec<String> = (0..v.d)
+            .filter(|i| !f.constant.iter().any(|&(c, _)| c == *i))
+            .map(|i| format!("{} {}…{}", features[i], trim(lo[i]), trim(hi[i])))
+            .collect();
+        let _ = writeln!(
+            out,
+            "// the program reads each feature clipped to the range seen in training:"
+        );
+        for chunk in ranges.chunks(6) {
+            let _ = writeln!(out, "//   {}", chunk.join(", "));
+        }
+    }
     let condition = |i: usize| -> String {
         match p.shape.cells {
             CellKind::Linear => affine_seen(&v.cond[0][i * v.d..(i + 1) * v.d], v.cond[1][i], features, f.constant),
@@ -261,6 +274,13 @@ fn constants(v: &Values, gru: bool) -> Vec<(&'static str, &[f32])> {
     out
 }
 
+/// A range bound as short as it reads: 0, 1, 0.75.
+fn trim(x: f32) -> String {
+    let s = format!("{x:.2}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    if s == "-0" { "0".into() } else { s.into() }
+}
+
 fn list(xs: &[f32]) -> String {
     xs.iter().map(|x| format!("{x:e}")).collect::<Vec<_>>().join(", ")
 }
@@ -281,6 +301,13 @@ pub fn rust(p: &ProgramActor, env_name: &str) -> Result<String> {
     );
     for (name, vals) in constants(&v, gru) {
         let _ = writeln!(s, "    const {name}: [f32; {}] = [{}];", vals.len(), list(vals));
+    }
+    if let Some((lo, hi)) = p.input_clip() {
+        // The program plays each feature clipped to the range it took in training.
+        let _ = writeln!(s, "    const LO: [f32; D] = [{}];", list(lo));
+        let _ = writeln!(s, "    const HI: [f32; D] = [{}];", list(hi));
+        s += "    let clipped: Vec<f32> = obs.iter().zip(LO.iter().zip(&HI)).map(|(x, (l, h))| x.max(*l).min(*h)).collect();\n";
+        s += "    let obs = &clipped[..];\n";
     }
     s += "    let dot = |w: &[f32], x: &[f32]| -> f32 { w.iter().zip(x).map(|(a, b)| a * b).sum() };\n";
     s += "    let sig = |x: f32| 1.0 / (1.0 + (-x).exp());\n";
@@ -315,6 +342,10 @@ pub fn python(p: &ProgramActor, env_name: &str) -> Result<String> {
     let _ = writeln!(s, "    D, A, K = {}, {}, {}", v.d, v.a, v.k);
     for (name, vals) in constants(&v, gru) {
         let _ = writeln!(s, "    {name} = [{}]", list(vals));
+    }
+    if let Some((lo, hi)) = p.input_clip() {
+        let _ = writeln!(s, "    LO = [{}]\n    HI = [{}]", list(lo), list(hi));
+        s += "    obs = [min(max(x, lo), hi) for x, lo, hi in zip(obs, LO, HI)]  # the training range\n";
     }
     s += "\n    def dot(w, start):\n        return sum(w[start + t] * obs[t] for t in range(D))\n\n";
     s += "    def sig(x):\n        return 1.0 / (1.0 + math.exp(-x)) if x > -80 else 0.0\n\n";
