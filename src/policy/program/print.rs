@@ -178,12 +178,21 @@ pub fn text(p: &ProgramActor, f: Features, actions: &[&str]) -> Result<String> {
             .filter(|i| !f.constant.iter().any(|&(c, _)| c == *i))
             .map(|i| format!("{} {}…{}", features[i], trim(lo[i]), trim(hi[i])))
             .collect();
-        let _ = writeln!(
-            out,
-            "// the program reads each feature clipped to the range seen in training:"
-        );
-        for chunk in ranges.chunks(6) {
-            let _ = writeln!(out, "//   {}", chunk.join(", "));
+        // A short list reads; a long one (a Hiking map) is in policy.json and the exports.
+        if ranges.len() <= MAX_LISTED_RANGES {
+            let _ = writeln!(
+                out,
+                "// the program reads each feature clipped to the range seen in training:"
+            );
+            for chunk in ranges.chunks(6) {
+                let _ = writeln!(out, "//   {}", chunk.join(", "));
+            }
+        } else {
+            let _ = writeln!(
+                out,
+                "// the program reads each feature clipped to the range seen in training (input_clip in\n\
+                 // policy.json; the exports clip too)."
+            );
         }
     }
     let condition = |i: usize| -> String {
@@ -273,6 +282,9 @@ fn constants(v: &Values, gru: bool) -> Vec<(&'static str, &[f32])> {
     ]);
     out
 }
+
+/// The most clip ranges a printed program lists (the features it reads).
+const MAX_LISTED_RANGES: usize = 16;
 
 /// A range bound as short as it reads: 0, 1, 0.75.
 fn trim(x: f32) -> String {
