@@ -1,6 +1,8 @@
 """Counterfactual: play with each feature clamped to the range seen on the training variants 1-4
 (over the solver's plans from 200 layouts each). Prints per run: nested variants optimal, random
-5-8 success, random 5-8 mean steps / optimum (failures at the step limit), without | with."""
+5-8 success, random 5-8 mean steps / optimum (failures at the step limit), without | with.
+Usage: python counterfactual.py FAMILY RUN_DIR... (with the metaprl Python package installed).
+The range from the solver's plans is training's on Stacking only (see ../README.md)."""
 import sys, numpy as np, metaprl
 from metaprl.envs import MetaprlEnv
 FAM = sys.argv[1]

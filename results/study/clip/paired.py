@@ -1,5 +1,7 @@
 """Per finished run of a reproduce dir: zero-shot with the run's input clip (eval.json) against
-the same checkpoint without it (metaprl eval on a copy with input_clip removed, same seeds)."""
+the same checkpoint without it (metaprl eval on a copy with input_clip removed, same seeds).
+Usage: python paired.py METAPRL_BINARY REPRODUCE_DIR, on a reproduce directory that still has its
+runs' eval.json (the committed study directories do not: their paired.txt is the output)."""
 import json, subprocess, sys, os, shutil, tempfile
 BIN, OUT = sys.argv[1], sys.argv[2]
 def summary(rs, fam):
