@@ -156,9 +156,10 @@ pub fn text(p: &ProgramActor, f: Features, actions: &[&str]) -> Result<String> {
     };
     let _ = writeln!(
         out,
-        "// program of depth {} ({} {cells} conditions); a condition holds when its",
+        "// program of depth {} ({} {cells} condition{}); a condition holds when its",
         v.k + 1,
-        v.k
+        v.k,
+        if v.k == 1 { "" } else { "s" }
     );
     let _ = writeln!(
         out,
@@ -204,8 +205,8 @@ pub fn text(p: &ProgramActor, f: Features, actions: &[&str]) -> Result<String> {
     if p.shape.cells == CellKind::Gru && v.k > 0 {
         let _ = writeln!(
             out,
-            "// state h0…h{} (one GRU unit per condition, starts at 0, carried across steps",
-            v.k - 1
+            "// state {} (one GRU unit per condition, starts at 0, carried across steps",
+            if v.k == 1 { "h0".to_string() } else { format!("h0…h{}", v.k - 1) }
         );
         let _ = writeln!(
             out,
