@@ -206,7 +206,11 @@ pub fn text(p: &ProgramActor, f: Features, actions: &[&str]) -> Result<String> {
         let _ = writeln!(
             out,
             "// state {} (one GRU unit per condition, starts at 0, carried across steps",
-            if v.k == 1 { "h0".to_string() } else { format!("h0…h{}", v.k - 1) }
+            if v.k == 1 {
+                "h0".to_string()
+            } else {
+                format!("h0…h{}", v.k - 1)
+            }
         );
         let _ = writeln!(
             out,
