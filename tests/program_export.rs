@@ -29,7 +29,7 @@ fn setup(cells: CellKind, env: &str) -> (ProgramActor, Vec<Vec<f32>>, String) {
         let d = e.obs_dim();
         let lo: Vec<f32> = (0..d).map(|i| 0.05 * (i % 3) as f32).collect();
         let hi: Vec<f32> = (0..d).map(|i| 0.3 + 0.1 * (i % 4) as f32).collect();
-        actor.set_input_clip(Some((lo, hi)));
+        actor.set_input_clip(Some(metaprl::policy::program::InputClip { lo, hi }));
     }
     let mut obs = vec![0.0; e.obs_dim()];
     e.reset(0, &mut obs);

@@ -2,6 +2,8 @@
 //! never varied in training are left out of a printed program (their weights could not learn
 //! anything the bias could not), SPEC §2.2's printing.
 
+use crate::policy::program::InputClip;
+
 /// Per feature, the smallest and largest value seen.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SeenFeatures {
@@ -33,10 +35,13 @@ impl SeenFeatures {
         self.observe(&other.hi);
     }
 
-    /// Per feature (smallest, largest) as two vectors, if every feature was seen at least once.
-    pub fn range(&self) -> Option<(Vec<f32>, Vec<f32>)> {
+    /// Per feature the smallest and the largest value, if every feature was seen at least once.
+    pub fn range(&self) -> Option<InputClip> {
         let seen = self.lo.iter().zip(&self.hi).all(|(lo, hi)| lo <= hi);
-        seen.then(|| (self.lo.clone(), self.hi.clone()))
+        seen.then(|| InputClip {
+            lo: self.lo.clone(),
+            hi: self.hi.clone(),
+        })
     }
 
     /// The features that took one value only, with that value (none if nothing was seen).
@@ -64,7 +69,11 @@ mod tests {
         let mut t = SeenFeatures::new(3);
         t.observe(&[0.0, 1.0, 0.25]);
         assert_eq!(s.constant(), [(1, 1.0), (2, -1.0)]);
-        assert_eq!(s.range(), Some((vec![0.0, 1.0, -1.0], vec![0.5, 1.0, -1.0])));
+        let want = InputClip {
+            lo: vec![0.0, 1.0, -1.0],
+            hi: vec![0.5, 1.0, -1.0],
+        };
+        assert_eq!(s.range(), Some(want));
         assert_eq!(SeenFeatures::new(2).range(), None, "nothing seen: no range");
         s.merge(&t);
         assert_eq!(s.constant(), [(1, 1.0)]);

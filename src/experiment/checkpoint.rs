@@ -13,6 +13,7 @@ use super::user_error;
 use crate::env::{Env, EnvSpec};
 use crate::nn::ParamSet;
 use crate::policy::agent::{AnyActor, PolicySpec, build};
+pub use crate::policy::program::InputClip;
 use crate::policy::{Actor, Mlp};
 
 pub const WEIGHTS: &str = "policy.safetensors";
@@ -46,20 +47,6 @@ pub struct CheckpointMeta {
     /// the states seen in training, to which it clips its inputs when it plays.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub input_clip: Option<InputClip>,
-}
-
-/// Per feature, the smallest and the largest value seen in training.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct InputClip {
-    pub lo: Vec<f32>,
-    pub hi: Vec<f32>,
-}
-
-impl From<(Vec<f32>, Vec<f32>)> for InputClip {
-    fn from((lo, hi): (Vec<f32>, Vec<f32>)) -> Self {
-        Self { lo, hi }
-    }
 }
 
 impl CheckpointMeta {
@@ -332,7 +319,7 @@ pub fn load(dir: &Path) -> Result<(CheckpointMeta, AnyActor, Mlp)> {
     load_into(actor.params_mut(), "actor", &tensors, &file)?;
     load_into(critic.params_mut(), "critic", &tensors, &file)?;
     if let Some(program) = actor.program_mut() {
-        program.set_input_clip(meta.input_clip.clone().map(|c| (c.lo, c.hi)));
+        program.set_input_clip(meta.input_clip.clone());
     }
     Ok((meta, actor, critic))
 }

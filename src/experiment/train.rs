@@ -16,7 +16,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::checkpoint::{self, CheckpointMeta, InputClip};
+use super::checkpoint::{self, CheckpointMeta};
 use super::config::{Method, TrainConfig};
 use super::resume;
 use super::select::{Selection, SelectionState};
@@ -192,6 +192,14 @@ pub fn train(cfg: &TrainConfig, out: &Path, bar: &ProgressBar) -> Result<TrainSu
 fn write_config(cfg: &TrainConfig, out: &Path) -> Result<()> {
     let path = out.join("config.toml");
     checkpoint::write_atomically(&path, |p| Ok(std::fs::write(p, toml::to_string(cfg)?)?))
+}
+
+/// What a program's sidecar keeps of the states it was trained on: the features that never
+/// varied (left out of the printed program), and with `clip` their whole range (its
+/// `input_clip`, `program.clip_to_seen`).
+fn record_seen(meta: &mut CheckpointMeta, seen: &SeenFeatures, clip: bool) {
+    meta.constant_features = seen.constant();
+    meta.input_clip = if clip { seen.range() } else { None };
 }
 
 /// What `train --resume` finds in a run directory.
@@ -437,13 +445,7 @@ fn train_single(
         );
         meta.search_distribution = search_v.clone();
         if ppo.actor.program().is_some() {
-            meta.constant_features = ppo.seen().constant();
-            meta.input_clip = cfg
-                .program
-                .clip_to_seen
-                .then(|| ppo.seen().range())
-                .flatten()
-                .map(InputClip::from);
+            record_seen(&mut meta, ppo.seen(), cfg.program.clip_to_seen);
         }
         checkpoint::save(out, &meta, &ppo.actor, &ppo.critic)
     };
@@ -651,13 +653,7 @@ fn train_reptile(
     );
     meta.search_distribution = reptile.search_distribution().map(<[f32]>::to_vec);
     if reptile.actor.program().is_some() {
-        meta.constant_features = reptile.seen().constant();
-        meta.input_clip = cfg
-            .program
-            .clip_to_seen
-            .then(|| reptile.seen().range())
-            .flatten()
-            .map(InputClip::from);
+        record_seen(&mut meta, reptile.seen(), cfg.program.clip_to_seen);
     }
     checkpoint::save(out, &meta, &reptile.actor, &reptile.critic)?;
     resume::remove(out)?;
@@ -755,13 +751,7 @@ fn train_imitate(cfg: &TrainConfig, out: &Path, bar: &ProgressBar) -> Result<Tra
     if actor.program().is_some() {
         let mut seen = SeenFeatures::new(data.obs_dim);
         data.obs.chunks(data.obs_dim).for_each(|o| seen.observe(o));
-        meta.constant_features = seen.constant();
-        meta.input_clip = cfg
-            .program
-            .clip_to_seen
-            .then(|| seen.range())
-            .flatten()
-            .map(InputClip::from);
+        record_seen(&mut meta, &seen, cfg.program.clip_to_seen);
     }
     checkpoint::save(out, &meta, &actor, &critic)?;
     say(

@@ -63,6 +63,15 @@ pub struct ProgramConfig {
 
 crate::clap_defaults!(ProgramConfig);
 
+/// Per feature, the smallest and the largest value seen in training: the range a program
+/// trained with `program.clip_to_seen` clips its inputs to (the checkpoint's `input_clip`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InputClip {
+    pub lo: Vec<f32>,
+    pub hi: Vec<f32>,
+}
+
 /// Initial values of the leaves' weights (their biases start at 0).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
@@ -153,9 +162,9 @@ pub struct ProgramActor {
     /// Rollouts read each condition as true or false (B > 0.5), as the printed program does,
     /// instead of the trained soft chain ([`set_crisp`](Self::set_crisp)).
     crisp: bool,
-    /// Rollouts read each feature clipped to this range, (lo, hi) per feature
+    /// Rollouts read each feature clipped to this range
     /// ([`set_input_clip`](Self::set_input_clip)), into `clipped`.
-    clip: Option<(Vec<f32>, Vec<f32>)>,
+    clip: Option<InputClip>,
     clipped: Vec<f32>,
 }
 
@@ -233,13 +242,12 @@ impl ProgramActor {
     pub fn set_crisp(&mut self, crisp: bool) {
         self.crisp = crisp;
     }
-    /// Play with each feature clipped to `range` = (lo, hi) per feature, the range seen in
-    /// training (`program.clip_to_seen`; `None` plays the features as they are). Rollouts only:
+    /// Play with each feature clipped to `range`, the range seen in training (`program.clip_to_seen`; `None` plays the features as they are). Rollouts only:
     /// on every state seen in training the clip changes nothing, so the training passes need
     /// none; an unseen state reads as the nearest corner of what training saw, where the linear
     /// expressions are what training made them rather than extrapolations.
-    pub fn set_input_clip(&mut self, range: Option<(Vec<f32>, Vec<f32>)>) {
-        if let Some((lo, hi)) = &range {
+    pub fn set_input_clip(&mut self, range: Option<InputClip>) {
+        if let Some(InputClip { lo, hi }) = &range {
             assert!(
                 lo.len() == self.obs_dim() && hi.len() == self.obs_dim(),
                 "one range per feature"
@@ -247,7 +255,7 @@ impl ProgramActor {
         }
         self.clip = range;
     }
-    pub fn input_clip(&self) -> Option<&(Vec<f32>, Vec<f32>)> {
+    pub fn input_clip(&self) -> Option<&InputClip> {
         self.clip.as_ref()
     }
     /// Fold the features that never varied in training into the biases (`constant`: feature,
@@ -470,7 +478,7 @@ impl Actor for ProgramActor {
     fn probs(&mut self, obs: &[f32], out: &mut [f32]) {
         self.refresh_log_v();
         let obs = match &self.clip {
-            Some((lo, hi)) => {
+            Some(InputClip { lo, hi }) => {
                 for (((c, &x), &l), &h) in self.clipped.iter_mut().zip(obs).zip(lo).zip(hi) {
                     // max then min, not `clamp`: a feature never seen (lo > hi) must not panic.
                     *c = x.max(l).min(h);
@@ -714,7 +722,10 @@ mod tests {
         let plain = random_actor(cells, 7).extract(Some(4), &mut rng).unwrap();
         let (lo, hi): (Vec<f32>, Vec<f32>) = (0..9).map(|i| (-0.5 + 0.05 * i as f32, 0.5 + 0.1 * i as f32)).unzip();
         let mut clipped = plain.clone();
-        clipped.set_input_clip(Some((lo.clone(), hi.clone())));
+        clipped.set_input_clip(Some(InputClip {
+            lo: lo.clone(),
+            hi: hi.clone(),
+        }));
         let (mut reference, mut changed) = (plain.clone(), 0);
         let (mut pc, mut pr) = ([0.0f32; 6], [0.0f32; 6]);
         for step in 0..300 {

@@ -9,7 +9,7 @@ use std::fmt::Write;
 
 use anyhow::Result;
 
-use super::{CellKind, ProgramActor};
+use super::{CellKind, InputClip, ProgramActor};
 use crate::policy::Actor;
 
 /// Output formats of `metaprl program`.
@@ -174,7 +174,7 @@ pub fn text(p: &ProgramActor, f: Features, actions: &[&str]) -> Result<String> {
         );
         let _ = writeln!(out, "// folded into the biases; the exports keep every feature).");
     }
-    if let Some((lo, hi)) = p.input_clip() {
+    if let Some(InputClip { lo, hi }) = p.input_clip() {
         let ranges: Vec<String> = (0..v.d)
             .filter(|i| !f.constant.iter().any(|&(c, _)| c == *i))
             .map(|i| format!("{} {}…{}", features[i], trim(lo[i]), trim(hi[i])))
@@ -319,7 +319,7 @@ pub fn rust(p: &ProgramActor, env_name: &str) -> Result<String> {
     for (name, vals) in constants(&v, gru) {
         let _ = writeln!(s, "    const {name}: [f32; {}] = [{}];", vals.len(), list(vals));
     }
-    if let Some((lo, hi)) = p.input_clip() {
+    if let Some(InputClip { lo, hi }) = p.input_clip() {
         // The program plays each feature clipped to the range it took in training.
         let _ = writeln!(s, "    const LO: [f32; D] = [{}];", list(lo));
         let _ = writeln!(s, "    const HI: [f32; D] = [{}];", list(hi));
@@ -360,7 +360,7 @@ pub fn python(p: &ProgramActor, env_name: &str) -> Result<String> {
     for (name, vals) in constants(&v, gru) {
         let _ = writeln!(s, "    {name} = [{}]", list(vals));
     }
-    if let Some((lo, hi)) = p.input_clip() {
+    if let Some(InputClip { lo, hi }) = p.input_clip() {
         let _ = writeln!(s, "    LO = [{}]\n    HI = [{}]", list(lo), list(hi));
         s += "    obs = [min(max(x, lo), hi) for x, lo, hi in zip(obs, LO, HI)]  # the training range\n";
     }
