@@ -294,3 +294,31 @@ fn a_program_trained_with_clip_to_seen_keeps_its_training_range() {
     let o = metaprl(&["eval", "--env", "stacking:5"], &[&on]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
+
+/// An unknown `program.cond_features` name is refused before the run directory exists, with
+/// the environment's feature names (what the features do is `algo::reptile`'s test).
+#[test]
+fn an_unknown_cond_feature_is_a_clear_error() {
+    let run = TempDir::new("condfeat");
+    let o = metaprl(
+        &[
+            "train",
+            "--env",
+            "stacking:2",
+            "--steps",
+            "4096",
+            "--method",
+            "prl",
+            "--cond-features",
+            "gripper",
+            "--out",
+        ],
+        &[&run.join("bad")],
+    );
+    let err = user_error(&o, "an unknown feature");
+    assert!(
+        err.contains("\"gripper\" is not a feature of this environment; its features are cell_0_0"),
+        "{err}"
+    );
+    assert!(!run.join("bad").exists(), "no run directory for a refused run");
+}

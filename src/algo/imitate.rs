@@ -200,6 +200,7 @@ impl Fitter {
             if !actor.is_search() {
                 actor.add_l1_grad(l1 as f32, l1 as f32, &mut self.grad);
             }
+            actor.restrict_grad(&mut self.grad);
             let range = actor.groups()[g].clone();
             let grad = &mut self.grad[range.clone()];
             clip_grad_norm(grad, MAX_GRAD_NORM);

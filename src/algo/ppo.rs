@@ -535,6 +535,7 @@ impl<A: Actor> Ppo<A> {
                     self.actor
                         .add_l1_grad(leaves as f32, conditions as f32, &mut self.actor_grad);
                 }
+                self.actor.restrict_grad(&mut self.actor_grad);
                 let params = self.actor.params_mut().values_mut();
                 self.actor_groups[group].step(params, &mut self.actor_grad, self.cfg.max_grad_norm, actor_lr);
                 self.critic.backward(&self.d_values, &mut self.critic_grad);

@@ -689,6 +689,62 @@ mod tests {
         (cond, rest)
     }
 
+    /// `program.cond_features`: through the search, the extraction and the program's
+    /// meta-training, the conditions' input weights on the other features stay exactly 0 while
+    /// those on the listed features and the leaves' train.
+    #[test]
+    fn cond_features_keep_the_conditions_on_their_features() {
+        let env = EnvSpec::parse("stacking:2").unwrap();
+        let ppo = tiny_ppo();
+        let rcfg = ReptileConfig {
+            meta_iterations: 4,
+            ..ReptileConfig::default()
+        };
+        let d = 35;
+        let gripper = |i: usize| i % d >= 33;
+        for (cells, cond) in [(CellKind::Linear, "cond.theta"), (CellKind::Gru, "cond.gru.w_ih")] {
+            let policy = PolicySpec::Program(ProgramShape::search(cells, 6));
+            let (mut actor, critic) = build(&policy, &env.make(), &ppo.hidden, 3).unwrap();
+            let mask: Vec<bool> = (0..d).map(gripper).collect();
+            let program = actor.program_mut().unwrap();
+            program.set_cond_features(Some(mask));
+            // Stop logits far below continue's: the search extracts the deepest program.
+            program
+                .params_mut()
+                .get_mut("arch.logits")
+                .chunks_mut(2)
+                .for_each(|l| l.copy_from_slice(&[-5.0, 5.0]));
+            let start = actor.params().get(cond).to_vec();
+            let mut r = Reptile::new(actor, critic, &[env], 4 * 64, 3, &ppo, &rcfg).unwrap();
+            let check = |r: &Reptile, what: &str, start: Option<&[f32]>| {
+                let w = r.actor.params().get(cond);
+                assert!(!w.is_empty() && w.len().is_multiple_of(d), "{cells:?} {what}");
+                for (i, &x) in w.iter().enumerate() {
+                    assert_eq!(x == 0.0, !gripper(i), "{cells:?} {what}: {cond}[{i}] = {x}");
+                }
+                if let Some(s) = start {
+                    assert!(
+                        w.iter().zip(s).any(|(a, b)| a != b),
+                        "{cells:?} {what}: the gripper's weights train"
+                    );
+                }
+            };
+            r.step(|_, _| {}).unwrap();
+            check(&r, "searching", Some(&start));
+            r.step(|_, _| {}).unwrap();
+            r.step(|_, _| {}).unwrap();
+            assert!(!r.actor.is_search(), "{cells:?}: extracted");
+            let extracted = r.actor.params().get(cond).to_vec();
+            r.step(|_, _| {}).unwrap();
+            check(&r, "extracted", Some(&extracted));
+            let leaves = r.actor.params().get("else.weight");
+            assert!(
+                leaves.chunks(d).any(|row| row[..25].iter().any(|w| w.abs() > 0.02)),
+                "{cells:?}: the leaves read the table"
+            );
+        }
+    }
+
     #[test]
     fn sharpening_multiplies_the_condition_readouts_by_its_factor() {
         // A program without a search: four shares of 8^(1/4) make 8 in all.

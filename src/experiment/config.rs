@@ -768,6 +768,33 @@ mod tests {
     }
 
     #[test]
+    fn cond_features_come_from_a_flag_or_a_file_and_stay_out_of_a_default_config() {
+        let features = |args: &[&str], file| resolve_with(args, file).unwrap().program.cond_features;
+        let want = vec!["gripper_row".to_string(), "gripper_col".into()];
+        assert_eq!(
+            features(
+                &[
+                    "--method",
+                    "prl",
+                    "--env",
+                    "stacking:2",
+                    "--cond-features",
+                    "gripper_row,gripper_col"
+                ],
+                None
+            ),
+            want
+        );
+        let file =
+            "method = \"prl\"\nenv = \"stacking:2\"\n[program]\ncond_features = [\"gripper_row\", \"gripper_col\"]\n";
+        assert_eq!(features(&[], Some(file)), want);
+        let default = resolve_with(&["--method", "prl", "--env", "stacking:2"], None).unwrap();
+        assert!(default.program.cond_features.is_empty());
+        // The runs written before the field keep their config.toml, hence their names.
+        assert!(!toml::to_string(&default).unwrap().contains("cond_features"));
+    }
+
+    #[test]
     fn bad_files_are_clear_errors() {
         let e = resolve_with(&[], Some("env = \"hanoi:3\"\n[ppo]\nepoch = 3\n"))
             .unwrap_err()

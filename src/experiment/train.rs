@@ -28,7 +28,7 @@ use crate::algo::{
 use crate::env::{EnvSpec, make_training_env, parse_variants};
 use crate::policy::Actor;
 use crate::policy::Mlp;
-use crate::policy::agent::{AnyActor, PolicySpec, build, fresh};
+use crate::policy::agent::{AnyActor, PolicySpec, build, cond_feature_mask, fresh};
 use crate::policy::program::{CellKind, ProgramShape};
 
 pub use super::interrupt::{Interrupted, interrupted};
@@ -138,9 +138,12 @@ fn initial_policy(cfg: &TrainConfig, env: &EnvSpec) -> Result<(AnyActor, Mlp)> {
     }
     let (meta, mut actor, critic) = checkpoint::load(dir)?;
     meta.check_env(env, dir)?;
-    // Training starts again: the clip of `program.clip_to_seen` is for a policy that stopped.
+    // Training starts again: the clip of `program.clip_to_seen` is for a policy that stopped;
+    // `program.cond_features` restricts the conditions from here on.
+    let mask = cond_feature_mask(&cfg.program.cond_features, &env.make())?;
     if let Some(program) = actor.program_mut() {
         program.set_input_clip(None);
+        program.set_cond_features(mask);
     }
     let matches = match (&want, &meta.policy) {
         (PolicySpec::Mlp { hidden: a }, PolicySpec::Mlp { hidden: b }) => a == b,
@@ -175,11 +178,13 @@ fn initial_policy(cfg: &TrainConfig, env: &EnvSpec) -> Result<(AnyActor, Mlp)> {
 pub fn train(cfg: &TrainConfig, out: &Path, bar: &ProgressBar) -> Result<TrainSummary> {
     ensure_fresh(out)?;
     let mut cfg = cfg.clone();
+    let first = parse_variants(&cfg.env).map_err(|e| user_error(e.to_string()))?[0];
+    // Refuse an unknown feature name before the run directory exists.
+    cond_feature_mask(&cfg.program.cond_features, &first.make()).map_err(|e| user_error(format!("{e:#}")))?;
     if let Some(dir) = &cfg.init {
         // Refuse an unusable checkpoint before the run directory exists (it is read again, in
         // microseconds, when the run starts), and record it absolute, so `train --resume`
         // finds it from any directory.
-        let first = parse_variants(&cfg.env).map_err(|e| user_error(e.to_string()))?[0];
         initial_policy(&cfg, &first)?;
         let absolute = std::fs::canonicalize(dir).with_context(|| format!("init: resolving {dir}"))?;
         cfg.init = Some(absolute.display().to_string());
@@ -680,13 +685,7 @@ fn train_imitate(cfg: &TrainConfig, out: &Path, bar: &ProgressBar) -> Result<Tra
         }
         ImitatePolicy::ProgramGru => PolicySpec::Program(ProgramShape::search(CellKind::Gru, cfg.program.graph_depth)),
     };
-    let (mut actor, critic) = build(&policy, &variants[0].make(), &cfg.ppo.hidden, cfg.seed)?;
-    if let Some(p) = actor.program_mut() {
-        p.initialise(&cfg.program);
-        if cfg.program.uniform_depth_prior {
-            p.set_uniform_depth_prior();
-        }
-    }
+    let (mut actor, critic) = fresh(&policy, &variants[0].make(), &cfg.ppo.hidden, cfg.seed, &cfg.program)?;
     let clock = Clock {
         start: Instant::now(),
         before: 0.0,

@@ -97,6 +97,9 @@ impl Actor for AnyActor {
     fn add_l1_grad(&self, leaves: f32, conditions: f32, grad: &mut [f32]) {
         each!(self, a => a.add_l1_grad(leaves, conditions, grad))
     }
+    fn restrict_grad(&self, grad: &mut [f32]) {
+        each!(self, a => a.restrict_grad(grad))
+    }
     fn is_search(&self) -> bool {
         each!(self, a => a.is_search())
     }
@@ -155,11 +158,34 @@ pub fn fresh(
     program: &ProgramConfig,
 ) -> Result<(AnyActor, Mlp)> {
     let (mut actor, critic) = build(spec, env, critic_hidden, seed)?;
+    let mask = cond_feature_mask(&program.cond_features, env)?;
     if let Some(p) = actor.program_mut() {
         p.initialise(program);
         if program.uniform_depth_prior {
             p.set_uniform_depth_prior();
         }
+        p.set_cond_features(mask);
     }
     Ok((actor, critic))
+}
+
+/// `program.cond_features` as one flag per feature of `env` (`None` when empty: every
+/// feature); an unknown or repeated name is an error that lists the environment's names.
+pub fn cond_feature_mask(names: &[String], env: &AnyEnv) -> Result<Option<Vec<bool>>> {
+    if names.is_empty() {
+        return Ok(None);
+    }
+    let all = env.feature_names();
+    let mut mask = vec![false; all.len()];
+    for name in names {
+        let Some(i) = all.iter().position(|n| n == name) else {
+            anyhow::bail!(
+                "program.cond_features: {name:?} is not a feature of this environment; its features are {}",
+                all.join(", ")
+            );
+        };
+        anyhow::ensure!(!mask[i], "program.cond_features: {name:?} is listed twice");
+        mask[i] = true;
+    }
+    Ok(Some(mask))
 }

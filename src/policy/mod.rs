@@ -51,6 +51,9 @@ pub trait Actor: Send {
     /// policy's choice; the default has none (the MLP: its hidden units have no printed meaning
     /// to make sparse).
     fn add_l1_grad(&self, _leaves: f32, _conditions: f32, _grad: &mut [f32]) {}
+    /// Zero the gradient of the weights the actor keeps at 0 (a program's conditions on the
+    /// features outside `program.cond_features`), after every other term and before clipping.
+    fn restrict_grad(&self, _grad: &mut [f32]) {}
     /// A program search graph (architecture weights W over several depths), where the
     /// sparsity penalty is off unless asked for (`ppo.l1_search`).
     fn is_search(&self) -> bool {

@@ -59,6 +59,17 @@ pub struct ProgramConfig {
     /// unclipped.
     #[arg(long, default_value_t = false, action = clap::ArgAction::Set)]
     pub clip_to_seen: bool,
+    /// The features the conditions may read, by the names the printed programs use (an unknown
+    /// name's error lists the environment's; empty: every feature, as in the paper). A restriction of the paper's program class, not
+    /// in the paper: the conditions' weights on every other feature start at 0 and get no
+    /// gradient, so the conditions branch on these features alone while the leaves still read
+    /// every feature, as the DSL of a programmatic-policy method fixes what its conditions may
+    /// test. E.g. `gripper_row,gripper_col` on Stacking, where SPEC §1.2's reference program
+    /// branches on the gripper's position alone (`results/study/cond-features/`).
+    #[arg(long, value_delimiter = ',')]
+    // Left out of config.toml when empty: the runs written before it keep their names.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub cond_features: Vec<String>,
 }
 
 crate::clap_defaults!(ProgramConfig);
@@ -166,6 +177,8 @@ pub struct ProgramActor {
     /// ([`set_input_clip`](Self::set_input_clip)), into `clipped`.
     clip: Option<InputClip>,
     clipped: Vec<f32>,
+    /// Per feature, whether the conditions may read it (`program.cond_features`); `None`: all.
+    cond_mask: Option<Vec<bool>>,
 }
 
 impl ProgramActor {
@@ -201,6 +214,7 @@ impl ProgramActor {
             crisp: false,
             clip: None,
             clipped: vec![0.0; d],
+            cond_mask: None,
             shape,
             graph,
             params,
@@ -257,6 +271,34 @@ impl ProgramActor {
     }
     pub fn input_clip(&self) -> Option<&InputClip> {
         self.clip.as_ref()
+    }
+    /// Let the conditions read only the features where `mask` is true (`program.cond_features`;
+    /// `None`: every feature): their input weights (linear θ, GRU input weights) on the others
+    /// are set to 0 here and kept there by [`restrict_grad`](Actor::restrict_grad), which zeroes
+    /// their gradient (so Adam never moves them and the gradient norm clipped is the one of
+    /// the weights that train).
+    pub fn set_cond_features(&mut self, mask: Option<Vec<bool>>) {
+        if let Some(mask) = &mask {
+            assert_eq!(mask.len(), self.obs_dim(), "one flag per feature");
+            let r = self.params.range(self.cond_input());
+            let d = self.obs_dim();
+            for (i, w) in self.params.values_mut()[r].iter_mut().enumerate() {
+                if !mask[i % d] {
+                    *w = 0.0;
+                }
+            }
+        }
+        self.cond_mask = mask;
+    }
+    pub fn cond_features(&self) -> Option<&[bool]> {
+        self.cond_mask.as_deref()
+    }
+    /// The conditions' input weights: rows of `obs_dim` weights, one column per feature.
+    fn cond_input(&self) -> &'static str {
+        match self.shape.cells {
+            CellKind::Linear => "cond.theta",
+            CellKind::Gru => "cond.gru.w_ih",
+        }
     }
     /// Fold the features that never varied in training into the biases (`constant`: feature,
     /// its one value), in every affine map over the observation: the conditions' weights (linear
@@ -378,6 +420,7 @@ impl ProgramActor {
             .copy_from_slice(&src.get("else.weight")[pos * a * d..(pos + 1) * a * d]);
         dst.get_mut("else.bias")
             .copy_from_slice(&src.get("else.bias")[pos * a..(pos + 1) * a]);
+        out.cond_mask = self.cond_mask.clone();
         Ok(out)
     }
 
@@ -438,10 +481,7 @@ impl Actor for ProgramActor {
         if self.phase == Phase::Arch || (leaves == 0.0 && conditions == 0.0) {
             return;
         }
-        let cond = match self.shape.cells {
-            CellKind::Linear => "cond.theta",
-            CellKind::Gru => "cond.gru.w_ih",
-        };
+        let cond = self.cond_input();
         let values = self.params.values();
         for (name, l1) in [("then.weight", leaves), ("else.weight", leaves), (cond, conditions)] {
             if l1 == 0.0 {
@@ -451,6 +491,18 @@ impl Actor for ProgramActor {
             for (g, &w) in grad[r.clone()].iter_mut().zip(&values[r]) {
                 if w != 0.0 {
                     *g += l1.copysign(w);
+                }
+            }
+        }
+    }
+
+    fn restrict_grad(&self, grad: &mut [f32]) {
+        if let Some(mask) = &self.cond_mask {
+            let d = self.obs_dim();
+            let r = self.params.range(self.cond_input());
+            for (i, g) in grad[r].iter_mut().enumerate() {
+                if !mask[i % d] {
+                    *g = 0.0;
                 }
             }
         }
