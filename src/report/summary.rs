@@ -90,8 +90,8 @@ pub fn eval_csv(spec: &PlanSpec, rows: &[EvalRow]) -> String {
         let opt = r.optimal.map_or(String::new(), |o| o.to_string());
         s += &format!(
             "{},{},{},{},{},{},{},{},{},{},{opt}\n",
-            setting_name(spec, r.setting),
-            r.label,
+            csv_field(&setting_name(spec, r.setting)),
+            csv_field(&r.label),
             r.family.name(),
             r.size,
             r.layout,
@@ -103,6 +103,16 @@ pub fn eval_csv(spec: &PlanSpec, rows: &[EvalRow]) -> String {
         );
     }
     s
+}
+
+/// A CSV field as RFC 4180 writes it: quoted, with its quotes doubled, when it holds a comma, a
+/// quote or a line break (a setting such as `program.cond_features=["a","b"]`), else as it is.
+pub fn csv_field(text: &str) -> std::borrow::Cow<'_, str> {
+    if text.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", text.replace('"', "\"\"")).into()
+    } else {
+        text.into()
+    }
 }
 
 /// Mean, min and max over seeds.
@@ -229,5 +239,18 @@ mod tests {
         assert_eq!(layout_kind("stacking:5"), "random");
         assert_eq!(layout_kind("stacking:5:route-nested"), "nested");
         assert_eq!(layout_kind("hanoi:5"), "nested");
+    }
+
+    #[test]
+    fn a_csv_field_with_a_comma_or_a_quote_is_quoted() {
+        assert_eq!(csv_field("ReptilePRL"), "ReptilePRL");
+        assert_eq!(
+            csv_field("reptile-prl.ppo.l1=1e-4 program.clip_to_seen=true"),
+            "reptile-prl.ppo.l1=1e-4 program.clip_to_seen=true"
+        );
+        assert_eq!(
+            csv_field(r#"program.cond_features=["gripper_row","gripper_col"]"#),
+            r#""program.cond_features=[""gripper_row"",""gripper_col""]""#
+        );
     }
 }
