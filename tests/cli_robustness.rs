@@ -5,7 +5,7 @@
 use std::process::{Command, Stdio};
 
 mod common;
-use common::{TempDir, metaprl, user_error};
+use common::{TempDir, metaprl, train_ok, user_error};
 
 /// Run with stdout a pipe whose reader is already gone: every write fails with EPIPE.
 fn into_closed_pipe(args: &[&str]) -> std::process::Output {
@@ -157,21 +157,7 @@ fn checkpoint_sidecars_are_checked_before_building() {
     let run = TempDir::new("cp");
     let (prl, mlp) = (run.join("prl"), run.join("mlp"));
     for (dir, method) in [(&prl, "prl"), (&mlp, "ppo")] {
-        let o = metaprl(
-            &[
-                "train",
-                "--env",
-                "hanoi:2",
-                "--steps",
-                "2048",
-                "--method",
-                method,
-                "--out",
-                dir.to_str().unwrap(),
-            ],
-            &[],
-        );
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        train_ok(&["--env", "hanoi:2", "--steps", "2048", "--method", method], dir);
     }
     let edit = |dir: &std::path::Path, f: &dyn Fn(&mut serde_json::Value)| {
         let path = dir.join("policy.json");
@@ -254,22 +240,17 @@ fn a_program_trained_with_clip_to_seen_keeps_its_training_range() {
     let run = TempDir::new("clip");
     let (on, off) = (run.join("on"), run.join("off"));
     for (dir, clip) in [(&on, "true"), (&off, "false")] {
-        let o = metaprl(
-            &[
-                "train",
-                "--env",
-                "stacking:2",
-                "--steps",
-                "4096",
-                "--method",
-                "prl",
-                "--clip-to-seen",
-                clip,
-                "--out",
-            ],
-            &[dir],
-        );
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let args = [
+            "--env",
+            "stacking:2",
+            "--steps",
+            "4096",
+            "--method",
+            "prl",
+            "--clip-to-seen",
+            clip,
+        ];
+        train_ok(&args, dir);
     }
     let sidecar = |dir: &std::path::Path| -> serde_json::Value {
         serde_json::from_str(&std::fs::read_to_string(dir.join("policy.json")).unwrap()).unwrap()

@@ -21,6 +21,13 @@ pub fn stdout(o: &Output) -> String {
     String::from_utf8_lossy(&o.stdout).into_owned()
 }
 
+/// `metaprl train ARGS --out OUT`, asserting it succeeds.
+#[allow(dead_code)]
+pub fn train_ok(args: &[&str], out: &Path) {
+    let o = metaprl(&[&["train"], args, &["--out"]].concat(), &[out]);
+    assert!(o.status.success(), "train {args:?}: {}", stderr(&o));
+}
+
 /// Assert `o` is a clean user error: exit code 2, no panic, an `error:` line; returns stderr.
 #[allow(dead_code)]
 pub fn user_error(o: &Output, what: &str) -> String {
