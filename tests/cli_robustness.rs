@@ -276,7 +276,7 @@ fn a_program_trained_with_clip_to_seen_keeps_its_training_range() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
 
-/// An unknown `program.cond_features` name is refused before the run directory exists, with
+/// An unknown `program.cond_features` name is refused before anything is written, with
 /// the environment's feature names (what the features do is `algo::reptile`'s test).
 #[test]
 fn an_unknown_cond_feature_is_a_clear_error() {
@@ -302,4 +302,23 @@ fn an_unknown_cond_feature_is_a_clear_error() {
         "{err}"
     );
     assert!(!run.join("bad").exists(), "no run directory for a refused run");
+    // A study refuses it while planning, before any run trains.
+    let o = metaprl(
+        &[
+            "reproduce",
+            "--profile",
+            "smoke",
+            "--envs",
+            "stacking",
+            "--methods",
+            "reptile-prl",
+            "--set",
+            "program.cond_features=[\"nope\"]",
+            "--out",
+        ],
+        &[&run.join("study")],
+    );
+    let err = user_error(&o, "an unknown feature in a study");
+    assert!(err.contains("\"nope\" is not a feature of this environment"), "{err}");
+    assert!(!run.join("study").exists(), "nothing written for a refused study");
 }

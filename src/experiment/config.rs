@@ -491,7 +491,11 @@ impl TrainConfig {
         if self.seed > MAX_U64_SETTING {
             return Err(format!("seed must be at most {MAX_U64_SETTING}"));
         }
-        crate::env::parse_variants(&self.env).map_err(|e| e.to_string())?;
+        let variants = crate::env::parse_variants(&self.env).map_err(|e| e.to_string())?;
+        if !self.program.cond_features.is_empty() {
+            crate::policy::agent::cond_feature_mask(&self.program.cond_features, &variants[0].make())
+                .map_err(|e| format!("{e:#}"))?;
+        }
         if self.init.is_some() && self.method == Method::Imitate {
             return Err("init starts a PPO or Reptile run from a checkpoint; imitate fits a fresh policy".into());
         }

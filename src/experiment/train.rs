@@ -178,13 +178,11 @@ fn initial_policy(cfg: &TrainConfig, env: &EnvSpec) -> Result<(AnyActor, Mlp)> {
 pub fn train(cfg: &TrainConfig, out: &Path, bar: &ProgressBar) -> Result<TrainSummary> {
     ensure_fresh(out)?;
     let mut cfg = cfg.clone();
-    let first = parse_variants(&cfg.env).map_err(|e| user_error(e.to_string()))?[0];
-    // Refuse an unknown feature name before the run directory exists.
-    cond_feature_mask(&cfg.program.cond_features, &first.make()).map_err(|e| user_error(format!("{e:#}")))?;
     if let Some(dir) = &cfg.init {
         // Refuse an unusable checkpoint before the run directory exists (it is read again, in
         // microseconds, when the run starts), and record it absolute, so `train --resume`
         // finds it from any directory.
+        let first = parse_variants(&cfg.env).map_err(|e| user_error(e.to_string()))?[0];
         initial_policy(&cfg, &first)?;
         let absolute = std::fs::canonicalize(dir).with_context(|| format!("init: resolving {dir}"))?;
         cfg.init = Some(absolute.display().to_string());
