@@ -1,13 +1,9 @@
+"""Spearman correlation, per method, between each Stacking checkpoint's generalisation and its complexity
+measures (complexity.jsonl, from complexity.py). Usage: python3 complexity_corr.py complexity.jsonl"""
 import json, sys
 rows = [json.loads(l) for l in open(sys.argv[1])]
-def rank(xs):
-    o = sorted(range(len(xs)), key=lambda i: xs[i]); r = [0]*len(xs)
-    for p, i in enumerate(o): r[i] = p
-    return r
-def spearman(a, b):
-    ra, rb = rank(a), rank(b); n = len(a); ma = sum(ra)/n; mb = sum(rb)/n
-    cov = sum((x-ma)*(y-mb) for x, y in zip(ra, rb)); va = sum((x-ma)**2 for x in ra); vb = sum((y-mb)**2 for y in rb)
-    return cov / (va*vb)**.5 if va and vb else float('nan')
+import os; sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from spearman import spearman
 for method in ['gru', 'prl-s']:
     rs = [r for r in rows if ('reptile-prl-gru' in r['dir']) == (method == 'gru') and 'l1-search' not in r['dir']]
     print(method, len(rs))

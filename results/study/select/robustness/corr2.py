@@ -7,14 +7,8 @@ for l in open(sys.argv[1]):
     d, a, b = l.split(' | ')[0].split()[0], l.split(' | ')[0], l.split(' | ')[1]
     nb, sb = b.split()[:2]; gen[d] = (float(sb), nb)
 rows = [json.loads(l) for l in open(sys.argv[2])]
-def rank(xs):
-    o = sorted(range(len(xs)), key=lambda i: xs[i]); r = [0]*len(xs)
-    for p, i in enumerate(o): r[i] = p
-    return r
-def sp(a, b):
-    ra, rb = rank(a), rank(b); n = len(a); ma = sum(ra)/n; mb = sum(rb)/n
-    cov = sum((x-ma)*(y-mb) for x, y in zip(ra, rb)); va = sum((x-ma)**2 for x in ra); vb = sum((y-mb)**2 for y in rb)
-    return cov / (va*vb)**.5 if va and vb else float('nan')
+import os; sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from spearman import spearman as sp
 for m in ['gru', 'prl']:
     rs = [r for r in rows if ('reptile-prl-gru' in r['dir']) == (m == 'gru') and 'l1-search' not in r['dir']]
     good = [r for r in rs if r['none'] >= 0.99]
