@@ -23,6 +23,9 @@ fn single_task_prl_with_defaults_solves_stacking_2_with_a_program_with_condition
         &[&run],
     );
     assert!(o.status.success(), "{}", stderr(&o));
+    // The run's last line tells a newcomer how to see the program.
+    let next = format!("`metaprl program {}` prints the learned program", run.display());
+    assert!(stdout(&o).contains(&next), "{}", stdout(&o));
     let program = stdout(&metaprl(&["program"], &[&run]));
     assert!(program.contains("if "), "a program without conditions:\n{program}");
     let o = metaprl(&["eval", "--json", "--episodes", "50"], &[&run]);

@@ -32,7 +32,21 @@ pub fn train(cfg: &TrainConfig, out: Option<PathBuf>) -> Result<()> {
         summary.last_mean_return,
         out.display()
     )?;
-    Ok(())
+    next_steps(cfg, &out)
+}
+
+/// The commands a user runs next on a finished run, so the output says where the program is.
+fn next_steps(cfg: &TrainConfig, dir: &Path) -> Result<()> {
+    use metaprl::algo::ImitatePolicy;
+    use metaprl::experiment::config::Method;
+    let program = cfg.method.is_program()
+        || (cfg.method == Method::Imitate && cfg.imitate.policy != ImitatePolicy::Mlp);
+    let d = dir.display();
+    if program {
+        outln!("next: `metaprl program {d}` prints the learned program; `metaprl eval {d}` plays it (`--env` for other variants)")
+    } else {
+        outln!("next: `metaprl eval {d}` plays the policy (`--env` for other variants)")
+    }
 }
 
 /// `metaprl train --resume DIR`.
@@ -59,7 +73,8 @@ pub fn resume(dir: &Path) -> Result<()> {
         summary.seconds,
         summary.last_mean_return,
         dir.display()
-    )
+    )?;
+    next_steps(&total, dir)
 }
 
 /// How `eval` plays a program: as trained, or as it prints.
