@@ -39,11 +39,13 @@ pub fn train(cfg: &TrainConfig, out: Option<PathBuf>) -> Result<()> {
 fn next_steps(cfg: &TrainConfig, dir: &Path) -> Result<()> {
     use metaprl::algo::ImitatePolicy;
     use metaprl::experiment::config::Method;
-    let program = cfg.method.is_program()
-        || (cfg.method == Method::Imitate && cfg.imitate.policy != ImitatePolicy::Mlp);
+    let program =
+        cfg.method.is_program() || (cfg.method == Method::Imitate && cfg.imitate.policy != ImitatePolicy::Mlp);
     let d = dir.display();
     if program {
-        outln!("next: `metaprl program {d}` prints the learned program; `metaprl eval {d}` plays it (`--env` for other variants)")
+        outln!(
+            "next: `metaprl program {d}` prints the learned program; `metaprl eval {d}` plays it (`--env` for other variants)"
+        )
     } else {
         outln!("next: `metaprl eval {d}` plays the policy (`--env` for other variants)")
     }
