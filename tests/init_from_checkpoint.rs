@@ -77,6 +77,52 @@ fn a_run_with_learning_rates_zero_ends_on_its_init_weights() {
 }
 
 #[test]
+fn imitation_from_a_checkpoint_fine_tunes_its_program() {
+    // Imitation started from the reference program fits the solver's actions from there: no
+    // search (the same depth-5 program, not a graph), and every weight within Adam's reach of
+    // the reference's (6 steps at lr 0.01, each at most lr·(1 − β₁)/√(1 − β₂) ≈ 3.2·lr), while
+    // some weight moved. A fresh start would be a search graph; an ignored step, no change.
+    use metaprl::experiment::checkpoint;
+    use metaprl::policy::Actor;
+    let run = TempDir::new("imitate-init");
+    let init = reference(&run);
+    let out = run.path().join("imitated");
+    let o = metaprl(
+        &[
+            "train",
+            "--method",
+            "imitate",
+            "--env",
+            "stacking:1-2",
+            "--steps",
+            "200",
+            "--imitate-iterations",
+            "3",
+            "--imitate-lr",
+            "0.01",
+            "--init",
+            &init,
+            "--out",
+        ],
+        &[&out],
+    );
+    assert!(o.status.success(), "{}", common::stderr(&o));
+    assert!(!stdout(&o).contains("extracted"), "searched: {}", stdout(&o));
+    let (_, before, _) = checkpoint::load(std::path::Path::new(&init)).unwrap();
+    let (_, after, _) = checkpoint::load(&out).unwrap();
+    let (b, a) = (before.program().unwrap(), after.program().unwrap());
+    assert_eq!(a.shape(), b.shape());
+    let moved = a
+        .params()
+        .values()
+        .iter()
+        .zip(b.params().values())
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0f32, f32::max);
+    assert!(moved > 0.0 && moved <= 6.0 * 0.01 * 3.2, "largest change {moved}");
+}
+
+#[test]
 fn init_refuses_a_checkpoint_the_run_could_not_train() {
     let run = TempDir::new("init-bad");
     let init = reference(&run);
@@ -99,8 +145,17 @@ fn init_refuses_a_checkpoint_the_run_could_not_train() {
             "holds no checkpoint",
         ),
         (
-            &["--method", "imitate", "--env", "stacking:1-4", "--init", &init],
-            "imitate fits a fresh policy",
+            &[
+                "--method",
+                "imitate",
+                "--env",
+                "stacking:1-4",
+                "--policy",
+                "program-gru",
+                "--init",
+                &init,
+            ],
+            "holds a program with linear cells, but imitate trains a program with gru cells",
         ),
     ];
     for (i, (args, want)) in cases.iter().enumerate() {

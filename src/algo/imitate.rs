@@ -24,8 +24,8 @@ pub struct ImitateConfig {
     #[arg(long = "policy", value_enum, default_value = "program-linear")]
     pub policy: ImitatePolicy,
     /// Full-batch Adam steps: programs search for this many (a cells step and an architecture
-    /// step each) and then fine-tune the extracted program for as many; the MLP trains for
-    /// twice as many.
+    /// step each) and then fine-tune the extracted program for as many; the MLP, and a program
+    /// `--init` gives already extracted, train for twice as many.
     #[arg(long = "imitate-iterations", default_value_t = 1500)]
     pub iterations: usize,
     /// Adam learning rate (constant).

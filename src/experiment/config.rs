@@ -92,10 +92,11 @@ pub struct RunArgs {
     #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
     pub checkpoint_every: u64,
     /// Start from this checkpoint's actor and critic (a directory `train`, `imitate` or
-    /// `reference` wrote) instead of fresh ones: fine-tune or meta-train a learned or hand-built
-    /// policy. It must be of the method's policy (a program with the method's cells, or an MLP of
-    /// its widths) for the family's observation and actions. An extracted program skips the
-    /// architecture search; the method's leaf and condition initialisation do not apply.
+    /// `reference` wrote) instead of fresh ones: fine-tune, meta-train or imitate from a learned or
+    /// hand-built policy. It must be of the method's policy (a program with the method's cells,
+    /// imitate's --policy, or an MLP of its widths) for the family's observation and actions. An
+    /// extracted program skips the architecture search; the method's leaf and condition
+    /// initialisation do not apply.
     #[arg(long, value_name = "CHECKPOINT_DIR")]
     #[serde(skip_serializing_if = "Option::is_none")]
     pub init: Option<String>,
@@ -495,9 +496,6 @@ impl TrainConfig {
         if !self.program.cond_features.is_empty() {
             crate::policy::agent::cond_feature_mask(&self.program.cond_features, &variants[0].make())
                 .map_err(|e| format!("{e:#}"))?;
-        }
-        if self.init.is_some() && self.method == Method::Imitate {
-            return Err("init starts a PPO or Reptile run from a checkpoint; imitate fits a fresh policy".into());
         }
         if self.method.is_reptile() {
             // Each meta-iteration's inner run collects whole buffers: fewer steps than one

@@ -112,12 +112,16 @@ pub fn ensure_fresh(out: &Path) -> Result<()> {
 
 /// The policy a method trains.
 pub fn policy_spec(cfg: &TrainConfig) -> PolicySpec {
-    if cfg.method.is_program() {
-        PolicySpec::Program(ProgramShape::search(cfg.program.cells, cfg.program.graph_depth))
-    } else {
-        PolicySpec::Mlp {
-            hidden: cfg.ppo.hidden.clone(),
-        }
+    let program = |cells| PolicySpec::Program(ProgramShape::search(cells, cfg.program.graph_depth));
+    let mlp = || PolicySpec::Mlp {
+        hidden: cfg.ppo.hidden.clone(),
+    };
+    match (cfg.method, cfg.imitate.policy) {
+        (Method::Imitate, ImitatePolicy::Mlp) => mlp(),
+        (Method::Imitate, ImitatePolicy::ProgramLinear) => program(CellKind::Linear),
+        (Method::Imitate, ImitatePolicy::ProgramGru) => program(CellKind::Gru),
+        (m, _) if m.is_program() => program(cfg.program.cells),
+        _ => mlp(),
     }
 }
 
@@ -674,16 +678,7 @@ pub const IMITATE_HEADER: &str = "iteration,phase,loss,accuracy,depth_distributi
 fn train_imitate(cfg: &TrainConfig, out: &Path, bar: &ProgressBar) -> Result<TrainSummary> {
     let variants = parse_variants(&cfg.env).map_err(|e| user_error(e.to_string()))?;
     let data = Demonstrations::collect(&variants, cfg.steps, cfg.seed)?;
-    let policy = match cfg.imitate.policy {
-        ImitatePolicy::Mlp => PolicySpec::Mlp {
-            hidden: cfg.ppo.hidden.clone(),
-        },
-        ImitatePolicy::ProgramLinear => {
-            PolicySpec::Program(ProgramShape::search(CellKind::Linear, cfg.program.graph_depth))
-        }
-        ImitatePolicy::ProgramGru => PolicySpec::Program(ProgramShape::search(CellKind::Gru, cfg.program.graph_depth)),
-    };
-    let (mut actor, critic) = fresh(&policy, &variants[0].make(), &cfg.ppo.hidden, cfg.seed, &cfg.program)?;
+    let (mut actor, critic) = initial_policy(cfg, &variants[0])?;
     let clock = Clock {
         start: Instant::now(),
         before: 0.0,
