@@ -1,7 +1,7 @@
 """Usage: python3 summary.py DIR/eval.csv [zero-shot|few-shot]
 
 Per setting x method x seed: the nested variants played optimally, and the random-subset success of
-5-8 with mean steps over the optimum (a failure counted at the step limit)."""
+5-8 with mean steps over the optimum (a failure counted at the step limit; Hanoi has none)."""
 import csv, sys, collections
 def ranges(vs):
     vs = sorted(vs); out = []; i = 0
@@ -15,10 +15,17 @@ rows = list(csv.DictReader(open(sys.argv[1])))
 g = collections.defaultdict(list)
 for r in rows:
     if r["mode"] == mode: g[(r["setting"], r["method"], r["env"], r["seed"])].append(r)
+# An init checkpoint's path is shortened to its directory name and such settings print whole;
+# others are cut at 40 characters.
+def short(setting):
+    return " ".join("init=" + w.rsplit("/", 1)[-1] if w.startswith("init=") else w for w in setting.split())
+width = max([len(short(k[0])) for k in g if "init=" in k[0]], default=40)
 for k in sorted(g):
     rs = g[k]
     opt = [int(r["variant"]) for r in rs if r["layout"] == "nested" and float(r["success"]) == 1 and float(r["mean_steps"]) <= float(r["optimal"]) + 1e-9]
     rnd = [r for r in rs if r["layout"] == "random" and int(r["variant"]) >= 5]
     succ = sum(float(r["success"]) for r in rnd) / max(len(rnd), 1)
     ratio = sum(float(r["mean_steps"]) / float(r["optimal"]) for r in rnd) / max(len(rnd), 1)
-    print(f"{k[0][:40]:40s} {k[1][:22]:22s} {k[2]:9s} s{k[3]:>3s}  nested {ranges(opt):14s} random5-8 {succ:.2f} ({ratio:.2f}x)")
+    # A family without random layouts (Hanoi) prints the nested variants alone.
+    line = f"{short(k[0])[:width]:{width}s} {k[1][:22]:22s} {k[2]:9s} s{k[3]:>3s}  nested {ranges(opt):14s}"
+    print(line + (f" random5-8 {succ:.2f} ({ratio:.2f}x)" if rnd else ""))
