@@ -142,7 +142,8 @@ fn prl_killed_during_its_search_resumes_byte_identically() {
 
 #[test]
 fn prl_on_a_mixture_of_variants_killed_resumes_byte_identically() {
-    // Each slot's episode is rebuilt from its seed, which also picks its variant.
+    // Each slot's episode is rebuilt from its seed, which also picks its variant. With
+    // observation normalisation, whose running statistics are part of the resumable state.
     interrupted_run_resumes_identically(
         &[
             "train",
@@ -154,6 +155,8 @@ fn prl_on_a_mixture_of_variants_killed_resumes_byte_identically() {
             "61440",
             "--checkpoint-every",
             "2",
+            "--normalize-obs",
+            "true",
         ],
         "-KILL",
         None,
@@ -183,6 +186,7 @@ fn gru_method_terminated_resumes_byte_identically() {
 
 #[test]
 fn reptile_ppo_interrupted_resumes_byte_identically() {
+    // With observation normalisation: Reptile's statistics, shared by its inner runs, resume too.
     interrupted_run_resumes_identically(
         &[
             "train",
@@ -196,6 +200,8 @@ fn reptile_ppo_interrupted_resumes_byte_identically() {
             "10",
             "--checkpoint-every",
             "1",
+            "--normalize-obs",
+            "true",
         ],
         "-INT",
         Some(130),

@@ -4,6 +4,7 @@ mod bilevel;
 mod buffer;
 mod imitate;
 mod loss;
+mod obs_norm;
 mod ppo;
 mod reptile;
 mod reward_scale;
@@ -13,6 +14,7 @@ pub use bilevel::{bilevel_update, searching};
 pub use buffer::RolloutBuffer;
 pub use imitate::{CHUNK_EPISODES, Demonstrations, FitStats, Fitter, ImitateConfig, ImitatePolicy};
 pub use loss::{LossInputs, Losses, ppo_loss};
+pub use obs_norm::ObsNormalizer;
 pub use ppo::{
     Arrays, Group, MAX_BUFFER, MAX_EPOCHS, MAX_LAYERS, MAX_WIDTH, Ppo, PpoConfig, PpoState, RolloutStats, UpdateStats,
     chunk_bounds, sample,

@@ -11,7 +11,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::loss::{LossInputs, ppo_loss};
-use super::{RewardScaler, RolloutBuffer, SeenFeatures};
+use super::{ObsNormalizer, RewardScaler, RolloutBuffer, SeenFeatures};
 use crate::env::{AnyEnv, Env, VecEnv, VecEnvState};
 use crate::nn::{Adam, AdamConfig, clip_grad_norm};
 use crate::policy::{Actor, Mlp, Sequences};
@@ -99,6 +99,16 @@ pub struct PpoConfig {
     /// VecNormalize, the authors' code; SPEC §3.1: an option, off).
     #[arg(long, default_value_t = false, action = clap::ArgAction::Set)]
     pub scale_rewards: bool,
+    /// Standardise every feature by the running mean and std of the observations acted on
+    /// (SB3's VecNormalize without its ±10 clip, the authors' code; SPEC §3.1: off). Reptile
+    /// keeps one set of statistics over all its inner runs; at the end of training they are
+    /// folded into the policy's first affine maps, so the checkpoint reads raw features. A
+    /// feature that never varied in training gets a standard deviation near 0, so unseen values
+    /// of it weigh heavily unless `program.clip_to_seen` holds them. Only for a run that starts
+    /// fresh (not with --init), and not with reptile.select_every.
+    #[arg(long, default_value_t = false, action = clap::ArgAction::Set)]
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub normalize_obs: bool,
     /// Hidden layer widths of the MLP actor and critic (paper: 64,64).
     #[arg(long, value_delimiter = ',', default_value = "64,64")]
     pub hidden: Vec<usize>,
@@ -269,6 +279,9 @@ pub struct PpoState {
     /// The reward scaler's statistics (initial ones in checkpoints from before the option).
     #[serde(default)]
     pub reward_scale: RewardScaler,
+    /// The observation statistics, when the learner normalises (`ppo.normalize_obs`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub obs_norm: Option<ObsNormalizer>,
 }
 
 /// A PPO learner: one environment, an actor, an MLP critic, their optimisers.
@@ -300,6 +313,9 @@ pub struct Ppo<A: Actor> {
     seen: SeenFeatures,
     /// Used when `cfg.scale_rewards`.
     reward_scale: RewardScaler,
+    /// The policy reads observations standardised by these (`ppo.normalize_obs`; set by the
+    /// caller, which owns them across runs: Reptile shares one set over its inner runs).
+    obs_norm: Option<ObsNormalizer>,
 }
 
 impl<A: Actor> Ppo<A> {
@@ -344,7 +360,24 @@ impl<A: Actor> Ppo<A> {
             final_obs: vec![0.0; obs_dim],
             seen: SeenFeatures::new(obs_dim),
             reward_scale: RewardScaler::default(),
+            obs_norm: None,
         })
+    }
+
+    /// Normalise the observations from here on with `norm` (its statistics keep updating on
+    /// every observation acted on); `None`: raw observations.
+    pub fn set_obs_normalizer(&mut self, norm: Option<ObsNormalizer>) {
+        if let Some(n) = &norm {
+            assert_eq!(
+                n.obs_dim(),
+                self.env.obs_dim(),
+                "observation statistics of another size"
+            );
+        }
+        self.obs_norm = norm;
+    }
+    pub fn obs_normalizer(&self) -> Option<&ObsNormalizer> {
+        self.obs_norm.as_ref()
     }
 
     pub fn steps_done(&self) -> u64 {
@@ -393,7 +426,12 @@ impl<A: Actor> Ppo<A> {
         let mut obs = vec![0.0; self.env.obs_dim()];
         for _ in 0..self.cfg.buffer_size {
             obs.copy_from_slice(self.env.obs());
+            // The training range is of raw features (the clip plays raw ones).
             self.seen.observe(&obs);
+            if let Some(norm) = &mut self.obs_norm {
+                norm.update(&obs);
+                norm.normalize(&mut obs);
+            }
             let value = self.value(&obs);
             // The recurrent state before this step, from which a chunk starting here replays.
             self.buffer.push_state(self.actor.state());
@@ -410,6 +448,9 @@ impl<A: Actor> Ppo<A> {
             if self.env.truncated()[0] {
                 // Detail "truncation": bootstrap from the final observation's value.
                 self.final_obs.copy_from_slice(self.env.final_obs(0));
+                if let Some(norm) = &self.obs_norm {
+                    norm.normalize(&mut self.final_obs);
+                }
                 self.critic.forward_fast(&self.final_obs, &mut self.value_out);
                 reward += gamma * self.value_out[0];
             }
@@ -430,6 +471,10 @@ impl<A: Actor> Ppo<A> {
         }
         self.steps_done += self.cfg.buffer_size as u64;
         obs.copy_from_slice(self.env.obs());
+        // Normalised without an update: the next rollout acts on it first and counts it then.
+        if let Some(norm) = &self.obs_norm {
+            norm.normalize(&mut obs);
+        }
         let last_value = self.value(&obs);
         self.buffer.compute_gae(last_value, gamma, self.cfg.gae_lambda as f32);
         if stats.episodes > 0 {
@@ -599,6 +644,7 @@ impl<A: Actor> Ppo<A> {
             env: self.env.snapshot(),
             adam_steps,
             reward_scale: self.reward_scale,
+            obs_norm: self.obs_norm.clone(),
         };
         (state, arrays)
     }
@@ -644,6 +690,14 @@ impl<A: Actor> Ppo<A> {
         self.total_steps = state.total_steps;
         self.rng = state.rng.clone();
         self.reward_scale = state.reward_scale;
+        anyhow::ensure!(
+            state
+                .obs_norm
+                .as_ref()
+                .is_none_or(|n| n.obs_dim() == self.env.obs_dim()),
+            "saved observation statistics are of another size than the environment's observation"
+        );
+        self.obs_norm = state.obs_norm.clone();
         Ok(())
     }
 

@@ -15,7 +15,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::{Arrays, Ppo, PpoConfig, RolloutStats, SeenFeatures, bilevel_update, searching};
+use super::{Arrays, ObsNormalizer, Ppo, PpoConfig, RolloutStats, SeenFeatures, bilevel_update, searching};
 use crate::env::{AnyEnv, EnvSpec, episode_seed, make_training_env};
 use crate::nn::{Adam, AdamConfig};
 use crate::policy::agent::{AnyActor, PolicySpec, build};
@@ -223,11 +223,15 @@ pub struct Adapted {
     /// Environment steps run (whole buffers).
     pub steps: u64,
     pub seen: SeenFeatures,
+    /// The observation statistics after the run (`ppo.normalize_obs`), given ones updated.
+    pub obs_norm: Option<ObsNormalizer>,
 }
 
 /// Train a copy of (actor, critic) with PPO on `env` for at least `steps` (whole buffers), the
 /// bilevel pair while the actor is a search graph. Reptile's inner loop, and few-shot adaptation
-/// (SPEC §4).
+/// (SPEC §4). `obs_norm`: the statistics the run normalises observations by and updates
+/// (Reptile's, shared by its inner runs), returned in [`Adapted::obs_norm`].
+#[allow(clippy::too_many_arguments)] // each is a distinct input of one inner run
 pub fn adapt(
     actor: &AnyActor,
     critic: &Mlp,
@@ -235,6 +239,7 @@ pub fn adapt(
     ppo: &PpoConfig,
     seed: u64,
     steps: u64,
+    obs_norm: Option<ObsNormalizer>,
     mut on_update: impl FnMut(&RolloutStats, u64),
 ) -> Result<Adapted> {
     // A policy that learns again plays its features unclipped (`program.clip_to_seen`): its
@@ -244,6 +249,7 @@ pub fn adapt(
         program.set_input_clip(None);
     }
     let mut learner = Ppo::new(actor, critic.clone(), env, ppo.clone(), seed, steps)?;
+    learner.set_obs_normalizer(obs_norm);
     while learner.steps_done() < steps {
         let r = learner.collect();
         bilevel_update(&mut learner)?;
@@ -252,6 +258,7 @@ pub fn adapt(
     Ok(Adapted {
         steps: learner.steps_done(),
         seen: learner.seen().clone(),
+        obs_norm: learner.obs_normalizer().cloned(),
         actor: learner.actor,
         critic: learner.critic,
     })
@@ -284,6 +291,9 @@ pub struct ReptileState {
     /// The actor's shape now (the search graph, or the extracted program).
     pub policy: PolicySpec,
     pub meta_steps: i32,
+    /// The observation statistics shared by the inner runs (`ppo.normalize_obs`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub obs_norm: Option<ObsNormalizer>,
 }
 
 /// Reptile over training variants, one meta-iteration at a time.
@@ -306,6 +316,10 @@ pub struct Reptile {
     search_distribution: Option<Vec<f32>>,
     /// Every feature's range over the observations of every inner run.
     seen: SeenFeatures,
+    /// `ppo.normalize_obs`: one set of statistics over every inner run, in order, so that θ
+    /// reads one normalisation throughout (a fresh one per inner run would change what θ's
+    /// weights mean from task to task).
+    obs_norm: Option<ObsNormalizer>,
 }
 
 impl Reptile {
@@ -341,7 +355,15 @@ impl Reptile {
             search_until,
             search_distribution: None,
             seen: SeenFeatures::new(variants[0].make_obs_dim()),
+            obs_norm: ppo
+                .normalize_obs
+                .then(|| ObsNormalizer::new(variants[0].make_obs_dim())),
         })
+    }
+
+    /// The observation statistics θ reads its features by, when it normalises.
+    pub fn obs_normalizer(&self) -> Option<&ObsNormalizer> {
+        self.obs_norm.as_ref()
     }
 
     pub fn finished(&self) -> bool {
@@ -393,6 +415,7 @@ impl Reptile {
                 &self.ppo,
                 episode_seed(self.seed, v, (it + run * n) as u64),
                 self.inner,
+                self.obs_norm.take(),
                 |r, s| {
                     last = r.clone();
                     on_update(r, s);
@@ -400,6 +423,7 @@ impl Reptile {
             )?;
             self.done_steps += fast.steps;
             self.seen.merge(&fast.seen);
+            self.obs_norm = fast.obs_norm;
             let fast = theta(&fast.actor, &fast.critic);
             // The first run's weights as they are (not 0 + f, which would turn −0 into +0).
             match &mut sum {
@@ -483,6 +507,7 @@ impl Reptile {
             rng: self.rng.clone(),
             policy: self.actor.spec(),
             meta_steps: self.meta.adam.t(),
+            obs_norm: self.obs_norm.clone(),
         };
         (state, arrays)
     }
@@ -511,6 +536,11 @@ impl Reptile {
         self.next = state.next;
         self.done_steps = state.done_steps;
         self.rng = state.rng.clone();
+        anyhow::ensure!(
+            state.obs_norm.is_some() == self.obs_norm.is_some(),
+            "saved Reptile state and configuration disagree on ppo.normalize_obs"
+        );
+        self.obs_norm = state.obs_norm.clone();
         self.search_distribution = arrays.get("search_v").cloned();
         let d = self.seen.lo.len();
         match (arrays.get("seen.lo"), arrays.get("seen.hi")) {
@@ -812,7 +842,17 @@ mod tests {
         let it = r.step(|_, _| {}).unwrap();
         assert_eq!(it.variant, "stacking:1-3:route-nested");
         let run = |env| {
-            let fast = adapt(&actor, &critic, env, &ppo, episode_seed(5, 3, 0), inner, |_, _| {}).unwrap();
+            let fast = adapt(
+                &actor,
+                &critic,
+                env,
+                &ppo,
+                episode_seed(5, 3, 0),
+                inner,
+                None,
+                |_, _| {},
+            )
+            .unwrap();
             theta(&fast.actor, &fast.critic)
         };
         // θ − 1·(θ − θ_fast) rounds twice in f32: equal to θ_fast within an ulp or so.
@@ -859,6 +899,7 @@ mod tests {
                 &ppo,
                 episode_seed(3, 2, episode),
                 inner,
+                None,
                 |_, _| {},
             )
             .unwrap();

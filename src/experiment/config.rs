@@ -497,6 +497,22 @@ impl TrainConfig {
             crate::policy::agent::cond_feature_mask(&self.program.cond_features, &variants[0].make())
                 .map_err(|e| format!("{e:#}"))?;
         }
+        if self.ppo.normalize_obs {
+            // The statistics start with the policy and are folded into it at the end, so a
+            // start from a checkpoint (which reads raw features) cannot take them; model
+            // selection would score θ under statistics that have since moved.
+            if self.init.is_some() {
+                return Err("ppo.normalize_obs needs a fresh policy: an --init checkpoint reads raw features".into());
+            }
+            if self.method == Method::Imitate {
+                return Err("ppo.normalize_obs is PPO's; imitation fits raw features".into());
+            }
+            if self.method.is_reptile() && self.reptile.select_every > 0 {
+                return Err(
+                    "ppo.normalize_obs with reptile.select_every is not supported: set select_every = 0".into(),
+                );
+            }
+        }
         if self.method.is_reptile() {
             // Each meta-iteration's inner run collects whole buffers: fewer steps than one
             // buffer per meta-iteration cannot be honoured (SPEC §3.2: steps / meta-iterations).
@@ -794,6 +810,49 @@ mod tests {
         assert!(default.program.cond_features.is_empty());
         // The runs written before the field keep their config.toml, hence their names.
         assert!(!toml::to_string(&default).unwrap().contains("cond_features"));
+    }
+
+    #[test]
+    fn normalize_obs_stays_out_of_a_default_config_and_refuses_what_it_cannot_fold() {
+        let base = ["--method", "reptile-prl", "--env", "stacking:1-4"];
+        let default = resolve_with(&base, None).unwrap();
+        assert!(!default.ppo.normalize_obs);
+        assert!(!toml::to_string(&default).unwrap().contains("normalize_obs"));
+        let on = resolve_with(&[&base[..], &["--normalize-obs", "true"]].concat(), None).unwrap();
+        assert!(toml::to_string(&on).unwrap().contains("normalize_obs = true"));
+        let refused = |args: &[&str], want: &str| {
+            let e = format!("{:#}", resolve_with(args, None).unwrap_err());
+            assert!(e.contains(want), "{args:?}: {e}");
+        };
+        // The GRU method's Hanoi preset selects θ (reptile.select_every = 1).
+        refused(
+            &[
+                "--method",
+                "reptile-prl-gru",
+                "--env",
+                "hanoi:1-4",
+                "--normalize-obs",
+                "true",
+            ],
+            "set select_every = 0",
+        );
+        refused(
+            &["--method", "imitate", "--env", "hanoi:1-4", "--normalize-obs", "true"],
+            "imitation fits raw features",
+        );
+        refused(
+            &[
+                "--method",
+                "prl",
+                "--env",
+                "stacking:2",
+                "--normalize-obs",
+                "true",
+                "--init",
+                "somewhere",
+            ],
+            "needs a fresh policy",
+        );
     }
 
     #[test]

@@ -518,6 +518,8 @@ fn run_one(p: &RunPlan, dir: &Path, few_shot: u64, bar: &ProgressBar) -> Result<
             &p.cfg.ppo,
             base + v.size as u64,
             few_shot,
+            // The checkpoint reads raw features (a normalising run folded its statistics in).
+            None,
             |_, s| bar.inc(s),
         )?;
         few.extend(evaluate_size(&mut adapted.actor, &specs, v.size, base));

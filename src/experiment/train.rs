@@ -22,8 +22,8 @@ use super::resume;
 use super::select::{Selection, SelectionState};
 use super::user_error;
 use crate::algo::{
-    Arrays, Demonstrations, Fitter, ImitatePolicy, Ppo, PpoState, Reptile, ReptileState, RolloutStats, SeenFeatures,
-    UpdateStats, bilevel_update, searching,
+    Arrays, Demonstrations, Fitter, ImitatePolicy, ObsNormalizer, Ppo, PpoState, Reptile, ReptileState, RolloutStats,
+    SeenFeatures, UpdateStats, bilevel_update, searching,
 };
 use crate::env::{EnvSpec, make_training_env, parse_variants};
 use crate::policy::Actor;
@@ -176,6 +176,24 @@ fn initial_policy(cfg: &TrainConfig, env: &EnvSpec) -> Result<(AnyActor, Mlp)> {
         )));
     }
     Ok((actor, critic))
+}
+
+/// Save a finished run's policy. A policy trained on normalised observations
+/// (`ppo.normalize_obs`) is saved with the statistics folded in, so every checkpoint reads raw
+/// features.
+fn save_raw(
+    out: &Path,
+    meta: &CheckpointMeta,
+    actor: &AnyActor,
+    critic: &Mlp,
+    norm: Option<&ObsNormalizer>,
+) -> Result<()> {
+    let Some(norm) = norm else {
+        return checkpoint::save(out, meta, actor, critic);
+    };
+    let (mut actor, mut critic) = (actor.clone(), critic.clone());
+    norm.fold_into(&mut actor, &mut critic);
+    checkpoint::save(out, meta, &actor, &critic)
 }
 
 /// Train `cfg` into the fresh directory `out`, advancing `bar` by the environment steps done.
@@ -407,6 +425,9 @@ fn train_single(
     };
     let mut extract_rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x00E7_7AC7);
     let mut ppo = Ppo::new(actor, critic, env, cfg.ppo.clone(), cfg.seed, cfg.steps)?;
+    if cfg.ppo.normalize_obs {
+        ppo.set_obs_normalizer(Some(ObsNormalizer::new(spec.make_obs_dim())));
+    }
     let mut search_v: Option<Vec<f32>> = None;
     let mut last_return = f64::NAN;
     let mut before = 0.0;
@@ -454,7 +475,7 @@ fn train_single(
         if ppo.actor.program().is_some() {
             record_seen(&mut meta, ppo.seen(), cfg.program.clip_to_seen);
         }
-        checkpoint::save(out, &meta, &ppo.actor, &ppo.critic)
+        save_raw(out, &meta, &ppo.actor, &ppo.critic, ppo.obs_normalizer())
     };
     let save_state =
         |ppo: &Ppo<AnyActor>, logs: &Logs, extract_rng: &ChaCha8Rng, search_v: &Option<Vec<f32>>, last: f64| {
@@ -662,7 +683,7 @@ fn train_reptile(
     if reptile.actor.program().is_some() {
         record_seen(&mut meta, reptile.seen(), cfg.program.clip_to_seen);
     }
-    checkpoint::save(out, &meta, &reptile.actor, &reptile.critic)?;
+    save_raw(out, &meta, &reptile.actor, &reptile.critic, reptile.obs_normalizer())?;
     resume::remove(out)?;
     Ok(TrainSummary {
         steps: reptile.steps_done(),

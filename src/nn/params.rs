@@ -76,6 +76,26 @@ impl ParamSet {
         &mut self.values[r]
     }
 
+    /// Fold an affine map of the input into the affine map `w_name`·x + `b_name` (weight `[out,
+    /// d]`, bias `[out]`): the map that read x' = scale ⊙ x + shift reads x afterwards, with
+    /// weights w·scale and biases b + w·shift (summed in f64, rounded once).
+    pub fn fold_input_affine(&mut self, w_name: &str, b_name: &str, scale: &[f64], shift: &[f64]) {
+        let d = scale.len();
+        let mut w = self.get(w_name).to_vec();
+        let mut b = self.get(b_name).to_vec();
+        assert_eq!(w.len(), b.len() * d, "{w_name}: not a [{}, {d}] weight", b.len());
+        for (row, bias) in b.iter_mut().enumerate() {
+            let mut sum = f64::from(*bias);
+            for ((x, &a), &c) in w[row * d..(row + 1) * d].iter_mut().zip(scale).zip(shift) {
+                sum += f64::from(*x) * c;
+                *x = (f64::from(*x) * a) as f32;
+            }
+            *bias = sum as f32;
+        }
+        self.get_mut(w_name).copy_from_slice(&w);
+        self.get_mut(b_name).copy_from_slice(&b);
+    }
+
     /// Total number of scalars.
     pub fn len(&self) -> usize {
         self.values.len()

@@ -100,6 +100,9 @@ impl Actor for AnyActor {
     fn restrict_grad(&self, grad: &mut [f32]) {
         each!(self, a => a.restrict_grad(grad))
     }
+    fn fold_input_affine(&mut self, scale: &[f64], shift: &[f64]) {
+        each!(self, a => a.fold_input_affine(scale, shift))
+    }
     fn is_search(&self) -> bool {
         each!(self, a => a.is_search())
     }

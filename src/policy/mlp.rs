@@ -159,6 +159,11 @@ impl Mlp {
     pub fn inputs(&self) -> usize {
         self.shape.inputs()
     }
+    /// Read x instead of scale ⊙ x + shift: folded into the first layer.
+    pub fn fold_input_affine(&mut self, scale: &[f64], shift: &[f64]) {
+        self.params_mut()
+            .fold_input_affine("l0.weight", "l0.bias", scale, shift);
+    }
     /// Widths of the hidden layers.
     pub fn hidden(&self) -> Vec<usize> {
         let s = self.shape.sizes();

@@ -54,6 +54,9 @@ pub trait Actor: Send {
     /// Zero the gradient of the weights the actor keeps at 0 (a program's conditions on the
     /// features outside `program.cond_features`), after every other term and before clipping.
     fn restrict_grad(&self, _grad: &mut [f32]) {}
+    /// Read raw observations x where the actor was trained on scale ⊙ x + shift (observation
+    /// normalisation, `ppo.normalize_obs`): folded into every affine map over the observation.
+    fn fold_input_affine(&mut self, scale: &[f64], shift: &[f64]);
     /// A program search graph (architecture weights W over several depths), where the
     /// sparsity penalty is off unless asked for (`ppo.l1_search`).
     fn is_search(&self) -> bool {
@@ -196,6 +199,9 @@ impl Actor for MlpActor {
     }
     fn params_mut(&mut self) -> &mut ParamSet {
         self.net.params_mut()
+    }
+    fn fold_input_affine(&mut self, scale: &[f64], shift: &[f64]) {
+        self.net.fold_input_affine(scale, shift);
     }
     fn forward(&mut self, obs: &[f32], seq: Option<&Sequences>) -> &[f32] {
         self.net

@@ -308,19 +308,7 @@ impl ProgramActor {
     /// it acts as the printed program reads (`print::text`).
     pub fn fold_constant_features(&mut self, constant: &[(usize, f32)]) {
         let d = self.obs_dim();
-        let pairs: &[(&str, &str)] = match self.shape.cells {
-            CellKind::Linear => &[
-                ("cond.theta", "cond.bias"),
-                ("then.weight", "then.bias"),
-                ("else.weight", "else.bias"),
-            ],
-            CellKind::Gru => &[
-                ("cond.gru.w_ih", "cond.gru.b_ih"),
-                ("then.weight", "then.bias"),
-                ("else.weight", "else.bias"),
-            ],
-        };
-        for &(w_name, b_name) in pairs {
+        for &(w_name, b_name) in self.input_maps() {
             let mut w = self.params().get(w_name).to_vec();
             let mut b = self.params().get(b_name).to_vec();
             for (row, bias) in b.iter_mut().enumerate() {
@@ -335,6 +323,22 @@ impl ProgramActor {
             }
             self.params_mut().get_mut(w_name).copy_from_slice(&w);
             self.params_mut().get_mut(b_name).copy_from_slice(&b);
+        }
+    }
+    /// Every affine map over the observation, as (weight `[out, d]`, bias) tensor names: the
+    /// conditions' (linear θ, GRU input weights) and the leaves'.
+    fn input_maps(&self) -> &'static [(&'static str, &'static str)] {
+        match self.shape.cells {
+            CellKind::Linear => &[
+                ("cond.theta", "cond.bias"),
+                ("then.weight", "then.bias"),
+                ("else.weight", "else.bias"),
+            ],
+            CellKind::Gru => &[
+                ("cond.gru.w_ih", "cond.gru.b_ih"),
+                ("then.weight", "then.bias"),
+                ("else.weight", "else.bias"),
+            ],
         }
     }
     /// The layout and the generic training pass.
@@ -493,6 +497,12 @@ impl Actor for ProgramActor {
                     *g += l1.copysign(w);
                 }
             }
+        }
+    }
+
+    fn fold_input_affine(&mut self, scale: &[f64], shift: &[f64]) {
+        for &(w, b) in self.input_maps() {
+            self.params_mut().fold_input_affine(w, b, scale, shift);
         }
     }
 
