@@ -269,8 +269,19 @@ pub fn preset(
     // against 4, with random-subset success on 5–8 .72 on average against .60 (every Stacking
     // goal met in 2 seeds against 1); 0, 0.02 and 0.03 play less than 0.01 on seeds 100–104,
     // and so do 0.0025 and 0.0075 on 100–109 (.52, .50): a narrow optimum, partly the draw.
+    // And observation normalisation (`ppo.normalize_obs`, the authors' code; SPEC §3.1: off),
+    // from issue 11's study of it (paper budget, `results/study/obs-norm/`): the GRU method on
+    // Stacking, screening seeds 100–109, every Stacking goal met in 6 seeds against 3 at the
+    // preset without it, random-subset success on 5–8 .89 on average against .79 (1–8 nested in
+    // 6 against 6). On Hiking it costs the GRU method its unseen variants (1–4 / 1–5 / 1–4
+    // against 1–8 in 3 of 3 seeds 100–102), on Hanoi it changes at most one variant, and
+    // ReptilePRL (3 seeds per family) shows no clear gain anywhere: it stays off there.
     if method == Method::ReptilePrlGru && family == Some(Family::Stacking) {
-        out.extend([("ppo", "l1", F(3e-4)), ("ppo", "ent_coef", F(0.005))]);
+        out.extend([
+            ("ppo", "l1", F(3e-4)),
+            ("ppo", "ent_coef", F(0.005)),
+            ("ppo", "normalize_obs", B(true)),
+        ]);
     }
     // The trained program plays each feature clipped to the range it took in training
     // (`program.clip_to_seen`, not in the paper), for both Reptile program methods, from issue
@@ -696,6 +707,28 @@ mod tests {
         }
         let flag = [&gru[..], &["stacking:1-4", "--ent-coef", "0.01"]].concat();
         assert_eq!(ent(&flag), 0.01, "a flag overrides the preset");
+    }
+
+    #[test]
+    fn the_gru_method_normalises_observations_on_stacking_only() {
+        let norm = |args: &[&str]| resolve_with(args, None).unwrap().ppo.normalize_obs;
+        assert!(norm(&["--method", "reptile-prl-gru", "--env", "stacking:1-4"]));
+        // Hanoi and Hiking select θ (reptile.select_every), which the normalisation refuses.
+        for env in ["hiking:1-4", "hanoi:1-4"] {
+            assert!(!norm(&["--method", "reptile-prl-gru", "--env", env]), "{env}");
+        }
+        for method in ["reptile-prl", "reptile-ppo", "ppo", "prl"] {
+            assert!(!norm(&["--method", method, "--env", "stacking:1-4"]), "{method}");
+        }
+        let off = [
+            "--method",
+            "reptile-prl-gru",
+            "--env",
+            "stacking:1-4",
+            "--normalize-obs",
+            "false",
+        ];
+        assert!(!norm(&off), "a flag overrides the preset");
     }
 
     #[test]

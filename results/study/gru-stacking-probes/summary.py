@@ -1,4 +1,4 @@
-"""Usage: python3 summary.py DIR/eval.csv [zero-shot|few-shot]
+"""Usage: python3 summary.py DIR/eval.csv [zero-shot|few-shot] [--full]
 
 Per setting x method x seed: the nested variants played optimally, and the random-subset success of
 5-8 with mean steps over the optimum (a failure counted at the step limit; Hanoi has none)."""
@@ -10,8 +10,10 @@ def ranges(vs):
         while j + 1 < len(vs) and vs[j + 1] == vs[j] + 1: j += 1
         out.append(str(vs[i]) if i == j else (f"{vs[i]},{vs[j]}" if j == i + 1 else f"{vs[i]}-{vs[j]}")); i = j + 1
     return ",".join(out) or "none"
-mode = sys.argv[2] if len(sys.argv) > 2 else "zero-shot"
-rows = list(csv.DictReader(open(sys.argv[1])))
+full = "--full" in sys.argv  # print every setting whole (default: cut at 40 characters)
+args = [a for a in sys.argv[1:] if a != "--full"]
+mode = args[1] if len(args) > 1 else "zero-shot"
+rows = list(csv.DictReader(open(args[0])))
 g = collections.defaultdict(list)
 for r in rows:
     if r["mode"] == mode: g[(r["setting"], r["method"], r["env"], r["seed"])].append(r)
@@ -19,7 +21,7 @@ for r in rows:
 # others are cut at 40 characters.
 def short(setting):
     return " ".join("init=" + w.rsplit("/", 1)[-1] if w.startswith("init=") else w for w in setting.split())
-width = max([len(short(k[0])) for k in g if "init=" in k[0]], default=40)
+width = max([len(short(k[0])) for k in g if full or "init=" in k[0]], default=40)
 for k in sorted(g):
     rs = g[k]
     opt = [int(r["variant"]) for r in rs if r["layout"] == "nested" and float(r["success"]) == 1 and float(r["mean_steps"]) <= float(r["optimal"]) + 1e-9]
