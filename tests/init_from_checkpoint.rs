@@ -127,9 +127,23 @@ fn init_refuses_a_checkpoint_the_run_could_not_train() {
     let run = TempDir::new("init-bad");
     let init = reference(&run);
     let missing = run.path().join("missing").to_str().unwrap().to_string();
-    let cases: [(&[&str], &str); 5] = [
+    let cases: [(&[&str], &str); 6] = [
         (
+            // (Its Stacking preset normalises observations, which a checkpoint cannot start.)
             &["--method", "reptile-prl-gru", "--env", "stacking:1-4", "--init", &init],
+            "set --normalize-obs false",
+        ),
+        (
+            &[
+                "--method",
+                "reptile-prl-gru",
+                "--env",
+                "stacking:1-4",
+                "--normalize-obs",
+                "false",
+                "--init",
+                &init,
+            ],
             "holds a program with linear cells, but reptile-prl-gru trains a program with gru cells",
         ),
         (

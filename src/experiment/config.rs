@@ -513,7 +513,11 @@ impl TrainConfig {
             // start from a checkpoint (which reads raw features) cannot take them; model
             // selection would score θ under statistics that have since moved.
             if self.init.is_some() {
-                return Err("ppo.normalize_obs needs a fresh policy: an --init checkpoint reads raw features".into());
+                return Err(
+                    "ppo.normalize_obs needs a fresh policy: an --init checkpoint reads raw features \
+                            (set --normalize-obs false: the GRU method's Stacking preset turns it on)"
+                        .into(),
+                );
             }
             if self.method == Method::Imitate {
                 return Err("ppo.normalize_obs is PPO's; imitation fits raw features".into());
