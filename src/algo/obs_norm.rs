@@ -17,7 +17,7 @@ const EPS: f64 = 1e-8;
 /// pseudo-count of 1e-4). Stored as raw bits in checkpoints: `train --resume` continues bit for
 /// bit.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(from = "Vec<u64>", into = "Vec<u64>")]
+#[serde(try_from = "Vec<u64>", into = "Vec<u64>")]
 pub struct ObsNormalizer {
     mean: Vec<f64>,
     var: Vec<f64>,
@@ -74,16 +74,23 @@ impl ObsNormalizer {
     }
 }
 
-impl From<Vec<u64>> for ObsNormalizer {
-    fn from(bits: Vec<u64>) -> Self {
-        // count, then the means, then the variances.
-        let d = bits.len().saturating_sub(1) / 2;
-        let f = |b: &[u64]| b.iter().map(|&x| f64::from_bits(x)).collect::<Vec<_>>();
-        Self {
-            count: bits.first().map_or(1e-4, |&b| f64::from_bits(b)),
-            mean: f(&bits[1.min(bits.len())..(1 + d).min(bits.len())]),
-            var: f(&bits[(1 + d).min(bits.len())..]),
+impl TryFrom<Vec<u64>> for ObsNormalizer {
+    type Error = String;
+    /// The count, then the means, then the variances: an odd length of at least 3.
+    fn try_from(bits: Vec<u64>) -> Result<Self, String> {
+        if bits.len() < 3 || bits.len().is_multiple_of(2) {
+            return Err(format!(
+                "observation statistics of {} values (want 1 + 2 × features)",
+                bits.len()
+            ));
         }
+        let d = (bits.len() - 1) / 2;
+        let f = |b: &[u64]| b.iter().map(|&x| f64::from_bits(x)).collect::<Vec<_>>();
+        Ok(Self {
+            count: f64::from_bits(bits[0]),
+            mean: f(&bits[1..1 + d]),
+            var: f(&bits[1 + d..]),
+        })
     }
 }
 
@@ -196,5 +203,8 @@ mod tests {
         n.update(&[1.0 / 3.0, -0.7, 5.0]);
         let back: ObsNormalizer = serde_json::from_str(&serde_json::to_string(&n).unwrap()).unwrap();
         assert_eq!(back, n);
+        // A damaged state is an error, not statistics of mismatched lengths.
+        assert!(serde_json::from_str::<ObsNormalizer>("[1, 2, 3, 4]").is_err());
+        assert!(serde_json::from_str::<ObsNormalizer>("[]").is_err());
     }
 }
