@@ -307,23 +307,12 @@ impl ProgramActor {
     /// features, whose weights no gradient ever reached (they kept their initial values), so
     /// it acts as the printed program reads (`print::text`).
     pub fn fold_constant_features(&mut self, constant: &[(usize, f32)]) {
-        let d = self.obs_dim();
-        for &(w_name, b_name) in self.input_maps() {
-            let mut w = self.params().get(w_name).to_vec();
-            let mut b = self.params().get(b_name).to_vec();
-            for (row, bias) in b.iter_mut().enumerate() {
-                let row_w = &mut w[row * d..(row + 1) * d];
-                // In f64, rounded once: the fold's sum does not depend on the features' order.
-                let mut sum = *bias as f64;
-                for &(i, value) in constant {
-                    sum += row_w[i] as f64 * value as f64;
-                    row_w[i] = 0.0;
-                }
-                *bias = sum as f32;
-            }
-            self.params_mut().get_mut(w_name).copy_from_slice(&w);
-            self.params_mut().get_mut(b_name).copy_from_slice(&b);
+        // The feature's column reads 0 and its value goes into the bias: x' = 0·x + value.
+        let (mut scale, mut shift) = (vec![1.0; self.obs_dim()], vec![0.0; self.obs_dim()]);
+        for &(i, value) in constant {
+            (scale[i], shift[i]) = (0.0, f64::from(value));
         }
+        self.fold_input_affine(&scale, &shift);
     }
     /// Every affine map over the observation, as (weight `[out, d]`, bias) tensor names: the
     /// conditions' (linear θ, GRU input weights) and the leaves'.
