@@ -4,6 +4,7 @@
 //! CartPole as a sanity check. See `SPEC.md` §1 for every rule and encoding.
 
 pub mod algo;
+pub mod cli;
 pub mod env;
 pub mod experiment;
 pub mod nn;

@@ -3,9 +3,9 @@
 use std::hint::black_box;
 use std::time::Instant;
 
+use crate::env::{Env, EnvSpec, VecEnv};
 use anyhow::Result;
 use clap::{Args, Subcommand};
-use metaprl::env::{Env, EnvSpec, VecEnv};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -70,10 +70,10 @@ pub fn peak_memory_mib() -> Option<f64> {
 }
 
 fn ppo(b: &PpoBench) -> Result<()> {
-    use metaprl::algo::bilevel_update;
-    use metaprl::algo::{Ppo, PpoConfig};
-    use metaprl::policy::agent::{PolicySpec, build};
-    use metaprl::policy::program::{CellKind, ProgramShape};
+    use crate::algo::bilevel_update;
+    use crate::algo::{Ppo, PpoConfig};
+    use crate::policy::agent::{PolicySpec, build};
+    use crate::policy::program::{CellKind, ProgramShape};
     let spec = EnvSpec::parse(&b.env)?;
     anyhow::ensure!(b.steps > 0 && b.repeats > 0, "--steps and --repeats must be at least 1");
     anyhow::ensure!(
@@ -87,8 +87,8 @@ fn ppo(b: &PpoBench) -> Result<()> {
         },
         BenchPolicy::ProgramLinear => PolicySpec::Program(ProgramShape::search(CellKind::Linear, 6)),
         BenchPolicy::ProgramGru => {
-            cfg.buffer_size = metaprl::experiment::config::GRU_BUFFER;
-            let (chunks, per_minibatch) = metaprl::experiment::config::gru_chunks(Some(spec.family));
+            cfg.buffer_size = crate::experiment::config::GRU_BUFFER;
+            let (chunks, per_minibatch) = crate::experiment::config::gru_chunks(Some(spec.family));
             cfg.chunks = b.chunks.unwrap_or(chunks);
             cfg.chunks_per_minibatch = b.chunks_per_minibatch.unwrap_or(per_minibatch);
             PolicySpec::Program(ProgramShape::search(CellKind::Gru, 6))
@@ -138,10 +138,10 @@ fn ppo(b: &PpoBench) -> Result<()> {
 /// forward, backward, gradient clipping and Adam step on random observations. A search graph
 /// trains the critic in both halves of its bilevel pair (SPEC §2.2), so this bounds how fast
 /// its update can get whatever the graph's own pass costs.
-fn critic_minibatch_us(obs_dim: usize, cfg: &metaprl::algo::PpoConfig) -> f64 {
-    use metaprl::nn::{Adam, AdamConfig, clip_grad_norm};
+fn critic_minibatch_us(obs_dim: usize, cfg: &crate::algo::PpoConfig) -> f64 {
+    use crate::nn::{Adam, AdamConfig, clip_grad_norm};
     let mut rng = ChaCha8Rng::seed_from_u64(7);
-    let mut critic = metaprl::policy::critic(obs_dim, &cfg.hidden, &mut rng);
+    let mut critic = crate::policy::critic(obs_dim, &cfg.hidden, &mut rng);
     let b = cfg.minibatch_size;
     let obs: Vec<f32> = (0..b * obs_dim).map(|_| rng.random_range(-1.0..1.0)).collect();
     let d_values: Vec<f32> = (0..b).map(|_| rng.random_range(-1.0..1.0)).collect();
@@ -365,7 +365,7 @@ fn gemm(b: &GemmBench) -> Result<()> {
         let mut c = vec![0.0f32; case.m * case.n];
         let (mut ours, mut theirs) = (Vec::new(), Vec::new());
         for _ in 0..b.repeats.max(1) {
-            ours.push(time_gemm(metaprl::nn::sgemm, case, &a, &bm, &mut c, b.iters));
+            ours.push(time_gemm(crate::nn::sgemm, case, &a, &bm, &mut c, b.iters));
             theirs.push(time_gemm(matrixmultiply::sgemm, case, &a, &bm, &mut c, b.iters));
         }
         let (o, t) = (median(ours), median(theirs));

@@ -1,8 +1,8 @@
 //! `metaprl envs`, `show` and `solve`.
 
 use crate::cli::out::outln;
+use crate::env::{Env, EnvSpec, Family};
 use anyhow::{Context, Result, bail};
-use metaprl::env::{Env, EnvSpec, Family};
 
 pub fn list() -> Result<()> {
     outln!(
@@ -42,7 +42,7 @@ pub fn list() -> Result<()> {
     Ok(())
 }
 
-fn start(spec: &str, seed: u64) -> Result<(EnvSpec, metaprl::env::AnyEnv, Vec<f32>)> {
+fn start(spec: &str, seed: u64) -> Result<(EnvSpec, crate::env::AnyEnv, Vec<f32>)> {
     let spec = EnvSpec::parse(spec)?;
     let mut env = spec.make();
     let mut obs = vec![0.0; env.obs_dim()];

@@ -5,10 +5,10 @@
 
 use std::io::{BufRead, IsTerminal, Write};
 
+use crate::env::{AnyEnv, Env, EnvSpec, Family};
 use anyhow::Result;
 use crossterm::event::{self, Event, KeyCode, KeyEventKind};
 use crossterm::{cursor, execute, terminal};
-use metaprl::env::{AnyEnv, Env, EnvSpec, Family};
 
 enum Input {
     Act(usize),

@@ -4,15 +4,15 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use crate::cli::out::outln;
-use anyhow::Result;
-use metaprl::experiment::config::Method;
-use metaprl::experiment::reproduce::{
+use crate::experiment::config::Method;
+use crate::experiment::reproduce::{
     PAPER_METHODS, PlanSpec, Profile, claim, collect, default_out, family_named, plan, run_all, run_single,
     settings_grid, total_steps,
 };
-use metaprl::experiment::train::progress_bar;
-use metaprl::experiment::user_error;
-use metaprl::report::markdown::write_report;
+use crate::experiment::train::progress_bar;
+use crate::experiment::user_error;
+use crate::report::markdown::write_report;
+use anyhow::Result;
 
 /// What `reproduce` was asked to do.
 pub struct Request {
@@ -51,7 +51,7 @@ pub fn reproduce(req: Request) -> Result<()> {
     let seeds: Vec<u64> = (0..req.seeds)
         .map(|i| req.first_seed.checked_add(i))
         .collect::<Option<_>>()
-        .filter(|s: &Vec<u64>| s.iter().all(|&s| s <= metaprl::experiment::config::MAX_U64_SETTING))
+        .filter(|s: &Vec<u64>| s.iter().all(|&s| s <= crate::experiment::config::MAX_U64_SETTING))
         .ok_or_else(|| user_error("--first-seed + --seeds exceeds the largest seed, 2⁶³ − 1"))?;
     let spec = PlanSpec {
         profile: req.profile,
@@ -101,7 +101,7 @@ pub fn reproduce(req: Request) -> Result<()> {
     }
     eprintln!(
         "reproducing ({}): {} runs on {} job(s) into {}",
-        metaprl::experiment::reproduce::describe(&spec),
+        crate::experiment::reproduce::describe(&spec),
         plan.len(),
         req.jobs,
         out.display()

@@ -3,11 +3,11 @@
 use std::path::{Path, PathBuf};
 
 use crate::cli::out::{out, outln};
+use crate::env::parse_variants;
+use crate::experiment::config::TrainConfig;
+use crate::experiment::{checkpoint, eval, train as run, user_error};
+use crate::policy::program::print::{self, Format};
 use anyhow::Result;
-use metaprl::env::parse_variants;
-use metaprl::experiment::config::TrainConfig;
-use metaprl::experiment::{checkpoint, eval, train as run, user_error};
-use metaprl::policy::program::print::{self, Format};
 
 pub fn train(cfg: &TrainConfig, out: Option<PathBuf>) -> Result<()> {
     let out = out.unwrap_or_else(|| {
@@ -37,8 +37,8 @@ pub fn train(cfg: &TrainConfig, out: Option<PathBuf>) -> Result<()> {
 
 /// The commands a user runs next on a finished run, so the output says where the program is.
 fn next_steps(cfg: &TrainConfig, dir: &Path) -> Result<()> {
-    use metaprl::algo::ImitatePolicy;
-    use metaprl::experiment::config::Method;
+    use crate::algo::ImitatePolicy;
+    use crate::experiment::config::Method;
     let program =
         cfg.method.is_program() || (cfg.method == Method::Imitate && cfg.imitate.policy != ImitatePolicy::Mlp);
     let d = dir.display();
@@ -164,24 +164,24 @@ pub fn program(dir: &Path, format: Format) -> Result<()> {
 /// weight times A) as a checkpoint whose training variants are its evaluation variants (nested
 /// layout), so `eval DIR` plays them all.
 pub fn reference(family: &str, out: &Path, scale: f64) -> Result<()> {
-    use metaprl::policy::Actor;
-    use metaprl::policy::agent::{AnyActor, PolicySpec};
+    use crate::policy::Actor;
+    use crate::policy::agent::{AnyActor, PolicySpec};
     use rand::SeedableRng;
     if !(1e-3..=1e3).contains(&scale) {
         return Err(user_error(format!(
             "--scale {scale}: the factor must be between 1e-3 and 1e3"
         )));
     }
-    let family = metaprl::experiment::reproduce::family_named(family)?;
-    let mut program = metaprl::policy::program::reference::for_family(family)?;
+    let family = crate::experiment::reproduce::family_named(family)?;
+    let mut program = crate::policy::program::reference::for_family(family)?;
     // In f64, rounded once to f32: the same weights as any other tool's f64 product.
     program
         .params_mut()
         .values_mut()
         .iter_mut()
         .for_each(|w| *w = (*w as f64 * scale) as f32);
-    let smallest = metaprl::env::EnvSpec::parse(&format!("{}:1", family.name()))?;
-    let spec = metaprl::experiment::reproduce::eval_specs(&smallest)[0];
+    let smallest = crate::env::EnvSpec::parse(&format!("{}:1", family.name()))?;
+    let spec = crate::experiment::reproduce::eval_specs(&smallest)[0];
     let (lo, hi) = family.eval_sizes();
     let layout = spec
         .to_string()
@@ -190,9 +190,9 @@ pub fn reference(family: &str, out: &Path, scale: f64) -> Result<()> {
         .map_or(String::new(), |l| format!(":{l}"));
     let env_text = format!("{}:{lo}-{hi}{layout}", family.name());
     run::ensure_fresh(out)?;
-    let hidden = metaprl::algo::PpoConfig::default().hidden;
+    let hidden = crate::algo::PpoConfig::default().hidden;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
-    let critic = metaprl::policy::critic(spec.make_obs_dim(), &hidden, &mut rng);
+    let critic = crate::policy::critic(spec.make_obs_dim(), &hidden, &mut rng);
     let meta = checkpoint::CheckpointMeta::new(
         "reference",
         &env_text,
