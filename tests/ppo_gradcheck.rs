@@ -10,7 +10,7 @@ use common::grad::{assert_close, central_differences, scalar_names};
 use metaprl::algo::{LossInputs, Losses, Ppo, PpoConfig, ppo_loss};
 use metaprl::env::{Env, EnvSpec};
 use metaprl::nn::Float;
-use metaprl::policy::agent::{AnyActor, PolicySpec, build};
+use metaprl::policy::spec::{AnyActor, PolicySpec, build};
 use metaprl::policy::{Actor, ActorPass, Mlp, MlpActor, MlpActorTape, MlpShape, MlpTape, critic};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;

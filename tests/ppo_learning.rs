@@ -12,7 +12,7 @@ use std::time::Instant;
 use metaprl::algo::{Ppo, PpoConfig};
 use metaprl::env::{EnvSpec, make_training_env, parse_variants};
 use metaprl::experiment::eval::{VariantResult, evaluate};
-use metaprl::policy::agent::{AnyActor, PolicySpec, build};
+use metaprl::policy::spec::{AnyActor, PolicySpec, build};
 
 /// Train PPO with `cfg` on `env` (one variant, or the mixture of several) for `steps` steps from
 /// `seed`, through the library API.

@@ -8,8 +8,8 @@ use metaprl::algo::bilevel_update;
 use metaprl::algo::{Ppo, PpoConfig};
 use metaprl::env::EnvSpec;
 use metaprl::policy::Actor;
-use metaprl::policy::agent::{AnyActor, PolicySpec, build};
 use metaprl::policy::program::{CellKind, Phase, ProgramShape};
+use metaprl::policy::spec::{AnyActor, PolicySpec, build};
 
 fn learner(cells: CellKind, seed: u64) -> Ppo<AnyActor> {
     learner_with(cells, seed, 1.0)

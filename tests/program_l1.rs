@@ -5,8 +5,8 @@
 
 use metaprl::algo::{Demonstrations, Fitter, Ppo, PpoConfig};
 use metaprl::env::{EnvSpec, parse_variants};
-use metaprl::policy::agent::{PolicySpec, build};
 use metaprl::policy::program::{CellKind, Phase, ProgramActor, ProgramShape};
+use metaprl::policy::spec::{PolicySpec, build};
 use metaprl::policy::{Actor, argmax};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;

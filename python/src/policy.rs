@@ -13,7 +13,7 @@ use pyo3::prelude::*;
 use metaprl::env::parse_variants;
 use metaprl::experiment::checkpoint::{self, CheckpointMeta};
 use metaprl::experiment::eval;
-use metaprl::policy::agent::AnyActor;
+use metaprl::policy::spec::AnyActor;
 use metaprl::policy::{Actor, argmax};
 
 use crate::value_error;

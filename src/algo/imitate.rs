@@ -9,11 +9,17 @@
 //! carried across their boundaries from zero, as evaluation carries it (SPEC §4).
 
 use anyhow::Result;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use super::learner::{Learner, LearnerState, Step, Trained, format_distribution};
+use super::prl::EXTRACT_SALT;
+use super::{Arrays, SeenFeatures, extract, searching};
 use crate::env::{Env, EnvSpec, episode_seed};
 use crate::nn::{Adam, AdamConfig, clip_grad_norm};
-use crate::policy::{Actor, Sequences, argmax};
+use crate::policy::spec::{AnyActor, PolicySpec, build};
+use crate::policy::{Actor, Mlp, Sequences, argmax};
 
 /// How a policy is fitted to the solver (the `[imitate]` section).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, clap::Args)]
@@ -208,5 +214,219 @@ impl Fitter {
         }
         actor.set_active_group(0);
         first.unwrap_or_default()
+    }
+}
+
+pub const IMITATE_HEADER: &str = "iteration,phase,loss,accuracy,depth_distribution";
+
+/// Imitation as a [`Learner`], one full-batch Adam step per unit: a search graph searches for
+/// `iterations` steps (a cells step and an architecture step each), then the extracted program
+/// fine-tunes for as many; a policy without a search (the MLP, an extracted program) fits for
+/// twice as many.
+pub struct Imitation {
+    actor: AnyActor,
+    critic: Mlp,
+    data: Demonstrations,
+    fitter: Fitter,
+    cfg: ImitateConfig,
+    /// The first training variant: the observation and actions a rebuilt program reads.
+    spec: EnvSpec,
+    /// Steps done, over both phases.
+    done: usize,
+    /// Where the program phase starts (None: a single fitting phase).
+    search_until: Option<usize>,
+    seed: u64,
+    search_v: Option<Vec<f32>>,
+    last: FitStats,
+}
+
+/// The JSON part of an imitation run's state (the parameters and Adam moments are arrays).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ImitateState {
+    pub done: usize,
+    pub policy: PolicySpec,
+    pub adam_steps: Vec<i32>,
+}
+
+impl Imitation {
+    /// Fit `actor` to the solver's demonstrations on `variants` (`steps` of them, episodes from
+    /// `seed`).
+    pub fn new(
+        actor: AnyActor,
+        critic: Mlp,
+        variants: &[EnvSpec],
+        steps: u64,
+        seed: u64,
+        cfg: &ImitateConfig,
+    ) -> Result<Self> {
+        let data = Demonstrations::collect(variants, steps, seed)?;
+        let fitter = Fitter::new(&actor, &data);
+        let search_until = searching(&actor).then_some(cfg.iterations);
+        Ok(Self {
+            actor,
+            critic,
+            fitter,
+            data,
+            cfg: cfg.clone(),
+            spec: variants[0],
+            done: 0,
+            search_until,
+            seed,
+            search_v: None,
+            last: FitStats::default(),
+        })
+    }
+
+    fn total(&self) -> usize {
+        2 * self.cfg.iterations
+    }
+
+    /// The demonstration steps fitted after `done` Adam steps (the run's progress).
+    fn fitted(&self, done: usize) -> u64 {
+        (self.data.len() as u64 * done as u64) / self.total() as u64
+    }
+
+    /// The phase's name and the step's index within it.
+    fn phase(&self, step: usize) -> (&'static str, usize) {
+        match self.search_until {
+            Some(n) if step < n => ("search", step),
+            Some(n) => ("program", step - n),
+            None => ("fit", step),
+        }
+    }
+}
+
+impl Learner for Imitation {
+    fn metrics_header(&self) -> &'static str {
+        IMITATE_HEADER
+    }
+    fn timing_header(&self) -> &'static str {
+        "iteration,steps,seconds,steps_per_s"
+    }
+
+    fn step(&mut self, progress: &mut dyn FnMut(u64)) -> Result<Step> {
+        let groups: &[usize] = if searching(&self.actor) { &[0, 1] } else { &[0] };
+        self.last = self
+            .fitter
+            .step(&mut self.actor, &self.data, groups, self.cfg.lr, self.cfg.l1);
+        let (phase, i) = self.phase(self.done);
+        let metrics = format!(
+            "{i},{phase},{},{},{}",
+            self.last.loss,
+            self.last.accuracy,
+            format_distribution(&self.actor)
+        );
+        progress(self.fitted(self.done + 1) - self.fitted(self.done));
+        self.done += 1;
+        let mut notice = None;
+        if self.search_until == Some(self.done) {
+            let mut rng = ChaCha8Rng::seed_from_u64(self.seed ^ EXTRACT_SALT);
+            let e = extract(&self.actor, &mut rng)?;
+            notice = Some(e.describe(&format!("{} iterations", self.done)));
+            self.search_v = Some(e.v);
+            self.actor = e.program;
+            self.fitter = Fitter::new(&self.actor, &self.data);
+        }
+        Ok(Step {
+            metrics,
+            timing: String::new(),
+            message: format!("{phase}: loss {:.4} accuracy {:.3}", self.last.loss, self.last.accuracy),
+            notice,
+            mean_return: None,
+        })
+    }
+
+    fn finished(&self) -> bool {
+        self.done >= self.total()
+    }
+    fn units_done(&self) -> usize {
+        self.done
+    }
+    fn steps_done(&self) -> u64 {
+        self.fitted(self.done)
+    }
+
+    fn snapshot(&self) -> (LearnerState, Arrays) {
+        let mut arrays = Arrays::new();
+        arrays.insert("actor".into(), self.actor.params().to_flat());
+        arrays.insert("critic".into(), self.critic.params().to_flat());
+        for (i, adam) in self.fitter.adams.iter().enumerate() {
+            arrays.insert(format!("adam.{i}.m"), adam.m().to_vec());
+            arrays.insert(format!("adam.{i}.v"), adam.v().to_vec());
+        }
+        if let Some(v) = &self.search_v {
+            arrays.insert("search_v".into(), v.clone());
+        }
+        let state = ImitateState {
+            done: self.done,
+            policy: self.actor.spec(),
+            adam_steps: self.fitter.adams.iter().map(Adam::t).collect(),
+        };
+        (LearnerState::Imitate(state), arrays)
+    }
+
+    fn restore(&mut self, state: &LearnerState, arrays: &Arrays) -> Result<()> {
+        let LearnerState::Imitate(state) = state else {
+            anyhow::bail!("the saved state is not an imitation run's");
+        };
+        anyhow::ensure!(state.done <= self.total(), "the saved state is past the run's end");
+        if state.policy != self.actor.spec() {
+            // Saved after the extraction: continue with a program of the extracted shape.
+            let (program, _) = build(&state.policy, &self.spec.make(), &self.critic.hidden(), 0)?;
+            self.actor = program;
+            self.fitter = Fitter::new(&self.actor, &self.data);
+        }
+        let get = |name: &str, len: usize| -> Result<&[f32]> {
+            match arrays.get(name) {
+                Some(v) if v.len() == len => Ok(v),
+                _ => anyhow::bail!("saved imitation state '{name}' is missing or of the wrong length"),
+            }
+        };
+        let actor = get("actor", self.actor.params().len())?.to_vec();
+        self.actor.params_mut().set_flat(&actor);
+        let critic = get("critic", self.critic.params().len())?.to_vec();
+        self.critic.params_mut().set_flat(&critic);
+        anyhow::ensure!(
+            state.adam_steps.len() == self.fitter.adams.len(),
+            "the saved state has {} optimiser groups, the policy {}",
+            state.adam_steps.len(),
+            self.fitter.adams.len()
+        );
+        for (i, adam) in self.fitter.adams.iter_mut().enumerate() {
+            let len = adam.m().len();
+            adam.set_state(
+                get(&format!("adam.{i}.m"), len)?,
+                get(&format!("adam.{i}.v"), len)?,
+                state.adam_steps[i],
+            );
+        }
+        self.done = state.done;
+        self.search_v = arrays.get("search_v").cloned();
+        Ok(())
+    }
+
+    fn policy(&self) -> (&AnyActor, &Mlp) {
+        (&self.actor, &self.critic)
+    }
+    fn policy_mut(&mut self) -> (&mut AnyActor, &mut Mlp) {
+        (&mut self.actor, &mut self.critic)
+    }
+
+    fn trained(&self) -> Trained {
+        let mut seen = SeenFeatures::new(self.data.obs_dim);
+        self.data.obs.chunks(self.data.obs_dim).for_each(|o| seen.observe(o));
+        Trained {
+            steps: self.data.len() as u64,
+            search_distribution: self.search_v.clone(),
+            seen,
+            obs_norm: None,
+            summary: Some(format!(
+                "imitated {} solver steps ({} episodes): loss {:.4}, accuracy {:.4} on the demonstrations",
+                self.data.len(),
+                self.data.episodes,
+                self.last.loss,
+                self.last.accuracy
+            )),
+        }
     }
 }

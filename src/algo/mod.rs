@@ -1,27 +1,36 @@
-//! Learning algorithms: PPO-Clip (SPEC §3.1) and, built on it, Reptile (SPEC §3.2).
+//! Learning algorithms: PPO-Clip (SPEC §3.1), the program search around it (bilevel updates
+//! and extraction, SPEC §2.2), and the procedures a run drives step by step through
+//! [`Learner`]: single-task training ([`Prl`]), Reptile (SPEC §3.2) and imitation of the solver.
 
 mod bilevel;
 mod buffer;
 mod imitate;
+mod learner;
 mod loss;
 mod obs_norm;
 mod ppo;
+mod prl;
 mod reptile;
 mod reward_scale;
 mod seen;
 
-pub use bilevel::{bilevel_update, searching};
+pub use bilevel::{Extracted, bilevel_update, extract, searching};
 pub use buffer::RolloutBuffer;
-pub use imitate::{CHUNK_EPISODES, Demonstrations, FitStats, Fitter, ImitateConfig, ImitatePolicy};
+pub use imitate::{
+    CHUNK_EPISODES, Demonstrations, FitStats, Fitter, IMITATE_HEADER, ImitateConfig, ImitatePolicy, ImitateState,
+    Imitation,
+};
+pub use learner::{Learner, LearnerState, Step, Trained, format_distribution};
 pub use loss::{LossInputs, Losses, ppo_loss};
 pub use obs_norm::ObsNormalizer;
 pub use ppo::{
     Arrays, Group, MAX_BUFFER, MAX_EPOCHS, MAX_LAYERS, MAX_WIDTH, Ppo, PpoConfig, PpoState, RolloutStats, UpdateStats,
     chunk_bounds, sample,
 };
+pub use prl::{EXTRACT_SALT, METRICS_HEADER, Prl, metrics_row};
 pub use reptile::{
-    Adapted, InnerTask, Iteration, MetaOptimizer, Outer, Reptile, ReptileConfig, ReptileState, SelectScore, adapt,
-    set_theta, theta, variant_for,
+    Adapted, InnerTask, Iteration, META_HEADER, MetaOptimizer, Outer, Reptile, ReptileConfig, ReptileState,
+    SelectScore, adapt, set_theta, theta, variant_for,
 };
 pub use reward_scale::RewardScaler;
 pub use seen::SeenFeatures;

@@ -149,8 +149,8 @@ mod tests {
     #[test]
     fn the_folded_policy_reads_raw_features_as_the_trained_one_reads_normalised_ones() {
         use crate::env::{Env, EnvSpec};
-        use crate::policy::agent::{PolicySpec, build};
         use crate::policy::program::{CellKind, ProgramShape};
+        use crate::policy::spec::{PolicySpec, build};
         use rand::{Rng, SeedableRng};
         let env = EnvSpec::parse("hanoi:3").unwrap().make();
         let d = env.obs_dim();

@@ -220,6 +220,17 @@ pub struct RolloutStats {
     pub successes: usize,
 }
 
+impl RolloutStats {
+    /// The share of the episodes that ended in success (0 when none ended).
+    pub fn success_rate(&self) -> f64 {
+        if self.episodes > 0 {
+            self.successes as f64 / self.episodes as f64
+        } else {
+            0.0
+        }
+    }
+}
+
 /// What one update did, averaged over its minibatches.
 #[derive(Clone, Debug, Default, Serialize)]
 pub struct UpdateStats {
@@ -804,7 +815,7 @@ fn sequences(pieces: &[(usize, usize)], buf: &RolloutBuffer, out: &mut Sequences
 mod tests {
     use super::*;
     use crate::env::EnvSpec;
-    use crate::policy::agent::{PolicySpec, build};
+    use crate::policy::spec::{PolicySpec, build};
 
     fn first_rollout(scale_rewards: bool) -> RolloutBuffer {
         let cfg = PpoConfig {

@@ -15,10 +15,11 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::{Arrays, ObsNormalizer, Ppo, PpoConfig, RolloutStats, SeenFeatures, bilevel_update, searching};
+use super::learner::{Learner, LearnerState, Step, Trained, format_distribution};
+use super::{Arrays, ObsNormalizer, Ppo, PpoConfig, RolloutStats, SeenFeatures, bilevel_update, extract, searching};
 use crate::env::{AnyEnv, EnvSpec, episode_seed, make_training_env};
 use crate::nn::{Adam, AdamConfig};
-use crate::policy::agent::{AnyActor, PolicySpec, build};
+use crate::policy::spec::{AnyActor, PolicySpec, build};
 use crate::policy::{Actor, Mlp};
 
 /// Reptile's hyper-parameters (SPEC §3.2, §3.3).
@@ -324,7 +325,9 @@ pub struct Reptile {
 
 impl Reptile {
     /// Reptile from `actor` and `critic` (θ's start: fresh, or a checkpoint's) for `steps`
-    /// environment steps in all over `variants`, from `seed`.
+    /// environment steps in all over `variants`, from `seed`; a search graph searches for the
+    /// first `search_fraction` of the meta-iterations (SPEC §3.2: half).
+    #[allow(clippy::too_many_arguments)] // each is a distinct input of the run
     pub fn new(
         actor: AnyActor,
         critic: Mlp,
@@ -333,11 +336,11 @@ impl Reptile {
         seed: u64,
         ppo: &PpoConfig,
         rcfg: &ReptileConfig,
+        search_fraction: f64,
     ) -> Result<Self> {
         anyhow::ensure!(!variants.is_empty(), "Reptile needs at least one training variant");
         let n = rcfg.meta_iterations;
-        // Programs: the first half of the meta-iterations is the search (SPEC §3.2).
-        let search_until = searching(&actor).then(|| n.div_ceil(2));
+        let search_until = searching(&actor).then(|| (n as f64 * search_fraction).ceil() as usize);
         let theta = theta(&actor, &critic);
         Ok(Self {
             meta: MetaOptimizer::new(theta.len(), rcfg.outer, conditions(&actor, rcfg)),
@@ -386,17 +389,15 @@ impl Reptile {
     }
 
     /// One meta-iteration (extracting the program first where the search ends).
-    pub fn step(&mut self, on_update: impl FnMut(&RolloutStats, u64)) -> Result<Iteration> {
+    pub fn meta_iteration(&mut self, on_update: impl FnMut(&RolloutStats, u64)) -> Result<Iteration> {
         let (it, n) = (self.next, self.rcfg.meta_iterations);
         let mut on_update = on_update;
         let mut extracted = None;
         if self.search_until == Some(it) && searching(&self.actor) {
-            let graph = self.actor.program().expect("a search graph");
-            let program = graph.extract(None, &mut self.rng)?;
-            let v = graph.depth_distribution();
-            extracted = Some((program.shape().depths[0], v.clone()));
-            self.search_distribution = Some(v);
-            self.actor = AnyActor::Program(program);
+            let e = extract(&self.actor, &mut self.rng)?;
+            extracted = Some((e.depth, e.v.clone()));
+            self.search_distribution = Some(e.v);
+            self.actor = e.program;
             // A fresh critic for the extracted program.
             self.critic = crate::policy::critic(self.variants[0].make_obs_dim(), &self.ppo.hidden, &mut self.rng);
             self.theta = theta(&self.actor, &self.critic);
@@ -556,6 +557,97 @@ impl Reptile {
     }
 }
 
+pub const META_HEADER: &str = "meta_iteration,steps,variant,episodes,mean_return,mean_length,success_rate,meta_lr,extracted_depth,depth_distribution";
+
+impl Reptile {
+    /// The first meta-iteration after the search (for an MLP, which has none, the second
+    /// half's first): where model selection starts scoring θ.
+    pub fn after_search(&self) -> usize {
+        self.search_until
+            .unwrap_or_else(|| self.rcfg.meta_iterations.div_ceil(2))
+    }
+}
+
+impl Learner for Reptile {
+    fn metrics_header(&self) -> &'static str {
+        META_HEADER
+    }
+    fn timing_header(&self) -> &'static str {
+        "meta_iteration,steps,seconds,steps_per_s"
+    }
+
+    fn step(&mut self, progress: &mut dyn FnMut(u64)) -> Result<Step> {
+        let it = self.meta_iteration(|_, s| progress(s))?;
+        if !self.actor.params().values().iter().all(|x| x.is_finite()) {
+            anyhow::bail!(
+                "training diverged at meta-iteration {} (non-finite parameters): lower the learning rates",
+                it.index
+            );
+        }
+        let r = &it.last_rollout;
+        let depth = it.extracted.as_ref().map_or(String::new(), |(d, _)| d.to_string());
+        let metrics = format!(
+            "{},{},{},{},{},{},{},{},{depth},{}",
+            it.index,
+            it.steps,
+            it.variant,
+            r.episodes,
+            r.mean_return,
+            r.mean_length,
+            r.success_rate(),
+            it.meta_lr,
+            format_distribution(&self.actor)
+        );
+        Ok(Step {
+            metrics,
+            timing: String::new(),
+            message: format!("meta-it {} on {}: return {:.1}", it.index, it.variant, r.mean_return),
+            notice: it.extracted.as_ref().map(|(depth, _)| {
+                format!(
+                    "search done after {} meta-iterations: extracted the depth-{depth} program",
+                    it.index
+                )
+            }),
+            mean_return: (r.episodes > 0).then_some(r.mean_return),
+        })
+    }
+
+    fn finished(&self) -> bool {
+        Reptile::finished(self)
+    }
+    fn units_done(&self) -> usize {
+        self.next
+    }
+    fn steps_done(&self) -> u64 {
+        self.done_steps
+    }
+    fn snapshot(&self) -> (LearnerState, Arrays) {
+        let (state, arrays) = Reptile::snapshot(self);
+        (LearnerState::Reptile(state), arrays)
+    }
+    fn restore(&mut self, state: &LearnerState, arrays: &Arrays) -> Result<()> {
+        let LearnerState::Reptile(state) = state else {
+            anyhow::bail!("the saved state is not a Reptile run's");
+        };
+        Reptile::restore(self, state, arrays)
+    }
+    fn policy(&self) -> (&AnyActor, &Mlp) {
+        (&self.actor, &self.critic)
+    }
+    fn policy_mut(&mut self) -> (&mut AnyActor, &mut Mlp) {
+        (&mut self.actor, &mut self.critic)
+    }
+    fn trained(&self) -> Trained {
+        Trained {
+            steps: self.done_steps,
+            search_distribution: self.search_distribution.clone(),
+            seen: self.seen.clone(),
+            obs_norm: self.obs_norm.clone(),
+            summary: None,
+        }
+    }
+}
+
 /// The outer step of Reptile over a flat θ.
 #[derive(Clone, Debug)]
 pub struct MetaOptimizer {
@@ -706,9 +798,9 @@ mod tests {
         };
         let policy = PolicySpec::Program(ProgramShape { cells, depths });
         let (actor, critic) = build(&policy, &env.make(), &ppo.hidden, 3).unwrap();
-        let mut r = Reptile::new(actor, critic, &[env], 4 * 64, 3, &ppo, &rcfg).unwrap();
+        let mut r = Reptile::new(actor, critic, &[env], 4 * 64, 3, &ppo, &rcfg, 0.5).unwrap();
         for _ in 0..steps {
-            r.step(|_, _| {}).unwrap();
+            r.meta_iteration(|_, _| {}).unwrap();
         }
         let readouts = condition_readouts(&r.actor);
         let inside = |i: usize| readouts.iter().any(|x| x.contains(&i));
@@ -745,7 +837,7 @@ mod tests {
                 .chunks_mut(2)
                 .for_each(|l| l.copy_from_slice(&[-5.0, 5.0]));
             let start = actor.params().get(cond).to_vec();
-            let mut r = Reptile::new(actor, critic, &[env], 4 * 64, 3, &ppo, &rcfg).unwrap();
+            let mut r = Reptile::new(actor, critic, &[env], 4 * 64, 3, &ppo, &rcfg, 0.5).unwrap();
             let check = |r: &Reptile, what: &str, start: Option<&[f32]>| {
                 let w = r.actor.params().get(cond);
                 assert!(!w.is_empty() && w.len().is_multiple_of(d), "{cells:?} {what}");
@@ -759,13 +851,13 @@ mod tests {
                     );
                 }
             };
-            r.step(|_, _| {}).unwrap();
+            r.meta_iteration(|_, _| {}).unwrap();
             check(&r, "searching", Some(&start));
-            r.step(|_, _| {}).unwrap();
-            r.step(|_, _| {}).unwrap();
+            r.meta_iteration(|_, _| {}).unwrap();
+            r.meta_iteration(|_, _| {}).unwrap();
             assert!(!r.actor.is_search(), "{cells:?}: extracted");
             let extracted = r.actor.params().get(cond).to_vec();
-            r.step(|_, _| {}).unwrap();
+            r.meta_iteration(|_, _| {}).unwrap();
             check(&r, "extracted", Some(&extracted));
             let leaves = r.actor.params().get("else.weight");
             assert!(
@@ -838,8 +930,8 @@ mod tests {
         let (actor, critic) = build(&PolicySpec::Mlp { hidden: vec![8] }, &variants[0].make(), &[8], 5).unwrap();
         // Inner runs of 1,024 steps: more than two episodes at the 500-step limit.
         let inner = 1024;
-        let mut r = Reptile::new(actor.clone(), critic.clone(), &variants, 2 * inner, 5, &ppo, &rcfg).unwrap();
-        let it = r.step(|_, _| {}).unwrap();
+        let mut r = Reptile::new(actor.clone(), critic.clone(), &variants, 2 * inner, 5, &ppo, &rcfg, 0.5).unwrap();
+        let it = r.meta_iteration(|_, _| {}).unwrap();
         assert_eq!(it.variant, "stacking:1-3:route-nested");
         let run = |env| {
             let fast = adapt(
@@ -885,8 +977,8 @@ mod tests {
         };
         // 4,096 steps over 2 meta-iterations of 2 inner runs: 1,024 steps each.
         let inner = 1024;
-        let mut r = Reptile::new(actor.clone(), critic.clone(), &variants, 4 * inner, 3, &ppo, &rcfg).unwrap();
-        let it = r.step(|_, _| {}).unwrap();
+        let mut r = Reptile::new(actor.clone(), critic.clone(), &variants, 4 * inner, 3, &ppo, &rcfg, 0.5).unwrap();
+        let it = r.meta_iteration(|_, _| {}).unwrap();
         assert_eq!(it.variant, "stacking:1-2:route-nested");
         assert_eq!(it.steps, 2 * inner);
         // Run 0 on SPEC's seeds for meta-iteration 0, run 1 on those of index 0 + 1·2.
@@ -919,8 +1011,8 @@ mod tests {
             inner_runs: 1,
             ..rcfg.clone()
         };
-        let mut r1 = Reptile::new(actor.clone(), critic.clone(), &variants, 2 * inner, 3, &ppo, &one).unwrap();
-        r1.step(|_, _| {}).unwrap();
+        let mut r1 = Reptile::new(actor.clone(), critic.clone(), &variants, 2 * inner, 3, &ppo, &one, 0.5).unwrap();
+        r1.meta_iteration(|_, _| {}).unwrap();
         let sgd_on_a: Vec<f32> = sgd_step_to(&theta(&actor, &critic), &a);
         assert_eq!(r1.theta, sgd_on_a);
         let bad = ReptileConfig { inner_runs: 0, ..rcfg };

@@ -72,8 +72,8 @@ pub fn peak_memory_mib() -> Option<f64> {
 fn ppo(b: &PpoBench) -> Result<()> {
     use crate::algo::bilevel_update;
     use crate::algo::{Ppo, PpoConfig};
-    use crate::policy::agent::{PolicySpec, build};
     use crate::policy::program::{CellKind, ProgramShape};
+    use crate::policy::spec::{PolicySpec, build};
     let spec = EnvSpec::parse(&b.env)?;
     anyhow::ensure!(b.steps > 0 && b.repeats > 0, "--steps and --repeats must be at least 1");
     anyhow::ensure!(
@@ -87,10 +87,11 @@ fn ppo(b: &PpoBench) -> Result<()> {
         },
         BenchPolicy::ProgramLinear => PolicySpec::Program(ProgramShape::search(CellKind::Linear, 6)),
         BenchPolicy::ProgramGru => {
-            cfg.buffer_size = crate::experiment::config::GRU_BUFFER;
-            let (chunks, per_minibatch) = crate::experiment::config::gru_chunks(Some(spec.family));
-            cfg.chunks = b.chunks.unwrap_or(chunks);
-            cfg.chunks_per_minibatch = b.chunks_per_minibatch.unwrap_or(per_minibatch);
+            // The GRU programs' buffer and chunks on this family, as a run resolves them.
+            let gru = gru_ppo(&b.env)?;
+            cfg.buffer_size = gru.buffer_size;
+            cfg.chunks = b.chunks.unwrap_or(gru.chunks);
+            cfg.chunks_per_minibatch = b.chunks_per_minibatch.unwrap_or(gru.chunks_per_minibatch);
             PolicySpec::Program(ProgramShape::search(CellKind::Gru, 6))
         }
     };
@@ -132,6 +133,19 @@ fn ppo(b: &PpoBench) -> Result<()> {
     );
     println!("metaprl {spec} steps/s: {:.1}", median(runs));
     Ok(())
+}
+
+/// PPO's settings for single-task PRL with GRU conditions on `env` (presets included).
+fn gru_ppo(env: &str) -> Result<crate::algo::PpoConfig> {
+    let flags: toml::Table = toml::from_str(&format!(
+        "method = \"prl\"\nenv = \"{env}\"\n[program]\ncells = \"gru\"\n"
+    ))?;
+    let sources = crate::experiment::resolve::Sources {
+        flags,
+        origin: "bench".into(),
+        ..Default::default()
+    };
+    Ok(crate::experiment::resolve::resolve(&sources)?.ppo)
 }
 
 /// The critic's share of a PPO minibatch, timed alone (median of 5 × 2000 minibatches): its

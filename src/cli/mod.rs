@@ -4,17 +4,19 @@
 
 pub mod bench;
 pub mod envs;
+pub mod eval;
 pub mod out;
 pub mod play;
+pub mod program;
 pub mod reproduce;
 pub mod train;
 
+use std::path::PathBuf;
 use std::process::ExitCode;
 
-use std::path::PathBuf;
-
-use crate::experiment::config::TrainFlags;
 use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
+
+use crate::experiment::config::seed_parser;
 
 /// Meta-reinforcement learning of programmatic policies (Tower of Hanoi, Stacking, Hiking).
 #[derive(Parser)]
@@ -35,7 +37,7 @@ enum Command {
         /// Variant, e.g. hanoi:3, stacking:5, hiking:3:random, cartpole.
         env: String,
         /// Episode seed (random layouts, CartPole's start state).
-        #[arg(long, default_value_t = 0, value_parser = crate::experiment::config::seed_parser())]
+        #[arg(long, default_value_t = 0, value_parser = seed_parser())]
         seed: u64,
     },
     /// Play the exact solver's plan and print each step and the return.
@@ -43,7 +45,7 @@ enum Command {
         /// Variant, e.g. hanoi:7.
         env: String,
         /// Episode seed (random layouts).
-        #[arg(long, default_value_t = 0, value_parser = crate::experiment::config::seed_parser())]
+        #[arg(long, default_value_t = 0, value_parser = seed_parser())]
         seed: u64,
         /// Print one JSON object (steps, return, optimal_steps, terminated) instead.
         #[arg(long)]
@@ -54,26 +56,17 @@ enum Command {
         /// Variant, e.g. hanoi:3.
         env: String,
         /// Episode seed (random layouts, CartPole's start state).
-        #[arg(long, default_value_t = 0, value_parser = crate::experiment::config::seed_parser())]
+        #[arg(long, default_value_t = 0, value_parser = seed_parser())]
         seed: u64,
     },
-    /// Train a policy on one variant; writes config.toml, metrics.csv, timing.csv and a checkpoint.
-    Train {
-        #[command(flatten)]
-        flags: TrainFlags,
-        /// TOML file with any of these settings (top level: method, env, steps, seed,
-        /// checkpoint_every; sections [ppo], [program], [reptile], [imitate]).
-        #[arg(long)]
-        config: Option<PathBuf>,
-        /// Output directory (must not already hold a run) [default: runs/METHOD-ENV-sSEED].
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Continue the interrupted run in DIR from its last resumable checkpoint, as configured
-        /// in DIR/config.toml (no other setting may be given); the finished run is byte-identical
-        /// to an uninterrupted one.
-        #[arg(long, value_name = "DIR")]
-        resume: Option<PathBuf>,
-    },
+    /// Train a policy; writes config.toml, metrics.csv, timing.csv and a checkpoint.
+    Train(train::TrainArgs),
+    /// Print the configuration a run of these settings would train with (the bytes its
+    /// config.toml will hold), without training.
+    Config(train::SettingsArgs),
+    /// Print the methods' presets: every setting a method trains with other than SPEC's
+    /// defaults (and SPEC's own per-method values), why, and the study that chose it.
+    Presets,
     /// Fit a policy to the exact solver's actions on training variants (supervised), e.g.
     /// `metaprl imitate --env stacking:1-4 --policy program-linear --out DIR`: the same as
     /// `metaprl train --method imitate …`, which lists every setting.
@@ -84,75 +77,11 @@ enum Command {
         args: Vec<String>,
     },
     /// Evaluate a checkpoint greedily on variants, against the optimum.
-    Eval {
-        /// Run directory holding policy.json and policy.safetensors.
-        dir: PathBuf,
-        /// Variants, e.g. hanoi:1-7 [default: the training variant].
-        #[arg(long)]
-        env: Option<String>,
-        /// Episodes per variant.
-        #[arg(long, default_value_t = 10)]
-        episodes: usize,
-        /// Base seed: episode j of variant v uses seed base + v + j (SPEC §4).
-        #[arg(long, default_value_t = 0, value_parser = crate::experiment::config::seed_parser())]
-        seed: u64,
-        /// Print one JSON array, an object per variant.
-        #[arg(long)]
-        json: bool,
-        /// Play a program as it prints: each condition true or false (B > 0.5), the first true
-        /// condition's leaf acting alone, instead of the trained soft chain.
-        #[arg(long)]
-        crisp: bool,
-        /// Play a program with the features that never varied in training folded into its
-        /// biases (as it prints): it no longer reads them on unseen states.
-        #[arg(long)]
-        fold_unseen: bool,
-    },
+    Eval(eval::EvalArgs),
     /// Train every method on every environment, evaluate zero-shot and few-shot, and write
     /// eval.csv, the figures, programs/ and report.md (resumes an interrupted reproduction); with
     /// --set, a study over a grid of settings.
-    Reproduce {
-        /// quick: budgets scaled to minutes; paper: the paper's budgets (hours).
-        #[arg(long, value_enum, default_value = "quick")]
-        profile: crate::experiment::reproduce::Profile,
-        /// Environment families.
-        #[arg(long, value_delimiter = ',', default_value = "hanoi,stacking,hiking")]
-        envs: Vec<String>,
-        /// Methods [default: ppo (one per training variant), reptile-ppo, reptile-prl, reptile-prl-gru].
-        #[arg(long, value_enum, value_delimiter = ',')]
-        methods: Vec<crate::experiment::config::Method>,
-        /// Seeds per method: first-seed, first-seed + 1, … [default: 5 for the paper profile, 1
-        /// for the others].
-        #[arg(long, value_parser = clap::value_parser!(u64).range(1..=1000))]
-        seeds: Option<u64>,
-        /// The first seed.
-        #[arg(long, default_value_t = 0, value_parser = crate::experiment::config::seed_parser())]
-        first_seed: u64,
-        /// A study: `[method.]section.key=v1,v2,…` (e.g. reptile-prl.ppo.actor_lr=1e-3,3e-3 or
-        /// program.uniform_depth_prior=true,false); several --set make the grid of their values.
-        #[arg(long)]
-        set: Vec<String>,
-        /// Output directory [default: runs/reproduce-PROFILE]; the same one resumes.
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Independent runs at once (each on one thread).
-        #[arg(long, default_value_t = 2)]
-        jobs: usize,
-        /// The training variants' layout (stacking: route, route-nested, fixed, random; hiking:
-        /// trail, trail-nested, fixed, random) or goal (hanoi: any, b) [default: route, trail,
-        /// any]. Evaluation takes its nested and random layouts from it.
-        #[arg(long = "layout", value_name = "LAYOUT_OR_GOAL")]
-        option: Option<String>,
-        /// Write plan.json and list the run ids, one per line (to run them elsewhere with --run).
-        #[arg(long, conflicts_with_all = ["run", "collect"])]
-        plan_only: bool,
-        /// Run only this run of the plan (an id from --plan-only).
-        #[arg(long, conflicts_with = "collect")]
-        run: Option<String>,
-        /// Assemble eval.csv, the figures and report.md from the finished runs only.
-        #[arg(long)]
-        collect: bool,
-    },
+    Reproduce(reproduce::ReproduceArgs),
     /// Print the program a programmatic policy learned, or export it as a standalone function.
     Program {
         /// Run directory of a `--method prl` run.
@@ -183,6 +112,7 @@ enum Command {
 }
 
 fn run(args: Args, matches: &clap::ArgMatches) -> anyhow::Result<()> {
+    let sub = |name: &str| matches.subcommand_matches(name).expect("the subcommand's matches");
     match args.command {
         Command::Imitate { args } => {
             let argv = ["metaprl", "train", "--method", "imitate"]
@@ -193,80 +123,13 @@ fn run(args: Args, matches: &clap::ArgMatches) -> anyhow::Result<()> {
             let args = Args::from_arg_matches(&matches).unwrap_or_else(|e| e.exit());
             run(args, &matches)
         }
-        Command::Train {
-            flags,
-            config,
-            out,
-            resume,
-        } => {
-            let matches = matches.subcommand_matches("train").expect("train matches");
-            if let Some(dir) = resume {
-                let cmd = Args::command();
-                let train = cmd.find_subcommand("train").expect("a train subcommand");
-                let given: Vec<String> = train
-                    .get_arguments()
-                    .map(|a| a.get_id().as_str())
-                    .filter(|&id| id != "resume")
-                    .filter(|&id| matches!(matches.value_source(id), Some(clap::parser::ValueSource::CommandLine)))
-                    .map(|id| format!("--{}", id.replace('_', "-")))
-                    .collect();
-                if !given.is_empty() {
-                    return Err(crate::experiment::user_error(format!(
-                        "--resume continues the run as {}/config.toml configures it: {} cannot be given with it",
-                        dir.display(),
-                        given.join(", ")
-                    )));
-                }
-                return train::resume(&dir);
-            }
-            let cfg = crate::experiment::config::resolve(&flags, matches, config.as_deref())?;
-            train::train(&cfg, out)
-        }
-        Command::Reproduce {
-            profile,
-            envs,
-            methods,
-            seeds,
-            first_seed,
-            set,
-            out,
-            jobs,
-            option,
-            plan_only,
-            run,
-            collect,
-        } => reproduce::reproduce(reproduce::Request {
-            profile,
-            envs,
-            methods,
-            seeds: seeds.unwrap_or(profile.default_seeds()),
-            first_seed,
-            sets: set,
-            out,
-            jobs,
-            option,
-            plan_only,
-            run,
-            collect,
-        }),
-        Command::Program { dir, format } => train::program(&dir, format),
-        Command::Reference { family, out, scale } => train::reference(&family, &out, scale),
-        Command::Eval {
-            dir,
-            env,
-            episodes,
-            seed,
-            json,
-            crisp,
-            fold_unseen,
-        } => train::eval(
-            &dir,
-            env.as_deref(),
-            episodes,
-            seed,
-            json,
-            train::PlayAs { crisp, fold_unseen },
-        ),
+        Command::Train(a) => train::train(a, sub("train")),
+        Command::Config(a) => train::config(&a, sub("config")),
+        Command::Presets => out::outln!("{}", crate::experiment::presets::markdown().trim_end()),
+        Command::Reproduce(a) => reproduce::reproduce(a),
+        Command::Program { dir, format } => program::program(&dir, format),
+        Command::Reference { family, out, scale } => program::reference(&family, &out, scale),
+        Command::Eval(a) => eval::eval(&a),
         Command::Envs => envs::list(),
         Command::Show { env, seed } => envs::show(&env, seed),
         Command::Solve { env, seed, json } => envs::solve(&env, seed, json),

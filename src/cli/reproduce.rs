@@ -9,28 +9,57 @@ use crate::experiment::reproduce::{
     PAPER_METHODS, PlanSpec, Profile, claim, collect, default_out, family_named, plan, run_all, run_single,
     settings_grid, total_steps,
 };
-use crate::experiment::train::progress_bar;
+use crate::experiment::run::progress_bar;
 use crate::experiment::user_error;
 use crate::report::markdown::write_report;
 use anyhow::Result;
 
-/// What `reproduce` was asked to do.
-pub struct Request {
+/// `metaprl reproduce`.
+#[derive(Clone, Debug, clap::Args)]
+pub struct ReproduceArgs {
+    /// quick: budgets scaled to minutes; paper: the paper's budgets (hours).
+    #[arg(long, value_enum, default_value = "quick")]
     pub profile: Profile,
+    /// Environment families.
+    #[arg(long, value_delimiter = ',', default_value = "hanoi,stacking,hiking")]
     pub envs: Vec<String>,
+    /// Methods [default: ppo (one per training variant), reptile-ppo, reptile-prl, reptile-prl-gru].
+    #[arg(long, value_enum, value_delimiter = ',')]
     pub methods: Vec<Method>,
-    pub seeds: u64,
+    /// Seeds per method: first-seed, first-seed + 1, … [default: 5 for the paper profile, 1
+    /// for the others].
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=1000))]
+    pub seeds: Option<u64>,
+    /// The first seed.
+    #[arg(long, default_value_t = 0, value_parser = crate::experiment::config::seed_parser())]
     pub first_seed: u64,
-    pub sets: Vec<String>,
+    /// A study: `[method.]section.key=v1,v2,…` (e.g. reptile-prl.ppo.actor_lr=1e-3,3e-3 or
+    /// program.uniform_depth_prior=true,false); several --set make the grid of their values.
+    #[arg(long)]
+    pub set: Vec<String>,
+    /// Output directory [default: runs/reproduce-PROFILE]; the same one resumes.
+    #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Independent runs at once (each on one thread).
+    #[arg(long, default_value_t = 2)]
     pub jobs: usize,
+    /// The training variants' layout (stacking: route, route-nested, fixed, random; hiking:
+    /// trail, trail-nested, fixed, random) or goal (hanoi: any, b) [default: route, trail,
+    /// any]. Evaluation takes its nested and random layouts from it.
+    #[arg(long = "layout", value_name = "LAYOUT_OR_GOAL")]
     pub option: Option<String>,
+    /// Write plan.json and list the run ids, one per line (to run them elsewhere with --run).
+    #[arg(long, conflicts_with_all = ["run", "collect"])]
     pub plan_only: bool,
+    /// Run only this run of the plan (an id from --plan-only).
+    #[arg(long, conflicts_with = "collect")]
     pub run: Option<String>,
+    /// Assemble eval.csv, the figures and report.md from the finished runs only.
+    #[arg(long)]
     pub collect: bool,
 }
 
-pub fn reproduce(req: Request) -> Result<()> {
+pub fn reproduce(req: ReproduceArgs) -> Result<()> {
     let mut families: Vec<String> = Vec::new();
     for name in &req.envs {
         let name = family_named(name)?.name().to_string();
@@ -48,7 +77,7 @@ pub fn reproduce(req: Request) -> Result<()> {
     if !(1..=256).contains(&req.jobs) {
         return Err(user_error("--jobs must be between 1 and 256"));
     }
-    let seeds: Vec<u64> = (0..req.seeds)
+    let seeds: Vec<u64> = (0..req.seeds.unwrap_or(req.profile.default_seeds()))
         .map(|i| req.first_seed.checked_add(i))
         .collect::<Option<_>>()
         .filter(|s: &Vec<u64>| s.iter().all(|&s| s <= crate::experiment::config::MAX_U64_SETTING))
@@ -58,7 +87,7 @@ pub fn reproduce(req: Request) -> Result<()> {
         families,
         methods,
         seeds,
-        settings: settings_grid(&req.sets)?,
+        settings: settings_grid(&req.set)?,
         option: req.option.clone(),
     };
     let plan = plan(&spec)?;

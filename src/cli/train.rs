@@ -1,16 +1,87 @@
-//! `metaprl train` and `metaprl eval`.
+//! `metaprl train` (and `imitate`, `train --resume`) and `metaprl config`.
 
 use std::path::{Path, PathBuf};
 
-use crate::cli::out::{out, outln};
-use crate::env::parse_variants;
-use crate::experiment::config::TrainConfig;
-use crate::experiment::{checkpoint, eval, train as run, user_error};
-use crate::policy::program::print::{self, Format};
 use anyhow::Result;
+use clap::ArgMatches;
+use clap::parser::ValueSource;
 
-pub fn train(cfg: &TrainConfig, out: Option<PathBuf>) -> Result<()> {
-    let out = out.unwrap_or_else(|| {
+use crate::cli::out::outln;
+use crate::experiment::config::{TrainConfig, TrainFlags};
+use crate::experiment::profile::Profile;
+use crate::experiment::resolve::resolve_command;
+use crate::experiment::run::progress_bar;
+use crate::experiment::{train as run, user_error};
+
+/// The settings of a run, as `train` and `config` take them.
+#[derive(Clone, Debug, clap::Args)]
+pub struct SettingsArgs {
+    #[command(flatten)]
+    pub flags: TrainFlags,
+    /// TOML file with any of these settings (top level: method, env, steps, seed,
+    /// checkpoint_every; sections [ppo], [program], [reptile], [imitate]).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Override a setting, `[method.]section.key=value` as `reproduce --set` takes it (one
+    /// value; applied over the config file, under the flags). Repeatable.
+    #[arg(long, value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Train with a reproduction profile's budgets (the method's steps and the
+    /// meta-iterations): the same run as `reproduce --profile P` makes [default: the method's
+    /// preset budget].
+    #[arg(long, value_enum)]
+    pub profile: Option<Profile>,
+}
+
+impl SettingsArgs {
+    /// The resolved configuration (`matches`: the subcommand's, to tell given flags apart).
+    pub fn resolve(&self, matches: &ArgMatches) -> Result<TrainConfig> {
+        resolve_command(&self.flags, matches, self.config.as_deref(), &self.set, self.profile)
+    }
+}
+
+/// `metaprl train`.
+#[derive(Clone, Debug, clap::Args)]
+pub struct TrainArgs {
+    #[command(flatten)]
+    pub settings: SettingsArgs,
+    /// Output directory (must not already hold a run) [default: runs/METHOD-ENV-sSEED].
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Continue the interrupted run in DIR from its last resumable checkpoint, as configured
+    /// in DIR/config.toml (no other setting may be given); the finished run is byte-identical
+    /// to an uninterrupted one.
+    #[arg(long, value_name = "DIR")]
+    pub resume: Option<PathBuf>,
+}
+
+/// `metaprl config`: the resolved config.toml, as a run would write it.
+pub fn config(args: &SettingsArgs, matches: &ArgMatches) -> Result<()> {
+    let cfg = args.resolve(matches)?;
+    crate::cli::out::out!("{}", toml::to_string(&cfg)?)
+}
+
+pub fn train(args: TrainArgs, matches: &ArgMatches) -> Result<()> {
+    if let Some(dir) = &args.resume {
+        let cmd = <TrainArgs as clap::Args>::augment_args(clap::Command::new("train"));
+        let given: Vec<String> = cmd
+            .get_arguments()
+            .map(|a| a.get_id().as_str())
+            .filter(|&id| id != "resume")
+            .filter(|&id| matches!(matches.value_source(id), Some(ValueSource::CommandLine)))
+            .map(|id| format!("--{}", id.replace('_', "-")))
+            .collect();
+        if !given.is_empty() {
+            return Err(user_error(format!(
+                "--resume continues the run as {}/config.toml configures it: {} cannot be given with it",
+                dir.display(),
+                given.join(", ")
+            )));
+        }
+        return resume(dir);
+    }
+    let cfg = args.settings.resolve(matches)?;
+    let out = args.out.unwrap_or_else(|| {
         PathBuf::from("runs").join(format!(
             "{}-{}-s{}",
             cfg.method.name(),
@@ -18,8 +89,8 @@ pub fn train(cfg: &TrainConfig, out: Option<PathBuf>) -> Result<()> {
             cfg.seed
         ))
     });
-    let bar = run::progress_bar(cfg.steps, &format!("{} {}", cfg.method.name(), cfg.env));
-    let summary = run::train(cfg, &out, &bar);
+    let bar = progress_bar(cfg.steps, &format!("{} {}", cfg.method.name(), cfg.env));
+    let summary = run::train(&cfg, &out, &bar);
     bar.finish_and_clear();
     let summary = summary?;
     outln!(
@@ -32,7 +103,7 @@ pub fn train(cfg: &TrainConfig, out: Option<PathBuf>) -> Result<()> {
         summary.last_mean_return,
         out.display()
     )?;
-    next_steps(cfg, &out)
+    next_steps(&cfg, &out)
 }
 
 /// The commands a user runs next on a finished run, so the output says where the program is.
@@ -52,7 +123,7 @@ fn next_steps(cfg: &TrainConfig, dir: &Path) -> Result<()> {
 }
 
 /// `metaprl train --resume DIR`.
-pub fn resume(dir: &Path) -> Result<()> {
+fn resume(dir: &Path) -> Result<()> {
     let total = match run::find_run(dir)? {
         run::Found::Finished(_, meta) => {
             return outln!(
@@ -63,7 +134,7 @@ pub fn resume(dir: &Path) -> Result<()> {
         }
         run::Found::Resumable(cfg) | run::Found::Unstarted(cfg) => cfg,
     };
-    let bar = run::progress_bar(total.steps, &format!("{} {}", total.method.name(), total.env));
+    let bar = progress_bar(total.steps, &format!("{} {}", total.method.name(), total.env));
     let summary = run::resume(dir, &bar);
     bar.finish_and_clear();
     let summary = summary?.expect("an unfinished run");
@@ -77,142 +148,4 @@ pub fn resume(dir: &Path) -> Result<()> {
         dir.display()
     )?;
     next_steps(&total, dir)
-}
-
-/// How `eval` plays a program: as trained, or as it prints.
-#[derive(Clone, Copy, Debug, Default)]
-pub struct PlayAs {
-    /// `--crisp`: each condition true or false.
-    pub crisp: bool,
-    /// `--fold-unseen`: the features that never varied in training folded into the biases.
-    pub fold_unseen: bool,
-}
-
-pub fn eval(dir: &Path, env: Option<&str>, episodes: usize, seed: u64, json: bool, play: PlayAs) -> Result<()> {
-    if episodes == 0 {
-        return Err(user_error("--episodes must be at least 1"));
-    }
-    let (meta, mut actor, _) = checkpoint::load(dir)?;
-    let not_a_program = |flag: &str| {
-        user_error(format!(
-            "{flag}: {} holds a {} policy, not a program",
-            dir.display(),
-            meta.method
-        ))
-    };
-    if play.crisp && !actor.set_crisp(true) {
-        return Err(not_a_program("--crisp"));
-    }
-    if play.fold_unseen {
-        let program = actor.program_mut().ok_or_else(|| not_a_program("--fold-unseen"))?;
-        program.fold_constant_features(&meta.constant_features);
-    }
-    let specs = parse_variants(env.unwrap_or(&meta.env)).map_err(|e| user_error(e.to_string()))?;
-    for spec in &specs {
-        meta.check_env(spec, dir)?;
-    }
-    let results: Vec<_> = specs
-        .iter()
-        .map(|s| eval::evaluate(&mut actor, s, episodes, seed))
-        .collect();
-    if json {
-        outln!("{}", serde_json::to_string(&results)?)?;
-    } else {
-        outln!(
-            "{} policy from {} ({} steps on {}), greedy{}{}:",
-            meta.method,
-            dir.display(),
-            meta.steps,
-            meta.env,
-            if play.crisp { ", conditions crisp" } else { "" },
-            if play.fold_unseen {
-                ", features unseen in training folded"
-            } else {
-                ""
-            }
-        )?;
-        out!("{}", eval::table(&results))?;
-    }
-    Ok(())
-}
-
-pub fn program(dir: &Path, format: Format) -> Result<()> {
-    let (meta, actor, _) = checkpoint::load(dir)?;
-    let Some(program) = actor.program() else {
-        return Err(user_error(format!(
-            "{}: a {} policy is not a program (train with --method prl)",
-            dir.display(),
-            meta.method
-        )));
-    };
-    let text = match format {
-        Format::Text => checkpoint::program_text(&meta, program)?,
-        Format::Rust | Format::Python if program.shape().depths.len() > 1 => {
-            return Err(user_error(format!(
-                "{}: the run stopped before extraction (a search graph); only extracted programs export",
-                dir.display()
-            )));
-        }
-        Format::Rust => print::rust(program, &meta.env)?,
-        Format::Python => print::python(program, &meta.env)?,
-    };
-    out!("{text}")?;
-    Ok(())
-}
-
-/// `metaprl reference FAMILY --out DIR [--scale A]`: the family's reference program (every
-/// weight times A) as a checkpoint whose training variants are its evaluation variants (nested
-/// layout), so `eval DIR` plays them all.
-pub fn reference(family: &str, out: &Path, scale: f64) -> Result<()> {
-    use crate::policy::Actor;
-    use crate::policy::agent::{AnyActor, PolicySpec};
-    use rand::SeedableRng;
-    if !(1e-3..=1e3).contains(&scale) {
-        return Err(user_error(format!(
-            "--scale {scale}: the factor must be between 1e-3 and 1e3"
-        )));
-    }
-    let family = crate::experiment::reproduce::family_named(family)?;
-    let mut program = crate::policy::program::reference::for_family(family)?;
-    // In f64, rounded once to f32: the same weights as any other tool's f64 product.
-    program
-        .params_mut()
-        .values_mut()
-        .iter_mut()
-        .for_each(|w| *w = (*w as f64 * scale) as f32);
-    let smallest = crate::env::EnvSpec::parse(&format!("{}:1", family.name()))?;
-    let spec = crate::experiment::reproduce::eval_specs(&smallest)[0];
-    let (lo, hi) = family.eval_sizes();
-    let layout = spec
-        .to_string()
-        .split(':')
-        .nth(2)
-        .map_or(String::new(), |l| format!(":{l}"));
-    let env_text = format!("{}:{lo}-{hi}{layout}", family.name());
-    run::ensure_fresh(out)?;
-    let hidden = crate::algo::PpoConfig::default().hidden;
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
-    let critic = crate::policy::critic(spec.make_obs_dim(), &hidden, &mut rng);
-    let meta = checkpoint::CheckpointMeta::new(
-        "reference",
-        &env_text,
-        &spec,
-        0,
-        0,
-        PolicySpec::Program(program.shape().clone()),
-        &hidden,
-    );
-    checkpoint::save(out, &meta, &AnyActor::Program(program), &critic)?;
-    outln!(
-        "the {} reference program{} is in {}: `metaprl program {}` prints it, `metaprl eval {}` plays {env_text}",
-        family.name(),
-        if scale == 1.0 {
-            String::new()
-        } else {
-            format!(" (every weight × {scale})")
-        },
-        out.display(),
-        out.display(),
-        out.display()
-    )
 }

@@ -12,8 +12,8 @@ use serde::{Deserialize, Serialize};
 use super::user_error;
 use crate::env::{Env, EnvSpec};
 use crate::nn::ParamSet;
-use crate::policy::agent::{AnyActor, PolicySpec, build};
 pub use crate::policy::program::InputClip;
+use crate::policy::spec::{AnyActor, PolicySpec, build};
 use crate::policy::{Actor, Mlp};
 
 pub const WEIGHTS: &str = "policy.safetensors";

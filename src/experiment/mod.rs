@@ -1,12 +1,19 @@
-//! Experiments: run configuration, the policies a run can train, checkpoints, training runs
-//! with their progress and metrics, and greedy evaluation against the optimum.
+//! Experiments: the wiring of runs. A run's configuration (`config`) is resolved on one path
+//! (`resolve`, over `presets` and `profile`s), trained by the one run loop (`run`, driving
+//! `algo`'s learners, with model selection from `select`), saved as checkpoints and resumable
+//! states, and evaluated greedily against the optimum (`eval`); `reproduce` plans and runs
+//! many.
 
 pub mod checkpoint;
 pub mod config;
 pub mod eval;
 pub mod interrupt;
+pub mod presets;
+pub mod profile;
 pub mod reproduce;
+pub mod resolve;
 pub mod resume;
+pub mod run;
 pub mod select;
 pub mod train;
 

@@ -19,87 +19,16 @@ use anyhow::{Context, Result};
 use indicatif::ProgressBar;
 use serde::{Deserialize, Serialize};
 
-use super::config::{Method, TrainConfig};
+use super::config::{Method, TrainConfig, family_of};
 use super::eval::{VariantResult, evaluate};
 use super::interrupt::interrupted;
+pub use super::profile::{Budgets, Profile};
+pub use super::resolve::settings_grid;
+use super::resolve::{Override, Sources, resolve};
 use super::train::{Found, find_run, resume, train};
 use super::{checkpoint, user_error};
-use crate::algo::{ImitateConfig, ImitatePolicy, PpoConfig, ReptileConfig, adapt};
+use crate::algo::{ImitatePolicy, adapt};
 use crate::env::{EnvSpec, Family, parse_variants};
-use crate::policy::program::{CellKind, ProgramConfig};
-
-/// Budgets of a reproduction.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "snake_case")]
-pub enum Profile {
-    /// Budgets scaled down so all three environments finish in minutes on two cores.
-    Quick,
-    /// The paper's budgets (SPEC §3.3): PPO 2e6 steps per variant, Reptile 5e6 in 250
-    /// meta-iterations, few-shot adaptation 40k steps.
-    Paper,
-    /// Tiny budgets that only exercise the machinery (tests); the numbers mean nothing.
-    Smoke,
-}
-
-/// Step budgets of one profile.
-#[derive(Clone, Copy, Debug)]
-pub struct Budgets {
-    pub ppo: u64,
-    pub reptile: u64,
-    pub reptile_gru: u64,
-    pub meta_iterations: usize,
-    pub few_shot: u64,
-    /// Demonstration steps of imitation.
-    pub imitate: u64,
-}
-
-impl Profile {
-    /// Seeds per method when `--seeds` is not given: the paper profile reports over 5 (issue
-    /// 11), the others are for trying things out.
-    pub fn default_seeds(self) -> u64 {
-        match self {
-            Profile::Paper => 5,
-            Profile::Quick | Profile::Smoke => 1,
-        }
-    }
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Profile::Quick => "quick",
-            Profile::Paper => "paper",
-            Profile::Smoke => "smoke",
-        }
-    }
-
-    pub fn budgets(self) -> Budgets {
-        match self {
-            Profile::Paper => Budgets {
-                ppo: 2_000_000,
-                reptile: 5_000_000,
-                reptile_gru: 5_000_000,
-                meta_iterations: 250,
-                few_shot: 40_000,
-                imitate: 8192,
-            },
-            Profile::Smoke => Budgets {
-                ppo: 2048,
-                reptile: 4096,
-                reptile_gru: 1000,
-                meta_iterations: 2,
-                few_shot: 1000,
-                imitate: 512,
-            },
-            Profile::Quick => Budgets {
-                ppo: 100_000,
-                reptile: 200_000,
-                reptile_gru: 100_000,
-                meta_iterations: 40,
-                few_shot: 8_192,
-                imitate: 8192,
-            },
-        }
-    }
-}
 
 /// What defines a reproduction; `plan.json` holds it, so a directory is only ever resumed with
 /// the plan that made it.
@@ -182,146 +111,6 @@ fn label(cfg: &TrainConfig, family: Family, size: usize) -> String {
     }
 }
 
-/// The resolved configuration of `method` on `env` under a profile, through the same presets
-/// as `metaprl train`, as a TOML table (settings apply to it before it is read).
-fn base_config(method: Method, env: String, steps: u64, seed: u64, budgets: &Budgets) -> toml::Table {
-    let cfg = TrainConfig {
-        method,
-        env,
-        steps,
-        seed,
-        checkpoint_every: 10,
-        init: None,
-        ppo: PpoConfig::default(),
-        program: ProgramConfig::default(),
-        reptile: ReptileConfig {
-            meta_iterations: budgets.meta_iterations,
-            ..ReptileConfig::default()
-        },
-        imitate: ImitateConfig::default(),
-    };
-    let mut table = toml::Table::try_from(&cfg).expect("a config serialises");
-    let family = super::config::family_of(&cfg.env);
-    for (section, key, value) in super::config::preset(method, CellKind::Linear, family) {
-        if let Some(toml::Value::Table(t)) = table.get_mut(section) {
-            t.insert(key.into(), value);
-        }
-    }
-    table
-}
-
-/// One override of a setting: `[method.]section.key=value` (or `key=value` at the top level).
-struct Override {
-    method: Option<Method>,
-    path: Vec<String>,
-    value: toml::Value,
-}
-
-impl Override {
-    fn parse(text: &str) -> Result<Override> {
-        let bad = |why: &str| user_error(format!("--set '{text}': {why} (e.g. reptile-prl.ppo.actor_lr=1e-3)"));
-        let (key, value) = text.split_once('=').ok_or_else(|| bad("no '='"))?;
-        let mut path: Vec<String> = key.trim().split('.').map(str::to_string).collect();
-        // A method prefix, unless the first part is the section of the same name:
-        // `ppo.actor_lr` is PPO's section for every method, `ppo.ppo.actor_lr` the ppo method's.
-        let top_level = |k: &str| ["steps", "seed", "env"].contains(&k);
-        let method = Method::ALL
-            .into_iter()
-            .find(|m| m.name() == path[0])
-            .filter(|_| path.len() >= 3 || (path.len() == 2 && top_level(&path[1])));
-        if method.is_some() {
-            path.remove(0);
-        }
-        if path.is_empty() || path.iter().any(String::is_empty) {
-            return Err(bad("an empty key"));
-        }
-        // A TOML value if it is one (numbers, booleans, quoted strings, arrays), else a string.
-        let value = format!("v = {}", value.trim())
-            .parse::<toml::Table>()
-            .ok()
-            .and_then(|mut t| t.remove("v"))
-            .unwrap_or_else(|| toml::Value::String(value.trim().to_string()));
-        Ok(Override { method, path, value })
-    }
-
-    /// Apply to `table` if it configures this override's method, and only to sections the
-    /// method reads (a program setting leaves PPO's runs as they are, so they are shared).
-    fn apply(&self, method: Method, table: &mut toml::Table) -> Result<()> {
-        let reads = match self.path[0].as_str() {
-            "program" => method.is_program() || method == Method::Imitate,
-            "reptile" => method.is_reptile(),
-            "imitate" => method == Method::Imitate,
-            _ => true,
-        };
-        if self.method.is_some_and(|m| m != method) || !reads {
-            return Ok(());
-        }
-        let (last, sections) = self.path.split_last().expect("a non-empty path");
-        let mut t = table;
-        for s in sections {
-            t = match t
-                .entry(s.clone())
-                .or_insert_with(|| toml::Value::Table(Default::default()))
-            {
-                toml::Value::Table(inner) => inner,
-                _ => return Err(user_error(format!("--set: '{s}' is not a section"))),
-            };
-        }
-        t.insert(last.clone(), self.value.clone());
-        Ok(())
-    }
-}
-
-/// Expand `--set` flags (each `key=v1,v2,…`) into the grid of their combinations.
-pub fn settings_grid(sets: &[String]) -> Result<Vec<Vec<String>>> {
-    let mut grid: Vec<Vec<String>> = vec![Vec::new()];
-    for set in sets {
-        let (key, values) = set.split_once('=').ok_or_else(|| {
-            user_error(format!(
-                "--set '{set}': no '=' (e.g. program.uniform_depth_prior=true,false)"
-            ))
-        })?;
-        let values: Vec<&str> = split_values(values);
-        if values.is_empty() {
-            return Err(user_error(format!("--set '{set}': no values")));
-        }
-        grid = grid
-            .into_iter()
-            .flat_map(|g| {
-                values.iter().map(move |v| {
-                    let mut g = g.clone();
-                    g.push(format!("{}={}", key.trim(), v.trim()));
-                    g
-                })
-            })
-            .collect();
-    }
-    for g in &grid {
-        for o in g {
-            Override::parse(o)?;
-        }
-    }
-    Ok(grid)
-}
-
-/// Split `v1,v2` at top-level commas (a TOML array `[64,64]` stays one value).
-fn split_values(text: &str) -> Vec<&str> {
-    let (mut out, mut depth, mut start) = (Vec::new(), 0i32, 0);
-    for (i, c) in text.char_indices() {
-        match c {
-            '[' => depth += 1,
-            ']' => depth -= 1,
-            ',' if depth == 0 => {
-                out.push(&text[start..i]);
-                start = i + 1;
-            }
-            _ => {}
-        }
-    }
-    out.push(&text[start..]);
-    out.into_iter().filter(|v| !v.trim().is_empty()).collect()
-}
-
 /// A short stable hash of a configuration (FNV-1a over its TOML), naming runs a setting changes.
 fn config_hash(cfg: &TrainConfig) -> String {
     let text = toml::to_string(cfg).expect("a config serialises");
@@ -353,50 +142,20 @@ pub fn family_named(name: &str) -> Result<Family> {
 
 /// Every run of a reproduction, in a fixed order: family, setting, seed, method.
 pub fn plan(spec: &PlanSpec) -> Result<Vec<RunPlan>> {
-    let b = spec.profile.budgets();
     let mut out: Vec<RunPlan> = Vec::new();
     for name in &spec.families {
         let family = family_named(name)?;
-        let (lo, hi) = family.train_sizes();
         let suffix = spec.option.as_ref().map_or(String::new(), |o| format!(":{o}"));
+        let lo = family.train_sizes().0;
         let train =
             EnvSpec::parse(&format!("{}:{lo}{suffix}", family.name())).map_err(|e| user_error(e.to_string()))?;
-        let range = format!("{}:{lo}-{hi}{suffix}", family.name());
         for (si, setting) in spec.settings.iter().enumerate() {
             let overrides: Vec<Override> = setting.iter().map(|o| Override::parse(o)).collect::<Result<_>>()?;
             for &seed in &spec.seeds {
-                let mut runs: Vec<(Method, String, u64, usize)> = Vec::new();
-                for &method in &spec.methods {
-                    match method {
-                        // The runs train on the layout / goal they are evaluated from.
-                        Method::Ppo | Method::Prl => runs.extend(
-                            (lo..=hi).map(|size| (method, format!("{}:{size}{suffix}", family.name()), b.ppo, size)),
-                        ),
-                        Method::ReptilePrlGru => runs.push((method, range.clone(), b.reptile_gru, 0)),
-                        Method::Imitate => runs.push((method, range.clone(), b.imitate, 0)),
-                        _ => runs.push((method, range.clone(), b.reptile, 0)),
-                    }
-                }
-                for (method, env, steps, size) in runs {
-                    let base = base_config(method, env, steps, seed, &b);
-                    let mut table = base.clone();
-                    for o in &overrides {
-                        o.apply(method, &mut table)?;
-                    }
-                    let cfg: TrainConfig = table
-                        .clone()
-                        .try_into()
-                        .map_err(|e| user_error(format!("setting {setting:?}: {e}")))?;
-                    // Named by the variants it trains on, so a setting of `env` (`prl.env=stacking:1-4`:
-                    // one policy on the mixture of the training variants) makes one run, not one per size.
-                    let base_id = format!(
-                        "{}-{}-s{seed}",
-                        cfg.env.replace(':', "").replace("-", "to"),
-                        method.name()
-                    );
-                    cfg.validate()
-                        .map_err(|e| user_error(format!("setting {setting:?} for {base_id}: {e}")))?;
-                    if super::config::family_of(&cfg.env) != Some(family) {
+                for (method, env, size) in method_runs(&spec.methods, family, &suffix) {
+                    let origin = format!("setting {setting:?} for {} on {env}", method.name());
+                    let (cfg, changed) = configure(spec.profile, method, &env, seed, &overrides, origin)?;
+                    if family_of(&cfg.env) != Some(family) {
                         return Err(user_error(format!(
                             "setting {setting:?}: env '{}' is not a {} variant (a setting of env applies to every \
                              family: give --envs only its family)",
@@ -404,14 +163,21 @@ pub fn plan(spec: &PlanSpec) -> Result<Vec<RunPlan>> {
                             family.name()
                         )));
                     }
-                    let id = if table == base {
-                        base_id
-                    } else {
+                    // Named by the variants it trains on, so a setting of `env` (`prl.env=stacking:1-4`:
+                    // one policy on the mixture of the training variants) makes one run, not one per size.
+                    let base_id = format!(
+                        "{}-{}-s{seed}",
+                        cfg.env.replace(':', "").replace("-", "to"),
+                        method.name()
+                    );
+                    let id = if changed {
                         format!("{base_id}-x{}", config_hash(&cfg))
+                    } else {
+                        base_id
                     };
-                    // A run no override changed, or that another setting also makes, is shared.
+                    // A run no override changed, or that another setting also makes, is shared
+                    // (once per setting: a setting of env folds a method's per-variant runs into one).
                     match out.iter_mut().find(|p| p.id == id) {
-                        // (Once per setting: a setting of env folds a method's per-variant runs into one.)
                         Some(p) if !p.settings.contains(&si) => p.settings.push(si),
                         Some(_) => {}
                         None => out.push(RunPlan {
@@ -428,6 +194,54 @@ pub fn plan(spec: &PlanSpec) -> Result<Vec<RunPlan>> {
         }
     }
     Ok(out)
+}
+
+/// The runs each method makes on `family` (method, training variants, the size a per-variant
+/// run is named by): PPO and PRL one per training variant, the others one over all of them.
+/// They train on the layout / goal (`suffix`) they are evaluated from.
+fn method_runs(methods: &[Method], family: Family, suffix: &str) -> Vec<(Method, String, usize)> {
+    let (lo, hi) = family.train_sizes();
+    let f = family.name();
+    methods
+        .iter()
+        .flat_map(|&method| match method {
+            Method::Ppo | Method::Prl => (lo..=hi)
+                .map(|size| (method, format!("{f}:{size}{suffix}"), size))
+                .collect(),
+            _ => vec![(method, format!("{f}:{lo}-{hi}{suffix}"), 0)],
+        })
+        .collect()
+}
+
+/// A run's configuration under the profile with the setting's overrides, and whether they
+/// changed it (then the run is the setting's own, not shared).
+fn configure(
+    profile: Profile,
+    method: Method,
+    env: &str,
+    seed: u64,
+    overrides: &[Override],
+    origin: String,
+) -> Result<(TrainConfig, bool)> {
+    // The plan's choices sit where a config file would: a setting may change them (`env`).
+    let mut file = toml::Table::new();
+    file.insert("method".into(), toml::Value::String(method.name().into()));
+    file.insert("env".into(), toml::Value::String(env.into()));
+    file.insert("seed".into(), toml::Value::Integer(seed as i64));
+    let mut sources = Sources {
+        profile: Some(profile),
+        file,
+        origin,
+        ..Sources::default()
+    };
+    let base = resolve(&sources)?;
+    if overrides.is_empty() {
+        return Ok((base, false));
+    }
+    sources.sets = overrides.to_vec();
+    let cfg = resolve(&sources)?;
+    let changed = cfg != base;
+    Ok((cfg, changed))
 }
 
 /// The evaluation of runs trained on `train`'s layout and goal (SPEC §4): every evaluation
@@ -883,7 +697,7 @@ mod tests {
         let e = plan(&spec(&["hanoi"], &["ppo.epoch=3"])).unwrap_err().to_string();
         assert!(e.contains("unknown field `epoch`"), "{e}");
         assert!(family_named("maze").is_err());
-        assert_eq!(split_values("[64,64],[32]"), ["[64,64]", "[32]"]);
+        assert_eq!(super::super::resolve::split_values("[64,64],[32]"), ["[64,64]", "[32]"]);
     }
 
     #[test]

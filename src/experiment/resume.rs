@@ -9,11 +9,27 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 use safetensors::{Dtype, SafeTensors, tensor::TensorView};
+use serde::{Deserialize, Serialize};
 
 use super::checkpoint::write_atomically;
-use super::train::RunState;
+use super::select::SelectionState;
 use super::user_error;
-use crate::algo::Arrays;
+use crate::algo::{Arrays, LearnerState};
+
+/// The JSON part of a resumable state.
+#[derive(Serialize, Deserialize)]
+pub struct RunState {
+    /// Bytes of `metrics.csv` and `timing.csv` that belong to the state (later rows are redone).
+    pub metrics_bytes: u64,
+    pub timing_bytes: u64,
+    /// Wall-clock seconds trained before the interruption.
+    pub seconds: f64,
+    pub last_return: f64,
+    pub learner: LearnerState,
+    /// A Reptile run's model selection so far, when it selects.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub selection: Option<SelectionState>,
+}
 
 pub const FILE: &str = "resume.safetensors";
 /// The metadata key of the JSON state, and the version of its layout.

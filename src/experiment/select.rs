@@ -11,8 +11,10 @@ use anyhow::Result;
 use serde::{Deserialize, Serialize};
 
 use super::eval::{Episode, VariantResult, evaluate_seeds};
-use crate::algo::{Arrays, Reptile, ReptileConfig, SelectScore, set_theta, theta};
+use crate::algo::{Arrays, ReptileConfig, SelectScore, set_theta, theta};
 use crate::env::{EnvSpec, episode_seed};
+use crate::policy::Mlp;
+use crate::policy::spec::AnyActor;
 
 /// Keeps the best-scoring θ seen so far.
 pub struct Selection {
@@ -52,13 +54,14 @@ pub fn episode_score(e: &Episode) -> f64 {
 }
 
 impl Selection {
-    /// None when selection is off.
-    pub fn new(rcfg: &ReptileConfig, seed: u64) -> Option<Self> {
+    /// None when selection is off; else it scores θ from meta-iteration `from` on (the first
+    /// after the search).
+    pub fn new(rcfg: &ReptileConfig, seed: u64, from: usize) -> Option<Self> {
         (rcfg.select_every > 0).then(|| Self {
             every: rcfg.select_every,
             episodes: rcfg.select_episodes,
             score: rcfg.select_score,
-            from: rcfg.meta_iterations.div_ceil(2),
+            from,
             last: rcfg.meta_iterations - 1,
             seed: seed ^ 0x5E1E_C7ED,
             history: Vec::new(),
@@ -67,19 +70,19 @@ impl Selection {
     }
 
     /// Score θ after meta-iteration `it` if it is one to score; returns the score.
-    pub fn consider(&mut self, it: usize, reptile: &Reptile, variants: &[EnvSpec]) -> Option<f64> {
+    pub fn consider(&mut self, it: usize, (actor, critic): (&AnyActor, &Mlp), variants: &[EnvSpec]) -> Option<f64> {
         let due = it >= self.from && ((it - self.from + 1).is_multiple_of(self.every) || it == self.last);
         if !due {
             return None;
         }
-        let mut actor = reptile.actor.clone();
+        let mut played = actor.clone();
         let total: f64 = variants
             .iter()
             .enumerate()
             .map(|(v, spec)| {
                 let seeds = (0..self.episodes as u64).map(|j| episode_seed(self.seed, v, j));
                 let mut per_episode = 0.0;
-                let r = evaluate_seeds(&mut actor, spec, seeds, |e| per_episode += episode_score(&e));
+                let r = evaluate_seeds(&mut played, spec, seeds, |e| per_episode += episode_score(&e));
                 match self.score {
                     SelectScore::Steps => score(&r),
                     SelectScore::Episodes => per_episode / self.episodes as f64,
@@ -89,7 +92,7 @@ impl Selection {
         let s = total / variants.len() as f64;
         // The latest among equals: later θ trained longer.
         if self.best_score().is_none_or(|b| s >= b) {
-            self.best = Some(theta(&reptile.actor, &reptile.critic));
+            self.best = Some(theta(actor, critic));
         }
         self.history.push((it, s));
         Some(s)
@@ -112,9 +115,9 @@ impl Selection {
     }
 
     /// Put the kept θ into the run's actor and critic (at the end of the run).
-    pub fn apply(&self, reptile: &mut Reptile) {
+    pub fn apply(&self, (actor, critic): (&mut AnyActor, &mut Mlp)) {
         if let Some(best) = &self.best {
-            set_theta(&mut reptile.actor, &mut reptile.critic, best);
+            set_theta(actor, critic, best);
         }
     }
 
@@ -146,11 +149,11 @@ impl Selection {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::algo::PpoConfig;
+    use crate::algo::{PpoConfig, Reptile};
     use crate::env::Family;
     use crate::policy::Actor;
-    use crate::policy::agent::AnyActor;
     use crate::policy::program::reference;
+    use crate::policy::spec::AnyActor;
     use rand::SeedableRng;
 
     fn result(success: f64, steps: f64, optimum: Option<f64>) -> VariantResult {
@@ -212,8 +215,8 @@ mod tests {
         let actor = AnyActor::Program(reference::for_family(Family::Stacking).unwrap());
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
         let critic = crate::policy::critic(variants[0].make_obs_dim(), &ppo.hidden, &mut rng);
-        let reptile = Reptile::new(actor, critic, &variants, 8 * 2048, 7, &ppo, &rcfg).unwrap();
-        (reptile, variants, Selection::new(&rcfg, 7).unwrap())
+        let reptile = Reptile::new(actor, critic, &variants, 8 * 2048, 7, &ppo, &rcfg, 0.5).unwrap();
+        (reptile, variants, Selection::new(&rcfg, 7, 4).unwrap())
     }
 
     #[test]
@@ -232,7 +235,7 @@ mod tests {
         for it in 0..8 {
             let params = if it == 5 { &good } else { &bad };
             reptile.actor.params_mut().set_flat(params);
-            scored.push(sel.consider(it, &reptile, &variants));
+            scored.push(sel.consider(it, (&reptile.actor, &reptile.critic), &variants));
         }
         // Due: 5 and 7 (every 2 from 4), and 7 as the last.
         assert!(scored[..5].iter().all(Option::is_none), "{scored:?}");
@@ -244,7 +247,7 @@ mod tests {
         assert!(scored[6].is_none());
         assert!(scored[7].unwrap() < 0.5, "{scored:?}");
         assert_eq!(sel.best_index(), Some(5));
-        sel.apply(&mut reptile);
+        sel.apply((&mut reptile.actor, &mut reptile.critic));
         assert_eq!(reptile.actor.params().to_flat(), good);
     }
 
@@ -259,12 +262,12 @@ mod tests {
             select_episodes: 4,
             ..ReptileConfig::default()
         };
-        let mut sel = Selection::new(&rcfg, 7).unwrap();
+        let mut sel = Selection::new(&rcfg, 7, 4).unwrap();
         let good = reptile.actor.params().to_flat();
         let bad: Vec<f32> = good.iter().map(|w| -w).collect();
         for it in 0..8 {
             reptile.actor.params_mut().set_flat(if it == 5 { &good } else { &bad });
-            sel.consider(it, &reptile, &variants);
+            sel.consider(it, (&reptile.actor, &reptile.critic), &variants);
         }
         let scores: Vec<f64> = sel.history.iter().map(|&(_, s)| s).collect();
         assert_eq!(scores.len(), 4, "{:?}", sel.history);
@@ -273,7 +276,7 @@ mod tests {
             "{scores:?}"
         );
         assert_eq!(sel.best_index(), Some(5));
-        sel.apply(&mut reptile);
+        sel.apply((&mut reptile.actor, &mut reptile.critic));
         assert_eq!(reptile.actor.params().to_flat(), good);
     }
 
@@ -288,7 +291,7 @@ mod tests {
                 .actor
                 .params_mut()
                 .set_flat(if it == 7 { &doubled } else { &good });
-            sel.consider(it, &reptile, &variants);
+            sel.consider(it, (&reptile.actor, &reptile.critic), &variants);
         }
         assert_eq!(sel.history, vec![(5, 1.0), (7, 1.0)]);
         assert_eq!(sel.best_index(), Some(7));
@@ -297,7 +300,7 @@ mod tests {
         let (mut fresh, _, mut restored) = setup();
         restored.restore(&state, &arrays);
         assert_eq!(restored.history, sel.history);
-        restored.apply(&mut fresh);
+        restored.apply((&mut fresh.actor, &mut fresh.critic));
         assert_eq!(fresh.actor.params().to_flat(), doubled);
     }
 }

@@ -1,17 +1,15 @@
 //! Policies: the MLP actor and critic of the paper's PPO, and (in `program`) programmatic
 //! policies. PPO trains any [`Actor`] with an MLP critic.
 
-pub mod agent;
 mod mlp;
 pub mod program;
+pub mod spec;
 
-pub use mlp::{Mlp, MlpShape, MlpTape};
+pub use mlp::{Mlp, MlpActor, MlpActorTape, MlpShape, MlpTape, critic};
 
 use std::ops::Range;
 
-use rand::Rng;
-
-use crate::nn::{Float, ParamSet, log_softmax_backward_rows, log_softmax_rows};
+use crate::nn::{Float, ParamSet};
 
 /// What PPO needs from a policy: flat parameters in optimiser groups, a hand-written training
 /// pass (a forward over a minibatch that records a tape, and a backward that turns the loss's
@@ -126,113 +124,6 @@ pub struct Sequences {
     pub h0: Vec<f32>,
 }
 
-/// The paper's actor: an MLP whose outputs are action logits.
-#[derive(Clone, Debug)]
-pub struct MlpActor {
-    net: Mlp,
-    tape: MlpActorTape<f32>,
-}
-
-/// The MLP's tape, and the log-probabilities it ends in.
-#[derive(Clone, Debug, Default)]
-pub struct MlpActorTape<F> {
-    net: MlpTape<F>,
-    log_probs: Vec<F>,
-    probs: Vec<F>,
-    d_logits: Vec<F>,
-}
-
-impl ActorPass for MlpShape {
-    type Tape<F: Float> = MlpActorTape<F>;
-    fn n_params(&self) -> usize {
-        MlpShape::n_params(self)
-    }
-    fn log_probs<'t, F: Float>(
-        &self,
-        p: &[F],
-        obs: &[F],
-        _seq: Option<&Sequences>,
-        tape: &'t mut MlpActorTape<F>,
-    ) -> &'t [F] {
-        let n = obs.len() / self.inputs();
-        let logits = self.forward(p, obs, n, &mut tape.net);
-        tape.log_probs.resize(logits.len(), F::ZERO);
-        tape.probs.resize(logits.len(), F::ZERO);
-        log_softmax_rows(logits, self.outputs(), &mut tape.log_probs, &mut tape.probs);
-        &tape.log_probs
-    }
-    fn backward<F: Float>(
-        &self,
-        p: &[F],
-        tape: &mut MlpActorTape<F>,
-        d_lp: &[F],
-        grad: &mut [F],
-        _group: Option<usize>,
-    ) {
-        tape.d_logits.resize(d_lp.len(), F::ZERO);
-        log_softmax_backward_rows(&tape.probs, d_lp, self.outputs(), &mut tape.d_logits);
-        MlpShape::backward(self, p, &mut tape.net, &tape.d_logits, grad);
-    }
-}
-
-impl MlpActor {
-    /// obs → hidden… → actions, actor-head gain 0.01 (SPEC §2.1).
-    pub fn new(obs_dim: usize, hidden: &[usize], n_actions: usize, rng: &mut impl Rng) -> Self {
-        let sizes: Vec<usize> = std::iter::once(obs_dim)
-            .chain(hidden.iter().copied())
-            .chain([n_actions])
-            .collect();
-        Self {
-            net: Mlp::new(&sizes, 0.01, rng),
-            tape: MlpActorTape::default(),
-        }
-    }
-
-    pub fn net(&self) -> &Mlp {
-        &self.net
-    }
-}
-
-impl Actor for MlpActor {
-    fn params(&self) -> &ParamSet {
-        self.net.params()
-    }
-    fn params_mut(&mut self) -> &mut ParamSet {
-        self.net.params_mut()
-    }
-    fn fold_input_affine(&mut self, scale: &[f64], shift: &[f64]) {
-        self.net.fold_input_affine(scale, shift);
-    }
-    fn forward(&mut self, obs: &[f32], seq: Option<&Sequences>) -> &[f32] {
-        self.net
-            .shape()
-            .log_probs(self.net.params().values(), obs, seq, &mut self.tape)
-    }
-    fn backward(&mut self, d_log_probs: &[f32], grad: &mut [f32]) {
-        ActorPass::backward(
-            self.net.shape(),
-            self.net.params().values(),
-            &mut self.tape,
-            d_log_probs,
-            grad,
-            None,
-        );
-    }
-    fn probs(&mut self, obs: &[f32], out: &mut [f32]) {
-        self.net.forward_fast(obs, out);
-        softmax_in_place(out);
-    }
-}
-
-/// The paper's critic: an MLP with one output, head gain 1 (SPEC §2.1).
-pub fn critic(obs_dim: usize, hidden: &[usize], rng: &mut impl Rng) -> Mlp {
-    let sizes: Vec<usize> = std::iter::once(obs_dim)
-        .chain(hidden.iter().copied())
-        .chain([1])
-        .collect();
-    Mlp::new(&sizes, 1.0, rng)
-}
-
 /// Numerically stable softmax.
 pub fn softmax_in_place(x: &mut [f32]) {
     let max = x.iter().copied().fold(f32::NEG_INFINITY, f32::max);
@@ -258,36 +149,6 @@ pub fn argmax(x: &[f32]) -> usize {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rand::SeedableRng;
-
-    #[test]
-    fn rollout_forward_equals_training_forward() {
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
-        let mut actor = MlpActor::new(9, &[64, 64], 6, &mut rng);
-        let mut critic = critic(9, &[64, 64], &mut rng);
-        // Larger weights than the 0.01 head gain so the comparison is not trivially near zero.
-        actor.params_mut().values_mut().iter_mut().for_each(|w| *w *= 3.0);
-        let obs: Vec<f32> = (0..32 * 9).map(|_| rng.random_range(-2.0..2.0)).collect();
-        let lp = actor.forward(&obs, None).to_vec();
-        let v = critic.forward(&obs, 32).to_vec();
-        let mut probs = [0.0; 6];
-        let mut value = [0.0; 1];
-        let mut worst: f32 = 0.0;
-        for (i, row) in obs.chunks(9).enumerate() {
-            actor.probs(row, &mut probs);
-            critic.forward_fast(row, &mut value);
-            for a in 0..6 {
-                worst = worst.max((probs[a].ln() - lp[i * 6 + a]).abs());
-            }
-            worst = worst.max((value[0] - v[i]).abs());
-        }
-        assert!(worst < 1e-5, "max difference {worst}");
-        let spread = lp.iter().fold(0.0f32, |m, l| m.max((l + 6f32.ln()).abs()));
-        assert!(
-            spread > 0.05,
-            "policy too close to uniform for the check to mean much: {spread}"
-        );
-    }
 
     #[test]
     fn argmax_and_softmax() {

@@ -19,16 +19,25 @@ use crate::nn::{Float, ParamSet, affine, affine_backward, dot};
 use crate::policy::Sequences;
 
 /// Which condition cells a program uses.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
 pub enum CellKind {
     /// σ(θ·s + c): ReptilePRL.
+    #[default]
     Linear,
     /// One-unit GRU with an affine read-out: the paper's method.
     Gru,
 }
 
 impl CellKind {
+    /// The name config.toml and the flags use.
+    pub fn name(self) -> &'static str {
+        match self {
+            CellKind::Linear => "linear",
+            CellKind::Gru => "gru",
+        }
+    }
+
     /// The cells' tensors in order as (name, groups, matrix): `[groups·K, D]` when `matrix`,
     /// else `[1, groups·K]`; each group holds one entry (row) per cell.
     pub fn params(self) -> &'static [(&'static str, usize, bool)] {

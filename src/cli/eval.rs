@@ -1,0 +1,86 @@
+//! `metaprl eval`.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Result;
+
+use crate::cli::out::{out, outln};
+use crate::env::parse_variants;
+use crate::experiment::config::seed_parser;
+use crate::experiment::{checkpoint, eval, user_error};
+
+/// `metaprl eval`.
+#[derive(Clone, Debug, clap::Args)]
+pub struct EvalArgs {
+    /// Run directory holding policy.json and policy.safetensors.
+    pub dir: PathBuf,
+    /// Variants, e.g. hanoi:1-7 [default: the training variant].
+    #[arg(long)]
+    pub env: Option<String>,
+    /// Episodes per variant.
+    #[arg(long, default_value_t = 10)]
+    pub episodes: usize,
+    /// Base seed: episode j of variant v uses seed base + v + j (SPEC §4).
+    #[arg(long, default_value_t = 0, value_parser = seed_parser())]
+    pub seed: u64,
+    /// Print one JSON array, an object per variant.
+    #[arg(long)]
+    pub json: bool,
+    /// Play a program as it prints: each condition true or false (B > 0.5), the first true
+    /// condition's leaf acting alone, instead of the trained soft chain.
+    #[arg(long)]
+    pub crisp: bool,
+    /// Play a program with the features that never varied in training folded into its
+    /// biases (as it prints): it no longer reads them on unseen states.
+    #[arg(long)]
+    pub fold_unseen: bool,
+}
+
+pub fn eval(args: &EvalArgs) -> Result<()> {
+    let (dir, episodes, seed): (&Path, usize, u64) = (&args.dir, args.episodes, args.seed);
+    if episodes == 0 {
+        return Err(user_error("--episodes must be at least 1"));
+    }
+    let (meta, mut actor, _) = checkpoint::load(dir)?;
+    let not_a_program = |flag: &str| {
+        user_error(format!(
+            "{flag}: {} holds a {} policy, not a program",
+            dir.display(),
+            meta.method
+        ))
+    };
+    if args.crisp && !actor.set_crisp(true) {
+        return Err(not_a_program("--crisp"));
+    }
+    if args.fold_unseen {
+        let program = actor.program_mut().ok_or_else(|| not_a_program("--fold-unseen"))?;
+        program.fold_constant_features(&meta.constant_features);
+    }
+    let specs = parse_variants(args.env.as_deref().unwrap_or(&meta.env)).map_err(|e| user_error(e.to_string()))?;
+    for spec in &specs {
+        meta.check_env(spec, dir)?;
+    }
+    let results: Vec<_> = specs
+        .iter()
+        .map(|s| eval::evaluate(&mut actor, s, episodes, seed))
+        .collect();
+    if args.json {
+        outln!("{}", serde_json::to_string(&results)?)?;
+    } else {
+        outln!(
+            "{} policy from {} ({} steps on {}), greedy{}{}:",
+            meta.method,
+            dir.display(),
+            meta.steps,
+            meta.env,
+            if args.crisp { ", conditions crisp" } else { "" },
+            if args.fold_unseen {
+                ", features unseen in training folded"
+            } else {
+                ""
+            }
+        )?;
+        out!("{}", eval::table(&results))?;
+    }
+    Ok(())
+}
