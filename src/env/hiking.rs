@@ -2,8 +2,11 @@
 //!
 //! Layouts: `trail` (the default) puts the stars on a seeded m-subset of eight slots along one
 //! shortest path of the built-in map, so the optimal tour follows the trail for every subset and
-//! one program can play every variant; `trail-nested` uses the first m slots; `fixed` and
-//! `random` are the turn-1 layouts.
+//! one program can play every variant; `trail-nested` uses the first m slots. `fixed` uses the
+//! first m cells of one fixed ordering of reachable walkable cells, nested: optimal tours reorder
+//! as m grows and the cells of stars 5–8 never hold a star in training, so nothing trained on 1–4
+//! can be expected to generalise there (SPEC §1.3); `random` puts the stars on any m reachable
+//! cells (up to 10), from the episode seed. Both are kept as harder options.
 
 use std::collections::VecDeque;
 use std::sync::{Arc, OnceLock};

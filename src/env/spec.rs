@@ -105,8 +105,9 @@ pub enum Layout {
     Trail,
     /// The stars on the first m trail slots (the figure).
     TrailNested,
-    /// The first N cells of one fixed ordering, nested (the turn-1 layout: ill-posed for
-    /// generalisation from 1–4, kept as the harder option).
+    /// The first N cells of one fixed ordering, nested: the cells of plates / stars 5–8 never
+    /// hold one in training, so generalisation from 1–4 is ill-posed (SPEC §1.2, §1.3); kept as
+    /// the harder option.
     Fixed,
     /// Any cells, drawn from the episode seed.
     Random,

@@ -3,7 +3,10 @@
 //! Layouts: `route` (the default) puts the plates on a seeded k-subset of the eight route cells,
 //! a staircase from the gripper's start, so every route cell holds a plate in some training
 //! episode of variants 1–4 and one program can play every variant; `route-nested` uses the first
-//! k route cells; `fixed` and `random` are the turn-1 layouts.
+//! k route cells. `fixed` uses the first k cells of one fixed ordering of the 24 non-start cells,
+//! nested: the cells of plates 5–8 never hold a plate in training, so nothing trained on 1–4 can
+//! be expected to generalise there (SPEC §1.2); `random` puts the plates on any k of those cells,
+//! from the episode seed. Both are kept as harder options.
 
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
