@@ -4,6 +4,40 @@ use crate::cli::out::outln;
 use crate::env::{Env, EnvSpec, Family};
 use anyhow::{Context, Result, bail};
 
+/// How a spec names variants, and what each goal and layout its third part names is and why
+/// (SPEC §1.1–§1.3, §4).
+const SPECS: &str = "\
+A spec names one variant (hanoi:7) or several (stacking:1-4, hiking:1,3,5); a third part names
+Hanoi's goal or the layout (hanoi:7:b, stacking:5:random), the default when left out.
+
+Hanoi goals (SPEC §1.1):
+  any           the whole tower on B or on C (default): one program is optimal for every n.
+  b             the tower on B only: the right first move alternates with the parity of n, which
+                nothing in 1-4 reveals.
+Stacking layouts (SPEC §1.2):
+  route         the k plates on a k-subset of eight route cells, a staircase from the gripper's
+                start, drawn from the episode seed (default): every route cell holds a plate in
+                some training episode, and one program of the paper's class plays every variant.
+  route-nested  the plates on the first k route cells: variant k+1 extends variant k (the figures).
+  fixed         the first k cells of one fixed ordering of the 24 non-start cells, nested: the
+                cells of plates 5-8 never hold a plate in training, so nothing trained on 1-4 can
+                be expected to generalise there.
+  random        any k of the 24 non-start cells, drawn from the episode seed: no program of the
+                paper's class is known to play every such layout.
+Hiking layouts (SPEC §1.3):
+  trail         the m stars on an m-subset of eight slots along one shortest path of the map,
+                drawn from the episode seed (default; at most 8 stars): the optimal tour follows
+                the trail, so one program plays every variant.
+  trail-nested  the stars on the first m trail slots: variant m+1 extends variant m (the figures).
+  fixed         the first m cells of one fixed ordering of reachable cells, nested: optimal tours
+                reorder as m grows and the cells of stars 5-8 never hold a star in training, so
+                nothing trained on 1-4 can be expected to generalise there.
+  random        any m reachable cells (up to 10 stars), drawn from the episode seed: optimal tours
+                reorder from layout to layout.
+On fixed and random, programs trained on 1-4 cannot be expected to generalise: they are kept as
+harder options. Evaluation plays the nested layouts, and random route / trail subsets from seeds
+no training episode uses (SPEC §4).";
+
 pub fn list() -> Result<()> {
     outln!(
         "{:<9} {:<60} {:>4} {:>7} {:>6} {:>6}  actions",
@@ -31,14 +65,7 @@ pub fn list() -> Result<()> {
             env.action_names().join(" ")
         )?;
     }
-    outln!("\nA spec names one variant (hanoi:7) or several (stacking:1-4, hiking:1,3,5).")?;
-    outln!(
-        "The third part is Hanoi's goal (any: B or C, the default; b: B only) or a layout. Stacking: route \
-         (default; the plates on a random subset of eight route cells), route-nested (the first k route cells), \
-         fixed, random. Hiking: trail (default; the stars on a random subset of eight trail slots, at most 8 \
-         stars), trail-nested, fixed, random. The nested layouts are the figures'; fixed and random are the \
-         turn-1 layouts, on which programs trained on 1-4 cannot be expected to generalise (README)."
-    )?;
+    outln!("\n{SPECS}")?;
     Ok(())
 }
 
