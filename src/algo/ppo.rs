@@ -53,13 +53,14 @@ pub struct PpoConfig {
     /// Sparsity penalty l1·Σ|w| on an extracted program's leaf and condition weights (not
     /// during the search, where it collapses v to depth 1), added to the actor's
     /// loss (0: off; the MLP has none). Not in the paper: a prior toward programs of few terms,
-    /// like the reference programs (`metaprl reference`). ReptilePRL's preset on Stacking: 1e-4
-    /// (issue 11's screening, `results/study/l1/`).
+    /// like the reference programs (`metaprl reference`). The presets on Stacking: ReptilePRL
+    /// 1e-4 (`results/study/l1/`), the GRU method 3e-4 (`results/study/l1-mixture/`).
     #[arg(long, default_value_t = 0.0)]
     pub l1: f64,
     /// The conditions' share of the sparsity penalty: their input weights get l1 × this, the
     /// leaves l1 (1: one penalty on every printed weight; 0: the leaves alone). Not in the paper:
-    /// a study knob for which half of a program the penalty must make sparse (issue 11).
+    /// a study knob for which half of a program the penalty must make sparse
+    /// (`results/study/l1-split/`).
     #[arg(long, default_value_t = 1.0)]
     pub l1_cond_scale: f64,
     /// Apply the sparsity penalty to the search graph's cells too (while φ trains; never to
