@@ -104,7 +104,8 @@ enum Command {
         #[arg(long)]
         crisp: bool,
         /// Play a program with the features that never varied in training folded into its
-        /// biases (as it prints): it no longer reads them on unseen states.
+        /// biases (as it prints): on unseen states it acts on their one training value, not on
+        /// the value it sees.
         #[arg(long)]
         fold_unseen: bool,
     },
