@@ -54,8 +54,8 @@ pub struct Budgets {
 }
 
 impl Profile {
-    /// Seeds per method when `--seeds` is not given: the paper profile reports over 5 (issue
-    /// 11), the others are for trying things out.
+    /// Seeds per method when `--seeds` is not given: the paper profile reports over 5, the
+    /// others are for trying things out.
     pub fn default_seeds(self) -> u64 {
         match self {
             Profile::Paper => 5,
