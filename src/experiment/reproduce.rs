@@ -601,7 +601,7 @@ pub fn claim(out: &Path, spec: &PlanSpec) -> Result<()> {
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
             if out.join("runs").exists() {
                 return Err(user_error(format!(
-                    "{} holds runs but no plan.json (made by an older metaprl?); choose another --out",
+                    "{} holds runs but no plan.json, so it is no reproduction this command can resume; choose another --out",
                     out.display()
                 )));
             }
