@@ -204,7 +204,8 @@ pub fn preset(
     use toml::Value::{Boolean as B, Float as F, Integer as I, String as S};
     let mut out = Vec::new();
     // (inner actor, inner critic) learning rates. SPEC §3.3 gives ReptilePRL 1e-4 and the GRU
-    // method 4e-4 for both; issue 11's screening (paper budgets, seeds 100–101) moved their
+    // method 4e-4 for both; the screening (`results/study/stacking-prl/`, `hanoi-gru/`: paper
+    // budgets, seeds 100–101) moved their
     // actors to 2e-3 with a uniform depth prior (below): with SPEC's rates and prior ReptilePRL
     // solves Stacking 1 only and the GRU method Hanoi 1–2; with these, Stacking 1–2 (1–3 in one
     // seed) and Hanoi 1–3, optimally in both seeds. The critics keep SPEC's rates.
@@ -220,7 +221,7 @@ pub fn preset(
     if method == Method::Imitate {
         out.push(("", "steps", I(8192)));
     }
-    // Single-task PRL with linear cells (issue 11, measured on `stacking:2`, seeds 100–104): at
+    // Single-task PRL with linear cells (`results/study/prl-stacking2/`: `stacking:2`, seeds 100–104): at
     // SPEC's PPO rate 3e-4 and 200k steps no seed solves its variant (1e6 steps: 0 of 5 optimal);
     // at 2e-3, 500k steps make 5 of 5 optimal with conditions (200k: 0 of 5). 1e6 for margin.
     if method == Method::Prl && cells == CellKind::Linear {
@@ -236,7 +237,7 @@ pub fn preset(
     if matches!(method, Method::ReptilePrl | Method::ReptilePrlGru) {
         out.push(("program", "uniform_depth_prior", B(true)));
     }
-    // Zero condition weights for ReptilePRL, from issue 11's screening (paper budgets, seeds
+    // Zero condition weights for ReptilePRL, from the screening (paper budgets, seeds
     // 100–104, `results/study/cond-init/`): on Hiking every seed then solves unseen variants
     // zero-shot (1–8 in 2 of 5, random-subset success 0.38 on average against 0.12), on
     // Stacking 1–3 in 3 of 5 seeds (against 1), on Hanoi the same. The GRU method was mixed
@@ -244,7 +245,7 @@ pub fn preset(
     if method == Method::ReptilePrl {
         out.push(("program", "cond_init", S("zero".into())));
     }
-    // A sparsity penalty on ReptilePRL's extracted program, on Stacking only, from issue 11's
+    // A sparsity penalty on ReptilePRL's extracted program, on Stacking only, from the
     // screening (paper budget, seeds 100–104, `results/study/l1/`): at l1 = 1e-4 every seed plays
     // one to three variants more zero-shot (1–5 / 1–5 / 1–3,5 / 1–4 / 1–3 against 1–3 / 1–3 / 1,2
     // / 1–3 / 1,2); 3e-4 gains less, 1e-3 loses variants. On Hiking it costs variants in 4 of 5
@@ -252,7 +253,7 @@ pub fn preset(
     if method == Method::ReptilePrl && family == Some(Family::Stacking) {
         out.push(("ppo", "l1", F(1e-4)));
     }
-    // The same penalty for the GRU method on Stacking, stronger, from issue 11's screening of
+    // The same penalty for the GRU method on Stacking, stronger, from the screening of
     // its mixture inner runs with one-step replay (paper budget, seeds 100–104,
     // `results/study/l1-mixture/`). What it answers: on an unseen nested variant the greedy
     // program's first wrong move is `stack` on a cell without the next plate in all 15 failing
@@ -264,13 +265,13 @@ pub fn preset(
     // and 1e-3 play what no penalty does. (With one variant per inner run it had changed
     // nothing.) ReptilePRL at 3e-4 or 1e-3 was no clear gain over its 1e-4.
     // With it, a smaller entropy bonus for the GRU method on Stacking (SPEC §3.1: 0.01), from
-    // issue 11's probes around that penalty (paper budget, `results/study/gru-stacking-probes/`):
+    // the probes around that penalty (paper budget, `results/study/gru-stacking-probes/`):
     // on the ten screening seeds 100–109, entropy 0.005 plays 1–8 nested zero-shot in 6 seeds
     // against 4, with random-subset success on 5–8 .72 on average against .60 (every Stacking
     // goal met in 2 seeds against 1); 0, 0.02 and 0.03 play less than 0.01 on seeds 100–104,
     // and so do 0.0025 and 0.0075 on 100–109 (.52, .50): a narrow optimum, partly the draw.
     // And observation normalisation (`ppo.normalize_obs`, the authors' code; SPEC §3.1: off),
-    // from issue 11's study of it (paper budget, `results/study/obs-norm/`): the GRU method on
+    // from the study of it (paper budget, `results/study/obs-norm/`): the GRU method on
     // Stacking, screening seeds 100–109, every Stacking goal met in 6 seeds against 3 at the
     // preset without it, random-subset success on 5–8 .89 on average against .79 (1–8 nested in
     // 6 against 6). On Hiking it costs the GRU method its unseen variants (1–4 / 1–5 / 1–4
@@ -284,8 +285,8 @@ pub fn preset(
         ]);
     }
     // The trained program plays each feature clipped to the range it took in training
-    // (`program.clip_to_seen`, not in the paper), for both Reptile program methods, from issue
-    // 11's screening (the same checkpoints played with and without it, `results/study/clip/`).
+    // (`program.clip_to_seen`, not in the paper), for both Reptile program methods, from the
+    // screening (the same checkpoints played with and without it, `results/study/clip/`).
     // On Stacking an unseen variant's pile reads larger values than training saw (pile_1 =
     // (k−1)/k > 3/4), which the linear expressions extrapolate into `stack` on an empty cell;
     // clipped, they read the nearest value seen. The GRU method at its preset, screening seeds
@@ -299,8 +300,8 @@ pub fn preset(
         out.push(("program", "clip_to_seen", B(true)));
     }
     // Inner runs on the mixture of the training variants, with Nichol et al.'s SGD outer step
-    // θ ← θ + ε·(θ_fast − θ), ε = 1 decayed to 0 (not in the paper), for ReptilePRL, from issue
-    // 11's screening (paper budget, seeds 100–104, `results/study/inner-mixture/`): on Hiking
+    // θ ← θ + ε·(θ_fast − θ), ε = 1 decayed to 0 (not in the paper), for ReptilePRL, from the
+    // screening (paper budget, seeds 100–104, `results/study/inner-mixture/`): on Hiking
     // 1–8 zero-shot in 5 of 5 seeds with every random subset of 5–8 played (success 1.00,
     // 1.00–1.03 × optimal), against 1–8 in 2 of 5 (random .48 on average); on Stacking 1–4 or
     // more in 5 of 5 (1–8 in one) with random-subset success .52 on average, against .02; on
@@ -322,7 +323,7 @@ pub fn preset(
         ]);
     }
     // Model selection on the training variants (`reptile.select_every`, not in the paper) for the
-    // program methods on Hanoi and Hiking, from issue 11's screening (paper budget, seeds 100–104,
+    // program methods on Hanoi and Hiking, from the screening (paper budget, seeds 100–104,
     // `results/study/select/`): on Hiking ReptilePRL's random-subset success on 5–8 rises from
     // 0.38 to 0.48 on average and the GRU method's from 0.02 to 0.28; on Hanoi the GRU method
     // gains a variant in one seed and ReptilePRL plays the same. On Stacking θ fails part of
@@ -341,17 +342,17 @@ pub fn preset(
     };
     if method == Method::ReptilePrlGru {
         out.push(("program", "cells", S("gru".into())));
-        // Reward scaling (SPEC §3.1 option; the authors' code), from issue 11's screening at
-        // paper budgets, seeds 100–101: without it the GRU method's inner runs never solve
+        // Reward scaling (SPEC §3.1 option; the authors' code), from the screening at paper
+        // budgets, seeds 100–101 (`results/study/axes/`): without it the GRU method's inner runs never solve
         // Stacking 1 (zero-shot: no variant in either seed); with it Stacking 1–4 / 1–2 (Hanoi
         // 1–2 in both seeds, against 1–3 without). ReptilePRL was indifferent then (next).
         out.push(("ppo", "scale_rewards", B(true)));
     }
-    // Reward scaling for ReptilePRL on Stacking, from issue 11's screening with the mixture
+    // Reward scaling for ReptilePRL on Stacking, from the screening with the mixture
     // inner runs (paper budget, seeds 100–104, `results/study/l1-mixture/prl-scale/`):
     // zero-shot, nested, 1–8 / 1–6 / 1–4 / 1–5 / 1–8 (random subsets of 5–8 1.00 / .55 / .28 /
-    // .57 / 1.00) against 1–4 / 1–8 / 1–4 / 1–5 / 1–4 (.35 / 1.00 / .42 / .60 / .25): every goal
-    // of issue 11 met in two seeds against one, 31 nested variants against 25, two seeds worse.
+    // .57 / 1.00) against 1–4 / 1–8 / 1–4 / 1–5 / 1–4 (.35 / 1.00 / .42 / .60 / .25): every Stacking
+    // goal met in two seeds against one, 31 nested variants against 25, two seeds worse.
     // Other families not screened: they keep SPEC's off.
     if method == Method::ReptilePrl && family == Some(Family::Stacking) {
         out.push(("ppo", "scale_rewards", B(true)));
@@ -374,7 +375,7 @@ pub const GRU_BUFFER: usize = 500;
 /// minibatch). Each chunk is replayed from the state the rollout stored at its start, with
 /// backpropagation through time over the chunk.
 ///
-/// SPEC §3.1: 16 chunks of 31–32 steps, 2 a minibatch. Measured in issue 11
+/// SPEC §3.1: 16 chunks of 31–32 steps, 2 a minibatch. Measured
 /// (`results/study/one-step-replay/single-runs.txt`): with those chunks PRL with GRU conditions
 /// (the GRU method's inner settings) unlearns Stacking-2 in 3 of 5 seeds (success falls from
 /// the random policy's 0.1–0.3 to 0 by 80k steps, with one epoch or without gradient clipping
