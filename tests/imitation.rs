@@ -1,8 +1,8 @@
 //! Issue 9, the imitation check: a program fitted to the solver's actions on Hiking 1–4 in the
 //! `trail` layout is optimal on the unseen 5–8 (`trail-nested` and random subsets of the trail):
-//! the task is learnable from variants 1–4 by the paper's program class. In the turn-1 `fixed`
-//! layout the same procedure is not (stars 5–8 lie on cells that never held one in training),
-//! which is what made that layout ill-posed.
+//! the task is learnable from variants 1–4 by the paper's program class. In the `fixed` layout
+//! the same procedure is not (stars 5–8 lie on cells that never held one in training), which is
+//! what makes that layout ill-posed.
 
 use std::process::Command;
 

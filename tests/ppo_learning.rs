@@ -135,7 +135,7 @@ fn hanoi_3_solved_optimally() {
     assert_solved("hanoi:3", 100_000, &[0, 1, 2], &cfg);
 }
 
-/// Stacking-2 in the turn-1 `fixed` layout (one start state; optimum 9 steps) with the defaults. Measured, seeds 0-5: greedy-optimal for 0 of 6
+/// Stacking-2 in the `fixed` layout (one start state; optimum 9 steps) with the defaults. Measured, seeds 0-5: greedy-optimal for 0 of 6
 /// at 40k and 1 of 6 at 50k steps (the others still loop until the 500-step limit), 6 of 6 at
 /// 60k and at 80k; the test uses 80k for a margin.
 #[test]
@@ -143,7 +143,7 @@ fn stacking_2_solved_optimally() {
     assert_solved("stacking:2:fixed", 80_000, &[0, 1, 2], &PpoConfig::default());
 }
 
-/// Hiking-2 in the turn-1 `fixed` layout (one start state; optimum 5 steps) with the defaults. Measured, seeds 0-5: greedy-optimal for 1 of 6 at
+/// Hiking-2 in the `fixed` layout (one start state; optimum 5 steps) with the defaults. Measured, seeds 0-5: greedy-optimal for 1 of 6 at
 /// 40k, 4 of 6 at 50k, 6 of 6 at 60k and at 80k; the test uses 80k for a margin.
 #[test]
 fn hiking_2_solved_optimally() {

@@ -164,7 +164,7 @@ fn prl_linear_solves_hanoi_2_optimally() {
     assert_prl_solves("hanoi:2", 100_000, &[0, 1], &[], 3.0);
 }
 
-/// Stacking-2 in the turn-1 `fixed` layout (one start state, optimum 9 steps), with the actor's learning rate raised to 2e-3 (critic and
+/// Stacking-2 in the `fixed` layout (one start state, optimum 9 steps), with the actor's learning rate raised to 2e-3 (critic and
 /// everything else at the defaults). Measured greedy-optimal runs, seeds 0–5 unless noted:
 /// - defaults (actor lr 3e-4): 0 of 2 at 200k, 0 of 4 at 400k, 2 of 2 at 800k (184 s a run,
 ///   loaded machine). Learning is slow rather than wrong: at 400k the sampled policy completes

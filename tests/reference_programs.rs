@@ -118,8 +118,8 @@ fn hanoi_reference_is_optimal_for_1_to_10_discs_with_the_state_carried() {
 }
 
 /// Controls: the same programs on the layouts the references are not made for. Goal `b` needs
-/// the tower on B, which the fixed cycle direction gives only for odd n; the turn-1 `fixed`
-/// layouts put plates and stars off the route and trail.
+/// the tower on B, which the fixed cycle direction gives only for odd n; the `fixed` layouts
+/// put plates and stars off the route and trail.
 #[test]
 fn references_are_not_optimal_off_their_layouts() {
     let mut hanoi = reference::hanoi().unwrap();
