@@ -23,7 +23,8 @@ Stacking layouts (SPEC §1.2):
                 cells of plates 5-8 never hold a plate in training, so nothing trained on 1-4 can
                 be expected to generalise there.
   random        any k of the 24 non-start cells, drawn from the episode seed: no program of the
-                paper's class is known to play every such layout.
+                paper's class is known to play every such layout, so none trained on 1-4 can be
+                expected to generalise there.
 Hiking layouts (SPEC §1.3):
   trail         the m stars on an m-subset of eight slots along one shortest path of the map,
                 drawn from the episode seed (default; at most 8 stars): the optimal tour follows
@@ -33,10 +34,10 @@ Hiking layouts (SPEC §1.3):
                 reorder as m grows and the cells of stars 5-8 never hold a star in training, so
                 nothing trained on 1-4 can be expected to generalise there.
   random        any m reachable cells (up to 10 stars), drawn from the episode seed: optimal tours
-                reorder from layout to layout.
-On fixed and random, programs trained on 1-4 cannot be expected to generalise: they are kept as
-harder options. Evaluation plays the nested layouts, and random route / trail subsets from seeds
-no training episode uses (SPEC §4).";
+                reorder from layout to layout, so nothing trained on 1-4 can be expected to
+                generalise there.
+fixed and random are kept as harder options. Evaluation plays the nested layouts, and random
+route / trail subsets from seeds no training episode uses (SPEC §4).";
 
 pub fn list() -> Result<()> {
     outln!(
@@ -153,4 +154,40 @@ pub fn solve(spec: &str, seed: u64, json: bool) -> Result<()> {
         outln!("optimal steps: {optimal}  return: {total}")?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::SPECS;
+    use crate::env::Family;
+
+    /// Every goal and layout a spec can name has its own line in `metaprl envs`, in its family's
+    /// section ("Stacking layouts (SPEC §1.2):" and the indented lines after it).
+    #[test]
+    fn envs_describes_every_goal_and_layout() {
+        let lines: Vec<&str> = SPECS.lines().collect();
+        for family in Family::ALL {
+            let name = family.name();
+            let title = name[..1].to_uppercase() + &name[1..];
+            let Some(start) = lines.iter().position(|l| l.starts_with(&title) && l.ends_with("):")) else {
+                assert!(
+                    family.options().is_empty(),
+                    "{name} has goals or layouts but no section"
+                );
+                continue;
+            };
+            let section: Vec<&str> = lines[start + 1..]
+                .iter()
+                .copied()
+                .take_while(|l| l.starts_with("  "))
+                .collect();
+            for option in family.options() {
+                let entry = format!("  {option:<14}");
+                assert!(
+                    section.iter().any(|l| l.starts_with(&entry)),
+                    "{name}:{option} has no line of its own in `metaprl envs`"
+                );
+            }
+        }
+    }
 }
