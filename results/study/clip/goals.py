@@ -1,5 +1,5 @@
 """Per counterfactual output file: each run without | with the clip, and whether it meets every
-Stacking goal of issue 11 (1-8 nested, random-subset success >= .9, mean steps <= 1.05 x optimum)."""
+Stacking goal (README: 1-8 nested, random-subset success >= .9, mean steps <= 1.05 x optimum)."""
 import sys
 for f in sys.argv[1:]:
     print(f)

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Single-task PRL on stacking:2 (issue 11 deliverable 3): settings x seeds 100-104.
+# Single-task PRL on stacking:2 (the `train --method prl` defaults, README): settings x seeds 100-104.
 B=/work/runs/metaprl-bin; O=/work/runs/prl-st2
 for steps in 200000 500000; do for lr in 2e-3; do for up in false; do for li in normal; do for s in 100 101 102 103 104; do
   d=$O/st$steps-lr$lr-up$up-li$li-s$s
