@@ -20,7 +20,8 @@ use crate::policy::{Actor, Mlp, Sequences};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, clap::Args)]
 #[serde(deny_unknown_fields, default)]
 pub struct PpoConfig {
-    /// Steps collected per update: the rollout buffer (paper: 2048; the GRU method 500).
+    /// Steps collected per update: the rollout buffer (paper: 2048; the GRU method's 500 is a
+    /// preset, as every per-method value: `metaprl presets`).
     #[arg(long, default_value_t = 2048)]
     pub buffer_size: usize,
     /// Steps per minibatch of a feed-forward policy (paper: 64).
@@ -28,11 +29,10 @@ pub struct PpoConfig {
     pub minibatch_size: usize,
     /// Chunks the buffer is cut into for a recurrent policy, each replayed from the state stored
     /// at its start with backpropagation through time over it (SPEC: 16). As many as the buffer
-    /// has steps: no gradient through time (the GRU programs' preset on Stacking and Hiking).
+    /// has steps: each step replayed from its stored state, no gradient through time.
     #[arg(long, default_value_t = 16)]
     pub chunks: usize,
-    /// Chunks per minibatch for a recurrent policy (SPEC: 2; the GRU programs' preset on Stacking
-    /// and Hiking: 63, SPEC's steps per minibatch in one-step chunks).
+    /// Chunks per minibatch for a recurrent policy (SPEC: 2).
     #[arg(long, default_value_t = 2)]
     pub chunks_per_minibatch: usize,
     /// Passes over the buffer per update (authors' code: 5).
@@ -53,8 +53,7 @@ pub struct PpoConfig {
     /// Sparsity penalty l1·Σ|w| on an extracted program's leaf and condition weights (not
     /// during the search, where it collapses v to depth 1), added to the actor's
     /// loss (0: off; the MLP has none). Not in the paper: a prior toward programs of few terms,
-    /// like the reference programs (`metaprl reference`). The presets on Stacking: ReptilePRL
-    /// 1e-4 (`results/study/l1/`), the GRU method 3e-4 (`results/study/l1-mixture/`).
+    /// like the reference programs (`metaprl reference`).
     #[arg(long, default_value_t = 0.0)]
     pub l1: f64,
     /// The conditions' share of the sparsity penalty: their input weights get l1 × this, the
@@ -147,7 +146,7 @@ impl PpoConfig {
                 (1..=self.buffer_size).contains(&self.chunks),
                 format!(
                     "chunks ({}) must be between 1 and buffer_size ({}; as many chunks as steps \
-                     replays every step from its stored state, the GRU programs' preset)",
+                     replays every step from its stored state)",
                     self.chunks, self.buffer_size
                 ),
             ),

@@ -40,14 +40,15 @@ pub struct ReptileConfig {
     /// moves each coordinate by about lr per meta-iteration, so at 2e-2 decayed to 0 over 250
     /// meta-iterations no weight can travel more than 2.51 from its start, too little for a
     /// crisp condition; a larger scale lifts that bound for the conditions alone (1: SPEC §3.2;
-    /// 5 and 20 solved no more variants, README).
+    /// 5 and 20 solved no more variants, `results/study/cond-metalr/`).
     #[arg(long, default_value_t = 1.0)]
     pub cond_meta_lr_scale: f64,
     /// Sharpens a program's conditions after the search: their read-outs (linear θᵢ, cᵢ; GRU
     /// aᵢ, bᵢ) are multiplied by this factor in all over the remaining meta-iterations, an equal
     /// geometric share after each outer step, so the inner runs learn the leaves under ever
     /// crisper conditions and the policy moves toward the crisp reading its printed text
-    /// describes (`eval --crisp`). 1: off (SPEC §3.2; 10 solved fewer variants, README).
+    /// describes (`eval --crisp`). 1: off (SPEC §3.2; 10 solved fewer variants,
+    /// `results/study/sharpen/`).
     #[arg(long, default_value_t = 1.0)]
     pub cond_sharpen: f64,
     /// Fraction of meta-iterations that visit the variants in equal consecutive blocks (a
@@ -72,8 +73,7 @@ pub struct ReptileConfig {
     /// after the last, θ plays `select_episodes` greedy episodes of each training variant on
     /// training layouts (never an evaluation seed), scores the mean over variants of success ×
     /// optimum / steps (1: optimal on every episode), and the run ends on the best-scoring θ
-    /// (the latest among equals) instead of the last. 0: off, the last θ (SPEC §3.2). Preset:
-    /// 1 for ReptilePRL and the GRU method on Hanoi and Hiking (README).
+    /// (the latest among equals) instead of the last. 0: off, the last θ (SPEC §3.2).
     #[arg(long, default_value_t = 0)]
     pub select_every: usize,
     /// Greedy episodes per training variant for each score of `select_every`.

@@ -32,7 +32,9 @@ impl Value {
 impl std::fmt::Display for Value {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            Value::F(x) => write!(f, "{x:e}").map(|_| ()),
+            // Plain where that is short (0.005, 1), else scientific (2e-3, 3e-4).
+            Value::F(x) if (1e-2..1e4).contains(&x.abs()) => write!(f, "{x}"),
+            Value::F(x) => write!(f, "{x:e}"),
             Value::I(x) => write!(f, "{x}"),
             Value::B(x) => write!(f, "{x}"),
             Value::S(x) => write!(f, "{x}"),

@@ -29,13 +29,15 @@ use crate::policy::{Actor, ActorPass, Sequences};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, clap::Args)]
 #[serde(deny_unknown_fields, default)]
 pub struct ProgramConfig {
-    /// Condition cells: linear (ReptilePRL) or gru (the paper's method).
+    /// Condition cells: linear (ReptilePRL) or gru (the paper's method, whose preset they are).
     #[arg(long, value_enum, default_value = "linear")]
     pub cells: CellKind,
     /// Depth of the derivation graph: programs of depth 1 … graph_depth − 1 (paper: 6).
     #[arg(long, default_value_t = 6)]
     pub graph_depth: usize,
-    /// Fraction of the steps spent on the bilevel search before the program is extracted.
+    /// Fraction of the training spent on the bilevel search before the program is extracted:
+    /// of the steps of a single-task run, of the meta-iterations of a Reptile run (SPEC §3.2:
+    /// half). Imitation has its own two phases (`imitate.iterations`).
     #[arg(long, default_value_t = 0.5)]
     pub search_fraction: f64,
     /// Start the search from a uniform v over depths instead of SPEC's all-zero stop/continue
