@@ -246,3 +246,23 @@ fn resume_refuses_settings_and_unknown_directories() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("--steps cannot be given with it"));
 }
+
+#[test]
+fn imitation_killed_mid_search_resumes_byte_identically() {
+    let args = [
+        "imitate",
+        "--env",
+        "hanoi:1-4",
+        "--policy",
+        "program-linear",
+        "--steps",
+        "4096",
+        "--imitate-iterations",
+        "600",
+        "--checkpoint-every",
+        "100",
+    ];
+    interrupted_run_resumes_identically(&args, "-KILL", None);
+    // SIGINT saves the state it claims to save, and the resumed run is the same again.
+    interrupted_run_resumes_identically(&args, "-INT", Some(130));
+}

@@ -93,14 +93,17 @@ pub fn train(args: TrainArgs, matches: &ArgMatches) -> Result<()> {
     let summary = run::train(&cfg, &out, &bar);
     bar.finish_and_clear();
     let summary = summary?;
+    // Imitation plays no episode: no return to report.
+    let ret = Some(summary.last_mean_return)
+        .filter(|r| r.is_finite())
+        .map_or(String::new(), |r| format!("; last mean return {r:.2}"));
     outln!(
-        "trained {} on {} for {} steps in {:.1} s ({:.0} steps/s); last mean return {:.2}; saved in {}",
+        "trained {} on {} for {} steps in {:.1} s ({:.0} steps/s){ret}; saved in {}",
         cfg.method.name(),
         cfg.env,
         summary.steps,
         summary.seconds,
         summary.steps as f64 / summary.seconds,
-        summary.last_mean_return,
         out.display()
     )?;
     next_steps(&cfg, &out)

@@ -24,7 +24,8 @@ pub struct RunState {
     pub timing_bytes: u64,
     /// Wall-clock seconds trained before the interruption.
     pub seconds: f64,
-    pub last_return: f64,
+    /// The last mean episode return (none before the first episode ends, and in imitation).
+    pub last_return: Option<f64>,
     pub learner: LearnerState,
     /// A Reptile run's model selection so far, when it selects.
     #[serde(default, skip_serializing_if = "Option::is_none")]

@@ -72,7 +72,7 @@ impl Run<'_> {
     pub fn run(mut self, saved: Option<(RunState, Arrays)>) -> Result<TrainSummary> {
         let headers = (self.learner.metrics_header(), self.learner.timing_header());
         let mut logs = Logs::open(self.out, headers, saved.as_ref().map(|(s, _)| s))?;
-        let (mut last_return, mut before) = (f64::NAN, 0.0);
+        let (mut last_return, mut before) = (None, 0.0);
         if let Some((state, arrays)) = &saved {
             self.restore(state, arrays)?;
             (last_return, before) = (state.last_return, state.seconds);
@@ -87,7 +87,7 @@ impl Run<'_> {
             if let Some(notice) = step.notice {
                 say(self.bar, notice);
             }
-            last_return = step.mean_return.unwrap_or(last_return);
+            last_return = step.mean_return.or(last_return);
             logs.metrics(&step.metrics)?;
             let (steps, elapsed) = (self.learner.steps_done(), clock.seconds());
             let unit = step.metrics.split(',').next().unwrap_or_default();
@@ -116,7 +116,7 @@ impl Run<'_> {
         Ok(TrainSummary {
             steps: self.learner.steps_done(),
             seconds: clock.seconds(),
-            last_mean_return: last_return,
+            last_mean_return: last_return.unwrap_or(f64::NAN),
         })
     }
 
@@ -143,7 +143,7 @@ impl Run<'_> {
             })
     }
 
-    fn save_state(&self, logs: &Logs, seconds: f64, last_return: f64) -> Result<()> {
+    fn save_state(&self, logs: &Logs, seconds: f64, last_return: Option<f64>) -> Result<()> {
         let (learner, mut arrays) = self.learner.snapshot();
         let state = RunState {
             metrics_bytes: logs.metrics_bytes,
