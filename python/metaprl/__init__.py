@@ -1,5 +1,6 @@
 """metaprl from Python: Hanoi, Stacking and Hiking as Gymnasium environments (Rust inside),
-a native vector env, the exact solvers, and metaprl's trained policies and programs.
+a native vector env, the exact solvers, metaprl's trained policies and programs, and the
+``metaprl`` command line itself (:mod:`metaprl.cli`; the Ray sweep driver is :mod:`metaprl.sweep`).
 
 Importing the package registers ``metaprl/Hanoi-v0`` (``discs=``, ``goal=``),
 ``metaprl/Stacking-v0`` (``plates=``, ``layout=``) and ``metaprl/Hiking-v0`` (``stars=``,
@@ -12,17 +13,21 @@ Importing the package registers ``metaprl/Hanoi-v0`` (``discs=``, ``goal=``),
 7
 """
 
-from metaprl import spec
+from metaprl import _native, spec
 from metaprl.envs import HanoiEnv, HikingEnv, MetaprlEnv, StackingEnv
-from metaprl.policy import Policy, load_policy
+from metaprl.policy import Agent, Policy, load_policy
 from metaprl.registration import ENV_IDS, register_envs
 from metaprl.solve import Plan, solve
 from metaprl.vector import HanoiVectorEnv, HikingVectorEnv, MetaprlVectorEnv, StackingVectorEnv
 
 register_envs()
 
+#: The package's version (the CLI's ``metaprl --version`` is the same).
+__version__: str = _native.__version__
+
 __all__ = [
     "ENV_IDS",
+    "Agent",
     "HanoiEnv",
     "HanoiVectorEnv",
     "HikingEnv",
@@ -33,6 +38,7 @@ __all__ = [
     "Policy",
     "StackingEnv",
     "StackingVectorEnv",
+    "__version__",
     "load_policy",
     "register_envs",
     "solve",

@@ -4,20 +4,24 @@ The Rust environment does all the work (rules, rewards, truncation at its step l
 rendering); this class adds Gymnasium's conventions: spaces, seeding, ``(obs, info)`` and the
 five-tuple, ``render_mode="ansi"``. ``info`` carries ``optimal_steps`` (the exact solver's
 optimum for the current episode) and ``invalid_action`` (the last action was invalid: −2 and the
-state unchanged).
+state unchanged). Environments pickle and deep-copy with their state (the episode's seed and
+actions, replayed on loading): a copy steps exactly as the original.
 """
 
 from __future__ import annotations
 
 import operator
-from typing import Any
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+T = TypeVar("T")
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
+from gymnasium import logger, spaces
 
 from metaprl import _native, spec
-from metaprl.seeding import draw_episode_seed
+from metaprl.seeding import check_seed, draw_episode_seed
 
 RENDER_MODES = ["ansi"]
 
@@ -28,7 +32,7 @@ def spaces_of(native: _native.Env) -> tuple[spaces.Box, spaces.Discrete]:
     return spaces.Box(low, high, dtype=np.float32), spaces.Discrete(native.n_actions)
 
 
-def render_text(render_mode: str | None, picture):
+def render_text(render_mode: str | None, picture: Callable[[], T]) -> T | None:
     """What ``render()`` returns: the text picture for "ansi", None without a render mode.
 
     Other modes are accepted at construction (``gymnasium.make`` warns about them, and
@@ -51,6 +55,9 @@ class MetaprlEnv(gym.Env[np.ndarray, np.int64]):
         self.render_mode = render_mode
         self.observation_space, self.action_space = spaces_of(self._env)
         self._optimal: int | None = None
+        # The episode has ended (terminated or truncated) with no reset() since; and a step
+        # after the end has been warned about (once per episode).
+        self._ended = self._warned = False
 
     @property
     def spec_string(self) -> str:
@@ -70,16 +77,31 @@ class MetaprlEnv(gym.Env[np.ndarray, np.int64]):
     def feature_names(self) -> list[str]:
         return self._env.feature_names
 
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        if seed is not None:
+            seed = check_seed(seed)
         super().reset(seed=seed)
         if options:
             raise ValueError(f"metaprl environments take no reset options, got {sorted(options)}")
         obs = self._env.reset(draw_episode_seed(self.np_random) if seed is None else seed)
         self._optimal = self._env.optimal_steps()
+        self._ended = self._warned = False
         return obs, self._info(False)
 
-    def step(self, action):
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """One step. After the episode ended, a step before ``reset()`` warns once (as
+        Gymnasium's CartPole does) and goes on from the final state: its outcome is undefined."""
+        if self._ended and not self._warned:
+            self._warned = True
+            logger.warn(
+                "You are calling 'step()' even though this environment has already returned terminated = True "
+                "or truncated = True. You should always call 'reset()' once you receive either -- any further "
+                "steps are undefined behavior."
+            )
         obs, reward, terminated, truncated, invalid = self._env.step(operator.index(action))
+        self._ended = self._ended or terminated or truncated
         return obs, reward, terminated, truncated, self._info(invalid)
 
     def _info(self, invalid: bool) -> dict[str, Any]:

@@ -1,79 +1,200 @@
 """Run a `metaprl reproduce` plan on a Ray cluster: every planned run is one Ray task (one CPU
-each, retried if its node is lost), all writing into one shared output directory; then the
-results are collected into `eval.csv`, the figures and `report.md` exactly as `reproduce` run
-directly would write them (runs are independent and seeded, and a run interrupted anywhere is
-continued or redone by the next attempt).
+each), all writing into one shared output directory; then the results are collected into
+`eval.csv`, the figures and `report.md` exactly as `reproduce` run directly would write them
+(runs are independent and seeded, and a run interrupted anywhere is continued by the next
+attempt from its last checkpoint).
 
+    pip install './python[ray]'
     python -m metaprl.sweep --address ray://head:10001 --out /shared/paper -- \\
         --profile paper --envs hanoi,stacking,hiking --seeds 5
 
-Everything after `--` is passed to `metaprl reproduce`; the `metaprl` binary must be on PATH on
-every node (or named with --metaprl) and OUT must be the same shared path on every node.
+Everything after `--` is passed to `metaprl reproduce`. Every node runs the `metaprl` of its
+own installed package (or METAPRL_BIN there, or --metaprl), and OUT must be the same shared
+path on every node. A run whose process dies (a signal such as the out-of-memory killer's, a
+lost node, a crash) is run again, up to --retries times, continuing from its checkpoint; a run
+that fails with exit status 2 (bad input: it would fail again) is not, and the sweep ends with
+its message after the other runs, without collecting. The cluster is joined before anything is
+written; --plan-only writes the plan and lists its run ids without Ray.
 """
 
 from __future__ import annotations
 
 import argparse
+import shlex
+import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from metaprl import cli
+
+# What the driver passes to `metaprl reproduce` itself.
+_DRIVER_FLAGS = ("--out", "--plan-only", "--run", "--collect")
+# The exit status of `metaprl` for bad input: deterministic, so never retried.
+_USER_ERROR = 2
 
 
-def reproduce(binary: str, args: list[str], out: str, *extra: str) -> str:
-    """`metaprl reproduce ARGS --out OUT EXTRA`; its stdout, or an error with its stderr."""
-    cmd = [binary, "reproduce", *args, "--out", out, *extra]
+class SweepError(RuntimeError):
+    """What ends a sweep, with the message for the user (the driver exits 2)."""
+
+
+def _exit_reason(code: int) -> str:
+    """How a `metaprl` process ended, in words."""
+    if code < 0:
+        try:
+            return f"was killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"was killed by signal {-code}"
+    if code > 128 and code - 128 in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        return f"stopped on {signal.Signals(code - 128).name} (exit status {code}, its checkpoint saved)"
+    return f"exited with status {code}"
+
+
+def reproduce(command: Sequence[str], args: Sequence[str], out: str, *extra: str) -> tuple[int, str]:
+    """`metaprl reproduce ARGS --out OUT EXTRA`: (0, its stdout), or (its exit status, a message
+    with the command, how it ended and its stderr). A signal's status is negative."""
+    cmd = [*command, "reproduce", *args, "--out", out, *extra]
     done = subprocess.run(cmd, capture_output=True, text=True)
-    if done.returncode != 0:
-        raise RuntimeError(f"{' '.join(cmd)} failed ({done.returncode}):\n{done.stderr}")
-    return done.stdout
+    if done.returncode == 0:
+        return 0, done.stdout
+    return done.returncode, f"`{shlex.join(cmd)}` {_exit_reason(done.returncode)}:\n{done.stderr.strip()}"
 
 
-def plan(binary: str, args: list[str], out: str) -> list[str]:
+def _checked(result: tuple[int, str]) -> str:
+    code, text = result
+    if code != 0:
+        raise SweepError(text)
+    return text
+
+
+def plan(command: Sequence[str], args: Sequence[str], out: str) -> list[str]:
     """The plan's run ids (and its plan.json written into OUT)."""
-    return reproduce(binary, args, out, "--plan-only").split()
+    return _checked(reproduce(command, args, out, "--plan-only")).split()
 
 
-def sweep(args: list[str], out: str, binary: str = "metaprl", address: str | None = None,
-          num_cpus: int | None = None, retries: int = 3) -> dict:
-    """Plan, run every run as a Ray task, collect; returns what happened (ids, seconds)."""
-    import ray
+def run_task(command: Sequence[str] | None, args: Sequence[str], out: str, run_id: str) -> tuple[int, str]:
+    """One run, as a Ray task runs it on its node: `reproduce --run ID` (which continues the run
+    from its checkpoint if an earlier attempt was stopped). `command=None` is this node's CLI."""
+    return reproduce(cli.command() if command is None else command, args, out, "--run", run_id)
 
-    start = time.monotonic()
-    ids = plan(binary, args, out)
-    if address is None:
-        ray.init(num_cpus=num_cpus, include_dashboard=False)
-    else:
-        ray.init(address=address)
+
+def _connect(address: str | None, num_cpus: int | None) -> Any:
+    """Ray, joined to the cluster at `address` or started locally: a `SweepError` if it can't."""
     try:
-        # One CPU per run (each is single-threaded); `max_retries` re-runs a task whose worker or
-        # node died, and the rerun continues the run from its resumable state.
-        @ray.remote(num_cpus=1, max_retries=retries)
-        def run(run_id: str) -> str:
-            reproduce(binary, args, out, "--run", run_id)
-            return run_id
+        import ray
+    except ImportError:
+        raise SweepError("the sweep driver needs Ray: pip install 'metaprl[ray]'") from None
+    try:
+        if address is None:
+            ray.init(num_cpus=num_cpus, include_dashboard=False)
+        else:
+            ray.init(address=address)
+    except ImportError as e:
+        raise SweepError(
+            f"joining {address} needs Ray's client ({e}): pip install 'metaprl[ray]' (ray[client])"
+        ) from None
+    except Exception as e:  # Ray raises ConnectionError, RuntimeError, ValueError, ...
+        raise SweepError(f"cannot join the Ray cluster at {address}: {e}") from None
+    return ray
 
-        finished = ray.get([run.remote(i) for i in ids])
+
+def _run_all(
+    ray: Any, ids: list[str], command: Sequence[str] | None, args: Sequence[str], out: str,
+    retries: int, log: Callable[[str], None],
+) -> dict[str, str]:
+    """Every run as a Ray task, a died one again up to `retries` times; the failed runs' messages."""
+    # Ray itself reruns a task whose worker or node was lost (max_retries); a `metaprl` process
+    # that died under a living worker comes back here as its exit status.
+    task = ray.remote(num_cpus=1, max_retries=retries)(run_task)
+    attempts = dict.fromkeys(ids, 1)
+    pending = {task.remote(command, args, out, i): i for i in ids}
+    failed: dict[str, str] = {}
+    finished = 0
+    while pending:
+        [ref], _ = ray.wait(list(pending), num_returns=1)
+        run_id = pending.pop(ref)
+        try:
+            code, message = ray.get(ref)
+        except ray.exceptions.RayError as e:  # its worker or node lost more often than Ray retries
+            code, message = None, f"its Ray task failed: {e}"
+        if code == 0:
+            finished += 1
+            log(f"[{finished}/{len(ids)}] {run_id} finished")
+        elif code in (None, _USER_ERROR) or attempts[run_id] > retries:
+            failed[run_id] = message
+            log(f"{run_id} failed after {attempts[run_id]} attempt(s): {message}")
+        else:
+            attempts[run_id] += 1
+            log(f"{run_id}: {message.splitlines()[0]}; attempt {attempts[run_id]} of {retries + 1} continues it")
+            pending[task.remote(command, args, out, run_id)] = run_id
+    return failed
+
+
+def _stderr(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
+
+
+def _check_reproduce_args(args: Sequence[str]) -> None:
+    for arg in args:
+        if arg.split("=", 1)[0] in _DRIVER_FLAGS:
+            raise SweepError(
+                f"{arg}: the driver passes {', '.join(_DRIVER_FLAGS)} to `metaprl reproduce` itself "
+                "(give --out and --plan-only to the driver, before --)"
+            )
+
+
+def sweep(
+    args: Sequence[str], out: str, command: Sequence[str] | str | None = None, address: str | None = None,
+    num_cpus: int | None = None, retries: int = 3, log: Callable[[str], None] = _stderr,
+) -> dict[str, Any]:
+    """Join Ray, plan, run every run as a Ray task (retrying died ones), collect. Returns the run
+    ids, the seconds taken and the collect line; raises `SweepError` for what stopped it.
+    `command` is the `metaprl` to run (a path, or an argv prefix); None: each node's own."""
+    _check_reproduce_args(args)
+    if retries < 0:
+        raise SweepError(f"--retries must be at least 0, got {retries}")
+    if isinstance(command, str):
+        command = [command]
+    local = cli.command() if command is None else list(command)
+    start = time.monotonic()
+    ray = _connect(address, num_cpus)
+    try:
+        ids = plan(local, args, out)
+        log(f"{len(ids)} runs on Ray ({ray.cluster_resources().get('CPU', 0):.0f} CPUs) into {out}")
+        failed = _run_all(ray, ids, command, args, out, retries, log)
     finally:
         ray.shutdown()
-    summary = reproduce(binary, args, out, "--collect").strip()
-    return {"runs": finished, "seconds": time.monotonic() - start, "collect": summary}
+    if failed:
+        details = "\n".join(f"{run_id}: {message}" for run_id, message in failed.items())
+        raise SweepError(f"{len(failed)} of {len(ids)} runs failed (the others are kept in {out}):\n{details}")
+    summary = _checked(reproduce(local, args, out, "--collect")).strip()
+    return {"runs": ids, "seconds": time.monotonic() - start, "collect": summary}
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m metaprl.sweep", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--address", help="the Ray cluster to join (default: start a local one)")
-    parser.add_argument("--num-cpus", type=int, help="CPUs of a local Ray instance")
-    parser.add_argument("--out", required=True, help="the shared output directory")
-    parser.add_argument("--metaprl", default="metaprl", help="the metaprl binary on every node")
-    parser.add_argument("--retries", type=int, default=3, help="re-runs of a task whose node is lost")
+    parser.add_argument("--address", help="the Ray cluster to join, e.g. ray://head:10001 (default: start a local one)")
+    parser.add_argument("--num-cpus", type=int, help="CPUs of a local Ray instance (default: all)")
+    parser.add_argument("--out", required=True, help="the output directory, the same shared path on every node")
+    parser.add_argument("--metaprl", help="the metaprl executable on every node (default: each node's installed package)")
+    parser.add_argument("--retries", type=int, default=3,
+                        help="runs of a run whose process died, after its first (default: 3)")
+    parser.add_argument("--plan-only", action="store_true",
+                        help="write OUT/plan.json and list the run ids, one per line (no Ray)")
     parser.add_argument("reproduce_args", nargs=argparse.REMAINDER,
                         help="arguments of `metaprl reproduce` (after --)")
     ns = parser.parse_args(argv)
     rest = ns.reproduce_args[1:] if ns.reproduce_args[:1] == ["--"] else ns.reproduce_args
     try:
+        if ns.plan_only:
+            _check_reproduce_args(rest)
+            print("\n".join(plan(cli.command() if ns.metaprl is None else [ns.metaprl], rest, ns.out)))
+            return 0
         result = sweep(rest, ns.out, ns.metaprl, ns.address, ns.num_cpus, ns.retries)
-    except RuntimeError as e:
+    except SweepError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     print(f"{len(result['runs'])} runs in {result['seconds']:.0f} s; {result['collect']}")

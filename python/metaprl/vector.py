@@ -6,6 +6,7 @@ ends resets that slot, ignoring its action, with reward 0), same seeding (``rese
 seeds slot i with ``s + i``; later episodes draw their seeds from each slot's generator, as a
 single environment does), same ``reset_mask`` option and the same batched ``info`` (each key
 with its ``_key`` mask). ``gymnasium.make_vec("metaprl/Hanoi-v0", num_envs=64)`` builds one.
+It pickles and deep-copies with every slot's state, as the single environments do.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from gymnasium.vector.utils import batch_space
 
 from metaprl import _native, spec
 from metaprl.envs import RENDER_MODES, render_text, spaces_of
-from metaprl.seeding import draw_episode_seed
+from metaprl.seeding import check_seed, draw_episode_seed
 
 
 class MetaprlVectorEnv(VectorEnv):
@@ -57,7 +58,6 @@ class MetaprlVectorEnv(VectorEnv):
         return self._rngs[i]
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
-        super().reset(seed=seed if isinstance(seed, int) else None)
         options = dict(options or {})
         mask = options.pop("reset_mask", None)
         if options:
@@ -68,6 +68,8 @@ class MetaprlVectorEnv(VectorEnv):
             seeds = list(seed)
         if len(seeds) != self.num_envs:
             raise ValueError(f"{len(seeds)} seeds for {self.num_envs} environments")
+        seeds = [None if s is None else check_seed(s, f"the seed of environment {i}") for i, s in enumerate(seeds)]
+        super().reset(seed=seed if isinstance(seed, int) else None)
         if mask is not None:
             mask = _check_mask(mask, self.num_envs)
         for i, s in enumerate(seeds):

@@ -3,9 +3,11 @@
 use numpy::PyArray1;
 use pyo3::exceptions::PyRuntimeError;
 use pyo3::prelude::*;
+use pyo3::types::PyType;
 
 use metaprl::env::{AnyEnv, Env as _, EnvSpec};
 
+use crate::episode::{Episode, Pickled};
 use crate::{action_index, parse_spec};
 
 /// What `step` returns: (observation, reward, terminated, truncated, invalid action).
@@ -17,8 +19,8 @@ pub struct Env {
     spec: EnvSpec,
     env: AnyEnv,
     obs: Vec<f32>,
-    /// `reset` has been called: the crate's environments must be reset before the first step.
-    started: bool,
+    /// The episode so far (what a pickle holds); None before the first `reset`.
+    episode: Option<Episode>,
 }
 
 #[pymethods]
@@ -32,8 +34,22 @@ impl Env {
             spec,
             env,
             obs,
-            started: false,
+            episode: None,
         })
+    }
+
+    /// Pickling and `copy.deepcopy`: the spec and the episode so far, replayed on loading.
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> (Bound<'py, PyType>, (String,), Option<Pickled>) {
+        let this = slf.borrow();
+        (slf.get_type(), (this.spec(),), this.episode.as_ref().map(Episode::pickled))
+    }
+
+    fn __setstate__(&mut self, state: Option<Pickled>) -> PyResult<()> {
+        self.episode = match state {
+            Some(episode) => Some(Episode::replay(episode, &mut self.env, &mut self.obs)?.0),
+            None => None,
+        };
+        Ok(())
     }
 
     /// The canonical spec string of the variant, e.g. `stacking:5:random`.
@@ -79,16 +95,17 @@ impl Env {
     /// Start an episode from `seed` (the CLI's `--seed`); returns a fresh observation array.
     fn reset<'py>(&mut self, py: Python<'py>, seed: u64) -> Bound<'py, PyArray1<f32>> {
         self.env.reset(seed, &mut self.obs);
-        self.started = true;
+        self.episode = Some(Episode::start(seed));
         PyArray1::from_slice(py, &self.obs)
     }
 
     /// Apply `action`: (observation, reward, terminated, truncated, invalid action).
     fn step<'py>(&mut self, py: Python<'py>, action: i64) -> PyResult<StepResult<'py>> {
-        if !self.started {
+        let Some(episode) = self.episode.as_mut() else {
             return Err(PyRuntimeError::new_err("call reset() before step()"));
-        }
+        };
         let action = action_index(action, self.env.n_actions())?;
+        episode.push(action);
         let s = self.env.step(action, &mut self.obs);
         let obs = PyArray1::from_slice(py, &self.obs);
         Ok((obs, f64::from(s.reward), s.terminated, s.truncated, s.invalid()))

@@ -6,7 +6,9 @@
 //! message; nothing here panics on user input. The Gymnasium classes around these live in the
 //! Python half (`metaprl/`).
 
+mod cli;
 mod env;
+mod episode;
 mod policy;
 mod vector;
 
@@ -22,6 +24,9 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<vector::VecEnv>()?;
     m.add_class::<policy::Policy>()?;
     m.add_function(wrap_pyfunction!(policy::load_policy, m)?)?;
+    m.add_function(wrap_pyfunction!(policy::unpickle_policy, m)?)?;
+    m.add_function(wrap_pyfunction!(cli::main, m)?)?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }
 

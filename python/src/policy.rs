@@ -28,17 +28,40 @@ pub struct Policy {
     meta: CheckpointMeta,
     /// Python objects must be `Sync`; acting advances the actor's recurrent state.
     actor: Mutex<AnyActor>,
+    /// The checkpoint's two files as loaded, what a pickle holds: restored through
+    /// `checkpoint::load` itself, so a pickled policy is the checkpoint, on any machine.
+    files: CheckpointFiles,
 }
+
+/// The bytes of `policy.json` and `policy.safetensors`.
+type CheckpointFiles = (Vec<u8>, Vec<u8>);
 
 /// Load the checkpoint in `dir` (what `metaprl eval DIR` loads).
 #[pyfunction]
 pub fn load_policy(dir: PathBuf) -> PyResult<Policy> {
     let (meta, actor, _critic) = checkpoint::load(&dir).map_err(|e| value_error(format!("{e:#}")))?;
+    let read = |name: &str| {
+        let path = dir.join(name);
+        std::fs::read(&path).map_err(|e| value_error(format!("{}: {e}", path.display())))
+    };
+    let files = (read(checkpoint::SIDECAR)?, read(checkpoint::WEIGHTS)?);
     Ok(Policy {
         dir,
         meta,
         actor: Mutex::new(actor),
+        files,
     })
+}
+
+/// A pickled policy: its checkpoint files written into a temporary directory and loaded from
+/// there; `dir` stays the directory it was first loaded from (for messages).
+#[pyfunction]
+pub fn unpickle_policy(dir: PathBuf, files: CheckpointFiles) -> PyResult<Policy> {
+    let tmp = tempfile::tempdir().map_err(value_error)?;
+    std::fs::write(tmp.path().join(checkpoint::SIDECAR), &files.0).map_err(value_error)?;
+    std::fs::write(tmp.path().join(checkpoint::WEIGHTS), &files.1).map_err(value_error)?;
+    let policy = load_policy(tmp.path().to_path_buf())?;
+    Ok(Policy { dir, ..policy })
 }
 
 impl Policy {
@@ -50,6 +73,12 @@ impl Policy {
 
 #[pymethods]
 impl Policy {
+    /// Pickling and `copy.deepcopy`: the checkpoint, restored by [`unpickle_policy`].
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, (PathBuf, CheckpointFiles))> {
+        let restore = py.import("metaprl._native")?.getattr("unpickle_policy")?;
+        Ok((restore, (self.dir.clone(), self.files.clone())))
+    }
+
     /// The checkpoint's sidecar (`policy.json`) as JSON text.
     #[getter]
     fn meta_json(&self) -> PyResult<String> {

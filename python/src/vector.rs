@@ -11,9 +11,11 @@
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1};
 use pyo3::exceptions::PyRuntimeError;
 use pyo3::prelude::*;
+use pyo3::types::PyType;
 
 use metaprl::env::{AnyEnv, Env as _, Step};
 
+use crate::episode::{Episode, Pickled};
 use crate::{action_index, parse_spec, value_error};
 
 /// What one call reports per slot besides the observations (fresh arrays, as `SyncVectorEnv`
@@ -30,6 +32,8 @@ type Outcome<'py> = (
 /// The slots' environments, the shared observation buffer and the last call's outcome.
 #[pyclass(module = "metaprl._native")]
 pub struct VecEnv {
+    /// The canonical spec string of the slots' variant.
+    spec: String,
     envs: Vec<AnyEnv>,
     /// `[n, obs_dim]` float32, written in place by every call (read it, or copy it, in Python).
     #[pyo3(get)]
@@ -41,8 +45,9 @@ pub struct VecEnv {
     invalid: Vec<bool>,
     /// Slots whose episode ended: their next `step` resets them.
     autoreset: Vec<bool>,
-    /// `reset` has been called (every slot, as the first reset must be).
-    started: bool,
+    /// Each slot's episode so far (what a pickle holds); empty until the first `reset`, which
+    /// resets every slot.
+    episodes: Vec<Episode>,
 }
 
 impl VecEnv {
@@ -69,7 +74,13 @@ impl VecEnv {
     fn reset_slot(&mut self, i: usize, seed: u64, obs: &mut [f32]) {
         let env = &mut self.envs[i];
         env.reset(seed, obs);
-        self.optimal[i] = env.optimal_steps().map_or(-1, i64::from);
+        self.episodes[i] = Episode::start(seed);
+        self.record_start(i);
+    }
+
+    /// Slot `i` at the start of its episode: reward 0, no flags, the episode's optimum.
+    fn record_start(&mut self, i: usize) {
+        self.optimal[i] = self.envs[i].optimal_steps().map_or(-1, i64::from);
         let start = Step {
             reward: 0.0,
             terminated: false,
@@ -96,9 +107,11 @@ impl VecEnv {
         if n == 0 {
             return Err(value_error("a vector env needs at least one environment"));
         }
-        let env = parse_spec(spec)?.make();
+        let spec = parse_spec(spec)?;
+        let env = spec.make();
         let d = env.obs_dim();
         Ok(Self {
+            spec: spec.to_string(),
             envs: vec![env; n],
             obs: PyArray2::zeros(py, [n, d], false).unbind(),
             rewards: vec![0.0; n],
@@ -107,8 +120,37 @@ impl VecEnv {
             optimal: vec![0; n],
             invalid: vec![false; n],
             autoreset: vec![false; n],
-            started: false,
+            episodes: Vec::new(),
         })
+    }
+
+    /// Pickling and `copy.deepcopy`: the spec, the size and every slot's episode so far, replayed
+    /// on loading (the observations and the last outcome follow from them).
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> (Bound<'py, PyType>, (String, usize), Vec<Pickled>) {
+        let this = slf.borrow();
+        let episodes = this.episodes.iter().map(Episode::pickled).collect();
+        (slf.get_type(), (this.spec.clone(), this.envs.len()), episodes)
+    }
+
+    fn __setstate__(&mut self, py: Python<'_>, episodes: Vec<Pickled>) -> PyResult<()> {
+        if episodes.is_empty() {
+            return Ok(());
+        }
+        self.check_len("pickled episodes", episodes.len())?;
+        let obs = self.obs.clone_ref(py);
+        let mut obs = obs.bind(py).readwrite();
+        let obs = obs.as_slice_mut().map_err(value_error)?;
+        let d = self.envs[0].obs_dim();
+        self.episodes = vec![Episode::default(); self.envs.len()];
+        for (i, (slot, pickled)) in obs.chunks_exact_mut(d).zip(episodes).enumerate() {
+            let (episode, last) = Episode::replay(pickled, &mut self.envs[i], slot)?;
+            self.episodes[i] = episode;
+            self.record_start(i);
+            if let Some(s) = last {
+                self.record(i, s);
+            }
+        }
+        Ok(())
     }
 
     #[getter]
@@ -134,13 +176,15 @@ impl VecEnv {
         let mask = mask.as_ref().map(|m| m.as_slice().map_err(value_error)).transpose()?;
         if let Some(m) = mask {
             self.check_len("reset_mask", m.len())?;
-            if !self.started {
+            if self.episodes.is_empty() {
                 return Err(PyRuntimeError::new_err(
                     "the first reset() resets every environment: no reset_mask",
                 ));
             }
         }
-        self.started = true;
+        if self.episodes.is_empty() {
+            self.episodes = vec![Episode::default(); self.envs.len()];
+        }
         let obs = self.obs.clone_ref(py);
         let mut obs = obs.bind(py).readwrite();
         let obs = obs.as_slice_mut().map_err(value_error)?;
@@ -162,7 +206,7 @@ impl VecEnv {
         actions: PyReadonlyArray1<i64>,
         seeds: PyReadonlyArray1<u64>,
     ) -> PyResult<(Outcome<'py>, usize)> {
-        if !self.started {
+        if self.episodes.is_empty() {
             return Err(PyRuntimeError::new_err("call reset() before step()"));
         }
         let actions = actions.as_slice().map_err(value_error)?;
@@ -184,6 +228,7 @@ impl VecEnv {
                 self.reset_slot(i, seed, slot);
             } else {
                 let s = self.envs[i].step(action as usize, slot);
+                self.episodes[i].push(action as usize);
                 self.record(i, s);
                 pending += usize::from(s.done());
             }

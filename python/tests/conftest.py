@@ -1,18 +1,15 @@
-"""Shared fixtures: the `metaprl` CLI (the reference the bindings must agree with) and the
-variants every test runs over."""
+"""Shared fixtures: the `metaprl` CLI (the reference the bindings must agree with: the package's
+own, or the executable `METAPRL_BIN` names) and the variants every test runs over."""
 
 from __future__ import annotations
 
 import json
-import os
 import subprocess
-from pathlib import Path
 
 import pytest
 
 import metaprl._native as native
-
-ROOT = Path(__file__).resolve().parents[2]
+from metaprl.cli import command as cli_command
 
 # Layouts (Stacking, Hiking) and goals (Hanoi) to test, as the crate names them; None is the
 # family default. Every one must parse (REQUIRED); a name added here that the crate does not know
@@ -52,23 +49,17 @@ def gym_kwargs(family: str, size: int, option: str | None) -> tuple[str, dict]:
 
 
 @pytest.fixture(scope="session")
-def metaprl_bin() -> str:
-    """The CLI's path: `METAPRL_BIN`, or the workspace's release build (built if needed)."""
-    binary = os.environ.get("METAPRL_BIN")
-    if binary is None:
-        subprocess.run(["cargo", "build", "--release", "--quiet", "--bin", "metaprl"], cwd=ROOT, check=True)
-        target = Path(os.environ.get("CARGO_TARGET_DIR", ROOT / "target"))
-        binary = str(target / "release" / "metaprl")
-    return binary
+def metaprl_command() -> list[str]:
+    """How to run the CLI: `METAPRL_BIN` if set, else the package's own (`python -m metaprl`)."""
+    return cli_command()
 
 
 @pytest.fixture(scope="session")
-def cli(metaprl_bin):
+def cli(metaprl_command):
     """Run the CLI and return its stdout."""
-    binary = metaprl_bin
 
     def run(*args: str) -> str:
-        done = subprocess.run([binary, *args], capture_output=True, text=True)
+        done = subprocess.run([*metaprl_command, *args], capture_output=True, text=True)
         assert done.returncode == 0, f"metaprl {' '.join(args)} failed:\n{done.stderr}"
         return done.stdout
 

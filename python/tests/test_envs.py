@@ -1,7 +1,9 @@
-"""The single Gymnasium environments: Gymnasium's own checker, spaces, info, errors."""
+"""The single Gymnasium environments: Gymnasium's own checker, spaces, info, errors, copies."""
 
 from __future__ import annotations
 
+import copy
+import pickle
 import warnings
 
 import gymnasium as gym
@@ -128,3 +130,92 @@ def test_bad_actions_and_calls_raise_clear_errors():
     env.reset(seed=0)
     with pytest.raises(ValueError, match="render_mode 'rgb_array' is not supported"):
         env.render()
+
+
+@pytest.mark.parametrize(
+    ("env_id", "kwargs"),
+    [
+        ("metaprl/Hanoi-v0", {"discs": 4}),
+        ("metaprl/Stacking-v0", {"plates": 4, "layout": "random"}),
+        ("metaprl/Hiking-v0", {"stars": 3, "layout": "random"}),
+    ],
+)
+@pytest.mark.parametrize("how", ["pickle", "deepcopy"])
+def test_a_copied_env_steps_identically(env_id, kwargs, how):
+    env = gym.make(env_id, render_mode="ansi", **kwargs)
+    env.reset(seed=3)
+    rng = np.random.default_rng(0)
+    for _ in range(25):
+        *_, terminated, truncated, _ = env.step(int(rng.integers(env.action_space.n)))
+        if terminated or truncated:
+            env.reset()
+    clone = pickle.loads(pickle.dumps(env)) if how == "pickle" else copy.deepcopy(env)
+    assert clone.render() == env.render()
+    assert clone.unwrapped._env is not env.unwrapped._env
+    resets = 0
+    for _ in range(2000):  # across episode ends: unseeded resets draw from the copied np_random
+        action = int(rng.integers(env.action_space.n))
+        ours, theirs = env.step(action), clone.step(action)
+        np.testing.assert_array_equal(ours[0], theirs[0])
+        assert ours[1:] == theirs[1:]
+        if ours[2] or ours[3]:
+            (a, info_a), (b, info_b) = env.reset(), clone.reset()
+            np.testing.assert_array_equal(a, b)
+            assert info_a == info_b
+            resets += 1
+    assert resets >= 3, "the comparison should cross several episodes"
+    assert clone.render() == env.render()
+
+
+def test_pickling_keeps_an_unstarted_env_unstarted():
+    env = metaprl.StackingEnv(plates=2)
+    clone = pickle.loads(pickle.dumps(env))
+    with pytest.raises(RuntimeError, match="reset"):
+        clone.step(0)
+    native = metaprl._native.Env("hanoi:3")
+    native.reset(0)
+    native.step(0)
+    twin = pickle.loads(pickle.dumps(native))
+    assert (twin.spec, twin.elapsed_steps, twin.render()) == ("hanoi:3", 1, native.render())
+
+
+def test_a_step_after_the_end_warns_once_as_gymnasiums_cartpole_does():
+    def warnings_of(env, first_action):
+        env.reset(seed=0)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            *_, terminated, truncated, _ = env.step(first_action)
+            while not (terminated or truncated):
+                *_, terminated, truncated, _ = env.step(first_action)
+            env.step(first_action)
+            env.step(first_action)
+            env.reset(seed=0)
+            env.step(first_action)
+        return [str(w.message) for w in caught]
+
+    cartpole = warnings_of(gym.make("CartPole-v1").unwrapped, 0)
+    ours = warnings_of(metaprl.HanoiEnv(discs=1), 0)  # A→B completes Hanoi-1
+    assert len(cartpole) == len(ours) == 1
+    assert "already returned terminated = True" in ours[0] and "call 'reset()'" in ours[0]
+
+
+def test_small_input_mistakes_are_clear_errors():
+    with pytest.raises(TypeError, match="hanoi: discs must be an integer, got True"):
+        gym.make("metaprl/Hanoi-v0", discs=True)
+    with pytest.raises(ValueError, match="hanoi: discs must be at least 1, got -1"):
+        gym.make("metaprl/Hanoi-v0", discs=-1)
+    with pytest.raises(ValueError, match="stacking: plates must be at least 1, got -3"):
+        metaprl.StackingVectorEnv(num_envs=2, plates=-3)
+    env = metaprl.HanoiEnv(discs=2)
+    with pytest.raises(ValueError, match=r"seed must be between 0 and 2\*\*63 - 1 \(as the CLI's --seed\), got 18446744073709551616"):
+        env.reset(seed=2**64)
+    with pytest.raises(ValueError, match="got -1"):
+        env.reset(seed=-1)
+    with pytest.raises(TypeError, match="seed must be an integer, got 1.5"):
+        env.reset(seed=1.5)
+    assert env.reset(seed=2**63 - 1)[1]["optimal_steps"] == 3
+    vec = metaprl.HanoiVectorEnv(num_envs=2, discs=2)
+    with pytest.raises(ValueError, match="the seed of environment 1 must be between 0 and 2"):
+        vec.reset(seed=2**63 - 1)
+    with pytest.raises(ValueError, match="the seed of environment 0 must be"):
+        vec.reset(seed=[-5, 0])

@@ -3,11 +3,18 @@
 
 from __future__ import annotations
 
+import copy
+import pickle
+import shutil
+from pathlib import Path
+
 import gymnasium as gym
 import numpy as np
 import pytest
 
 import metaprl
+
+ROOT = Path(__file__).resolve().parents[2]
 
 # Tiny runs: seconds each. The GRU run searches depths 1-2 from a uniform prior and extracts a
 # depth-2 program (v = 0.49, 0.51 with this seed): one GRU condition, so a recurrent state to carry.
@@ -24,25 +31,29 @@ def run_dir(request, cli, tmp_path_factory):
     return out
 
 
-def python_evaluate(policy, discs, episodes, seed):
-    """`metaprl eval` written against the Gymnasium env: greedy, state carried across episodes."""
-    env = gym.make("metaprl/Hanoi-v0", discs=discs)
-    state = None
+def python_evaluate(policy, spec, episodes, seed, *, fresh_state_each_episode=False):
+    """`metaprl eval` written against the Gymnasium env with an `Agent`: greedy, seeds base +
+    size + j, the GRU state carried across the variant's episodes (or, to show the difference,
+    restarted at every episode as a plain Gymnasium loop would)."""
+    env = metaprl.MetaprlEnv(spec)
+    size = int(env.spec_string.split(":")[1])
+    agent = policy.agent()
     steps, total, successes, optimum = 0, 0.0, 0, 0.0
     for j in range(episodes):
-        obs, info = env.reset(seed=seed + discs + j)
+        if fresh_state_each_episode:
+            agent.reset()
+        obs, info = env.reset(seed=seed + size + j)
         optimum += info["optimal_steps"]
         while True:
-            action, state = policy.act(obs, state)
-            obs, reward, terminated, truncated, _ = env.step(action)
+            obs, reward, terminated, truncated, _ = env.step(agent.act(obs))
             steps += 1
             total += reward
             if terminated or truncated:
                 successes += terminated
                 break
     return {
-        "env": "hanoi",
-        "variant": f"hanoi:{discs}",
+        "env": spec.split(":")[0],
+        "variant": env.spec_string,
         "episodes": episodes,
         "mean_steps": steps / episodes,
         "success_rate": successes / episodes,
@@ -55,7 +66,7 @@ def test_evaluation_equals_metaprl_eval(cli, run_dir):
     policy = metaprl.load_policy(run_dir)
     expected = cli.json("eval", str(run_dir), "--env", "hanoi:1-3", "--episodes", "3", "--seed", "5")
     assert policy.evaluate("hanoi:1-3", episodes=3, seed=5) == expected
-    assert [python_evaluate(policy, d, 3, 5) for d in (1, 2, 3)] == expected
+    assert [python_evaluate(policy, f"hanoi:{d}", 3, 5) for d in (1, 2, 3)] == expected
     assert policy.evaluate() == cli.json("eval", str(run_dir))
     if policy.method == "ppo":
         with pytest.raises(ValueError, match="not a program"):
@@ -64,7 +75,7 @@ def test_evaluation_equals_metaprl_eval(cli, run_dir):
         crisp = cli.json("eval", str(run_dir), "--env", "hanoi:1-3", "--episodes", "3", "--seed", "5", "--crisp")
         assert policy.evaluate("hanoi:1-3", episodes=3, seed=5, crisp=True) == crisp
         # Crisp evaluation leaves the policy playing its trained soft chain.
-        assert [python_evaluate(policy, d, 3, 5) for d in (1, 2, 3)] == expected
+        assert [python_evaluate(policy, f"hanoi:{d}", 3, 5) for d in (1, 2, 3)] == expected
 
 
 def test_program_text_equals_metaprl_program(cli, run_dir):
@@ -115,7 +126,65 @@ def test_bad_input_raises_value_errors(run_dir, tmp_path):
         policy.act(np.zeros(4))
     with pytest.raises(ValueError, match="cannot act in stacking:2"):
         policy.evaluate("stacking:2")
-    with pytest.raises(ValueError, match="episodes must be at least 1"):
+    with pytest.raises(ValueError, match="episodes must be at least 1, got 0"):
         policy.evaluate(episodes=0)
+    with pytest.raises(ValueError, match="episodes must be at least 1, got -2"):
+        policy.evaluate(episodes=-2)
+    with pytest.raises(TypeError, match="episodes must be an integer, got True"):
+        policy.evaluate(episodes=True)
+    with pytest.raises(ValueError, match=r"seed must be between 0 and 2\*\*63 - 1"):
+        policy.evaluate(seed=2**64)
     with pytest.raises(ValueError, match="cannot read the checkpoint sidecar"):
         metaprl.load_policy(tmp_path / "missing")
+
+
+def test_a_pickled_policy_is_its_checkpoint_without_the_run_directory(run_dir, tmp_path):
+    copied = tmp_path / "copy"
+    shutil.copytree(run_dir, copied)
+    policy = metaprl.load_policy(copied)
+    data = pickle.dumps(policy)
+    shutil.rmtree(copied)
+    for clone in (pickle.loads(data), copy.deepcopy(policy)):
+        assert clone.meta == policy.meta and clone.program == policy.program
+        assert clone.evaluate("hanoi:1-3", episodes=3, seed=5) == policy.evaluate("hanoi:1-3", episodes=3, seed=5)
+        obs, _ = gym.make("metaprl/Hanoi-v0", discs=2).reset(seed=0)
+        state = policy.initial_state()
+        for _ in range(5):
+            (a, state), (b, clone_state) = policy.act(obs, state), clone.act(obs, state)
+            assert a == b
+            np.testing.assert_array_equal(state, clone_state)
+        with pytest.raises(ValueError, match=f"{copied}"):  # messages still name where it came from
+            clone.evaluate("stacking:2")
+
+
+def test_an_agent_carries_the_state_and_restarts_it_on_reset(run_dir):
+    policy = metaprl.load_policy(run_dir)
+    agent = policy.agent()
+    obs, _ = gym.make("metaprl/Hanoi-v0", discs=2).reset(seed=0)
+    state = policy.initial_state()
+    for _ in range(4):
+        action, state = policy.act(obs, state)
+        assert agent.act(obs) == action
+        np.testing.assert_array_equal(agent.state, state)
+    agent.reset()
+    np.testing.assert_array_equal(agent.state, policy.initial_state())
+    assert policy.recurrent == (policy.method != "ppo")
+    clone = pickle.loads(pickle.dumps(agent))
+    assert clone.act(obs) == agent.act(obs)
+    np.testing.assert_array_equal(clone.state, agent.state)
+
+
+# A GRU program of the paper profile (committed in results/): its state carries information
+# from one episode of a variant into the next.
+GRU_RUN = ROOT / "results" / "paper" / "runs" / "hiking1to4-reptile-prl-gru-s3"
+
+
+@pytest.mark.skipif(not GRU_RUN.exists(), reason="the committed paper-profile runs are not here")
+def test_an_agent_plays_a_gru_program_as_metaprl_eval_and_a_fresh_state_each_episode_does_not(cli):
+    policy = metaprl.load_policy(GRU_RUN)
+    assert policy.recurrent
+    expected = cli.json("eval", str(GRU_RUN), "--env", "hiking:5")
+    assert policy.evaluate("hiking:5") == expected
+    assert [python_evaluate(policy, "hiking:5", 10, 0)] == expected
+    fresh = python_evaluate(policy, "hiking:5", 10, 0, fresh_state_each_episode=True)
+    assert (expected[0]["success_rate"], fresh["success_rate"]) == (SOLVED_CARRIED, SOLVED_FRESH)

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import copy
+import pickle
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -127,3 +130,28 @@ def test_render_gives_every_slots_picture():
         pictures.append(single.render())
     assert env.render() == tuple(pictures)
     assert pictures[0] != pictures[1]
+
+
+@pytest.mark.parametrize("how", ["pickle", "deepcopy"])
+def test_a_copied_vector_env_steps_identically(how):
+    env = metaprl.StackingVectorEnv(num_envs=4, plates=1, layout="random")
+    env.reset(seed=5)
+    rng = np.random.default_rng(2)
+    # Copy while a slot awaits its autoreset, the case with the most state.
+    for _ in range(1000):
+        _, _, terminated, truncated, _ = env.step(rng.integers(env.single_action_space.n, size=4))
+        if (terminated | truncated).any():
+            break
+    assert (terminated | truncated).any()
+    clone = pickle.loads(pickle.dumps(env)) if how == "pickle" else copy.deepcopy(env)
+    ends = 0
+    for _ in range(600):
+        actions = rng.integers(env.single_action_space.n, size=4)
+        a, b = env.step(actions), clone.step(actions)
+        assert_same(a, b)
+        ends += int(np.count_nonzero(a[2] | a[3]))
+    assert ends >= 8
+    assert_same(env.reset(), clone.reset())
+    unstarted = pickle.loads(pickle.dumps(metaprl.HanoiVectorEnv(num_envs=2)))
+    with pytest.raises(RuntimeError, match="reset"):
+        unstarted.step(np.array([0, 0]))
