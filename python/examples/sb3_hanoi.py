@@ -10,6 +10,7 @@ plays a greedy episode (Hanoi always starts from the same state), printing its s
 """
 
 import argparse
+from typing import Any
 
 import gymnasium as gym
 from stable_baselines3 import PPO
@@ -18,19 +19,19 @@ from stable_baselines3.common.env_util import make_vec_env
 import metaprl  # noqa: F401  (registers the metaprl/... ids)
 
 
-def greedy_episode(model, env, seed):
+def greedy_episode(model: PPO, env: gym.Env[Any, Any], seed: int) -> tuple[int, float, bool, int]:
     """Steps, return and whether the tower was moved, acting greedily from the episode `seed`."""
     obs, info = env.reset(seed=seed)
     steps, total = 0, 0.0
     while True:
         action, _ = model.predict(obs, deterministic=True)
         obs, reward, terminated, truncated, info = env.step(int(action))
-        steps, total = steps + 1, total + reward
+        steps, total = steps + 1, total + float(reward)
         if terminated or truncated:
             return steps, total, terminated, info["optimal_steps"]
 
 
-def main():
+def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--discs", type=int, default=3)
     ap.add_argument("--steps", type=int, default=100_000)

@@ -30,11 +30,11 @@ class Policy:
     @property
     def env(self) -> str:
         """The variant(s) the policy was trained on, as a spec string."""
-        return self.meta["env"]
+        return str(self.meta["env"])
 
     @property
     def method(self) -> str:
-        return self.meta["method"]
+        return str(self.meta["method"])
 
     @property
     def recurrent(self) -> bool:
@@ -106,7 +106,10 @@ class Policy:
             raise TypeError(f"episodes must be an integer, got {episodes!r}")
         if episodes < 1:
             raise ValueError(f"episodes must be at least 1, got {episodes}")
-        return json.loads(self._native.evaluate(env, operator.index(episodes), check_seed(seed), crisp))
+        results: list[dict[str, Any]] = json.loads(
+            self._native.evaluate(env, operator.index(episodes), check_seed(seed), crisp)
+        )
+        return results
 
 
 class Agent:
@@ -133,7 +136,7 @@ class Agent:
     @property
     def state(self) -> np.ndarray:
         """The recurrent state the next ``act`` starts from (a copy)."""
-        return self._state.copy()
+        return np.array(self._state, copy=True)
 
     def act(self, obs: Any) -> int:
         """The action for ``obs``; the state moves on."""

@@ -9,6 +9,7 @@ so it reproduces ``SyncVectorEnv`` over single environments exactly.
 from __future__ import annotations
 
 import operator
+from typing import Any
 
 import numpy as np
 
@@ -21,13 +22,13 @@ def draw_episode_seed(rng: np.random.Generator) -> int:
     return int(rng.integers(_SEED_BOUND))
 
 
-def check_seed(seed: object, what: str = "seed") -> int:
+def check_seed(seed: Any, what: str = "seed") -> int:
     """``seed`` as an episode seed, or a ``TypeError``/``ValueError`` naming the valid range
     (the CLI's ``--seed``: 0 to 2**63 - 1)."""
     if isinstance(seed, bool):
         raise TypeError(f"{what} must be an integer, got {seed!r}")
     try:
-        value = operator.index(seed)  # type: ignore[call-overload]
+        value = operator.index(seed)
     except TypeError:
         raise TypeError(f"{what} must be an integer, got {seed!r}") from None
     if not 0 <= value < _SEED_BOUND:

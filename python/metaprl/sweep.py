@@ -80,21 +80,27 @@ def run_task(command: Sequence[str] | None, args: Sequence[str], out: str, run_i
     return reproduce(cli.command() if command is None else command, args, out, "--run", run_id)
 
 
+def _has_ray_client() -> bool:
+    try:
+        import grpc  # noqa: F401  (what ray[client] adds to Ray)
+    except ImportError:
+        return False
+    return True
+
+
 def _connect(address: str | None, num_cpus: int | None) -> Any:
     """Ray, joined to the cluster at `address` or started locally: a `SweepError` if it can't."""
     try:
         import ray
     except ImportError:
         raise SweepError("the sweep driver needs Ray: pip install 'metaprl[ray]'") from None
+    if address is not None and address.startswith("ray://") and not _has_ray_client():
+        raise SweepError(f"joining {address} needs Ray's client, not installed: pip install 'metaprl[ray]' (ray[client])")
     try:
         if address is None:
             ray.init(num_cpus=num_cpus, include_dashboard=False)
         else:
             ray.init(address=address)
-    except ImportError as e:
-        raise SweepError(
-            f"joining {address} needs Ray's client ({e}): pip install 'metaprl[ray]' (ray[client])"
-        ) from None
     except Exception as e:  # Ray raises ConnectionError, RuntimeError, ValueError, ...
         raise SweepError(f"cannot join the Ray cluster at {address}: {e}") from None
     return ray
@@ -127,7 +133,7 @@ def _run_all(
             log(f"{run_id} failed after {attempts[run_id]} attempt(s): {message}")
         else:
             attempts[run_id] += 1
-            log(f"{run_id}: {message.splitlines()[0]}; attempt {attempts[run_id]} of {retries + 1} continues it")
+            log(f"{run_id} {_exit_reason(code)}; attempt {attempts[run_id]} of {retries + 1} continues it")
             pending[task.remote(command, args, out, run_id)] = run_id
     return failed
 

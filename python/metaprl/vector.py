@@ -53,11 +53,14 @@ class MetaprlVectorEnv(VectorEnv):
         self._all = np.ones(self.num_envs, dtype=np.bool_)
 
     def _slot_rng(self, i: int) -> np.random.Generator:
-        if self._rngs[i] is None:
-            self._rngs[i] = seeding.np_random()[0]
-        return self._rngs[i]
+        rng = self._rngs[i]
+        if rng is None:
+            rng = self._rngs[i] = seeding.np_random()[0]
+        return rng
 
-    def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
+    def reset(
+        self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
         options = dict(options or {})
         mask = options.pop("reset_mask", None)
         if options:
@@ -83,7 +86,7 @@ class MetaprlVectorEnv(VectorEnv):
             return self._observations(), self._info(optimal, invalid, self._all.copy())
         return self._observations(), self._info(np.where(mask, optimal, 0), invalid & mask, mask.copy())
 
-    def step(self, actions):
+    def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         actions = np.asarray(actions)
         if actions.dtype != np.int64:  # the Rust side takes int64 (what action_space.sample() gives)
             if actions.dtype.kind not in "iu":
@@ -120,19 +123,19 @@ def _check_mask(mask: Any, n: int) -> np.ndarray:
 class HanoiVectorEnv(MetaprlVectorEnv):
     """``gymnasium.make_vec("metaprl/Hanoi-v0", num_envs=N, discs=…)``."""
 
-    def __init__(self, num_envs: int = 1, discs: int = 3, goal: str | None = None, **kwargs):
+    def __init__(self, num_envs: int = 1, discs: int = 3, goal: str | None = None, **kwargs: Any):
         super().__init__(spec.hanoi(discs, goal), num_envs, **kwargs)
 
 
 class StackingVectorEnv(MetaprlVectorEnv):
     """``gymnasium.make_vec("metaprl/Stacking-v0", num_envs=N, plates=…, layout=…)``."""
 
-    def __init__(self, num_envs: int = 1, plates: int = 3, layout: str | None = None, **kwargs):
+    def __init__(self, num_envs: int = 1, plates: int = 3, layout: str | None = None, **kwargs: Any):
         super().__init__(spec.stacking(plates, layout), num_envs, **kwargs)
 
 
 class HikingVectorEnv(MetaprlVectorEnv):
     """``gymnasium.make_vec("metaprl/Hiking-v0", num_envs=N, stars=…, layout=…)``."""
 
-    def __init__(self, num_envs: int = 1, stars: int = 3, layout: str | None = None, **kwargs):
+    def __init__(self, num_envs: int = 1, stars: int = 3, layout: str | None = None, **kwargs: Any):
         super().__init__(spec.hiking(stars, layout), num_envs, **kwargs)

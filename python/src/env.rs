@@ -41,7 +41,11 @@ impl Env {
     /// Pickling and `copy.deepcopy`: the spec and the episode so far, replayed on loading.
     fn __reduce__<'py>(slf: &Bound<'py, Self>) -> (Bound<'py, PyType>, (String,), Option<Pickled>) {
         let this = slf.borrow();
-        (slf.get_type(), (this.spec(),), this.episode.as_ref().map(Episode::pickled))
+        (
+            slf.get_type(),
+            (this.spec(),),
+            this.episode.as_ref().map(Episode::pickled),
+        )
     }
 
     fn __setstate__(&mut self, state: Option<Pickled>) -> PyResult<()> {

@@ -38,7 +38,11 @@ impl Episode {
     /// Replay a pickled episode in `env`, writing its observation into `obs`: the episode, and
     /// its last step's outcome (None if no action was taken). Actions are checked as `step`
     /// checks them, so a damaged pickle is a `ValueError`.
-    pub(crate) fn replay((seed, actions): Pickled, env: &mut AnyEnv, obs: &mut [f32]) -> PyResult<(Self, Option<Step>)> {
+    pub(crate) fn replay(
+        (seed, actions): Pickled,
+        env: &mut AnyEnv,
+        obs: &mut [f32],
+    ) -> PyResult<(Self, Option<Step>)> {
         env.reset(seed, obs);
         let mut last = None;
         for &a in &actions {

@@ -175,16 +175,17 @@ def test_an_agent_carries_the_state_and_restarts_it_on_reset(run_dir):
 
 
 # A GRU program of the paper profile (committed in results/): its state carries information
-# from one episode of a variant into the next.
+# from one episode of a variant into the next, which it needs on the nested Hiking-5.
 GRU_RUN = ROOT / "results" / "paper" / "runs" / "hiking1to4-reptile-prl-gru-s3"
+NESTED = "hiking:5:trail-nested"
 
 
 @pytest.mark.skipif(not GRU_RUN.exists(), reason="the committed paper-profile runs are not here")
 def test_an_agent_plays_a_gru_program_as_metaprl_eval_and_a_fresh_state_each_episode_does_not(cli):
     policy = metaprl.load_policy(GRU_RUN)
     assert policy.recurrent
-    expected = cli.json("eval", str(GRU_RUN), "--env", "hiking:5")
-    assert policy.evaluate("hiking:5") == expected
-    assert [python_evaluate(policy, "hiking:5", 10, 0)] == expected
-    fresh = python_evaluate(policy, "hiking:5", 10, 0, fresh_state_each_episode=True)
-    assert (expected[0]["success_rate"], fresh["success_rate"]) == (SOLVED_CARRIED, SOLVED_FRESH)
+    expected = cli.json("eval", str(GRU_RUN), "--env", NESTED)
+    assert policy.evaluate(NESTED) == expected
+    assert [python_evaluate(policy, NESTED, 10, 0)] == expected
+    fresh = python_evaluate(policy, NESTED, 10, 0, fresh_state_each_episode=True)
+    assert (expected[0]["success_rate"], fresh["success_rate"]) == (0.9, 0.0)

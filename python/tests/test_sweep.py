@@ -77,10 +77,12 @@ def test_ray_sweep_with_killed_runs_equals_reproduce(tmp_path, metaprl_command):
     assert stop["alive"] and stop["code"] == 143 and stop["resumable"], stop
     assert "interrupted: resumable checkpoint saved" in stop["stderr"]
     retried = [line for line in log if "attempt 2 of 4 continues it" in line]
-    assert sorted(line.split(":")[0] for line in retried) == sorted([killed, stopped]), log
-    assert any("was killed by SIGKILL" in line for line in retried)
-    assert any("stopped on SIGTERM (exit status 143, its checkpoint saved)" in line for line in retried)
+    assert sorted(retried) == sorted([
+        f"{killed} was killed by SIGKILL; attempt 2 of 4 continues it",
+        f"{stopped} stopped on SIGTERM (exit status 143, its checkpoint saved); attempt 2 of 4 continues it",
+    ]), log
     assert sum("finished" in line for line in log) == 7
+    print("\n".join(log), f"\nray sweep: {len(ids)} runs in {result['seconds']:.1f} s", sep="")
 
 
 class StandInRay:
@@ -161,15 +163,12 @@ def test_bad_reproduce_arguments_are_errors(tmp_path, capsys):
 
 def test_the_address_is_checked_before_anything_is_written(tmp_path, monkeypatch, capsys):
     ray = pytest.importorskip("ray")
-
-    def no_client(*args, **kwargs):
-        raise ModuleNotFoundError("No module named 'grpc'")
-
-    monkeypatch.setattr(ray, "init", no_client)
     out = tmp_path / "x"
-    assert sweep.main(["--address", "ray://head:10001", "--out", str(out), "--", *ARGS]) == 2
+    with monkeypatch.context() as m:
+        m.setitem(sys.modules, "grpc", None)  # Ray without its client extra
+        assert sweep.main(["--address", "ray://head:10001", "--out", str(out), "--", *ARGS]) == 2
     err = capsys.readouterr().err
-    assert "joining ray://head:10001 needs Ray's client" in err and "pip install 'metaprl[ray]'" in err
+    assert "joining ray://head:10001 needs Ray's client, not installed: pip install 'metaprl[ray]'" in err
     assert not out.exists()
 
     def refused(*args, **kwargs):

@@ -145,7 +145,7 @@ def test_a_copied_vector_env_steps_identically(how):
     assert (terminated | truncated).any()
     clone = pickle.loads(pickle.dumps(env)) if how == "pickle" else copy.deepcopy(env)
     ends = 0
-    for _ in range(600):
+    for _ in range(2000):
         actions = rng.integers(env.single_action_space.n, size=4)
         a, b = env.step(actions), clone.step(actions)
         assert_same(a, b)
