@@ -7,8 +7,9 @@ import numpy.typing as npt
 
 __version__: str
 
-def main(argv: list[str | PathLike[str]]) -> int:
-    """Run the ``metaprl`` CLI with ``argv`` (the program name first); its exit status."""
+def main(argv: list[str]) -> int:
+    """Run the ``metaprl`` CLI with ``argv`` (the program name first); its exit status. For a
+    process's main only (see :func:`metaprl.cli.main`): it takes over the process's signals."""
 
 def load_policy(dir: str | PathLike[str]) -> Policy: ...
 def unpickle_policy(dir: str | PathLike[str], files: tuple[bytes, bytes]) -> Policy: ...

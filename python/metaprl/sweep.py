@@ -203,6 +203,11 @@ def main(argv: list[str] | None = None) -> int:
     except SweepError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        # Ctrl-C reaches the runs too: each saves its checkpoint and the next sweep continues it.
+        print(f"interrupted: finished runs are kept in {ns.out}; run the same command again to resume",
+              file=sys.stderr)
+        return 128 + signal.SIGINT
     print(f"{len(result['runs'])} runs in {result['seconds']:.0f} s; {result['collect']}")
     return 0
 

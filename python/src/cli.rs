@@ -7,9 +7,11 @@ use std::process::ExitCode;
 use pyo3::prelude::*;
 
 /// Run `metaprl` with `argv` (the program name first, as `sys.argv`) in this process and return
-/// its exit status. The Python lock is released while it runs; the CLI's own handlers take
-/// SIGINT, SIGTERM and SIGHUP (a checkpoint, then 130, 143, 129), so the caller must not leave a
-/// Python handler on them (a chained one would raise `KeyboardInterrupt` afterwards).
+/// its exit status, with the Python lock released. It acts on the whole process as the binary's
+/// `main` does, so it is for a process's main only (`metaprl.cli.main`): it installs the CLI's
+/// handlers of SIGINT, SIGTERM and SIGHUP (a checkpoint, then 130, 143, 129; a Python handler
+/// left on them would be chained and raise `KeyboardInterrupt` afterwards), sets
+/// `RAYON_NUM_THREADS`, and exits the process itself on a usage error or `--help`.
 #[pyfunction]
 pub fn main(py: Python<'_>, argv: Vec<OsString>) -> u8 {
     let code = py.detach(|| metaprl::cli::main_with(argv));

@@ -4,6 +4,7 @@ process, with the binary's exit statuses, signals and closed pipes."""
 from __future__ import annotations
 
 import importlib.metadata
+import json
 import re
 import shutil
 import signal
@@ -44,11 +45,13 @@ def test_help_and_usage_errors_exit_as_the_binary_does():
     assert "Traceback" not in done.stderr
 
 
-def test_output_equals_the_native_module_run_in_process(capfd):
-    done = subprocess.run([entry_point(), "solve", "hanoi:3", "--json"], capture_output=True, text=True)
-    assert metaprl._native.main(["metaprl", "solve", "hanoi:3", "--json"]) == 0
-    assert capfd.readouterr().out == done.stdout
-    assert '"steps":7' in done.stdout.replace(" ", "")
+def test_the_entry_point_and_python_m_metaprl_are_the_cli():
+    script = subprocess.run([entry_point(), "solve", "hanoi:3", "--json"], capture_output=True, text=True)
+    module = subprocess.run([*PACKAGE_CLI, "solve", "hanoi:3", "--json"], capture_output=True, text=True)
+    assert (script.returncode, script.stdout) == (module.returncode, module.stdout)
+    assert json.loads(script.stdout) == {
+        "env": "hanoi:3", "seed": 0, "steps": 7, "return": 113.0, "optimal_steps": 7, "terminated": True,
+    }
 
 
 def test_a_closed_pipe_ends_quietly_with_status_0():
