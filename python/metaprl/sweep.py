@@ -56,7 +56,10 @@ def reproduce(command: Sequence[str], args: Sequence[str], out: str, *extra: str
     """`metaprl reproduce ARGS --out OUT EXTRA`: (0, its stdout), or (its exit status, a message
     with the command, how it ended and its stderr). A signal's status is negative."""
     cmd = [*command, "reproduce", *args, "--out", out, *extra]
-    done = subprocess.run(cmd, capture_output=True, text=True)
+    try:
+        done = subprocess.run(cmd, capture_output=True, text=True)
+    except OSError as e:  # no such executable: as deterministic as bad input
+        return _USER_ERROR, f"cannot run `{shlex.join(cmd)}`: {e}"
     if done.returncode == 0:
         return 0, done.stdout
     return done.returncode, f"`{shlex.join(cmd)}` {_exit_reason(done.returncode)}:\n{done.stderr.strip()}"

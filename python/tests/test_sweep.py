@@ -156,9 +156,12 @@ def test_the_drivers_own_flags_after_the_separator_are_errors(tmp_path, flag, ca
     assert not out.exists()
 
 
-def test_bad_reproduce_arguments_are_errors(tmp_path, capsys):
+def test_bad_reproduce_arguments_and_a_missing_executable_are_errors(tmp_path, capsys):
     assert sweep.main(["--plan-only", "--out", str(tmp_path / "x"), "--", "--envs", "maze"]) == 2
     assert "unknown environment family 'maze'" in capsys.readouterr().err
+    missing = tmp_path / "no-such-metaprl"
+    assert sweep.main(["--plan-only", "--metaprl", str(missing), "--out", str(tmp_path / "x")]) == 2
+    assert f"error: cannot run `{missing} reproduce" in capsys.readouterr().err
 
 
 def test_the_address_is_checked_before_anything_is_written(tmp_path, monkeypatch, capsys):
