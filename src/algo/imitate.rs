@@ -18,6 +18,7 @@ use super::prl::EXTRACT_SALT;
 use super::{Arrays, SeenFeatures, extract, searching};
 use crate::env::{Env, EnvSpec, episode_seed};
 use crate::nn::{Adam, AdamConfig, clip_grad_norm};
+use crate::policy::program::Conditions;
 use crate::policy::spec::{AnyActor, PolicySpec, build};
 use crate::policy::{Actor, Mlp, Sequences, argmax};
 
@@ -238,6 +239,8 @@ pub struct Imitation {
     seed: u64,
     search_v: Option<Vec<f32>>,
     last: FitStats,
+    /// How the extracted program's conditions act (`program.conditions`).
+    conditions: Conditions,
 }
 
 /// The JSON part of an imitation run's state (the parameters and Adam moments are arrays).
@@ -252,13 +255,14 @@ impl Imitation {
     /// Fit `actor` to the solver's demonstrations on `variants` (`steps` of them, episodes from
     /// `seed`).
     pub fn new(
-        actor: AnyActor,
+        mut actor: AnyActor,
         critic: Mlp,
         variants: &[EnvSpec],
-        steps: u64,
-        seed: u64,
+        (steps, seed): (u64, u64),
         cfg: &ImitateConfig,
+        conditions: Conditions,
     ) -> Result<Self> {
+        actor.set_conditions(conditions);
         let data = Demonstrations::collect(variants, steps, seed)?;
         let fitter = Fitter::new(&actor, &data);
         let search_until = searching(&actor).then_some(cfg.iterations);
@@ -274,6 +278,7 @@ impl Imitation {
             seed,
             search_v: None,
             last: FitStats::default(),
+            conditions,
         })
     }
 
@@ -325,6 +330,7 @@ impl Learner for Imitation {
             notice = Some(e.describe(&format!("{} iterations", self.done)));
             self.search_v = Some(e.v);
             self.actor = e.program;
+            self.actor.set_conditions(self.conditions);
             self.fitter = Fitter::new(&self.actor, &self.data);
         }
         Ok(Step {
@@ -372,7 +378,8 @@ impl Learner for Imitation {
         anyhow::ensure!(state.done <= self.total(), "the saved state is past the run's end");
         if state.policy != self.actor.spec() {
             // Saved after the extraction: continue with a program of the extracted shape.
-            let (program, _) = build(&state.policy, &self.spec.make(), &self.critic.hidden(), 0)?;
+            let (mut program, _) = build(&state.policy, &self.spec.make(), &self.critic.hidden(), 0)?;
+            program.set_conditions(self.conditions);
             self.actor = program;
             self.fitter = Fitter::new(&self.actor, &self.data);
         }

@@ -15,6 +15,7 @@ use super::learner::{Learner, LearnerState, Step, Trained, format_distribution};
 use super::{Arrays, ObsNormalizer, Ppo, PpoConfig, RolloutStats, UpdateStats, bilevel_update, extract, searching};
 use crate::env::{EnvSpec, make_training_env};
 use crate::policy::Mlp;
+use crate::policy::program::{Conditions, ProgramConfig};
 use crate::policy::spec::{AnyActor, build};
 
 pub const METRICS_HEADER: &str = "update,steps,episodes,mean_return,mean_length,success_rate,policy_loss,value_loss,entropy,\
@@ -36,12 +37,14 @@ pub struct Prl {
     search_until: u64,
     extract_rng: ChaCha8Rng,
     search_v: Option<Vec<f32>>,
+    conditions: Conditions,
 }
 
 impl Prl {
     /// Train (actor, critic) on the mixture of `variants` (one variant: that one) for `steps`
-    /// environment steps, from `seed`, searching for the first `search_fraction` of them if the
-    /// actor is a search graph.
+    /// environment steps, from `seed`; a search graph searches for the first
+    /// `program.search_fraction` of them, and the program it gives trains with
+    /// `program.conditions`.
     pub fn new(
         actor: AnyActor,
         critic: Mlp,
@@ -49,12 +52,14 @@ impl Prl {
         steps: u64,
         seed: u64,
         ppo: &PpoConfig,
-        search_fraction: f64,
+        program: &ProgramConfig,
     ) -> Result<Self> {
         let spec = variants[0];
+        let mut actor = actor;
+        actor.set_conditions(program.conditions);
         let env = make_training_env(variants).map_err(anyhow::Error::msg)?;
         let search_until = if searching(&actor) {
-            (steps as f64 * search_fraction) as u64
+            (steps as f64 * program.search_fraction) as u64
         } else {
             0
         };
@@ -70,6 +75,7 @@ impl Prl {
             search_until,
             extract_rng: ChaCha8Rng::seed_from_u64(seed ^ EXTRACT_SALT),
             search_v: None,
+            conditions: program.conditions,
         })
     }
 }
@@ -113,9 +119,10 @@ impl Learner for Prl {
         }
         let mut notice = None;
         if searching(&self.ppo.actor) && self.ppo.steps_done() >= self.search_until {
-            let e = extract(&self.ppo.actor, &mut self.extract_rng)?;
+            let mut e = extract(&self.ppo.actor, &mut self.extract_rng)?;
             notice = Some(e.describe(&format!("{} steps", self.ppo.steps_done())));
             self.search_v = Some(e.v);
+            e.program.set_conditions(self.conditions);
             self.ppo.replace_actor(e.program)?;
         }
         progress(self.ppo.cfg.buffer_size as u64);
@@ -167,7 +174,8 @@ impl Learner for Prl {
         };
         if *policy != self.ppo.actor.spec() {
             // Saved after the extraction: continue with a program of the extracted shape.
-            let (program, _) = build(policy, &self.spec.make(), &self.hidden, 0)?;
+            let (mut program, _) = build(policy, &self.spec.make(), &self.hidden, 0)?;
+            program.set_conditions(self.conditions);
             self.ppo.replace_actor(program)?;
         }
         self.ppo.restore(ppo, arrays)?;

@@ -19,6 +19,7 @@ use super::learner::{Learner, LearnerState, Step, Trained, format_distribution};
 use super::{Arrays, ObsNormalizer, Ppo, PpoConfig, RolloutStats, SeenFeatures, bilevel_update, extract, searching};
 use crate::env::{AnyEnv, EnvSpec, episode_seed, make_training_env};
 use crate::nn::{Adam, AdamConfig};
+use crate::policy::program::{Conditions, ProgramConfig};
 use crate::policy::spec::{AnyActor, PolicySpec, build};
 use crate::policy::{Actor, Mlp};
 
@@ -310,6 +311,8 @@ pub struct Reptile {
     theta: Vec<f32>,
     meta: MetaOptimizer,
     rng: ChaCha8Rng,
+    /// How the extracted program's conditions act ([`ProgramConfig::conditions`]).
+    conditions: Conditions,
     next: usize,
     done_steps: u64,
     /// The meta-iteration that extracts the program (programs only).
@@ -326,21 +329,23 @@ pub struct Reptile {
 impl Reptile {
     /// Reptile from `actor` and `critic` (θ's start: fresh, or a checkpoint's) for `steps`
     /// environment steps in all over `variants`, from `seed`; a search graph searches for the
-    /// first `search_fraction` of the meta-iterations (SPEC §3.2: half).
+    /// first `program.search_fraction` of the meta-iterations (SPEC §3.2: half), and the program
+    /// it gives trains with `program.conditions`.
     #[allow(clippy::too_many_arguments)] // each is a distinct input of the run
     pub fn new(
-        actor: AnyActor,
+        mut actor: AnyActor,
         critic: Mlp,
         variants: &[EnvSpec],
         steps: u64,
         seed: u64,
         ppo: &PpoConfig,
         rcfg: &ReptileConfig,
-        search_fraction: f64,
+        program: &ProgramConfig,
     ) -> Result<Self> {
         anyhow::ensure!(!variants.is_empty(), "Reptile needs at least one training variant");
         let n = rcfg.meta_iterations;
-        let search_until = searching(&actor).then(|| (n as f64 * search_fraction).ceil() as usize);
+        let search_until = searching(&actor).then(|| (n as f64 * program.search_fraction).ceil() as usize);
+        actor.set_conditions(program.conditions);
         let theta = theta(&actor, &critic);
         Ok(Self {
             meta: MetaOptimizer::new(theta.len(), rcfg.outer, conditions(&actor, rcfg)),
@@ -353,6 +358,7 @@ impl Reptile {
             rcfg: rcfg.clone(),
             inner: (steps / (n * rcfg.inner_runs) as u64).max(ppo.buffer_size as u64),
             rng: ChaCha8Rng::seed_from_u64(seed ^ 0x0E7A_11CE),
+            conditions: program.conditions,
             next: 0,
             done_steps: 0,
             search_until,
@@ -398,6 +404,7 @@ impl Reptile {
             extracted = Some((e.depth, e.v.clone()));
             self.search_distribution = Some(e.v);
             self.actor = e.program;
+            self.actor.set_conditions(self.conditions);
             // A fresh critic for the extracted program.
             self.critic = crate::policy::critic(self.variants[0].make_obs_dim(), &self.ppo.hidden, &mut self.rng);
             self.theta = theta(&self.actor, &self.critic);
@@ -517,7 +524,8 @@ impl Reptile {
     pub fn restore(&mut self, state: &ReptileState, arrays: &Arrays) -> Result<()> {
         if state.policy != self.actor.spec() {
             // Saved after the extraction: rebuild the extracted program's shape.
-            let (actor, critic) = build(&state.policy, &self.variants[0].make(), &self.ppo.hidden, 0)?;
+            let (mut actor, critic) = build(&state.policy, &self.variants[0].make(), &self.ppo.hidden, 0)?;
+            actor.set_conditions(self.conditions);
             self.actor = actor;
             self.critic = critic;
         }
@@ -798,7 +806,7 @@ mod tests {
         };
         let policy = PolicySpec::Program(ProgramShape { cells, depths });
         let (actor, critic) = build(&policy, &env.make(), &ppo.hidden, 3).unwrap();
-        let mut r = Reptile::new(actor, critic, &[env], 4 * 64, 3, &ppo, &rcfg, 0.5).unwrap();
+        let mut r = Reptile::new(actor, critic, &[env], 4 * 64, 3, &ppo, &rcfg, &ProgramConfig::default()).unwrap();
         for _ in 0..steps {
             r.meta_iteration(|_, _| {}).unwrap();
         }
@@ -837,7 +845,7 @@ mod tests {
                 .chunks_mut(2)
                 .for_each(|l| l.copy_from_slice(&[-5.0, 5.0]));
             let start = actor.params().get(cond).to_vec();
-            let mut r = Reptile::new(actor, critic, &[env], 4 * 64, 3, &ppo, &rcfg, 0.5).unwrap();
+            let mut r = Reptile::new(actor, critic, &[env], 4 * 64, 3, &ppo, &rcfg, &ProgramConfig::default()).unwrap();
             let check = |r: &Reptile, what: &str, start: Option<&[f32]>| {
                 let w = r.actor.params().get(cond);
                 assert!(!w.is_empty() && w.len().is_multiple_of(d), "{cells:?} {what}");
@@ -930,7 +938,17 @@ mod tests {
         let (actor, critic) = build(&PolicySpec::Mlp { hidden: vec![8] }, &variants[0].make(), &[8], 5).unwrap();
         // Inner runs of 1,024 steps: more than two episodes at the 500-step limit.
         let inner = 1024;
-        let mut r = Reptile::new(actor.clone(), critic.clone(), &variants, 2 * inner, 5, &ppo, &rcfg, 0.5).unwrap();
+        let mut r = Reptile::new(
+            actor.clone(),
+            critic.clone(),
+            &variants,
+            2 * inner,
+            5,
+            &ppo,
+            &rcfg,
+            &ProgramConfig::default(),
+        )
+        .unwrap();
         let it = r.meta_iteration(|_, _| {}).unwrap();
         assert_eq!(it.variant, "stacking:1-3:route-nested");
         let run = |env| {
@@ -977,7 +995,17 @@ mod tests {
         };
         // 4,096 steps over 2 meta-iterations of 2 inner runs: 1,024 steps each.
         let inner = 1024;
-        let mut r = Reptile::new(actor.clone(), critic.clone(), &variants, 4 * inner, 3, &ppo, &rcfg, 0.5).unwrap();
+        let mut r = Reptile::new(
+            actor.clone(),
+            critic.clone(),
+            &variants,
+            4 * inner,
+            3,
+            &ppo,
+            &rcfg,
+            &ProgramConfig::default(),
+        )
+        .unwrap();
         let it = r.meta_iteration(|_, _| {}).unwrap();
         assert_eq!(it.variant, "stacking:1-2:route-nested");
         assert_eq!(it.steps, 2 * inner);
@@ -1011,7 +1039,17 @@ mod tests {
             inner_runs: 1,
             ..rcfg.clone()
         };
-        let mut r1 = Reptile::new(actor.clone(), critic.clone(), &variants, 2 * inner, 3, &ppo, &one, 0.5).unwrap();
+        let mut r1 = Reptile::new(
+            actor.clone(),
+            critic.clone(),
+            &variants,
+            2 * inner,
+            3,
+            &ppo,
+            &one,
+            &ProgramConfig::default(),
+        )
+        .unwrap();
         r1.meta_iteration(|_, _| {}).unwrap();
         let sgd_on_a: Vec<f32> = sgd_step_to(&theta(&actor, &critic), &a);
         assert_eq!(r1.theta, sgd_on_a);

@@ -319,6 +319,8 @@ fn run_one(p: &RunPlan, dir: &Path, few_shot: u64, bar: &ProgressBar) -> Result<
         }
     };
     let (meta, mut actor, critic) = checkpoint::load(dir)?;
+    // A program trained crisp plays (and few-shot adapts) crisp.
+    actor.set_conditions(p.cfg.program.conditions);
     let base = eval_base(p.cfg.seed);
     let specs = eval_specs(&p.train);
     let zero_shot = specs.iter().map(|v| evaluate(&mut actor, v, EPISODES, base)).collect();

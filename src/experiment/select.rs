@@ -215,7 +215,17 @@ mod tests {
         let actor = AnyActor::Program(reference::for_family(Family::Stacking).unwrap());
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
         let critic = crate::policy::critic(variants[0].make_obs_dim(), &ppo.hidden, &mut rng);
-        let reptile = Reptile::new(actor, critic, &variants, 8 * 2048, 7, &ppo, &rcfg, 0.5).unwrap();
+        let reptile = Reptile::new(
+            actor,
+            critic,
+            &variants,
+            8 * 2048,
+            7,
+            &ppo,
+            &rcfg,
+            &crate::policy::program::ProgramConfig::default(),
+        )
+        .unwrap();
         (reptile, variants, Selection::new(&rcfg, 7, 4).unwrap())
     }
 

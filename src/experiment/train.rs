@@ -107,19 +107,34 @@ fn initial_policy(cfg: &TrainConfig, env: &EnvSpec) -> Result<(AnyActor, Mlp)> {
 fn learner(cfg: &TrainConfig, variants: &[EnvSpec]) -> Result<(Box<dyn Learner>, Option<Selection>)> {
     let (actor, critic) = initial_policy(cfg, &variants[0])?;
     let (steps, seed) = (cfg.steps, cfg.seed);
-    let fraction = cfg.program.search_fraction;
     Ok(match cfg.method {
         Method::Imitate => (
-            Box::new(Imitation::new(actor, critic, variants, steps, seed, &cfg.imitate)?),
+            Box::new(Imitation::new(
+                actor,
+                critic,
+                variants,
+                (steps, seed),
+                &cfg.imitate,
+                cfg.program.conditions,
+            )?),
             None,
         ),
         m if m.is_reptile() => {
-            let reptile = Reptile::new(actor, critic, variants, steps, seed, &cfg.ppo, &cfg.reptile, fraction)?;
+            let reptile = Reptile::new(
+                actor,
+                critic,
+                variants,
+                steps,
+                seed,
+                &cfg.ppo,
+                &cfg.reptile,
+                &cfg.program,
+            )?;
             let selection = Selection::new(&cfg.reptile, seed, reptile.after_search());
             (Box::new(reptile), selection)
         }
         _ => (
-            Box::new(Prl::new(actor, critic, variants, steps, seed, &cfg.ppo, fraction)?),
+            Box::new(Prl::new(actor, critic, variants, steps, seed, &cfg.ppo, &cfg.program)?),
             None,
         ),
     })

@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 use crate::env::{AnyEnv, Env};
 use crate::nn::ParamSet;
 use crate::policy::program::MAX_ACTIONS;
-use crate::policy::program::{ProgramActor, ProgramConfig, ProgramShape};
+use crate::policy::program::{Conditions, ProgramActor, ProgramConfig, ProgramShape};
 use crate::policy::{Actor, Mlp, MlpActor, Sequences, critic};
 
 /// How to build a run's actor and critic.
@@ -51,6 +51,13 @@ impl AnyActor {
     /// for an MLP, which has no conditions.
     pub fn set_crisp(&mut self, crisp: bool) -> bool {
         self.program_mut().map(|p| p.set_crisp(crisp)).is_some()
+    }
+    /// Make an extracted program's conditions act as `conditions` says ([`Conditions`]);
+    /// nothing for an MLP or a search graph (whose search is soft).
+    pub fn set_conditions(&mut self, conditions: Conditions) {
+        if let Some(p) = self.program_mut().filter(|p| !p.is_search()) {
+            p.set_crisp(conditions == Conditions::Crisp);
+        }
     }
     /// How to rebuild this actor.
     pub fn spec(&self) -> PolicySpec {

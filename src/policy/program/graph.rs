@@ -27,6 +27,10 @@ pub struct Graph {
     /// Offset of `arch.logits` (the start of group W), or the parameter count without it.
     arch: usize,
     len: usize,
+    /// Crisp conditions: the training pass's chain reads each condition as true or false
+    /// (B > 0.5), as the rollout and the printed program do, and passes its gradient to the soft
+    /// B unchanged (the straight-through estimator, Bengio et al. 2013).
+    pub crisp: bool,
 }
 
 /// What the graph's training pass keeps, and its backward scratch; reused between minibatches.
@@ -104,6 +108,7 @@ impl Graph {
             else_w,
             arch,
             len,
+            crisp: false,
         }
     }
     pub fn k(&self) -> usize {
@@ -455,6 +460,12 @@ impl Graph {
     }
 }
 
+/// A condition's crisp value: 1 where it holds (B > 0.5), else 0.
+#[inline]
+pub fn crisp_value<F: Float>(b: F) -> F {
+    if b > F::from_f32(0.5) { F::ONE } else { F::ZERO }
+}
+
 /// Largest number of actions the chain handles (stack arrays, no allocation per row).
 pub const MAX_ACTIONS: usize = 32;
 
@@ -576,6 +587,11 @@ impl ActorPass for Graph {
         for (t0, len) in blocks(n) {
             let [kk, ka, ea, aa] = self.lane_widths().map(|w| t0 * w..(t0 + len) * w);
             to_lanes(&tape.cells.b, k, t0, len, &mut lb[kk.clone()]);
+            if self.crisp {
+                // Straight through: the chain (and its backward) at the crisp values; the
+                // cells' backward then takes that gradient as the soft B's.
+                lb[kk.clone()].iter_mut().for_each(|b| *b = crisp_value(*b));
+            }
             to_lanes(&tape.then, k * a, t0, len, &mut lthen[ka.clone()]);
             to_lanes(&tape.els, e * a, t0, len, &mut lels[ea.clone()]);
             let row = Row {
@@ -664,3 +680,119 @@ impl ActorPass for Graph {
 
 /// Most depths a graph has (stack arrays in the backward pass).
 pub const MAX_DEPTHS: usize = 16;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::policy::Actor;
+    use crate::policy::program::{CellKind, ProgramActor};
+    use rand::{Rng, SeedableRng};
+
+    /// Σ w·log π over the rows, the chain fed the condition values `b` (`[N, K]`) instead of
+    /// the cells' own, with the leaf logits of `tape` (from a forward at the same parameters).
+    fn loss_with_b(g: &Graph, tape: &GraphTape<f64>, b: &[f64], w: &[f64]) -> f64 {
+        let (k, e, a) = (g.k(), g.e(), g.a);
+        let mut total = 0.0;
+        for n in 0..tape.n {
+            let row = Row {
+                b: &b[n * k..(n + 1) * k],
+                then: &tape.then[n * k * a..(n + 1) * k * a],
+                els: &tape.els[n * e * a..(n + 1) * e * a],
+            };
+            let (mut reach, mut lpd, mut pd, mut post, mut out) = (
+                vec![0.0; k + 1],
+                vec![0.0; e * a],
+                vec![0.0; e * a],
+                vec![0.0; e * a],
+                vec![0.0; a],
+            );
+            g.chain::<f64, 1>(row, None, &mut reach, &mut lpd, &mut pd, &mut post, &mut out);
+            total += out.iter().zip(&w[n * a..(n + 1) * a]).map(|(l, w)| l * w).sum::<f64>();
+        }
+        total
+    }
+
+    /// The straight-through gradient is exactly the gradient of the chain evaluated at the
+    /// crisp condition values, passed to the soft B: d/dθ of L(B̂(θ₀) + B(θ) − B(θ₀)) at θ₀,
+    /// checked by central differences in f64 for every parameter (cells, leaves), both cells.
+    #[test]
+    fn straight_through_gradient_is_the_crisp_chains_gradient_through_the_soft_conditions() {
+        for cells in [CellKind::Linear, CellKind::Gru] {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(21);
+            let graph = ProgramActor::new(ProgramShape::search(cells, 5), 4, 3, &mut rng);
+            let mut actor = graph.extract(Some(4), &mut rng).unwrap();
+            actor.set_crisp(true);
+            let g = actor.graph().clone();
+            assert!(g.crisp);
+            let p: Vec<f64> = (0..actor.params().len()).map(|_| rng.random_range(-2.0..2.0)).collect();
+            let n = 12;
+            let obs: Vec<f64> = (0..n * 4).map(|_| rng.random_range(-1.0..1.0)).collect();
+            let w: Vec<f64> = (0..n * 3).map(|_| rng.random_range(-1.0..1.0)).collect();
+            let mut tape = GraphTape::<f64>::default();
+            g.log_probs(&p, &obs, None, &mut tape);
+            let b0 = tape.cells.b.clone();
+            let hard: Vec<f64> = b0.iter().map(|&b| crisp_value(b)).collect();
+            assert!(hard.contains(&1.0) && hard.contains(&0.0), "{hard:?}");
+            let mut grad = vec![0.0; p.len()];
+            g.backward(&p, &mut tape, &w, &mut grad, None);
+            let mut soft = g.clone();
+            soft.crisp = false;
+            let h = 1e-6;
+            for i in 0..p.len() {
+                let at = |x: f64| {
+                    let mut q = p.clone();
+                    q[i] = x;
+                    let mut t = GraphTape::<f64>::default();
+                    soft.log_probs(&q, &obs, None, &mut t);
+                    let b: Vec<f64> = t
+                        .cells
+                        .b
+                        .iter()
+                        .zip(&b0)
+                        .zip(&hard)
+                        .map(|((b, b0), c)| c + b - b0)
+                        .collect();
+                    loss_with_b(&soft, &t, &b, &w)
+                };
+                let fd = (at(p[i] + h) - at(p[i] - h)) / (2.0 * h);
+                assert!(
+                    (grad[i] - fd).abs() <= 1e-6 * grad[i].abs().max(fd.abs()) + 1e-8,
+                    "{cells:?} parameter {i}: straight-through {} against {fd}",
+                    grad[i]
+                );
+            }
+        }
+    }
+
+    /// A crisp program's training pass gives the log-probabilities its crisp rollout plays.
+    #[test]
+    fn crisp_training_forward_equals_crisp_rollout() {
+        for cells in [CellKind::Linear, CellKind::Gru] {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(22);
+            let graph = ProgramActor::new(ProgramShape::search(cells, 6), 9, 6, &mut rng);
+            let mut actor = graph.extract(Some(5), &mut rng).unwrap();
+            actor
+                .params_mut()
+                .values_mut()
+                .iter_mut()
+                .for_each(|w| *w = rng.random_range(-1.5..1.5));
+            actor.set_crisp(true);
+            let obs: Vec<f32> = (0..40 * 9).map(|_| rng.random_range(-1.0..2.0)).collect();
+            let seq = Sequences {
+                lengths: vec![40],
+                h0: vec![0.0; actor.shape().conditions()],
+            };
+            let lp = actor.forward(&obs, (cells == CellKind::Gru).then_some(&seq)).to_vec();
+            actor.reset_state();
+            let mut probs = [0.0f32; 6];
+            let mut worst = 0.0f32;
+            for (row, o) in obs.chunks(9).enumerate() {
+                actor.probs(o, &mut probs);
+                for a in 0..6 {
+                    worst = worst.max((probs[a].ln() - lp[row * 6 + a]).abs());
+                }
+            }
+            assert!(worst < 1e-5, "{cells:?}: {worst}");
+        }
+    }
+}

@@ -72,6 +72,28 @@ pub struct ProgramConfig {
     // Left out of config.toml when empty: the runs written before it keep their names.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub cond_features: Vec<String>,
+    /// How an extracted program's conditions act, in play and in training: soft (the paper's
+    /// chain, leaf i weighted by Bᵢ·Π_{j<i}(1−Bⱼ)) or crisp (each condition true or false, the
+    /// first true one's leaf acting alone, as the program prints; trained with the
+    /// straight-through gradient, the soft B's). The search graph is always soft.
+    #[arg(long, value_enum, default_value = "soft")]
+    #[serde(default, skip_serializing_if = "Conditions::is_soft")]
+    pub conditions: Conditions,
+}
+
+/// [`ProgramConfig::conditions`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum Conditions {
+    #[default]
+    Soft,
+    Crisp,
+}
+
+impl Conditions {
+    fn is_soft(&self) -> bool {
+        *self == Conditions::Soft
+    }
 }
 
 crate::clap_defaults!(ProgramConfig);
@@ -252,11 +274,16 @@ impl ProgramActor {
             }
         }
     }
-    /// Play as the printed program reads (`metaprl eval --crisp`): every condition is true or
-    /// false (B > 0.5), so the first true condition's leaf acts alone. Rollouts only; training
-    /// passes always use the soft chain the gradients are taken through (SPEC §2.2).
+    /// Play and learn as the printed program reads (`metaprl eval --crisp`, `program.conditions
+    /// = crisp`): every condition is true or false (B > 0.5), so the first true condition's leaf
+    /// acts alone, in rollouts and in the training pass, whose gradient reaches each soft B
+    /// straight through ([`Graph::crisp`]). Off: the paper's soft chain (SPEC §2.2).
     pub fn set_crisp(&mut self, crisp: bool) {
         self.crisp = crisp;
+        self.graph.crisp = crisp;
+    }
+    pub fn is_crisp(&self) -> bool {
+        self.crisp
     }
     /// Play with each feature clipped to `range`, the range seen in training (`program.clip_to_seen`; `None` plays the features as they are). Rollouts only:
     /// on every state seen in training the clip changes nothing, so the training passes need
@@ -584,7 +611,7 @@ crate::nn::with_avx2! {
     fn rollout(graph: &Graph, p: &[f32], v: (&[f32], &[f32]), obs: &[f32], s: Scratch, out: &mut [f32]) {
         graph.cells.step(p, obs, s.h, s.cond);
         if s.crisp {
-            s.cond.iter_mut().for_each(|b| *b = if *b > 0.5 { 1.0 } else { 0.0 });
+            s.cond.iter_mut().for_each(|b| *b = graph::crisp_value(*b));
         }
         let [tw, tb, ew, eb] = graph.leaves();
         let (k, e, a) = (graph.k(), graph.e(), graph.a);
