@@ -18,7 +18,7 @@ use super::prl::EXTRACT_SALT;
 use super::{Arrays, SeenFeatures, extract, searching};
 use crate::env::{Env, EnvSpec, episode_seed};
 use crate::nn::{Adam, AdamConfig, clip_grad_norm};
-use crate::policy::program::Conditions;
+use crate::policy::program::ProgramConfig;
 use crate::policy::spec::{AnyActor, PolicySpec, build};
 use crate::policy::{Actor, Mlp, Sequences, argmax};
 
@@ -239,8 +239,8 @@ pub struct Imitation {
     seed: u64,
     search_v: Option<Vec<f32>>,
     last: FitStats,
-    /// How the extracted program's conditions act (`program.conditions`).
-    conditions: Conditions,
+    /// How the extracted program's conditions harden (`conditions`, `crisp_ramp`).
+    program: ProgramConfig,
 }
 
 /// The JSON part of an imitation run's state (the parameters and Adam moments are arrays).
@@ -255,14 +255,13 @@ impl Imitation {
     /// Fit `actor` to the solver's demonstrations on `variants` (`steps` of them, episodes from
     /// `seed`).
     pub fn new(
-        mut actor: AnyActor,
+        actor: AnyActor,
         critic: Mlp,
         variants: &[EnvSpec],
         (steps, seed): (u64, u64),
         cfg: &ImitateConfig,
-        conditions: Conditions,
+        program: &ProgramConfig,
     ) -> Result<Self> {
-        actor.set_conditions(conditions);
         let data = Demonstrations::collect(variants, steps, seed)?;
         let fitter = Fitter::new(&actor, &data);
         let search_until = searching(&actor).then_some(cfg.iterations);
@@ -278,7 +277,7 @@ impl Imitation {
             seed,
             search_v: None,
             last: FitStats::default(),
-            conditions,
+            program: program.clone(),
         })
     }
 
@@ -310,6 +309,10 @@ impl Learner for Imitation {
     }
 
     fn step(&mut self, progress: &mut dyn FnMut(u64)) -> Result<Step> {
+        // The program's conditions harden over the phase after the search.
+        let after = self.search_until.unwrap_or(0);
+        let share = (self.done + 1).saturating_sub(after) as f64 / (self.total() - after).max(1) as f64;
+        self.actor.set_hardness(self.program.hardness(share));
         let groups: &[usize] = if searching(&self.actor) { &[0, 1] } else { &[0] };
         self.last = self
             .fitter
@@ -330,7 +333,6 @@ impl Learner for Imitation {
             notice = Some(e.describe(&format!("{} iterations", self.done)));
             self.search_v = Some(e.v);
             self.actor = e.program;
-            self.actor.set_conditions(self.conditions);
             self.fitter = Fitter::new(&self.actor, &self.data);
         }
         Ok(Step {
@@ -378,8 +380,7 @@ impl Learner for Imitation {
         anyhow::ensure!(state.done <= self.total(), "the saved state is past the run's end");
         if state.policy != self.actor.spec() {
             // Saved after the extraction: continue with a program of the extracted shape.
-            let (mut program, _) = build(&state.policy, &self.spec.make(), &self.critic.hidden(), 0)?;
-            program.set_conditions(self.conditions);
+            let (program, _) = build(&state.policy, &self.spec.make(), &self.critic.hidden(), 0)?;
             self.actor = program;
             self.fitter = Fitter::new(&self.actor, &self.data);
         }

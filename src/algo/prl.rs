@@ -15,7 +15,7 @@ use super::learner::{Learner, LearnerState, Step, Trained, format_distribution};
 use super::{Arrays, ObsNormalizer, Ppo, PpoConfig, RolloutStats, UpdateStats, bilevel_update, extract, searching};
 use crate::env::{EnvSpec, make_training_env};
 use crate::policy::Mlp;
-use crate::policy::program::{Conditions, ProgramConfig};
+use crate::policy::program::ProgramConfig;
 use crate::policy::spec::{AnyActor, build};
 
 pub const METRICS_HEADER: &str = "update,steps,episodes,mean_return,mean_length,success_rate,policy_loss,value_loss,entropy,\
@@ -37,14 +37,15 @@ pub struct Prl {
     search_until: u64,
     extract_rng: ChaCha8Rng,
     search_v: Option<Vec<f32>>,
-    conditions: Conditions,
+    /// How the program's conditions harden after the search (`conditions`, `crisp_ramp`).
+    program: ProgramConfig,
 }
 
 impl Prl {
     /// Train (actor, critic) on the mixture of `variants` (one variant: that one) for `steps`
     /// environment steps, from `seed`; a search graph searches for the first
     /// `program.search_fraction` of them, and the program it gives trains with
-    /// `program.conditions`.
+    /// `program.conditions`, hardening over `program.crisp_ramp` of the rest.
     pub fn new(
         actor: AnyActor,
         critic: Mlp,
@@ -55,8 +56,6 @@ impl Prl {
         program: &ProgramConfig,
     ) -> Result<Self> {
         let spec = variants[0];
-        let mut actor = actor;
-        actor.set_conditions(program.conditions);
         let env = make_training_env(variants).map_err(anyhow::Error::msg)?;
         let search_until = if searching(&actor) {
             (steps as f64 * program.search_fraction) as u64
@@ -75,7 +74,7 @@ impl Prl {
             search_until,
             extract_rng: ChaCha8Rng::seed_from_u64(seed ^ EXTRACT_SALT),
             search_v: None,
-            conditions: program.conditions,
+            program: program.clone(),
         })
     }
 }
@@ -106,6 +105,11 @@ impl Learner for Prl {
     }
 
     fn step(&mut self, progress: &mut dyn FnMut(u64)) -> Result<Step> {
+        // The share of the training after the search that this update completes.
+        let after = self.search_until as f64;
+        let done = (self.ppo.steps_done() + self.ppo.cfg.buffer_size as u64) as f64;
+        let share = (done - after) / (self.total as f64 - after).max(1.0);
+        self.ppo.actor.set_hardness(self.program.hardness(share));
         let t0 = Instant::now();
         let r = self.ppo.collect();
         let t1 = Instant::now();
@@ -119,10 +123,9 @@ impl Learner for Prl {
         }
         let mut notice = None;
         if searching(&self.ppo.actor) && self.ppo.steps_done() >= self.search_until {
-            let mut e = extract(&self.ppo.actor, &mut self.extract_rng)?;
+            let e = extract(&self.ppo.actor, &mut self.extract_rng)?;
             notice = Some(e.describe(&format!("{} steps", self.ppo.steps_done())));
             self.search_v = Some(e.v);
-            e.program.set_conditions(self.conditions);
             self.ppo.replace_actor(e.program)?;
         }
         progress(self.ppo.cfg.buffer_size as u64);
@@ -174,8 +177,7 @@ impl Learner for Prl {
         };
         if *policy != self.ppo.actor.spec() {
             // Saved after the extraction: continue with a program of the extracted shape.
-            let (mut program, _) = build(policy, &self.spec.make(), &self.hidden, 0)?;
-            program.set_conditions(self.conditions);
+            let (program, _) = build(policy, &self.spec.make(), &self.hidden, 0)?;
             self.ppo.replace_actor(program)?;
         }
         self.ppo.restore(ppo, arrays)?;

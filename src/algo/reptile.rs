@@ -19,7 +19,7 @@ use super::learner::{Learner, LearnerState, Step, Trained, format_distribution};
 use super::{Arrays, ObsNormalizer, Ppo, PpoConfig, RolloutStats, SeenFeatures, bilevel_update, extract, searching};
 use crate::env::{AnyEnv, EnvSpec, episode_seed, make_training_env};
 use crate::nn::{Adam, AdamConfig};
-use crate::policy::program::{Conditions, ProgramConfig};
+use crate::policy::program::ProgramConfig;
 use crate::policy::spec::{AnyActor, PolicySpec, build};
 use crate::policy::{Actor, Mlp};
 
@@ -311,8 +311,8 @@ pub struct Reptile {
     theta: Vec<f32>,
     meta: MetaOptimizer,
     rng: ChaCha8Rng,
-    /// How the extracted program's conditions act ([`ProgramConfig::conditions`]).
-    conditions: Conditions,
+    /// How the extracted program's conditions harden (`conditions`, `crisp_ramp`).
+    program: ProgramConfig,
     next: usize,
     done_steps: u64,
     /// The meta-iteration that extracts the program (programs only).
@@ -333,7 +333,7 @@ impl Reptile {
     /// it gives trains with `program.conditions`.
     #[allow(clippy::too_many_arguments)] // each is a distinct input of the run
     pub fn new(
-        mut actor: AnyActor,
+        actor: AnyActor,
         critic: Mlp,
         variants: &[EnvSpec],
         steps: u64,
@@ -345,7 +345,6 @@ impl Reptile {
         anyhow::ensure!(!variants.is_empty(), "Reptile needs at least one training variant");
         let n = rcfg.meta_iterations;
         let search_until = searching(&actor).then(|| (n as f64 * program.search_fraction).ceil() as usize);
-        actor.set_conditions(program.conditions);
         let theta = theta(&actor, &critic);
         Ok(Self {
             meta: MetaOptimizer::new(theta.len(), rcfg.outer, conditions(&actor, rcfg)),
@@ -358,7 +357,7 @@ impl Reptile {
             rcfg: rcfg.clone(),
             inner: (steps / (n * rcfg.inner_runs) as u64).max(ppo.buffer_size as u64),
             rng: ChaCha8Rng::seed_from_u64(seed ^ 0x0E7A_11CE),
-            conditions: program.conditions,
+            program: program.clone(),
             next: 0,
             done_steps: 0,
             search_until,
@@ -404,12 +403,16 @@ impl Reptile {
             extracted = Some((e.depth, e.v.clone()));
             self.search_distribution = Some(e.v);
             self.actor = e.program;
-            self.actor.set_conditions(self.conditions);
             // A fresh critic for the extracted program.
             self.critic = crate::policy::critic(self.variants[0].make_obs_dim(), &self.ppo.hidden, &mut self.rng);
             self.theta = theta(&self.actor, &self.critic);
             self.meta = MetaOptimizer::new(self.theta.len(), self.rcfg.outer, conditions(&self.actor, &self.rcfg));
         }
+        // The inner runs play and train the program as crisp as this meta-iteration's share of
+        // the training after the search says (the last one: as `program.conditions` ends).
+        let after = self.search_until.unwrap_or(0);
+        let share = (it + 1).saturating_sub(after) as f64 / (n - after).max(1) as f64;
+        self.actor.set_hardness(self.program.hardness(share));
         let mut last = RolloutStats::default();
         let mut tasks: Vec<String> = Vec::new();
         let mut sum: Option<Vec<f32>> = None;
@@ -524,8 +527,7 @@ impl Reptile {
     pub fn restore(&mut self, state: &ReptileState, arrays: &Arrays) -> Result<()> {
         if state.policy != self.actor.spec() {
             // Saved after the extraction: rebuild the extracted program's shape.
-            let (mut actor, critic) = build(&state.policy, &self.variants[0].make(), &self.ppo.hidden, 0)?;
-            actor.set_conditions(self.conditions);
+            let (actor, critic) = build(&state.policy, &self.variants[0].make(), &self.ppo.hidden, 0)?;
             self.actor = actor;
             self.critic = critic;
         }
@@ -817,6 +819,42 @@ mod tests {
             if inside(i) { cond.push(x) } else { rest.push(x) }
         }
         (cond, rest)
+    }
+
+    /// `program.conditions = crisp` with `crisp_ramp = 1`: the search is soft, the extracted
+    /// program's inner runs harden it step by step (hardness = the share of the meta-iterations
+    /// after the search done), and the last one trains it crisp, as it then plays.
+    #[test]
+    fn crisp_conditions_harden_over_the_meta_iterations_after_the_search() {
+        use crate::policy::program::Conditions;
+        let env = EnvSpec::parse("stacking:2").unwrap();
+        let ppo = tiny_ppo();
+        let rcfg = ReptileConfig {
+            meta_iterations: 6,
+            ..ReptileConfig::default()
+        };
+        let program = ProgramConfig {
+            conditions: Conditions::Crisp,
+            crisp_ramp: 1.0,
+            ..ProgramConfig::default()
+        };
+        let policy = PolicySpec::Program(ProgramShape::search(CellKind::Linear, 4));
+        let (actor, critic) = build(&policy, &env.make(), &ppo.hidden, 3).unwrap();
+        let mut r = Reptile::new(actor, critic, &[env], 6 * 64, 3, &ppo, &rcfg, &program).unwrap();
+        let mut hardness = Vec::new();
+        for _ in 0..6 {
+            r.meta_iteration(|_, _| {}).unwrap();
+            hardness.push(r.actor.program().unwrap().hardness());
+        }
+        assert_eq!(hardness, [0.0, 0.0, 0.0, 1.0 / 3.0, 2.0 / 3.0, 1.0]);
+        assert!(r.actor.program().unwrap().is_crisp());
+        let soft = ProgramConfig::default();
+        assert_eq!((soft.hardness(0.0), soft.hardness(1.0)), (0.0, 0.0));
+        let at_once = ProgramConfig {
+            crisp_ramp: 0.0,
+            ..program.clone()
+        };
+        assert_eq!((at_once.hardness(0.0), program.hardness(0.5)), (1.0, 0.5));
     }
 
     /// `program.cond_features`: through the search, the extraction and the program's

@@ -52,11 +52,16 @@ impl AnyActor {
     pub fn set_crisp(&mut self, crisp: bool) -> bool {
         self.program_mut().map(|p| p.set_crisp(crisp)).is_some()
     }
-    /// Make an extracted program's conditions act as `conditions` says ([`Conditions`]);
-    /// nothing for an MLP or a search graph (whose search is soft).
+    /// Make an extracted program's conditions act as trained `conditions` end ([`Conditions`]):
+    /// crisp or soft; nothing for an MLP or a search graph (whose search is soft).
     pub fn set_conditions(&mut self, conditions: Conditions) {
+        self.set_hardness(if conditions == Conditions::Crisp { 1.0 } else { 0.0 });
+    }
+    /// An extracted program's [`ProgramActor::set_hardness`]; nothing for an MLP or a search
+    /// graph.
+    pub fn set_hardness(&mut self, hardness: f32) {
         if let Some(p) = self.program_mut().filter(|p| !p.is_search()) {
-            p.set_crisp(conditions == Conditions::Crisp);
+            p.set_hardness(hardness);
         }
     }
     /// How to rebuild this actor.

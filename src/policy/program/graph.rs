@@ -27,10 +27,11 @@ pub struct Graph {
     /// Offset of `arch.logits` (the start of group W), or the parameter count without it.
     arch: usize,
     len: usize,
-    /// Crisp conditions: the training pass's chain reads each condition as true or false
-    /// (B > 0.5), as the rollout and the printed program do, and passes its gradient to the soft
-    /// B unchanged (the straight-through estimator, Bengio et al. 2013).
-    pub crisp: bool,
+    /// How crisp the conditions are, h ∈ [0, 1]: the chain reads B + h·(B̂ − B), where B̂ is 1
+    /// if the condition holds (B > 0.5) and 0 if not, in the training pass as in the rollout,
+    /// and passes its gradient to the soft B unchanged (straight through, Bengio et al. 2013).
+    /// 0: the paper's soft chain; 1: the crisp program, as it prints.
+    pub hardness: f32,
 }
 
 /// What the graph's training pass keeps, and its backward scratch; reused between minibatches.
@@ -108,7 +109,7 @@ impl Graph {
             else_w,
             arch,
             len,
-            crisp: false,
+            hardness: 0.0,
         }
     }
     pub fn k(&self) -> usize {
@@ -466,6 +467,16 @@ pub fn crisp_value<F: Float>(b: F) -> F {
     if b > F::from_f32(0.5) { F::ONE } else { F::ZERO }
 }
 
+/// B + h·(B̂ − B) ([`Graph::hardness`]); exactly B̂ at h = 1.
+#[inline]
+pub fn harden<F: Float>(b: F, h: F) -> F {
+    if h >= F::ONE {
+        crisp_value(b)
+    } else {
+        b + h * (crisp_value(b) - b)
+    }
+}
+
 /// Largest number of actions the chain handles (stack arrays, no allocation per row).
 pub const MAX_ACTIONS: usize = 32;
 
@@ -587,10 +598,11 @@ impl ActorPass for Graph {
         for (t0, len) in blocks(n) {
             let [kk, ka, ea, aa] = self.lane_widths().map(|w| t0 * w..(t0 + len) * w);
             to_lanes(&tape.cells.b, k, t0, len, &mut lb[kk.clone()]);
-            if self.crisp {
-                // Straight through: the chain (and its backward) at the crisp values; the
+            if self.hardness > 0.0 {
+                // Straight through: the chain (and its backward) at the hardened values; the
                 // cells' backward then takes that gradient as the soft B's.
-                lb[kk.clone()].iter_mut().for_each(|b| *b = crisp_value(*b));
+                let h = F::from_f32(self.hardness);
+                lb[kk.clone()].iter_mut().for_each(|b| *b = harden(*b, h));
             }
             to_lanes(&tape.then, k * a, t0, len, &mut lthen[ka.clone()]);
             to_lanes(&tape.els, e * a, t0, len, &mut lels[ea.clone()]);
@@ -713,17 +725,23 @@ mod tests {
     }
 
     /// The straight-through gradient is exactly the gradient of the chain evaluated at the
-    /// crisp condition values, passed to the soft B: d/dθ of L(B̂(θ₀) + B(θ) − B(θ₀)) at θ₀,
-    /// checked by central differences in f64 for every parameter (cells, leaves), both cells.
+    /// hardened condition values B_h = B + h·(B̂ − B), passed to the soft B: d/dθ of
+    /// L(B_h(θ₀) + B(θ) − B(θ₀)) at θ₀, checked by central differences in f64 for every
+    /// parameter (cells, leaves), both cells, crisp (h = 1) and part of the way (h < 1).
     #[test]
     fn straight_through_gradient_is_the_crisp_chains_gradient_through_the_soft_conditions() {
-        for cells in [CellKind::Linear, CellKind::Gru] {
+        for (cells, hardness) in [
+            (CellKind::Linear, 1.0),
+            (CellKind::Gru, 1.0),
+            (CellKind::Linear, 0.4),
+            (CellKind::Gru, 0.7),
+        ] {
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(21);
             let graph = ProgramActor::new(ProgramShape::search(cells, 5), 4, 3, &mut rng);
             let mut actor = graph.extract(Some(4), &mut rng).unwrap();
-            actor.set_crisp(true);
+            actor.set_hardness(hardness);
             let g = actor.graph().clone();
-            assert!(g.crisp);
+            assert_eq!(g.hardness, hardness);
             let p: Vec<f64> = (0..actor.params().len()).map(|_| rng.random_range(-2.0..2.0)).collect();
             let n = 12;
             let obs: Vec<f64> = (0..n * 4).map(|_| rng.random_range(-1.0..1.0)).collect();
@@ -731,12 +749,13 @@ mod tests {
             let mut tape = GraphTape::<f64>::default();
             g.log_probs(&p, &obs, None, &mut tape);
             let b0 = tape.cells.b.clone();
-            let hard: Vec<f64> = b0.iter().map(|&b| crisp_value(b)).collect();
-            assert!(hard.contains(&1.0) && hard.contains(&0.0), "{hard:?}");
+            let hard: Vec<f64> = b0.iter().map(|&b| harden(b, f64::from(hardness))).collect();
+            let crisp: Vec<f64> = b0.iter().map(|&b| crisp_value(b)).collect();
+            assert!(crisp.contains(&1.0) && crisp.contains(&0.0), "{crisp:?}");
             let mut grad = vec![0.0; p.len()];
             g.backward(&p, &mut tape, &w, &mut grad, None);
             let mut soft = g.clone();
-            soft.crisp = false;
+            soft.hardness = 0.0;
             let h = 1e-6;
             for i in 0..p.len() {
                 let at = |x: f64| {
@@ -757,7 +776,7 @@ mod tests {
                 let fd = (at(p[i] + h) - at(p[i] - h)) / (2.0 * h);
                 assert!(
                     (grad[i] - fd).abs() <= 1e-6 * grad[i].abs().max(fd.abs()) + 1e-8,
-                    "{cells:?} parameter {i}: straight-through {} against {fd}",
+                    "{cells:?} at hardness {hardness}, parameter {i}: straight-through {} against {fd}",
                     grad[i]
                 );
             }

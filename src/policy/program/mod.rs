@@ -79,6 +79,17 @@ pub struct ProgramConfig {
     #[arg(long, value_enum, default_value = "soft")]
     #[serde(default, skip_serializing_if = "Conditions::is_soft")]
     pub conditions: Conditions,
+    /// With crisp conditions: the share of the training after the search over which they harden
+    /// linearly from the soft chain to crisp (each condition reads B + h·(B̂ − B), h rising from
+    /// 0 to 1), so the program is refitted as it becomes what it prints. 0: crisp from the
+    /// extraction on; 1: over the whole of it.
+    #[arg(long, default_value_t = 0.0)]
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub crisp_ramp: f64,
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
 }
 
 /// [`ProgramConfig::conditions`].
@@ -93,6 +104,19 @@ pub enum Conditions {
 impl Conditions {
     fn is_soft(&self) -> bool {
         *self == Conditions::Soft
+    }
+}
+
+impl ProgramConfig {
+    /// How crisp an extracted program's conditions act `progress` ∈ [0, 1] of the way through
+    /// the training after the search ([`Graph::hardness`]): 0 for soft conditions, else rising
+    /// over the first `crisp_ramp` of it to 1.
+    pub fn hardness(&self, progress: f64) -> f32 {
+        match self.conditions {
+            Conditions::Soft => 0.0,
+            Conditions::Crisp if self.crisp_ramp <= 0.0 => 1.0,
+            Conditions::Crisp => (progress / self.crisp_ramp).clamp(0.0, 1.0) as f32,
+        }
     }
 }
 
@@ -131,6 +155,9 @@ impl ProgramConfig {
         }
         if !(self.search_fraction.is_finite() && (0.0..=1.0).contains(&self.search_fraction)) {
             return Err("search_fraction must be in [0, 1]".into());
+        }
+        if !(self.crisp_ramp.is_finite() && (0.0..=1.0).contains(&self.crisp_ramp)) {
+            return Err("crisp_ramp must be in [0, 1]".into());
         }
         Ok(())
     }
@@ -194,9 +221,10 @@ pub struct ProgramActor {
     els: Vec<f32>,
     chain: Vec<f32>,
     lsm: Vec<f32>,
-    /// Rollouts read each condition as true or false (B > 0.5), as the printed program does,
-    /// instead of the trained soft chain ([`set_crisp`](Self::set_crisp)).
-    crisp: bool,
+    /// How crisp the conditions act, 0 (the soft chain) to 1 (each condition true or false, as
+    /// the printed program reads), in rollouts and in the training pass
+    /// ([`set_hardness`](Self::set_hardness)).
+    hardness: f32,
     /// Rollouts read each feature clipped to this range
     /// ([`set_input_clip`](Self::set_input_clip)), into `clipped`.
     clip: Option<InputClip>,
@@ -235,7 +263,7 @@ impl ProgramActor {
             els: vec![0.0; e * a],
             chain: vec![0.0; graph.rollout_scratch()],
             lsm: vec![0.0; 2 * e],
-            crisp: false,
+            hardness: 0.0,
             clip: None,
             clipped: vec![0.0; d],
             cond_mask: None,
@@ -279,11 +307,19 @@ impl ProgramActor {
     /// acts alone, in rollouts and in the training pass, whose gradient reaches each soft B
     /// straight through ([`Graph::crisp`]). Off: the paper's soft chain (SPEC §2.2).
     pub fn set_crisp(&mut self, crisp: bool) {
-        self.crisp = crisp;
-        self.graph.crisp = crisp;
+        self.set_hardness(if crisp { 1.0 } else { 0.0 });
     }
     pub fn is_crisp(&self) -> bool {
-        self.crisp
+        self.hardness >= 1.0
+    }
+    /// How crisp the conditions act, in play and in training ([`Graph::hardness`]): the
+    /// schedule from the soft chain (0) to the crisp program (1) of `program.crisp_ramp`.
+    pub fn set_hardness(&mut self, hardness: f32) {
+        self.hardness = hardness.clamp(0.0, 1.0);
+        self.graph.hardness = self.hardness;
+    }
+    pub fn hardness(&self) -> f32 {
+        self.hardness
     }
     /// Play with each feature clipped to `range`, the range seen in training (`program.clip_to_seen`; `None` plays the features as they are). Rollouts only:
     /// on every state seen in training the clip changes nothing, so the training passes need
@@ -573,7 +609,7 @@ impl Actor for ProgramActor {
             then: &mut self.then,
             els: &mut self.els,
             chain: &mut self.chain,
-            crisp: self.crisp,
+            hardness: self.hardness,
         };
         rollout(
             &self.graph,
@@ -603,15 +639,15 @@ struct Scratch<'a> {
     then: &'a mut [f32],
     els: &'a mut [f32],
     chain: &'a mut [f32],
-    crisp: bool,
+    hardness: f32,
 }
 
 crate::nn::with_avx2! {
     /// [`ProgramActor::probs`] on parameters `p` with `v` = (log v, v).
     fn rollout(graph: &Graph, p: &[f32], v: (&[f32], &[f32]), obs: &[f32], s: Scratch, out: &mut [f32]) {
         graph.cells.step(p, obs, s.h, s.cond);
-        if s.crisp {
-            s.cond.iter_mut().for_each(|b| *b = graph::crisp_value(*b));
+        if s.hardness > 0.0 {
+            s.cond.iter_mut().for_each(|b| *b = graph::harden(*b, s.hardness));
         }
         let [tw, tb, ew, eb] = graph.leaves();
         let (k, e, a) = (graph.k(), graph.e(), graph.a);
