@@ -52,15 +52,10 @@ fn deterministic_across_jobs_and_resumable() {
     // The nested optimum of Stacking-1 is 2: one step to (0, 1) and a stack.
     assert!(first.ends_with(",2"), "{first}");
     assert_eq!(csv.lines().filter(|l| l.contains(",random,")).count(), 7 * 8 * 2);
-    for f in [
-        "report.md",
-        "stacking.png",
-        "stacking.svg",
-        "stacking-few-shot.png",
-        "plan.json",
-    ] {
+    for f in ["report.md", "stacking.svg", "stacking-few-shot.svg", "plan.json"] {
         assert!(a.join(f).exists(), "{f} missing");
     }
+    assert!(!a.join("stacking.png").exists(), "each figure once, as SVG");
     assert!(
         std::fs::read_dir(a.join("programs")).unwrap().count() >= 2,
         "two programmatic policies"

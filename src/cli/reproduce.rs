@@ -149,7 +149,7 @@ pub fn reproduce(req: ReproduceArgs) -> Result<()> {
         out.display(),
         spec.families
             .iter()
-            .map(|f| format!("{}/{f}.png", out.display()))
+            .map(|f| format!("{}/{f}.svg", out.display()))
             .collect::<Vec<_>>()
             .join(", ")
     )

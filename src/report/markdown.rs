@@ -34,20 +34,21 @@ fn table(agg: &BySize, opt: &std::collections::BTreeMap<usize, f64>, unit: &str)
     s
 }
 
-/// The figure of one family, setting and mode: nested layout, mean over seeds with min–max
-/// bands, the optimum dashed (SPEC §4).
+/// The figure of one family, setting and mode: nested layout, mean over seeds, min–max bands
+/// for the lines `band` picks, the optimum dashed (SPEC §4).
 fn figure(
     out: &Path,
-    stem: &str,
-    title: &str,
+    (stem, title): (&str, &str),
     unit: &str,
     agg: &BySize,
     opt: &[(usize, f64)],
     limit: f64,
+    band: &dyn Fn(&str) -> bool,
 ) -> Result<()> {
     let series: Vec<Series> = agg
         .iter()
         .map(|(l, m)| Series {
+            band: band(l),
             name: l.clone(),
             points: m
                 .iter()
@@ -148,6 +149,16 @@ pub fn write_report(
         };
         for &family in &families {
             let unit = format!("number of {}", family.unit().unwrap_or("variants"));
+            // Bands for the programs' lines only: the spread over seeds is what their claim is
+            // about, and seven overlapping bands cannot be read.
+            let is_program = |label: &str| {
+                plan.iter().any(|p| {
+                    p.label == label
+                        && (p.cfg.method.is_program()
+                            || (p.cfg.method == crate::experiment::config::Method::Imitate
+                                && p.cfg.imitate.policy != crate::algo::ImitatePolicy::Mlp))
+                })
+            };
             let _ = writeln!(md, "## {}{tag}\n", family.name());
             let limit = rows
                 .iter()
@@ -175,7 +186,7 @@ pub fn write_report(
                             String::new()
                         };
                         let stem = format!("{}{suffix}{setting_suffix}", family.name());
-                        figure(out, &stem, &title, &unit, &agg, &opt_points, limit)?;
+                        figure(out, (&stem, &title), &unit, &agg, &opt_points, limit, &is_program)?;
                         let _ = writeln!(md, "![{stem}]({stem}.svg)\n");
                     }
                     md += &table(&agg, &opt, &unit);

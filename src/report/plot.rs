@@ -1,8 +1,9 @@
 //! Figures in the style of the paper's Figures 4 and 5: steps to finish against variant size
 //! (discs, plates, stars), one line per policy, the optimum dashed in black.
 //!
-//! Every figure is written as PNG (for quick viewing) and SVG (for the paper) by one drawing
-//! routine, generic over the plotters backend, so the two files always show the same thing.
+//! Every figure is written once, as SVG (it renders on the web and scales for a paper); lines
+//! differ in colour, dash and marker, sit side by side where they coincide, and the legend
+//! has a column of its own.
 
 use std::ops::Range;
 use std::path::Path;
@@ -39,20 +40,32 @@ impl Point {
 pub struct Series {
     pub name: String,
     pub points: Vec<Point>,
+    /// Draw the min–max band over seeds (for the few lines whose spread is the point: seven
+    /// overlapping bands cannot be read).
+    pub band: bool,
 }
 
-/// Figure size in pixels (both files).
-const SIZE: (u32, u32) = (900, 560);
+/// Figure size in pixels: the chart, and the legend in a column of its own to its right.
+const SIZE: (u32, u32) = (1000, 560);
+const LEGEND_WIDTH: u32 = 230;
 
 /// Okabe–Ito (colour-blind safe) plus brown and grey, as 0xRRGGBB, cycled; black is kept for the optimum.
 const COLOURS: [u32; 8] = [
     0x0072B2, 0xD55E00, 0x009E73, 0xCC79A7, 0xE69F00, 0x56B4E9, 0x8C564B, 0x7F7F7F,
 ];
 
+/// Each line's dash pattern (dash, gap in pixels; 0: solid), cycled with the markers, so lines
+/// stay apart in print and for colour-blind readers.
+const DASHES: [(u32, u32); 4] = [(0, 0), (10, 4), (4, 4), (14, 4)];
+
+/// Horizontal offset between neighbouring lines, in variant units: lines that coincide (at the
+/// optimum, or at the step limit) sit side by side instead of hiding each other.
+const DODGE: f64 = 0.07;
+
 /// A log-scale y axis once the values span more than this ratio (Hanoi: 1 to 1023 steps).
 const LOG_SPAN: f64 = 30.0;
 
-/// Draw `series` (mean lines with min–max bands) and the dashed optimum into `<stem>.png` and
+/// Draw `series` (mean lines, min–max bands where asked) and the dashed optimum into
 /// `<stem>.svg`. x: variant size (integer ticks); y: mean steps per episode up to `y_max`
 /// (episodes that never finish count as the step limit, so y_max is typically the step limit),
 /// on a log scale where the values span orders of magnitude. Returns whether the scale is log.
@@ -82,34 +95,32 @@ pub fn steps_figure(
     let y_min = ys.filter(|&y| y > 0.0).fold(y_max, f64::min);
     let log = y_max / y_min > LOG_SPAN;
     let fig = (title, x_label, series, optimum, SizeAxis(lo, hi), y_max);
-    let png = stem.with_extension("png");
     let svg = stem.with_extension("svg");
-    let (png_result, svg_result) = if log {
-        let y = (y_min * 0.8)..(y_max * 1.25);
-        (
-            draw(
-                BitMapBackend::new(&png, SIZE).into_drawing_area(),
-                &fig,
-                y.clone().log_scale(),
-            ),
-            draw(SVGBackend::new(&svg, SIZE).into_drawing_area(), &fig, y.log_scale()),
-        )
+    let root = SVGBackend::new(&svg, SIZE).into_drawing_area();
+    let result = if log {
+        draw(root, &fig, ((y_min * 0.8)..(y_max * 1.25)).log_scale())
     } else {
-        (
-            draw(BitMapBackend::new(&png, SIZE).into_drawing_area(), &fig, 0.0..y_max),
-            draw(SVGBackend::new(&svg, SIZE).into_drawing_area(), &fig, 0.0..y_max),
-        )
+        draw(root, &fig, 0.0..y_max * 1.03)
     };
-    png_result.map_err(|e| anyhow!("writing figure {}: {e}", png.display()))?;
-    svg_result.map_err(|e| anyhow!("writing figure {}: {e}", svg.display()))?;
+    result.map_err(|e| anyhow!("writing figure {}: {e}", svg.display()))?;
     Ok(log)
 }
 
-/// `steps_figure`'s arguments, bundled so the PNG and SVG passes get exactly the same input.
+/// `steps_figure`'s arguments, bundled for the drawing routine.
 type Figure<'a> = (&'a str, &'a str, &'a [Series], &'a [(usize, f64)], SizeAxis, f64);
 
-/// Draws one chart on the y axis `y` (linear or log); errors become strings because each
-/// backend has its own error type.
+/// A line's style: colour, dash pattern and marker, by its index.
+fn style(i: usize) -> (RGBColor, (u32, u32), usize) {
+    let c = COLOURS[i % COLOURS.len()];
+    (
+        RGBColor((c >> 16) as u8, (c >> 8) as u8, c as u8),
+        DASHES[(i / COLOURS.len() + i) % DASHES.len()],
+        i % 4,
+    )
+}
+
+/// Draws one chart on the y axis `y` (linear or log), the legend in a column to its right;
+/// errors become strings (each backend has its own error type).
 fn draw<DB: DrawingBackend, Y>(root: DrawingArea<DB, Shift>, fig: &Figure, y: Y) -> Result<(), String>
 where
     Y: AsRangedCoord<Value = f64>,
@@ -118,7 +129,8 @@ where
     let &(title, x_label, series, optimum, SizeAxis(lo, hi), y_max) = fig;
     let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
     root.fill(&WHITE).map_err(err)?;
-    let mut chart = ChartBuilder::on(&root)
+    let (plot, legend) = root.split_horizontally(SIZE.0 - LEGEND_WIDTH);
+    let mut chart = ChartBuilder::on(&plot)
         .caption(title, ("sans-serif", 24))
         .margin(12)
         .x_label_area_size(45)
@@ -138,43 +150,104 @@ where
         .map_err(err)?;
 
     // Unfinished episodes were scored at the step limit; clamp anything above y_max onto the top edge.
-    let at = |x: usize, y: f64| (x as f64, y.min(y_max));
-    for (s, &c) in series.iter().zip(COLOURS.iter().cycle()) {
-        let rgb = RGBColor((c >> 16) as u8, (c >> 8) as u8, c as u8);
+    let n = series.len() as f64;
+    let at = |i: usize, x: usize, y: f64| (x as f64 + (i as f64 - (n - 1.0) / 2.0) * DODGE, y.min(y_max));
+    for (i, s) in series.iter().enumerate() {
+        let (rgb, dash, kind) = style(i);
         let colour = rgb.stroke_width(2);
-        // The min–max band over seeds, under the mean line.
-        if s.points.iter().any(|p| p.max > p.min) {
+        if s.band && s.points.iter().any(|p| p.max > p.min) {
             let band: Vec<(f64, f64)> = s
                 .points
                 .iter()
-                .map(|p| at(p.x, p.max))
-                .chain(s.points.iter().rev().map(|p| at(p.x, p.min)))
+                .map(|p| at(i, p.x, p.max))
+                .chain(s.points.iter().rev().map(|p| at(i, p.x, p.min)))
                 .collect();
             chart
-                .draw_series(std::iter::once(Polygon::new(band, rgb.mix(0.15).filled())))
+                .draw_series(std::iter::once(Polygon::new(band, rgb.mix(0.18).filled())))
                 .map_err(err)?;
         }
-        let pts: Vec<(f64, f64)> = s.points.iter().map(|p| at(p.x, p.mean)).collect();
-        chart.draw_series(LineSeries::new(pts.clone(), colour)).map_err(err)?;
-        let markers = pts.into_iter().map(|p| Circle::new(p, 4, colour.filled()));
-        let key = move |p| {
-            EmptyElement::at(p) + PathElement::new([(-2, 0), (20, 0)], colour) + Circle::new((9, 0), 4, colour.filled())
-        };
-        chart.draw_series(markers).map_err(err)?.label(&s.name).legend(key);
+        let pts: Vec<(f64, f64)> = s.points.iter().map(|p| at(i, p.x, p.mean)).collect();
+        if dash.0 == 0 {
+            chart.draw_series(LineSeries::new(pts.clone(), colour)).map_err(err)?;
+        } else {
+            let line = DashedLineSeries::new(pts.clone(), dash.0, dash.1, colour);
+            chart.draw_series(line).map_err(err)?;
+        }
+        draw_markers(&mut chart, kind, &pts, colour).map_err(err)?;
     }
-    let opt: Vec<(f64, f64)> = optimum.iter().map(|&(x, y)| at(x, y)).collect();
+    let opt: Vec<(f64, f64)> = optimum.iter().map(|&(x, y)| (x as f64, y.min(y_max))).collect();
     let dashed = DashedLineSeries::new(opt.clone(), 8, 5, BLACK.stroke_width(2));
-    let key = |(x, y)| DashedPathElement::new([(x - 2, y), (x + 20, y)], 6, 3, BLACK.stroke_width(2));
-    chart.draw_series(dashed).map_err(err)?.label("optimum").legend(key);
+    chart.draw_series(dashed).map_err(err)?;
     let crosses = opt.into_iter().map(|p| Cross::new(p, 4, BLACK.stroke_width(2)));
     chart.draw_series(crosses).map_err(err)?;
-
-    // Upper left is usually empty: steps grow with size, so lines rise to the right.
-    let mut legend = chart.configure_series_labels();
-    legend.position(SeriesLabelPosition::UpperLeft).border_style(BLACK);
-    legend.label_font(("sans-serif", 15)).background_style(WHITE.mix(0.85));
-    legend.draw().map_err(err)?;
+    draw_legend(&legend, series).map_err(err)?;
     root.present().map_err(err)
+}
+
+/// The legend, in its own column: each line's style and name, then the optimum.
+fn draw_legend<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    series: &[Series],
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    let font = ("sans-serif", 15).into_font();
+    let row = |i: usize| 60 + 24 * i as i32;
+    for (i, s) in series.iter().enumerate() {
+        let (rgb, dash, kind) = style(i);
+        let colour = rgb.stroke_width(2);
+        let y = row(i);
+        if dash.0 == 0 {
+            area.draw(&PathElement::new([(8, y), (44, y)], colour))?;
+        } else {
+            area.draw(&DashedPathElement::new([(8, y), (44, y)], dash.0, dash.1, colour))?;
+        }
+        legend_marker(area, kind, (26, y), colour)?;
+        area.draw(&Text::new(s.name.clone(), (52, y - 8), font.clone()))?;
+    }
+    let y = row(series.len());
+    area.draw(&DashedPathElement::new([(8, y), (44, y)], 8, 5, BLACK.stroke_width(2)))?;
+    area.draw(&Text::new("optimum", (52, y - 8), font))?;
+    Ok(())
+}
+
+/// Marker `kind` (circle, triangle, square, diamond) at each of `pts`.
+fn draw_markers<DB: DrawingBackend, X, Y>(
+    chart: &mut ChartContext<DB, Cartesian2d<X, Y>>,
+    kind: usize,
+    pts: &[(f64, f64)],
+    colour: ShapeStyle,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>>
+where
+    X: Ranged<ValueType = f64>,
+    Y: Ranged<ValueType = f64>,
+{
+    let fill = colour.filled();
+    let at = |p: &(f64, f64)| EmptyElement::at(*p);
+    match kind {
+        0 => chart.draw_series(pts.iter().map(|p| at(p) + Circle::new((0, 0), 4, fill))),
+        1 => chart.draw_series(pts.iter().map(|p| at(p) + TriangleMarker::new((0, 0), 5, fill))),
+        2 => chart.draw_series(pts.iter().map(|p| at(p) + Rectangle::new([(-4, -4), (4, 4)], fill))),
+        _ => chart.draw_series(
+            pts.iter()
+                .map(|p| at(p) + Polygon::new(vec![(0, -5), (5, 0), (0, 5), (-5, 0)], fill)),
+        ),
+    }
+    .map(|_| ())
+}
+
+/// The legend marker `kind` at pixel `(x, y)` of `area`.
+fn legend_marker<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    kind: usize,
+    (x, y): (i32, i32),
+    colour: ShapeStyle,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    let (fill, at) = (colour.filled(), EmptyElement::at((x, y)));
+    match kind {
+        0 => area.draw(&(at + Circle::new((0, 0), 4, fill))),
+        1 => area.draw(&(at + TriangleMarker::new((0, 0), 5, fill))),
+        2 => area.draw(&(at + Rectangle::new([(-4, -4), (4, 4)], fill))),
+        _ => area.draw(&(at + Polygon::new(vec![(0, -5), (5, 0), (0, 5), (-5, 0)], fill))),
+    }
 }
 
 /// The x axis: sizes are integers, so ticks sit at exactly every size from `.0` to `.1` (plotters'
@@ -200,8 +273,9 @@ mod tests {
     use super::*;
 
     fn render(stem: &Path) -> Result<()> {
-        let series = [("PLANS", 1.2), ("DQN", 3.0), ("random", 9.0)].map(|(n, k)| Series {
+        let series = [("PLANS", 1.2, true), ("DQN", 3.0, false), ("random", 9.0, true)].map(|(n, k, band)| Series {
             name: n.into(),
+            band,
             points: (3..=8)
                 .map(|d| {
                     let y = k * (1 << d) as f64;
@@ -221,19 +295,23 @@ mod tests {
     }
 
     #[test]
-    fn writes_png_and_svg() {
+    fn writes_one_svg_with_a_legend_and_bands_where_asked() {
         let tmp = tempfile::tempdir().unwrap();
         let dir = tmp.path();
         render(&dir.join("hanoi")).unwrap();
-        let png = std::fs::read(dir.join("hanoi.png")).unwrap();
-        assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
-        let be = |b: &[u8]| u32::from_be_bytes(b.try_into().unwrap());
-        assert_eq!((be(&png[16..20]), be(&png[20..24])), SIZE);
+        assert!(!dir.join("hanoi.png").exists(), "each figure once");
         let svg = std::fs::read_to_string(dir.join("hanoi.svg")).unwrap();
         for name in ["PLANS", "DQN", "random", "optimum"] {
             assert!(svg.contains(name), "svg lacks {name}");
         }
-        assert_eq!(svg.matches("<polygon").count(), 3, "one min–max band per series");
+        assert!(svg.contains(&format!("width=\"{}\"", SIZE.0)), "the figure's size");
+        // Two bands (PLANS, random), and the diamonds and triangles of the markers are polygons
+        // too: count the translucent fills of the bands alone.
+        assert_eq!(
+            svg.matches("opacity=\"0.18\"").count(),
+            2,
+            "one band per series that asks"
+        );
         // No series at all still draws the optimum.
         let optimum = [(2, 5.0), (4, 9.0)];
         let log = steps_figure(&dir.join("opt"), "t", "number of stars", &[], &optimum, 20.0).unwrap();
@@ -246,5 +324,17 @@ mod tests {
     fn unwritable_path_is_an_error() {
         let err = render(Path::new("/nonexistent-dir/x")).unwrap_err().to_string();
         assert!(err.contains("/nonexistent-dir/x"), "{err}");
+    }
+
+    #[test]
+    fn neighbouring_styles_differ_in_colour_dash_or_marker() {
+        for i in 0..12 {
+            assert_ne!(style(i), style(i + 1), "{i}");
+        }
+        assert_ne!(
+            style(0),
+            style(COLOURS.len()),
+            "the second round of colours is dashed otherwise"
+        );
     }
 }
