@@ -2,7 +2,8 @@
 
 The Rust environment does all the work (rules, rewards, truncation at its step limit, the text
 rendering); this class adds Gymnasium's conventions: spaces, seeding, ``(obs, info)`` and the
-five-tuple, ``render_mode="ansi"``. ``info`` carries ``optimal_steps`` (the exact solver's
+five-tuple, ``render_mode="ansi"`` (the text picture) and ``"rgb_array"`` (the drawn one, as
+Gymnasium's ``RecordVideo`` wants it). ``info`` carries ``optimal_steps`` (the exact solver's
 optimum for the current episode) and ``invalid_action`` (the last action was invalid: −2 and the
 state unchanged). Environments pickle and deep-copy with their state (the episode's seed and
 actions, replayed on loading): a copy steps exactly as the original.
@@ -23,7 +24,7 @@ from gymnasium import logger, spaces
 from metaprl import _native, spec
 from metaprl.seeding import check_seed, draw_episode_seed
 
-RENDER_MODES = ["ansi"]
+RENDER_MODES = ["ansi", "rgb_array"]
 
 
 def spaces_of(native: _native.Env) -> tuple[spaces.Box, spaces.Discrete]:
@@ -32,17 +33,28 @@ def spaces_of(native: _native.Env) -> tuple[spaces.Box, spaces.Discrete]:
     return spaces.Box(low, high, dtype=np.float32), spaces.Discrete(native.n_actions)
 
 
-def render_text(render_mode: str | None, picture: Callable[[], T]) -> T | None:
-    """What ``render()`` returns: the text picture for "ansi", None without a render mode.
+def render_text(render_mode: str | None, picture: Callable[[], T], frame: Callable[[], Any]) -> Any:
+    """What ``render()`` returns: the text picture for "ansi", an ``(H, W, 3)`` uint8 array for
+    "rgb_array", None without a render mode.
 
-    Other modes are accepted at construction (``gymnasium.make`` warns about them, and
-    Stable-Baselines3's ``make_vec_env`` asks for "rgb_array" by default) but cannot render.
+    Other modes are accepted at construction (``gymnasium.make`` warns about them) but cannot
+    render.
     """
     if render_mode is None:
         return None
+    if render_mode == "rgb_array":
+        return frame()
     if render_mode != "ansi":
-        raise ValueError(f"render_mode {render_mode!r} is not supported: metaprl environments render 'ansi' text")
+        raise ValueError(
+            f"render_mode {render_mode!r} is not supported: metaprl environments render 'ansi' and 'rgb_array'"
+        )
     return picture()
+
+
+def frame_array(native_frame: tuple[bytes, tuple[int, int]]) -> np.ndarray:
+    """A native frame (RGB bytes, (height, width)) as Gymnasium's ``(H, W, 3)`` uint8 array."""
+    data, (h, w) = native_frame
+    return np.frombuffer(bytes(data), dtype=np.uint8).reshape(h, w, 3).copy()
 
 
 class MetaprlEnv(gym.Env[np.ndarray, np.int64]):
@@ -109,8 +121,8 @@ class MetaprlEnv(gym.Env[np.ndarray, np.int64]):
             return {"invalid_action": invalid}
         return {"optimal_steps": self._optimal, "invalid_action": invalid}
 
-    def render(self) -> str | None:
-        return render_text(self.render_mode, self._env.render)
+    def render(self) -> Any:
+        return render_text(self.render_mode, self._env.render, lambda: frame_array(self._env.frame()))
 
     def optimal_plan(self) -> list[int]:
         """An optimal action sequence from the current episode's start (the exact solver's)."""

@@ -19,7 +19,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from metaprl import _native, spec
-from metaprl.envs import RENDER_MODES, render_text, spaces_of
+from metaprl.envs import RENDER_MODES, frame_array, render_text, spaces_of
 from metaprl.seeding import check_seed, draw_episode_seed
 
 
@@ -107,8 +107,13 @@ class MetaprlVectorEnv(VectorEnv):
             return {"invalid_action": invalid, "_invalid_action": mask}
         return {"optimal_steps": optimal, "_optimal_steps": mask, "invalid_action": invalid, "_invalid_action": mask.copy()}
 
-    def render(self) -> tuple[str, ...] | None:
-        return render_text(self.render_mode, lambda: tuple(self._native.render(i) for i in range(self.num_envs)))
+    def render(self) -> Any:
+        n = range(self.num_envs)
+        return render_text(
+            self.render_mode,
+            lambda: tuple(self._native.render(i) for i in n),
+            lambda: tuple(frame_array(self._native.frame(i)) for i in n),
+        )
 
 
 def _check_mask(mask: Any, n: int) -> np.ndarray:

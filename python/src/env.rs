@@ -129,4 +129,9 @@ impl Env {
     fn render(&self) -> String {
         self.env.render()
     }
+
+    /// The drawn picture of the current state: RGB bytes, row-major, and (height, width).
+    fn frame(&self) -> PyResult<(Vec<u8>, (u32, u32))> {
+        crate::frame_of(&self.env)
+    }
 }

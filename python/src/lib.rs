@@ -49,3 +49,12 @@ pub(crate) fn action_index(action: i64, n_actions: usize) -> PyResult<usize> {
         ))
     })
 }
+
+/// `env`'s state drawn as RGB bytes (row-major) with its (height, width): Gymnasium's
+/// `render_mode="rgb_array"`.
+pub(crate) fn frame_of(env: &metaprl::env::AnyEnv) -> PyResult<(Vec<u8>, (u32, u32))> {
+    use metaprl::env::Env as _;
+    use metaprl::report::animation::{FRAME, rgb};
+    let bytes = rgb(&env.scene(), &[]).map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(format!("{e:#}")))?;
+    Ok((bytes, (FRAME.1, FRAME.0)))
+}

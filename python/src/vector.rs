@@ -236,6 +236,15 @@ impl VecEnv {
         Ok((self.outcome(py), pending))
     }
 
+    /// The drawn picture of slot `i`: RGB bytes, row-major, and (height, width).
+    fn frame(&self, i: usize) -> PyResult<(Vec<u8>, (u32, u32))> {
+        let env = self
+            .envs
+            .get(i)
+            .ok_or_else(|| value_error(format!("no environment {i}: there are {}", self.envs.len())))?;
+        crate::frame_of(env)
+    }
+
     /// The text picture of slot `i`.
     fn render(&self, i: usize) -> PyResult<String> {
         self.envs

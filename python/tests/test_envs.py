@@ -125,11 +125,35 @@ def test_bad_actions_and_calls_raise_clear_errors():
         env.reset(options={"discs": 4})
     with pytest.raises(TypeError, match="must be an integer"):
         metaprl.HanoiEnv(discs="3")
-    # Other render modes are accepted (Stable-Baselines3 asks for "rgb_array") but cannot render.
-    env = metaprl.HanoiEnv(render_mode="rgb_array")
+    # Other render modes are accepted (gymnasium.make warns) but cannot render.
+    env = metaprl.HanoiEnv(render_mode="human")
     env.reset(seed=0)
-    with pytest.raises(ValueError, match="render_mode 'rgb_array' is not supported"):
+    with pytest.raises(ValueError, match="render_mode 'human' is not supported"):
         env.render()
+
+
+def test_rgb_array_draws_the_state_and_records_a_video(tmp_path):
+    env = gym.make("metaprl/Hiking-v0", stars=3, layout="trail-nested", render_mode="rgb_array")
+    env.reset(seed=0)
+    first = env.render()
+    assert first.dtype == np.uint8 and first.ndim == 3 and first.shape[2] == 3
+    env.step(3)  # right: the character moves, so the picture changes
+    assert (env.render() != first).any()
+    # The vector env draws each slot.
+    vec = gym.make_vec("metaprl/Stacking-v0", num_envs=2, plates=2, render_mode="rgb_array")
+    vec.reset(seed=1)
+    frames = vec.render()
+    assert len(frames) == 2 and frames[0].shape == first.shape
+    # Gymnasium's RecordVideo takes it (it needs moviepy to write the file: only when installed).
+    pytest.importorskip("moviepy")
+    from gymnasium.wrappers import RecordVideo
+
+    recorded = RecordVideo(env, str(tmp_path), episode_trigger=lambda _: True)
+    recorded.reset(seed=0)
+    for a in recorded.unwrapped.optimal_plan():
+        recorded.step(a)
+    recorded.close()
+    assert list(tmp_path.glob("*.mp4"))
 
 
 @pytest.mark.parametrize(

@@ -35,6 +35,10 @@ pub struct EvalArgs {
     /// the value it sees.
     #[arg(long)]
     pub fold_unseen: bool,
+    /// Also write an animated GIF of one greedy episode (the first of the first variant) to
+    /// this file: each step's state, the action, and a program's active branch.
+    #[arg(long, value_name = "FILE.gif")]
+    pub record: Option<PathBuf>,
 }
 
 pub fn eval(args: &EvalArgs) -> Result<()> {
@@ -60,6 +64,16 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
     let specs = parse_variants(args.env.as_deref().unwrap_or(&meta.env)).map_err(|e| user_error(e.to_string()))?;
     for spec in &specs {
         meta.check_env(spec, dir)?;
+    }
+    if let Some(path) = &args.record {
+        let frames = eval::record(&mut actor, &specs[0], seed);
+        crate::report::animation::gif(path, &frames, 400)?;
+        eprintln!(
+            "{}: one episode of {}, {} frames",
+            path.display(),
+            specs[0],
+            frames.len()
+        );
     }
     let results: Vec<_> = specs
         .iter()

@@ -122,6 +122,13 @@ impl Env for CartPole {
     fn solve(&self) -> Option<Vec<usize>> {
         None
     }
+    fn scene(&self) -> super::Scene {
+        let [x, _, theta, _] = self.state;
+        super::Scene::Cart {
+            x: x as f32,
+            theta: theta as f32,
+        }
+    }
     fn render(&self) -> String {
         const WIDTH: usize = 41;
         let [x, _, theta, _] = self.state;

@@ -222,6 +222,12 @@ impl Env for Hanoi {
         Self::plan(self.n, 0, to, via, &mut out);
         Some(out)
     }
+    fn scene(&self) -> super::Scene {
+        super::Scene::Pegs {
+            discs: self.n,
+            pegs: self.pegs(),
+        }
+    }
     fn render(&self) -> String {
         let pegs = self.pegs();
         let w = 2 * self.n + 1;

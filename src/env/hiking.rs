@@ -379,6 +379,26 @@ impl Env for Hiking {
         }
         Some(plan)
     }
+    fn scene(&self) -> super::Scene {
+        use super::Ground;
+        let cells = (0..CELLS)
+            .map(|c| super::Cell {
+                ground: match self.map.ground[c] {
+                    g if g < 0.0 => Ground::Water,
+                    g if g > 0.0 => Ground::Grey,
+                    _ => Ground::Green,
+                },
+                item: (self.remaining >> c & 1 == 1).then_some(0),
+            })
+            .collect();
+        super::Scene::Grid {
+            rows: SIDE,
+            cols: SIDE,
+            cells,
+            agent: self.pos as usize,
+            pile: None,
+        }
+    }
     fn render(&self) -> String {
         let mut s = String::with_capacity(CELLS * 2 + SIDE);
         for c in 0..CELLS {

@@ -104,6 +104,9 @@ impl Env for Mixture {
     fn render(&self) -> String {
         self.env().render()
     }
+    fn scene(&self) -> super::Scene {
+        self.env().scene()
+    }
 }
 
 #[cfg(test)]

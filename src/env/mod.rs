@@ -14,6 +14,7 @@ mod clock;
 mod hanoi;
 mod hiking;
 mod mixture;
+mod scene;
 mod spec;
 mod stacking;
 mod vec_env;
@@ -23,6 +24,7 @@ pub use clock::{EpisodeClock, Reward};
 pub use hanoi::Hanoi;
 pub use hiking::{Hiking, HikingMap, TRAIL, TRAIL_SLOTS};
 pub use mixture::Mixture;
+pub use scene::{Cell, Ground, Scene};
 pub use spec::{EnvSpec, Family, Goal, Layout, SpecError, make_training_env, parse_variants};
 pub use stacking::{ROUTE, Stacking};
 pub use vec_env::{TRAINING_SEED_BIT, VecEnv, VecEnvState, episode_seed};
@@ -82,6 +84,8 @@ pub trait Env: Clone + Send + Sync {
     fn solve(&self) -> Option<Vec<usize>>;
     /// A text picture of the current state.
     fn render(&self) -> String;
+    /// What a picture of the current state shows ([`Scene`]), for drawn renderings.
+    fn scene(&self) -> Scene;
 
     /// The full observation as a fresh vector (convenient, allocates).
     fn observation(&self) -> Vec<f32> {
@@ -156,5 +160,8 @@ impl Env for AnyEnv {
     }
     fn render(&self) -> String {
         dispatch!(self, e => e.render())
+    }
+    fn scene(&self) -> Scene {
+        dispatch!(self, e => e.scene())
     }
 }

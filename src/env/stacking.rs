@@ -261,6 +261,23 @@ impl Env for Stacking {
         }
         Some(plan)
     }
+    fn scene(&self) -> super::Scene {
+        let cells = self
+            .table
+            .iter()
+            .map(|&p| super::Cell {
+                ground: super::Ground::Table,
+                item: (p > 0).then_some(p as usize),
+            })
+            .collect();
+        super::Scene::Grid {
+            rows: SIDE,
+            cols: SIDE,
+            cells,
+            agent: self.gripper,
+            pile: Some((self.pile(), self.k)),
+        }
+    }
     fn render(&self) -> String {
         let mut s = String::new();
         for r in 0..SIDE {

@@ -2,7 +2,8 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::env::{Env, EnvSpec, Family};
+use crate::env::{Env, EnvSpec, Family, Scene};
+use crate::policy::spec::AnyActor;
 use crate::policy::{Actor, argmax};
 
 /// The result of evaluating one policy on one variant.
@@ -35,6 +36,49 @@ pub fn evaluate(actor: &mut impl Actor, spec: &EnvSpec, episodes: usize, base_se
     let seeds =
         (0..episodes).map(|j| base_seed.wrapping_add(spec.size as u64 + j as u64) & !crate::env::TRAINING_SEED_BIT);
     evaluate_seeds(actor, spec, seeds, |_| {})
+}
+
+/// One greedy episode of `actor` on `spec` (the first of [`evaluate`]'s with `base_seed`), as
+/// the scenes it passes through with a caption for each: the step against the optimum, the
+/// action, and for a program the branch it took and its conditions' values.
+pub fn record(actor: &mut AnyActor, spec: &EnvSpec, base_seed: u64) -> Vec<(Scene, Vec<String>)> {
+    let mut env = spec.make();
+    let mut obs = vec![0.0; env.obs_dim()];
+    let mut probs = vec![0.0; env.n_actions()];
+    actor.reset_state();
+    let seed = base_seed.wrapping_add(spec.size as u64) & !crate::env::TRAINING_SEED_BIT;
+    env.reset(seed, &mut obs);
+    let optimum = env.optimal_steps().map_or(String::new(), |o| format!(" (optimum {o})"));
+    let head = vec![spec.to_string(), format!("episode seed {seed}")];
+    let mut frames = vec![(env.scene(), [head.clone(), vec!["start".into()]].concat())];
+    loop {
+        actor.probs(&obs, &mut probs);
+        let a = argmax(&probs);
+        let mut caption = head.clone();
+        caption.push(format!("step {}{optimum}", env.elapsed_steps() + 1));
+        caption.push(format!("action: {}", env.action_names()[a]));
+        if let Some(p) = actor.program() {
+            let k = p.last_conditions().len();
+            caption.push(match p.last_branch() {
+                b if b < k => format!("branch: condition {} holds", b + 1),
+                _ if k == 0 => "branch: the one leaf".into(),
+                _ => "branch: else (no condition holds)".into(),
+            });
+            let bs: Vec<String> = p.last_conditions().iter().map(|b| format!("{b:.2}")).collect();
+            if !bs.is_empty() {
+                caption.push(format!("B = {}", bs.join(" ")));
+            }
+        }
+        let s = env.step(a, &mut obs);
+        if s.done() {
+            let end = if s.terminated { "solved" } else { "step limit" };
+            caption.push(format!("{end} after {} steps", env.elapsed_steps()));
+        }
+        frames.push((env.scene(), caption));
+        if s.done() {
+            return frames;
+        }
+    }
 }
 
 /// One greedy episode of [`evaluate_seeds`].

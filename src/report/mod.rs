@@ -1,5 +1,6 @@
-//! Reporting: figures, tables and the reproduction report.
+//! Reporting: figures, tables, the reproduction report, and drawn frames of episodes.
 
+pub mod animation;
 pub mod markdown;
 pub mod plot;
 pub mod summary;

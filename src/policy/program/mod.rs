@@ -321,6 +321,15 @@ impl ProgramActor {
     pub fn hardness(&self) -> f32 {
         self.hardness
     }
+    /// The conditions' values at the last rollout step (as the chain read them).
+    pub fn last_conditions(&self) -> &[f32] {
+        &self.cond
+    }
+    /// The branch the last rollout step took as the program prints: the first condition that
+    /// held (B > 0.5), or the number of conditions for the final else leaf.
+    pub fn last_branch(&self) -> usize {
+        self.cond.iter().position(|&b| b > 0.5).unwrap_or(self.cond.len())
+    }
     /// Play with each feature clipped to `range`, the range seen in training (`program.clip_to_seen`; `None` plays the features as they are). Rollouts only:
     /// on every state seen in training the clip changes nothing, so the training passes need
     /// none; an unseen state reads as the nearest corner of what training saw, where the linear
