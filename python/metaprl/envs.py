@@ -54,7 +54,8 @@ def render_text(render_mode: str | None, picture: Callable[[], T], frame: Callab
 def frame_array(native_frame: tuple[bytes, tuple[int, int]]) -> np.ndarray:
     """A native frame (RGB bytes, (height, width)) as Gymnasium's ``(H, W, 3)`` uint8 array."""
     data, (h, w) = native_frame
-    return np.frombuffer(bytes(data), dtype=np.uint8).reshape(h, w, 3).copy()
+    pixels: np.ndarray = np.frombuffer(bytes(data), dtype=np.uint8).reshape(h, w, 3).copy()
+    return pixels
 
 
 class MetaprlEnv(gym.Env[np.ndarray, np.int64]):
