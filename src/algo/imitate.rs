@@ -370,6 +370,12 @@ impl Learner for Imitation {
             anyhow::bail!("the saved state is not an imitation run's");
         };
         anyhow::ensure!(state.done <= self.total(), "the saved state is past the run's end");
+        anyhow::ensure!(
+            state.adam_steps.iter().all(|&t| (0..=state.done as i64).contains(&i64::from(t))),
+            "the saved state's optimiser step counts {:?} do not fit its {} steps",
+            state.adam_steps,
+            state.done
+        );
         if state.policy != self.actor.spec() {
             // Saved after the extraction: continue with a program of the extracted shape.
             let (program, _) = build(&state.policy, &self.spec.make(), &self.critic.hidden(), 0)?;

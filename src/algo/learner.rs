@@ -35,6 +35,16 @@ pub trait Learner {
     fn policy_mut(&mut self) -> (&mut AnyActor, &mut Mlp);
     /// What the final checkpoint records besides the policy.
     fn trained(&self) -> Trained;
+    /// How the budget was rounded, when the learner trains other than the steps it was given
+    /// (whole rollout buffers): said once, at the start of the run.
+    fn budget_note(&self) -> Option<String> {
+        None
+    }
+}
+
+/// The note of [`Learner::budget_note`] when `given` steps round up to `trained`, `why`.
+pub fn rounding_note(given: u64, trained: u64, why: &str) -> Option<String> {
+    (trained != given).then(|| format!("steps {given}: {why}, so the run trains {trained} steps"))
 }
 
 /// What one unit of work reports.

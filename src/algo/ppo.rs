@@ -670,6 +670,30 @@ impl<A: Actor> Ppo<A> {
                 None => anyhow::bail!("saved state lacks '{name}'"),
             }
         };
+        // The counts first: a state from another run, or edited, is refused before it is used.
+        let buffer = self.cfg.buffer_size as u64;
+        anyhow::ensure!(
+            state.total_steps == self.total_steps,
+            "saved state is of a run of {} steps, the configuration's is of {}",
+            state.total_steps,
+            self.total_steps
+        );
+        let most = self.total_steps.div_ceil(buffer) * buffer;
+        anyhow::ensure!(
+            state.steps_done.is_multiple_of(buffer) && state.steps_done <= most,
+            "saved state has {} steps done: not whole {buffer}-step buffers between 0 and the run's {most}",
+            state.steps_done
+        );
+        let rollouts = state.steps_done / buffer;
+        anyhow::ensure!(
+            (rollouts..=2 * rollouts).contains(&(state.updates_done as u64)),
+            "saved state has {} updates for {rollouts} rollouts (one or two each)",
+            state.updates_done
+        );
+        anyhow::ensure!(
+            state.adam_steps.iter().all(|&t| t >= 0),
+            "saved state has a negative optimiser step count"
+        );
         let n_groups = self.actor_groups.len() + 1;
         anyhow::ensure!(
             state.adam_steps.len() == n_groups,

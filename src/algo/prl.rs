@@ -11,7 +11,7 @@ use anyhow::Result;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use super::learner::{Learner, LearnerState, Step, Trained, format_distribution};
+use super::learner::{Learner, LearnerState, Step, Trained, format_distribution, rounding_note};
 use super::{Arrays, ObsNormalizer, Ppo, PpoConfig, RolloutStats, UpdateStats, bilevel_update, extract, searching};
 use crate::env::{EnvSpec, make_training_env};
 use crate::policy::Mlp;
@@ -181,6 +181,16 @@ impl Learner for Prl {
     }
     fn policy_mut(&mut self) -> (&mut AnyActor, &mut Mlp) {
         (&mut self.ppo.actor, &mut self.ppo.critic)
+    }
+
+    fn budget_note(&self) -> Option<String> {
+        let buffer = self.ppo.cfg.buffer_size as u64;
+        let updates = self.total.div_ceil(buffer);
+        rounding_note(
+            self.total,
+            updates * buffer,
+            &format!("PPO collects whole buffers of {buffer} steps ({updates} updates)"),
+        )
     }
 
     fn trained(&self) -> Trained {

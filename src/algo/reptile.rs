@@ -15,7 +15,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::learner::{Learner, LearnerState, Step, Trained, format_distribution};
+use super::learner::{Learner, LearnerState, Step, Trained, format_distribution, rounding_note};
 use super::{Arrays, ObsNormalizer, Ppo, PpoConfig, RolloutStats, SeenFeatures, bilevel_update, extract, searching};
 use crate::env::{AnyEnv, EnvSpec, episode_seed, make_training_env};
 use crate::nn::{Adam, AdamConfig};
@@ -307,6 +307,8 @@ pub struct Reptile {
     rcfg: ReptileConfig,
     /// Environment steps of each inner run (at least one buffer).
     inner: u64,
+    /// The steps the run was given (it trains whole buffers: see `budget_note`).
+    total_steps: u64,
     theta: Vec<f32>,
     meta: MetaOptimizer,
     rng: ChaCha8Rng,
@@ -352,6 +354,7 @@ impl Reptile {
             ppo: ppo.clone(),
             rcfg: rcfg.clone(),
             inner: (steps / (n * rcfg.inner_runs) as u64).max(ppo.buffer_size as u64),
+            total_steps: steps,
             rng: ChaCha8Rng::seed_from_u64(seed ^ 0x0E7A_11CE),
             next: 0,
             done_steps: 0,
@@ -515,6 +518,27 @@ impl Reptile {
 
     /// Continue from a [`snapshot`](Self::snapshot) of a run with the same configuration.
     pub fn restore(&mut self, state: &ReptileState, arrays: &Arrays) -> Result<()> {
+        // The counts first: a state from another run, or edited, is refused before it is used.
+        let n = self.rcfg.meta_iterations;
+        anyhow::ensure!(
+            state.next <= n,
+            "saved Reptile state is at meta-iteration {}, past the run's {n}",
+            state.next
+        );
+        let per_run = self.inner.div_ceil(self.ppo.buffer_size as u64) * self.ppo.buffer_size as u64;
+        let steps = state.next as u64 * self.rcfg.inner_runs as u64 * per_run;
+        anyhow::ensure!(
+            state.done_steps == steps,
+            "saved Reptile state has {} steps done after {} meta-iterations, which make {steps}",
+            state.done_steps,
+            state.next
+        );
+        anyhow::ensure!(
+            (0..=state.next as i64).contains(&i64::from(state.meta_steps)),
+            "saved Reptile state has {} outer steps after {} meta-iterations",
+            state.meta_steps,
+            state.next
+        );
         if state.policy != self.actor.spec() {
             // Saved after the extraction: rebuild the extracted program's shape.
             let (actor, critic) = build(&state.policy, &self.variants[0].make(), &self.ppo.hidden, 0)?;
@@ -637,6 +661,24 @@ impl Learner for Reptile {
     fn policy_mut(&mut self) -> (&mut AnyActor, &mut Mlp) {
         (&mut self.actor, &mut self.critic)
     }
+    fn budget_note(&self) -> Option<String> {
+        let (n, runs, buffer) = (
+            self.rcfg.meta_iterations as u64,
+            self.rcfg.inner_runs as u64,
+            self.ppo.buffer_size as u64,
+        );
+        let per_run = self.inner.div_ceil(buffer) * buffer;
+        rounding_note(
+            self.total_steps,
+            n * runs * per_run,
+            &format!(
+                "{n} meta-iterations of {runs} inner run(s) of {} steps each, rounded up to whole \
+                 {buffer}-step buffers ({per_run})",
+                self.inner
+            ),
+        )
+    }
+
     fn trained(&self) -> Trained {
         Trained {
             steps: self.done_steps,

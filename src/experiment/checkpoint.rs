@@ -1,7 +1,9 @@
 //! Checkpoints: `policy.safetensors` (every actor and critic variable, by name) and a JSON
 //! sidecar `policy.json` naming the env, method, sizes, step count and how to rebuild the policy.
 //! Files are written to a temporary name and renamed, so an interrupted save never leaves a
-//! half-written checkpoint in place of a good one.
+//! half-written checkpoint in place of a good one. The weights file's metadata seals both files
+//! and the run's configuration ([`seal`]); loading verifies the seal and refuses non-finite
+//! weights.
 
 use std::path::{Path, PathBuf};
 
@@ -9,11 +11,11 @@ use anyhow::{Context, Result};
 use safetensors::{Dtype, SafeTensors, tensor::TensorView};
 use serde::{Deserialize, Serialize};
 
-use super::user_error;
+use super::{seal, user_error};
 use crate::env::{Env, EnvSpec};
 use crate::nn::ParamSet;
 pub use crate::policy::program::InputClip;
-use crate::policy::spec::{AnyActor, PolicySpec, build};
+use crate::policy::spec::{AnyActor, PolicySpec, build, check_hidden};
 use crate::policy::{Actor, Mlp};
 
 pub const WEIGHTS: &str = "policy.safetensors";
@@ -124,11 +126,13 @@ pub fn save(dir: &Path, meta: &CheckpointMeta, actor: &impl Actor, critic: &Mlp)
         .iter()
         .map(|(name, shape, bytes)| Ok((name.as_str(), TensorView::new(Dtype::F32, shape.clone(), bytes)?)))
         .collect::<Result<Vec<_>>>()?;
+    let json = serde_json::to_string_pretty(meta)? + "\n";
+    let tensors = all.iter().map(|(n, s, b)| (n.as_str(), s.as_slice(), b.as_slice())).collect();
+    let sealed = seal::checkpoint_seal(dir, tensors, json.as_bytes());
     write_atomically(&dir.join(WEIGHTS), |p| {
-        Ok(safetensors::serialize_to_file(views, None, p)?)
+        Ok(safetensors::serialize_to_file(views, Some(sealed), p)?)
     })?;
-    let json = serde_json::to_string_pretty(meta)?;
-    write_atomically(&dir.join(SIDECAR), |p| Ok(std::fs::write(p, json + "\n")?))
+    write_atomically(&dir.join(SIDECAR), |p| Ok(std::fs::write(p, json)?))
 }
 
 /// Whether `dir` holds a checkpoint.
@@ -162,12 +166,25 @@ fn load_into(params: &mut ParamSet, prefix: &str, file: &SafeTensors, path: &Pat
         for (d, b) in dst.iter_mut().zip(t.data().chunks_exact(4)) {
             *d = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
         }
+        if let Some(i) = dst.iter().position(|x| !x.is_finite()) {
+            return Err(user_error(format!(
+                "{}: tensor '{key}' holds {} at index {i}: a policy with a non-finite weight cannot act \
+                 (did its training diverge?)",
+                path.display(),
+                dst[i]
+            )));
+        }
     }
     Ok(())
 }
 
 /// Read the sidecar of the checkpoint in `dir`.
 pub fn read_meta(dir: &Path) -> Result<CheckpointMeta> {
+    read_meta_text(dir).map(|(meta, _)| meta)
+}
+
+/// The sidecar of the checkpoint in `dir`, and its text.
+fn read_meta_text(dir: &Path) -> Result<(CheckpointMeta, String)> {
     let path: PathBuf = dir.join(SIDECAR);
     let text = std::fs::read_to_string(&path)
         .map_err(|e| user_error(format!("{}: cannot read the checkpoint sidecar: {e}", path.display())))?;
@@ -180,7 +197,7 @@ pub fn read_meta(dir: &Path) -> Result<CheckpointMeta> {
             meta.format
         )));
     }
-    Ok(meta)
+    Ok((meta, text))
 }
 
 /// The program of a checkpoint as readable text: the distribution it was extracted from, then
@@ -205,17 +222,6 @@ pub fn program_text(meta: &CheckpointMeta, program: &crate::policy::program::Pro
         constant: &constant,
     };
     Ok(v + &print::text(program, features, env.action_names())?)
-}
-
-/// Widths of an MLP's hidden layers within the bounds training accepts.
-fn check_hidden(hidden: &[usize], what: &str) -> std::result::Result<(), String> {
-    use crate::algo::{MAX_LAYERS, MAX_WIDTH};
-    if hidden.is_empty() || hidden.len() > MAX_LAYERS || hidden.iter().any(|&h| !(1..=MAX_WIDTH).contains(&h)) {
-        return Err(format!(
-            "{what} {hidden:?}: 1 to {MAX_LAYERS} widths, each between 1 and {MAX_WIDTH}"
-        ));
-    }
-    Ok(())
 }
 
 /// An MLP's tensors in the weights file have the shapes its sizes give (checked before the
@@ -277,27 +283,27 @@ fn validate(meta: &CheckpointMeta, env: &EnvSpec, file: &SafeTensors) -> std::re
             .collect()
     };
     check_mlp_tensors("critic", &with_ends(&meta.critic_hidden, 1), file)?;
-    match &meta.policy {
-        PolicySpec::Mlp { hidden } => {
-            check_hidden(hidden, "hidden")?;
-            check_mlp_tensors("actor", &with_ends(hidden, meta.n_actions), file)?;
-        }
-        PolicySpec::Program(shape) => {
-            let d = &shape.depths;
-            let max = crate::policy::program::MAX_PROGRAM_DEPTH;
-            if d.is_empty() || d.iter().any(|&x| !(1..=max).contains(&x)) || d.windows(2).any(|w| w[0] >= w[1]) {
-                return Err(format!(
-                    "program depths {d:?}: 1 to {max}, strictly increasing, at least one"
-                ));
-            }
-        }
+    meta.policy.check_bounds()?;
+    if let PolicySpec::Mlp { hidden } = &meta.policy {
+        check_mlp_tensors("actor", &with_ends(hidden, meta.n_actions), file)?;
+    }
+    if let Some(v) = &meta.search_distribution
+        && v.iter().any(|p| !(p.is_finite() && (0.0..=1.0).contains(p)))
+    {
+        return Err(format!("search_distribution {v:?}: probabilities, each in [0, 1]"));
+    }
+    if let Some((i, x)) = meta.constant_features.iter().find(|(i, x)| *i >= meta.obs_dim || !x.is_finite()) {
+        return Err(format!(
+            "constant_features: feature {i} of value {x}: features below {}, finite values",
+            meta.obs_dim
+        ));
     }
     Ok(())
 }
 
 /// Load the checkpoint in `dir`: its sidecar, and actor and critic with their weights.
 pub fn load(dir: &Path) -> Result<(CheckpointMeta, AnyActor, Mlp)> {
-    let meta = read_meta(dir)?;
+    let (meta, text) = read_meta_text(dir)?;
     let sidecar = dir.join(SIDECAR);
     let env = crate::env::parse_variants(&meta.env).map_err(|e| user_error(format!("{}: {e}", sidecar.display())))?;
     let file = dir.join(WEIGHTS);
@@ -309,6 +315,7 @@ pub fn load(dir: &Path) -> Result<(CheckpointMeta, AnyActor, Mlp)> {
     };
     let bytes = std::fs::read(&file).map_err(|e| unreadable(&e))?;
     let tensors = SafeTensors::deserialize(&bytes).map_err(|e| unreadable(&e))?;
+    seal::verify_checkpoint(dir, &bytes, &tensors, text.as_bytes())?;
     validate(&meta, &env[0], &tensors).map_err(|e| {
         user_error(format!(
             "{}: does not describe the policy in {WEIGHTS}: {e}",

@@ -8,12 +8,14 @@ pub mod checkpoint;
 pub mod config;
 pub mod eval;
 pub mod interrupt;
+pub mod lock;
 pub mod presets;
 pub mod profile;
 pub mod reproduce;
 pub mod resolve;
 pub mod resume;
 pub mod run;
+pub mod seal;
 pub mod select;
 pub mod train;
 

@@ -54,6 +54,9 @@ pub fn say(bar: &ProgressBar, msg: String) {
     }
 }
 
+/// A resumable state, its arrays and its environment steps.
+type Snapshot = (RunState, Arrays, u64);
+
 /// A learner driven in a run directory.
 pub struct Run<'a> {
     pub cfg: &'a TrainConfig,
@@ -71,6 +74,9 @@ impl Run<'_> {
     /// Train to the end, from the start or from `saved`, and save the final checkpoint.
     pub fn run(mut self, saved: Option<(RunState, Arrays)>) -> Result<TrainSummary> {
         let headers = (self.learner.metrics_header(), self.learner.timing_header());
+        if let Some((state, _)) = &saved {
+            self.check_saved(state)?;
+        }
         let mut logs = Logs::open(self.out, headers, saved.as_ref().map(|(s, _)| s))?;
         let (mut last_return, mut before) = (None, 0.0);
         if let Some((state, arrays)) = &saved {
@@ -81,9 +87,21 @@ impl Run<'_> {
             start: Instant::now(),
             before,
         };
+        if saved.is_none()
+            && let Some(note) = self.learner.budget_note()
+        {
+            say(self.bar, note);
+        }
         while !self.learner.finished() {
             let bar = self.bar;
-            let step = self.learner.step(&mut |s| bar.inc(s))?;
+            // The state before the unit: what a signal in the middle of it saves (the unit is
+            // abandoned, and done again on resuming).
+            let before = self.state(&logs, clock.seconds(), last_return);
+            let step = match self.learner.step(&mut |s| bar.inc(s)) {
+                Ok(step) => step,
+                Err(_) if interrupted() => return self.stop(before),
+                Err(e) => return Err(e),
+            };
             if let Some(notice) = step.notice {
                 say(self.bar, notice);
             }
@@ -97,19 +115,16 @@ impl Run<'_> {
                 step.timing
             ))?;
             let scored = self.consider_selection();
-            self.bar.set_message(step.message + &scored);
-            let saving = || self.save_state(&logs, clock.seconds(), last_return);
             if interrupted() {
-                saving()?;
-                return Err(Interrupted {
-                    dir: self.out.display().to_string(),
-                    steps,
-                }
-                .into());
+                // A score cut short by the signal is no score: then the unit is done again.
+                let after = self.state(&logs, clock.seconds(), last_return);
+                return self.stop(if scored.is_empty() { after } else { before });
             }
+            self.bar.set_message(step.message + &scored);
             let due = (self.learner.units_done() as u64).is_multiple_of(self.cfg.checkpoint_every as u64);
             if due && !self.learner.finished() {
-                saving()?;
+                let (state, arrays, _) = self.state(&logs, clock.seconds(), last_return);
+                resume::save(self.out, &state, &arrays, self.cfg)?;
             }
         }
         self.finish()?;
@@ -125,9 +140,28 @@ impl Run<'_> {
             .restore(&state.learner, arrays)
             .map_err(|e| user_error(format!("{}: {e:#}", self.out.display())))?;
         if let Some(sel) = &mut self.selection {
-            sel.restore(state.selection.as_ref().unwrap_or(&SelectionState::default()), arrays);
+            let (actor, critic) = self.learner.policy();
+            sel.restore(
+                state.selection.as_ref().unwrap_or(&SelectionState::default()),
+                arrays,
+                crate::algo::theta(actor, critic).len(),
+            )
+            .map_err(|e| user_error(format!("{}: {e}", self.out.join(resume::FILE).display())))?;
         }
         self.bar.set_position(self.learner.steps_done());
+        Ok(())
+    }
+
+    /// A saved state's own figures must agree with the learner's configuration before anything
+    /// is rebuilt from it.
+    fn check_saved(&self, state: &RunState) -> Result<()> {
+        let bad = |why: String| user_error(format!("{}: {why}", self.out.join(resume::FILE).display()));
+        if !(state.seconds.is_finite() && state.seconds >= 0.0) {
+            return Err(bad(format!("{} seconds trained is no duration", state.seconds)));
+        }
+        if state.last_return.is_some_and(|r| !r.is_finite()) {
+            return Err(bad("the last return is not a number".into()));
+        }
         Ok(())
     }
 
@@ -143,7 +177,8 @@ impl Run<'_> {
             })
     }
 
-    fn save_state(&self, logs: &Logs, seconds: f64, last_return: Option<f64>) -> Result<()> {
+    /// The resumable state as it stands.
+    fn state(&self, logs: &Logs, seconds: f64, last_return: Option<f64>) -> Snapshot {
         let (learner, mut arrays) = self.learner.snapshot();
         let state = RunState {
             metrics_bytes: logs.metrics_bytes,
@@ -153,7 +188,17 @@ impl Run<'_> {
             learner,
             selection: self.selection.as_ref().map(|s| s.snapshot(&mut arrays)),
         };
-        resume::save(self.out, &state, &arrays)
+        (state, arrays, self.learner.steps_done())
+    }
+
+    /// Save `saved` on a signal and stop.
+    fn stop(&self, (state, arrays, steps): Snapshot) -> Result<TrainSummary> {
+        resume::save(self.out, &state, &arrays, self.cfg)?;
+        Err(Interrupted {
+            dir: self.out.display().to_string(),
+            steps,
+        }
+        .into())
     }
 
     /// Model selection's choice, then the final checkpoint; the resumable state goes.

@@ -130,9 +130,18 @@ impl Selection {
         }
     }
 
-    pub fn restore(&mut self, state: &SelectionState, arrays: &Arrays) {
+    /// Continue from a [`snapshot`](Self::snapshot) of a run whose θ has `theta_len` values.
+    pub fn restore(&mut self, state: &SelectionState, arrays: &Arrays, theta_len: usize) -> std::result::Result<(), String> {
+        let best = arrays.get("select.theta");
+        if best.is_some_and(|b| b.len() != theta_len) || best.is_some() == state.history.is_empty() {
+            return Err("the model selection's kept θ does not fit its scores or the policy".into());
+        }
+        if state.history.iter().any(|&(i, s)| i > self.last || !s.is_finite()) {
+            return Err("the model selection's scores are not those of this run".into());
+        }
         self.history = state.history.clone();
-        self.best = arrays.get("select.theta").cloned();
+        self.best = best.cloned();
+        Ok(())
     }
 
     /// `selection.csv`: every θ scored, and which one the run kept.
@@ -298,7 +307,9 @@ mod tests {
         let mut arrays = Arrays::new();
         let state = sel.snapshot(&mut arrays);
         let (mut fresh, _, mut restored) = setup();
-        restored.restore(&state, &arrays);
+        let len = theta(&fresh.actor, &fresh.critic).len();
+        assert!(restored.restore(&state, &arrays, len + 1).is_err(), "a θ of another length");
+        restored.restore(&state, &arrays, len).unwrap();
         assert_eq!(restored.history, sel.history);
         restored.apply((&mut fresh.actor, &mut fresh.critic));
         assert_eq!(fresh.actor.params().to_flat(), doubled);

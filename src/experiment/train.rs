@@ -9,6 +9,7 @@ use indicatif::ProgressBar;
 
 use super::checkpoint::{self, CheckpointMeta};
 use super::config::{Method, TrainConfig};
+use super::lock::{DirLock, Mode, lock_dir};
 use super::resume;
 use super::run::{Run, TrainSummary};
 use super::select::Selection;
@@ -138,9 +139,17 @@ pub fn train(cfg: &TrainConfig, out: &Path, bar: &ProgressBar) -> Result<TrainSu
         let absolute = std::fs::canonicalize(dir).with_context(|| format!("init: resolving {dir}"))?;
         cfg.init = Some(absolute.display().to_string());
     }
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    write_config(&cfg, out)?;
-    run(&cfg, out, bar, None)
+    let lock = lock_dir(out, Mode::Exclusive, "train into")?;
+    train_locked(&cfg, out, bar, &lock)
+}
+
+/// [`train`] in a directory this process has locked (`reproduce` holds its runs' directories
+/// through their evaluation too). `cfg.init`, if any, is absolute.
+pub fn train_locked(cfg: &TrainConfig, out: &Path, bar: &ProgressBar, _lock: &DirLock) -> Result<TrainSummary> {
+    // Again under the lock: another process may have trained here since the first look.
+    ensure_fresh(out)?;
+    write_config(cfg, out)?;
+    run(cfg, out, bar, None)
 }
 
 fn write_config(cfg: &TrainConfig, out: &Path) -> Result<()> {
@@ -202,11 +211,21 @@ pub fn find_run(dir: &Path) -> Result<Found> {
 
 /// Continue the run in `dir` (see [`find_run`]); `None` if it had already finished.
 pub fn resume(dir: &Path, bar: &ProgressBar) -> Result<Option<TrainSummary>> {
+    if !dir.join("config.toml").exists() {
+        // find_run's error, before a lock file is made in what may be no run directory.
+        find_run(dir)?;
+    }
+    let lock = lock_dir(dir, Mode::Exclusive, "resume")?;
+    resume_locked(dir, bar, &lock)
+}
+
+/// [`resume`] in a directory this process has locked.
+pub fn resume_locked(dir: &Path, bar: &ProgressBar, _lock: &DirLock) -> Result<Option<TrainSummary>> {
     match find_run(dir)? {
         Found::Finished(..) => Ok(None),
         Found::Unstarted(cfg) => run(&cfg, dir, bar, None).map(Some),
         Found::Resumable(cfg) => {
-            let saved = resume::load(dir)?;
+            let saved = resume::load(dir, &cfg)?;
             run(&cfg, dir, bar, Some(saved)).map(Some)
         }
     }

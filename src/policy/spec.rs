@@ -130,6 +130,9 @@ impl Actor for AnyActor {
 /// A freshly initialised actor and critic for `env`, from `seed`. The critic is always the
 /// paper's MLP with the given hidden widths.
 pub fn build(spec: &PolicySpec, env: &AnyEnv, critic_hidden: &[usize], seed: u64) -> Result<(AnyActor, Mlp)> {
+    // Sizes may come from a file (a checkpoint, a resumable state): bounded before allocating.
+    spec.check_bounds().map_err(anyhow::Error::msg)?;
+    check_hidden(critic_hidden, "critic hidden").map_err(anyhow::Error::msg)?;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let actor = match spec {
         PolicySpec::Mlp { hidden } => AnyActor::Mlp(MlpActor::new(env.obs_dim(), hidden, env.n_actions(), &mut rng)),
@@ -149,6 +152,37 @@ pub fn build(spec: &PolicySpec, env: &AnyEnv, critic_hidden: &[usize], seed: u64
     };
     let critic = critic(env.obs_dim(), critic_hidden, &mut rng);
     Ok((actor, critic))
+}
+
+impl PolicySpec {
+    /// Whether the policy's sizes are within the bounds training accepts (checked before
+    /// anything is allocated for them).
+    pub fn check_bounds(&self) -> std::result::Result<(), String> {
+        match self {
+            PolicySpec::Mlp { hidden } => check_hidden(hidden, "hidden"),
+            PolicySpec::Program(shape) => {
+                let d = &shape.depths;
+                let max = crate::policy::program::MAX_PROGRAM_DEPTH;
+                if d.is_empty() || d.iter().any(|&x| !(1..=max).contains(&x)) || d.windows(2).any(|w| w[0] >= w[1]) {
+                    return Err(format!(
+                        "program depths {d:?}: 1 to {max}, strictly increasing, at least one"
+                    ));
+                }
+                Ok(())
+            }
+        }
+    }
+}
+
+/// Widths of an MLP's hidden layers within the bounds training accepts.
+pub fn check_hidden(hidden: &[usize], what: &str) -> std::result::Result<(), String> {
+    use crate::algo::{MAX_LAYERS, MAX_WIDTH};
+    if hidden.is_empty() || hidden.len() > MAX_LAYERS || hidden.iter().any(|&h| !(1..=MAX_WIDTH).contains(&h)) {
+        return Err(format!(
+            "{what} {hidden:?}: 1 to {MAX_LAYERS} widths, each between 1 and {MAX_WIDTH}"
+        ));
+    }
+    Ok(())
 }
 
 /// [`build`], then a program's weights re-initialised as `program` says (leaf and condition
