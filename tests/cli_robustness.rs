@@ -55,29 +55,31 @@ fn a_closed_pipe_ends_quietly_and_a_full_disk_is_an_error() {
 fn numbers_out_of_range_are_clear_errors_naming_the_setting() {
     let run = TempDir::new("never");
     let out = run.path().to_str().unwrap();
-    let cases: [(&[&str], &str); 19] = [
-        (&["--actor-lr", "inf"], "learning rates must be in [0, 1]"),
-        (&["--actor-lr", "1e300"], "learning rates must be in [0, 1]"),
-        (&["--actor-lr", "nan"], "learning rates must be in [0, 1]"),
-        (&["--critic-lr=-1e-3"], "learning rates must be in [0, 1]"),
-        (&["--ent-coef", "nan"], "ent_coef must be a finite number ≥ 0"),
-        (&["--ent-coef=-0.1"], "ent_coef must be a finite number ≥ 0"),
-        (&["--vf-coef", "nan"], "vf_coef must be a finite number ≥ 0"),
-        (&["--vf-coef=-1"], "vf_coef must be a finite number ≥ 0"),
+    let cases: [(&[&str], &str); 21] = [
+        (&["--actor-lr", "inf"], "actor_lr (the actor's learning rate) must be in [0, 1] (got inf)"),
+        (&["--actor-lr", "1e300"], "actor_lr (the actor's learning rate) must be in [0, 1] (got 1e300)"),
+        (&["--actor-lr", "nan"], "actor_lr (the actor's learning rate) must be in [0, 1]"),
+        (&["--critic-lr=-1e-3"], "critic_lr (the critic's learning rate) must be in [0, 1] (got -0.001)"),
+        (&["--ent-coef", "nan"], "ent_coef must be a finite number in [0, 1]"),
+        (&["--ent-coef=-0.1"], "ent_coef must be a finite number in [0, 1]"),
+        (&["--ent-coef", "1e300"], "ent_coef must be a finite number in [0, 1] (got 1e300)"),
+        (&["--vf-coef", "nan"], "vf_coef must be a finite number in [0, 100]"),
+        (&["--vf-coef=-1"], "vf_coef must be a finite number in [0, 100]"),
+        (&["--vf-coef", "1e300"], "vf_coef must be a finite number in [0, 100] (got 1e300)"),
         (&["--adam-eps", "0"], "adam_eps must be in (0, 1]"),
         (&["--adam-eps=-1"], "adam_eps must be in (0, 1]"),
         (&["--target-kl=-1"], "target_kl must be a finite number ≥ 0"),
         (
             &["--hidden", "1000000000"],
-            "hidden needs 1 to 8 widths, each between 1 and 4096",
+            "invalid value '1000000000' for '--hidden <HIDDEN>': a whole number from 1 to 4096",
         ),
         (
             &["--buffer-size", "4294967296"],
-            "buffer_size must be between 1 and 1048576",
+            "invalid value '4294967296' for '--buffer-size <BUFFER_SIZE>': a whole number from 1 to 1048576",
         ),
         (
             &["--minibatch-size", "4096"],
-            "minibatch_size must be between 1 and buffer_size",
+            "minibatch_size must be between 1 and buffer_size (2048) (got 4096)",
         ),
         (&["--search-fraction", "nan"], "search_fraction must be in [0, 1]"),
         (&["--cond-sharpen", "0.5"], "cond_sharpen must be between 1 and 10000"),
@@ -92,6 +94,33 @@ fn numbers_out_of_range_are_clear_errors_naming_the_setting() {
         assert!(err.contains(want), "{extra:?}: {err}");
         assert!(!run.path().exists(), "{extra:?}: a refused run left a directory");
     }
+    // Every integer flag of a run names itself and its range for a value past 2⁶³ (the TOML
+    // layer's "u64 value was too large" named neither).
+    let flags = [
+        ("--buffer-size", "1 to 1048576"),
+        ("--minibatch-size", "1 to 1048576"),
+        ("--chunks", "1 to 1048576"),
+        ("--chunks-per-minibatch", "1 to 1048576"),
+        ("--epochs", "1 to 1000"),
+        ("--graph-depth", "2 to 10"),
+        ("--meta-iterations", "1 to 1000000"),
+        ("--inner-runs", "1 to 64"),
+        ("--select-every", "0 to 1000000"),
+        ("--select-episodes", "1 to 1000"),
+        ("--imitate-iterations", "1 to 1000000"),
+        ("--hidden", "1 to 4096"),
+    ];
+    for (flag, range) in flags {
+        for value in ["9223372036854775808", "18446744073709551616"] {
+            let args = ["train", "--env", "hanoi:2", "--out", out, flag, value];
+            let err = user_error(&metaprl(&args, &[]), flag);
+            let want = format!("invalid value '{value}' for '{flag} <");
+            assert!(err.contains(&want) && err.contains(&format!("a whole number from {range}")), "{flag}: {err}");
+            assert!(!err.contains("too large"), "{flag}: {err}");
+        }
+    }
+    let err = user_error(&metaprl(&["eval", out, "--episodes", "9223372036854775808"], &[]), "--episodes");
+    assert!(err.contains("'--episodes <EPISODES>': a whole number from 1 to 1000000"), "{err}");
     // The same rule for seeds in every command.
     for args in [
         &["eval", "x", "--seed", "18446744073709551615"][..],
@@ -137,9 +166,9 @@ fn reproduce_rejects_bad_requests() {
     let out = run.path().to_str().unwrap();
     for (args, want) in [
         (&["--envs", "maze"][..], "unknown environment family 'maze'"),
-        (&["--jobs", "0"], "--jobs must be between 1 and 256"),
+        (&["--jobs", "0"], "'--jobs <JOBS>': a whole number from 1 to 256"),
         (&["--set", "ppo.actor_lr"], "no '='"),
-        (&["--set", "ppo.actor_lr=7"], "learning rates must be in [0, 1]"),
+        (&["--set", "ppo.actor_lr=7"], "actor_lr (the actor's learning rate) must be in [0, 1] (got 7.0)"),
         (&["--seeds", "0"], "--seeds"),
         (&["--run", "nope"], "no run 'nope' in this plan"),
     ] {
@@ -164,6 +193,8 @@ fn checkpoint_sidecars_are_checked_before_building() {
         let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
         f(&mut v);
         std::fs::write(&path, v.to_string()).unwrap();
+        // Sealed again, to reach the checks behind the checksum.
+        metaprl::experiment::seal::reseal_checkpoint(dir).unwrap();
     };
     type Edit<'a> = (&'a std::path::Path, &'a dyn Fn(&mut serde_json::Value), &'a str);
     let cases: [Edit; 9] = [
@@ -225,6 +256,7 @@ fn checkpoint_sidecars_are_checked_before_building() {
             assert!(err.contains(want) && err.contains("policy.json"), "{want}: {err}");
         }
         std::fs::write(dir.join("policy.json"), saved).unwrap();
+        metaprl::experiment::seal::reseal_checkpoint(dir).unwrap();
     }
     assert!(metaprl(&["eval"], &[&mlp]).status.success());
     let err = user_error(&metaprl(&["eval", "--crisp"], &[&mlp]), "--crisp on an MLP");

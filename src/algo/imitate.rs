@@ -32,7 +32,7 @@ pub struct ImitateConfig {
     /// Full-batch Adam steps: programs search for this many (a cells step and an architecture
     /// step each) and then fine-tune the extracted program for as many; the MLP, and a program
     /// `--init` gives already extracted, train for twice as many.
-    #[arg(long = "imitate-iterations", default_value_t = 1500)]
+    #[arg(long = "imitate-iterations", default_value_t = 1500, value_parser = crate::experiment::bounds::bounded(1, MAX_ITERATIONS))]
     pub iterations: usize,
     /// Adam learning rate (constant).
     #[arg(long = "imitate-lr", default_value_t = 1e-2)]
@@ -49,18 +49,21 @@ crate::clap_defaults!(ImitateConfig);
 
 impl ImitateConfig {
     pub fn validate(&self) -> std::result::Result<(), String> {
-        if !(1..=1_000_000).contains(&self.iterations) {
-            return Err("imitate iterations must be between 1 and 1000000".into());
+        if !(1..=MAX_ITERATIONS).contains(&self.iterations) {
+            return Err(format!("imitate.iterations must be between 1 and {MAX_ITERATIONS} (got {})", self.iterations));
         }
         if !(self.lr.is_finite() && self.lr > 0.0 && self.lr <= 1.0) {
-            return Err("imitate lr must be in (0, 1]".into());
+            return Err(format!("imitate.lr (imitation's learning rate) must be in (0, 1] (got {:?})", self.lr));
         }
         if !(self.l1.is_finite() && (0.0..=1.0).contains(&self.l1)) {
-            return Err("imitate l1 must be in [0, 1]".into());
+            return Err(format!("imitate.l1 must be in [0, 1] (got {:?})", self.l1));
         }
         Ok(())
     }
 }
+
+/// An upper bound on imitation's Adam steps per phase.
+pub const MAX_ITERATIONS: usize = 1_000_000;
 
 /// The policies imitation fits.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]

@@ -13,6 +13,7 @@ use serde::{Deserialize, Serialize};
 use super::loss::{LossInputs, ppo_loss};
 use super::{ObsNormalizer, RewardScaler, RolloutBuffer, SeenFeatures};
 use crate::env::{AnyEnv, Env, VecEnv, VecEnvState};
+use crate::experiment::interrupt::{Abandoned, interrupted};
 use crate::nn::{Adam, AdamConfig, clip_grad_norm};
 use crate::policy::{Actor, Mlp, Sequences};
 
@@ -22,21 +23,21 @@ use crate::policy::{Actor, Mlp, Sequences};
 pub struct PpoConfig {
     /// Steps collected per update: the rollout buffer (paper: 2048; the GRU method's 500 is a
     /// preset, as every per-method value: `metaprl presets`).
-    #[arg(long, default_value_t = 2048)]
+    #[arg(long, default_value_t = 2048, value_parser = crate::experiment::bounds::bounded(1, MAX_BUFFER))]
     pub buffer_size: usize,
     /// Steps per minibatch of a feed-forward policy (paper: 64).
-    #[arg(long, default_value_t = 64)]
+    #[arg(long, default_value_t = 64, value_parser = crate::experiment::bounds::bounded(1, MAX_BUFFER))]
     pub minibatch_size: usize,
     /// Chunks the buffer is cut into for a recurrent policy, each replayed from the state stored
     /// at its start with backpropagation through time over it (SPEC: 16). As many as the buffer
     /// has steps: each step replayed from its stored state, no gradient through time.
-    #[arg(long, default_value_t = 16)]
+    #[arg(long, default_value_t = 16, value_parser = crate::experiment::bounds::bounded(1, MAX_BUFFER))]
     pub chunks: usize,
     /// Chunks per minibatch for a recurrent policy (SPEC: 2).
-    #[arg(long, default_value_t = 2)]
+    #[arg(long, default_value_t = 2, value_parser = crate::experiment::bounds::bounded(1, MAX_BUFFER))]
     pub chunks_per_minibatch: usize,
     /// Passes over the buffer per update (authors' code: 5).
-    #[arg(long, default_value_t = 5)]
+    #[arg(long, default_value_t = 5, value_parser = crate::experiment::bounds::bounded(1, MAX_EPOCHS))]
     pub epochs: usize,
     /// Discount factor γ (paper: 0.99).
     #[arg(long, default_value_t = 0.99)]
@@ -110,7 +111,7 @@ pub struct PpoConfig {
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub normalize_obs: bool,
     /// Hidden layer widths of the MLP actor and critic (paper: 64,64).
-    #[arg(long, value_delimiter = ',', default_value = "64,64")]
+    #[arg(long, value_delimiter = ',', default_value = "64,64", value_parser = crate::experiment::bounds::bounded(1, MAX_WIDTH))]
     pub hidden: Vec<usize>,
 }
 
@@ -122,6 +123,10 @@ pub const MAX_BUFFER: usize = 1 << 20;
 pub const MAX_WIDTH: usize = 4096;
 pub const MAX_LAYERS: usize = 8;
 pub const MAX_EPOCHS: usize = 1000;
+/// Bounds on the loss's coefficients, far above any sensible value (paper: 0.01 and 0.5), far
+/// below where the f32 gradients overflow.
+pub const MAX_ENT_COEF: f64 = 1.0;
+pub const MAX_VF_COEF: f64 = 100.0;
 
 impl PpoConfig {
     /// A clear message for a configuration PPO cannot run: every number finite and in range,
@@ -132,15 +137,18 @@ impl PpoConfig {
         let checks = [
             (
                 (1..=MAX_BUFFER).contains(&self.buffer_size),
-                format!("buffer_size must be between 1 and {MAX_BUFFER}"),
+                format!("buffer_size must be between 1 and {MAX_BUFFER} (got {})", self.buffer_size),
             ),
             (
                 (1..=self.buffer_size).contains(&self.minibatch_size),
-                "minibatch_size must be between 1 and buffer_size".into(),
+                format!(
+                    "minibatch_size must be between 1 and buffer_size ({}) (got {})",
+                    self.buffer_size, self.minibatch_size
+                ),
             ),
             (
                 (1..=MAX_EPOCHS).contains(&self.epochs),
-                format!("epochs must be at least 1 (at most {MAX_EPOCHS})"),
+                format!("epochs must be between 1 and {MAX_EPOCHS} (got {})", self.epochs),
             ),
             (
                 (1..=self.buffer_size).contains(&self.chunks),
@@ -158,50 +166,75 @@ impl PpoConfig {
                     self.chunks_per_minibatch, self.chunks
                 ),
             ),
-            (unit(self.gamma), "gamma must be in [0, 1]".into()),
-            (unit(self.gae_lambda), "gae_lambda must be in [0, 1]".into()),
+            (unit(self.gamma), format!("gamma must be in [0, 1] (got {:?})", self.gamma)),
+            (
+                unit(self.gae_lambda),
+                format!("gae_lambda must be in [0, 1] (got {:?})", self.gae_lambda),
+            ),
             (
                 finite(self.clip) && self.clip > 0.0 && self.clip < 1.0,
-                "clip must be in (0, 1)".into(),
+                format!("clip must be in (0, 1) (got {:?})", self.clip),
             ),
-            (unit(self.l1), "l1 must be in [0, 1]".into()),
+            (unit(self.l1), format!("l1 must be in [0, 1] (got {:?})", self.l1)),
             (
                 finite(self.l1_cond_scale) && self.l1_cond_scale >= 0.0 && self.l1 * self.l1_cond_scale <= 1.0,
-                "l1_cond_scale must be ≥ 0, with l1 × l1_cond_scale ≤ 1".into(),
+                format!(
+                    "l1_cond_scale must be ≥ 0, with l1 × l1_cond_scale ≤ 1 (got {:?})",
+                    self.l1_cond_scale
+                ),
             ),
             (
-                finite(self.ent_coef) && self.ent_coef >= 0.0,
-                "ent_coef must be a finite number ≥ 0".into(),
+                finite(self.ent_coef) && (0.0..=MAX_ENT_COEF).contains(&self.ent_coef),
+                format!(
+                    "ent_coef must be a finite number in [0, {MAX_ENT_COEF}] (got {:?})",
+                    self.ent_coef
+                ),
             ),
             (
-                finite(self.vf_coef) && self.vf_coef >= 0.0,
-                "vf_coef must be a finite number ≥ 0".into(),
+                finite(self.vf_coef) && (0.0..=MAX_VF_COEF).contains(&self.vf_coef),
+                format!(
+                    "vf_coef must be a finite number in [0, {MAX_VF_COEF}] (got {:?})",
+                    self.vf_coef
+                ),
             ),
             (
-                unit(self.actor_lr) && unit(self.critic_lr),
-                "learning rates must be in [0, 1]".into(),
+                unit(self.actor_lr),
+                format!("actor_lr (the actor's learning rate) must be in [0, 1] (got {:?})", self.actor_lr),
+            ),
+            (
+                unit(self.critic_lr),
+                format!("critic_lr (the critic's learning rate) must be in [0, 1] (got {:?})", self.critic_lr),
             ),
             (
                 finite(self.arch_lr_scale) && self.arch_lr_scale >= 0.0 && self.arch_lr_scale * self.actor_lr <= 1.0,
-                "arch_lr_scale must be ≥ 0, with arch_lr_scale × actor_lr ≤ 1".into(),
+                format!(
+                    "arch_lr_scale must be ≥ 0, with arch_lr_scale × actor_lr ≤ 1 (got {:?})",
+                    self.arch_lr_scale
+                ),
             ),
             (
                 finite(self.adam_eps) && self.adam_eps > 0.0 && self.adam_eps <= 1.0,
-                "adam_eps must be in (0, 1]".into(),
+                format!("adam_eps must be in (0, 1] (got {:?})", self.adam_eps),
             ),
             (
                 finite(self.max_grad_norm) && self.max_grad_norm > 0.0,
-                "max_grad_norm must be a finite number > 0".into(),
+                format!("max_grad_norm must be a finite number > 0 (got {:?})", self.max_grad_norm),
             ),
             (
                 finite(self.target_kl) && self.target_kl >= 0.0,
-                "target_kl must be a finite number ≥ 0 (0 disables the early stop)".into(),
+                format!(
+                    "target_kl must be a finite number ≥ 0 (0 disables the early stop; got {:?})",
+                    self.target_kl
+                ),
             ),
             (
                 !self.hidden.is_empty()
                     && self.hidden.len() <= MAX_LAYERS
                     && self.hidden.iter().all(|&h| (1..=MAX_WIDTH).contains(&h)),
-                format!("hidden needs 1 to {MAX_LAYERS} widths, each between 1 and {MAX_WIDTH}"),
+                format!(
+                    "hidden needs 1 to {MAX_LAYERS} widths, each between 1 and {MAX_WIDTH} (got {:?})",
+                    self.hidden
+                ),
             ),
         ];
         match checks.into_iter().find(|(ok, _)| !ok) {
@@ -428,7 +461,8 @@ impl<A: Actor> Ppo<A> {
         self.value_out[0]
     }
 
-    /// Fill the buffer with `buffer_size` steps of the current policy.
+    /// Fill the buffer with `buffer_size` steps of the current policy (fewer on a signal: then
+    /// the unit is abandoned).
     pub fn collect(&mut self) -> RolloutStats {
         self.buffer.clear();
         let gamma = self.cfg.gamma as f32;
@@ -436,6 +470,10 @@ impl<A: Actor> Ppo<A> {
         let (mut ret_sum, mut len_sum) = (0.0f64, 0.0f64);
         let mut obs = vec![0.0; self.env.obs_dim()];
         for _ in 0..self.cfg.buffer_size {
+            if interrupted() {
+                // The unit is abandoned (`update` refuses this buffer): stop within a step.
+                return stats;
+            }
             obs.copy_from_slice(self.env.obs());
             // The training range is of raw features (the clip plays raw ones).
             self.seen.observe(&obs);
@@ -509,6 +547,11 @@ impl<A: Actor> Ppo<A> {
 
     /// Epochs of minibatch updates on the collected buffer.
     pub fn update(&mut self) -> Result<UpdateStats> {
+        // A signal abandons the update (before the first minibatch or between two), and with it
+        // the unit of training: the run saves the state from before the unit.
+        if interrupted() {
+            return Err(Abandoned.into());
+        }
         let frac = self.lr_fraction().max(0.0);
         let (actor_lr, critic_lr) = (self.cfg.actor_lr * frac, self.cfg.critic_lr * frac);
         let n = self.buffer.len();
@@ -552,6 +595,9 @@ impl<A: Actor> Ppo<A> {
             // Detail "mini-batch updates": a fresh shuffle each epoch.
             order.shuffle(&mut self.rng);
             for chosen in order.chunks(per_batch) {
+                if interrupted() {
+                    return Err(Abandoned.into());
+                }
                 let batch = &mut self.batch;
                 batch.gather(&self.buffer, chosen.iter().map(|&p| pieces[p]), self.cfg.norm_adv);
                 let b = batch.actions.len();

@@ -28,7 +28,7 @@ use crate::policy::{Actor, Mlp};
 pub struct ReptileConfig {
     /// Meta-iterations; each runs `inner_runs` inner runs of steps / (meta_iterations ·
     /// inner_runs) steps (paper: 250, one inner run).
-    #[arg(long, default_value_t = 250)]
+    #[arg(long, default_value_t = 250, value_parser = crate::experiment::bounds::bounded(1, MAX_META_ITERATIONS))]
     pub meta_iterations: usize,
     /// Meta learning rate, decayed linearly to 0 (paper: 2e-2).
     #[arg(long, default_value_t = 2e-2)]
@@ -66,7 +66,7 @@ pub struct ReptileConfig {
     /// its own draw of a variant), θ then moved toward the mean of their fast weights: Nichol et
     /// al.'s batched Reptile (their Algorithm 2; not in the paper). The total steps stay the
     /// same, so each inner run is this many times shorter. 1: SPEC §3.2.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, value_parser = crate::experiment::bounds::bounded(1, MAX_INNER_RUNS))]
     pub inner_runs: usize,
     /// Model selection on the training variants (not in the paper): from the second half of the
     /// meta-iterations on (after the search, for a program), every this many meta-iterations and
@@ -74,10 +74,10 @@ pub struct ReptileConfig {
     /// training layouts (never an evaluation seed), scores the mean over variants of success ×
     /// optimum / steps (1: optimal on every episode), and the run ends on the best-scoring θ
     /// (the latest among equals) instead of the last. 0: off, the last θ (SPEC §3.2).
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, value_parser = crate::experiment::bounds::bounded(0, MAX_META_ITERATIONS))]
     pub select_every: usize,
     /// Greedy episodes per training variant for each score of `select_every`.
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = 10, value_parser = crate::experiment::bounds::bounded(1, MAX_SELECT_EPISODES))]
     pub select_episodes: usize,
     /// How `select_every` scores a variant: `steps`, success × optimum / mean steps (the
     /// evaluation's steps over the optimum, a failed episode counted at the step limit), or
@@ -108,26 +108,41 @@ crate::clap_defaults!(ReptileConfig);
 impl ReptileConfig {
     pub fn validate(&self) -> std::result::Result<(), String> {
         if !(1..=MAX_META_ITERATIONS).contains(&self.meta_iterations) {
-            return Err(format!("meta_iterations must be between 1 and {MAX_META_ITERATIONS}"));
+            return Err(format!(
+                "meta_iterations must be between 1 and {MAX_META_ITERATIONS} (got {})",
+                self.meta_iterations
+            ));
         }
         if !(self.curriculum_fraction.is_finite() && (0.0..=1.0).contains(&self.curriculum_fraction)) {
-            return Err("curriculum_fraction must be in [0, 1]".into());
+            return Err(format!("curriculum_fraction must be in [0, 1] (got {:?})", self.curriculum_fraction));
         }
         if !(self.meta_lr.is_finite() && (0.0..=1.0).contains(&self.meta_lr)) {
-            return Err("meta_lr must be in [0, 1]".into());
+            return Err(format!("meta_lr (Reptile's outer learning rate) must be in [0, 1] (got {:?})", self.meta_lr));
         }
         let scaled = self.meta_lr * self.cond_meta_lr_scale;
         if !(self.cond_meta_lr_scale.is_finite() && self.cond_meta_lr_scale > 0.0 && scaled <= 1.0) {
-            return Err("cond_meta_lr_scale must be > 0, with cond_meta_lr_scale × meta_lr ≤ 1".into());
+            return Err(format!(
+                "cond_meta_lr_scale must be > 0, with cond_meta_lr_scale × meta_lr ≤ 1 (got {:?})",
+                self.cond_meta_lr_scale
+            ));
         }
         if !(1..=MAX_INNER_RUNS).contains(&self.inner_runs) {
-            return Err(format!("inner_runs must be between 1 and {MAX_INNER_RUNS}"));
+            return Err(format!("inner_runs must be between 1 and {MAX_INNER_RUNS} (got {})", self.inner_runs));
         }
         if !(1..=MAX_SELECT_EPISODES).contains(&self.select_episodes) {
-            return Err(format!("select_episodes must be between 1 and {MAX_SELECT_EPISODES}"));
+            return Err(format!(
+                "select_episodes must be between 1 and {MAX_SELECT_EPISODES} (got {})",
+                self.select_episodes
+            ));
+        }
+        if self.select_every > MAX_META_ITERATIONS {
+            return Err(format!(
+                "select_every must be between 0 and {MAX_META_ITERATIONS} (got {})",
+                self.select_every
+            ));
         }
         if !(self.cond_sharpen.is_finite() && (1.0..=MAX_SHARPEN).contains(&self.cond_sharpen)) {
-            return Err(format!("cond_sharpen must be between 1 and {MAX_SHARPEN}"));
+            return Err(format!("cond_sharpen must be between 1 and {MAX_SHARPEN} (got {:?})", self.cond_sharpen));
         }
         Ok(())
     }

@@ -4,6 +4,7 @@ use std::hint::black_box;
 use std::time::Instant;
 
 use crate::env::{Env, EnvSpec, VecEnv};
+use crate::experiment::interrupt;
 use anyhow::Result;
 use clap::{Args, Subcommand};
 use rand::{Rng, SeedableRng};
@@ -23,10 +24,10 @@ pub enum BenchCommand {
 #[derive(Args)]
 pub struct GemmBench {
     /// Products timed per shape and implementation in each of the repeats.
-    #[arg(long, default_value_t = 20_000)]
+    #[arg(long, default_value_t = 20_000, value_parser = crate::experiment::bounds::bounded(1, 100_000_000))]
     iters: usize,
     /// Repeats, alternating the two implementations (the median is reported).
-    #[arg(long, default_value_t = 5)]
+    #[arg(long, default_value_t = 5, value_parser = crate::experiment::bounds::bounded(1, 1000))]
     repeats: usize,
 }
 
@@ -36,10 +37,10 @@ pub struct PpoBench {
     #[arg(long, default_value = "cartpole")]
     env: String,
     /// Environment steps per repeat.
-    #[arg(long, default_value_t = 50_000)]
+    #[arg(long, default_value_t = 50_000, value_parser = clap::value_parser!(u64).range(1..=crate::experiment::config::MAX_STEPS))]
     steps: u64,
     /// Repeats (the median is reported).
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, value_parser = crate::experiment::bounds::bounded(1, 1000))]
     repeats: usize,
     /// Policy: the paper's MLP, or the program search graph (depth 6) with linear or GRU cells
     /// (GRU: the GRU programs' preset, buffer 500 in one-step chunks, 63 a minibatch, and SPEC's
@@ -47,10 +48,10 @@ pub struct PpoBench {
     #[arg(long, value_enum, default_value = "mlp")]
     policy: BenchPolicy,
     /// Chunks of a GRU graph's buffer (default: the GRU programs' preset for the family).
-    #[arg(long)]
+    #[arg(long, value_parser = crate::experiment::bounds::bounded(1, crate::algo::MAX_BUFFER))]
     chunks: Option<usize>,
     /// Chunks per minibatch of a GRU graph (default: the GRU programs' preset for the family).
-    #[arg(long)]
+    #[arg(long, value_parser = crate::experiment::bounds::bounded(1, crate::algo::MAX_BUFFER))]
     chunks_per_minibatch: Option<usize>,
 }
 
@@ -126,6 +127,7 @@ fn ppo(b: &PpoBench) -> Result<()> {
         println!("peak memory: {mib:.1} MiB");
     }
     let critic = critic_minibatch_us(spec.make_obs_dim(), &cfg);
+    interrupt::check("the benchmark")?;
     println!(
         "critic alone: {critic:.0} us per {}-row minibatch (forward, backward, clip, Adam), the part of every \
          minibatch that no actor changes",
@@ -163,6 +165,9 @@ fn critic_minibatch_us(obs_dim: usize, cfg: &crate::algo::PpoConfig) -> f64 {
     let mut adam = Adam::new(grad.len(), AdamConfig::default());
     let mut times = Vec::new();
     for _ in 0..5 {
+        if interrupt::interrupted() {
+            break;
+        }
         let t = Instant::now();
         for _ in 0..2000 {
             black_box(critic.forward(&obs, b));
@@ -181,10 +186,10 @@ pub struct EnvBench {
     #[arg(long, value_delimiter = ',', default_value = "hanoi:7,stacking:8,hiking:8,cartpole")]
     envs: Vec<String>,
     /// Environments in the vectorised stepper.
-    #[arg(long, default_value_t = 64)]
+    #[arg(long, default_value_t = 64, value_parser = crate::experiment::bounds::bounded(1, ACTION_POOL))]
     n: usize,
     /// Repeats per measurement (the median is reported).
-    #[arg(long, default_value_t = 5)]
+    #[arg(long, default_value_t = 5, value_parser = crate::experiment::bounds::bounded(1, 1000))]
     repeats: usize,
     /// Steps per repeat, in millions.
     #[arg(long, default_value_t = 4.0)]
@@ -192,12 +197,20 @@ pub struct EnvBench {
 }
 
 pub fn run(cmd: BenchCommand) -> Result<()> {
-    match cmd {
+    let done = match cmd {
         BenchCommand::Envs(b) => envs(&b),
         BenchCommand::Ppo(b) => ppo(&b),
         BenchCommand::Gemm(b) => gemm(&b),
+    };
+    // Every loop below polls the signal flag: a signal stops the benchmark within a round.
+    match done {
+        Err(_) if interrupt::interrupted() => Err(interrupt::Stopped("the benchmark").into()),
+        done => done,
     }
 }
+
+/// Rounds of a timing loop between two looks at the signal flag.
+const POLL_EVERY: usize = 1 << 12;
 
 fn median(mut xs: Vec<f64>) -> f64 {
     xs.sort_by(f64::total_cmp);
@@ -219,6 +232,9 @@ fn single<E: Env>(mut env: E, actions: &[usize], steps: usize) -> f64 {
     let mut total = 0.0f32;
     let t = Instant::now();
     for i in 0..steps {
+        if i % POLL_EVERY == 0 && interrupt::interrupted() {
+            break;
+        }
         let s = env.step(actions[i % ACTION_POOL], &mut obs);
         total += s.reward;
         if s.done() {
@@ -237,6 +253,9 @@ fn vectorised<E: Env>(env: E, n: usize, actions: &[usize], steps: usize) -> f64 
     let windows = ACTION_POOL / n;
     let t = Instant::now();
     for i in 0..calls {
+        if i % POLL_EVERY == 0 && interrupt::interrupted() {
+            break;
+        }
         let w = i % windows;
         v.step(&actions[w * n..(w + 1) * n]);
     }
@@ -247,6 +266,11 @@ fn vectorised<E: Env>(env: E, n: usize, actions: &[usize], steps: usize) -> f64 
 fn envs(b: &EnvBench) -> Result<()> {
     anyhow::ensure!(b.n > 0 && b.n <= ACTION_POOL, "--n must be between 1 and {ACTION_POOL}");
     anyhow::ensure!(b.repeats > 0, "--repeats must be at least 1");
+    anyhow::ensure!(
+        b.million_steps.is_finite() && b.million_steps > 0.0 && b.million_steps <= 1e4,
+        "--million-steps must be in (0, 10000] (got {:?})",
+        b.million_steps
+    );
     let steps = (b.million_steps * 1e6) as usize;
     println!(
         "environment steps per second, median of {} repeats of {} steps, uniformly random actions, one thread",
@@ -268,6 +292,7 @@ fn envs(b: &EnvBench) -> Result<()> {
                 .map(|_| vectorised(env.clone(), b.n, &actions, steps))
                 .collect(),
         );
+        interrupt::check("the benchmark")?;
         println!("{:<12} {:>14.1} {:>18.1}", spec.to_string(), s / 1e6, v / 1e6);
     }
     Ok(())
@@ -308,7 +333,10 @@ fn time_gemm(f: SgemmFn, case: &GemmCase, a: &[f32], b: &[f32], c: &mut [f32], i
     let (rsa, csa) = if case.ta { (1, m as isize) } else { (k as isize, 1) };
     let (rsb, csb) = if case.tb { (1, k as isize) } else { (n as isize, 1) };
     let t = Instant::now();
-    for _ in 0..iters {
+    for i in 0..iters {
+        if i % POLL_EVERY == 0 && interrupt::interrupted() {
+            break;
+        }
         // SAFETY: the views lie inside the vectors, sized by the caller for this case.
         unsafe {
             f(
@@ -379,6 +407,7 @@ fn gemm(b: &GemmBench) -> Result<()> {
         let mut c = vec![0.0f32; case.m * case.n];
         let (mut ours, mut theirs) = (Vec::new(), Vec::new());
         for _ in 0..b.repeats.max(1) {
+            interrupt::check("the benchmark")?;
             ours.push(time_gemm(crate::nn::sgemm, case, &a, &bm, &mut c, b.iters));
             theirs.push(time_gemm(matrixmultiply::sgemm, case, &a, &bm, &mut c, b.iters));
         }

@@ -7,7 +7,7 @@ use anyhow::Result;
 use crate::cli::out::{out, outln};
 use crate::env::parse_variants;
 use crate::experiment::config::seed_parser;
-use crate::experiment::{checkpoint, eval, user_error};
+use crate::experiment::{checkpoint, eval, interrupt, user_error};
 
 /// `metaprl eval`.
 #[derive(Clone, Debug, clap::Args)]
@@ -17,8 +17,8 @@ pub struct EvalArgs {
     /// Variants, e.g. hanoi:1-7 [default: the training variant].
     #[arg(long)]
     pub env: Option<String>,
-    /// Episodes per variant.
-    #[arg(long, default_value_t = 10)]
+    /// Episodes per variant (1 to 1000000).
+    #[arg(long, default_value_t = 10, value_parser = crate::experiment::bounds::bounded(1, eval::MAX_EPISODES))]
     pub episodes: usize,
     /// Base seed: episode j of variant v uses seed base + v + j (SPEC §4).
     #[arg(long, default_value_t = 0, value_parser = seed_parser())]
@@ -39,9 +39,6 @@ pub struct EvalArgs {
 
 pub fn eval(args: &EvalArgs) -> Result<()> {
     let (dir, episodes, seed): (&Path, usize, u64) = (&args.dir, args.episodes, args.seed);
-    if episodes == 0 {
-        return Err(user_error("--episodes must be at least 1"));
-    }
     let (meta, mut actor, _) = checkpoint::load(dir)?;
     let not_a_program = |flag: &str| {
         user_error(format!(
@@ -61,10 +58,11 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
     for spec in &specs {
         meta.check_env(spec, dir)?;
     }
-    let results: Vec<_> = specs
-        .iter()
-        .map(|s| eval::evaluate(&mut actor, s, episodes, seed))
-        .collect();
+    let mut results = Vec::new();
+    for s in &specs {
+        results.push(eval::evaluate(&mut actor, s, episodes, seed));
+        interrupt::check("the evaluation")?;
+    }
     if args.json {
         outln!("{}", serde_json::to_string(&results)?)?;
     } else {

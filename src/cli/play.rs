@@ -6,6 +6,7 @@
 use std::io::{BufRead, IsTerminal, Write};
 
 use crate::env::{AnyEnv, Env, EnvSpec, Family};
+use crate::experiment::interrupt;
 use anyhow::Result;
 use crossterm::event::{self, Event, KeyCode, KeyEventKind};
 use crossterm::{cursor, execute, terminal};
@@ -130,6 +131,8 @@ pub fn play(spec: &str, seed: u64) -> Result<()> {
 }
 
 fn play_lines(game: &mut Game) -> Result<()> {
+    // A blocking read cannot poll the signal flag, and a game has nothing to save.
+    interrupt::exit_at_first_signal();
     println!("{}", game.screen());
     for line in std::io::stdin().lock().lines() {
         for ch in line?.chars() {
@@ -155,6 +158,11 @@ fn play_terminal(game: &mut Game) -> Result<()> {
             // Raw mode needs explicit carriage returns.
             write!(out, "{}", game.screen().replace('\n', "\r\n"))?;
             out.flush()?;
+            // Raw mode turns Ctrl-C into a key; SIGTERM and SIGHUP still come as signals, seen
+            // within a poll's wait.
+            while !event::poll(std::time::Duration::from_millis(100))? {
+                interrupt::check("the game")?;
+            }
             if let Event::Key(key) = event::read()?
                 && key.kind == KeyEventKind::Press
                 && !game.apply(key_input(game.spec.family, key.code))

@@ -9,6 +9,7 @@ use crate::experiment::reproduce::{
     PAPER_METHODS, PlanSpec, Profile, claim, collect, default_out, family_named, plan, run_all, run_single,
     settings_grid, total_steps,
 };
+use crate::experiment::lock::{Mode, lock_dir};
 use crate::experiment::run::progress_bar;
 use crate::experiment::user_error;
 use crate::report::markdown::write_report;
@@ -41,7 +42,7 @@ pub struct ReproduceArgs {
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Independent runs at once (each on one thread).
-    #[arg(long, default_value_t = 2)]
+    #[arg(long, default_value_t = 2, value_parser = crate::experiment::bounds::bounded(1, 256))]
     pub jobs: usize,
     /// The training variants' layout (stacking: route, route-nested, fixed, random; hiking:
     /// trail, trail-nested, fixed, random) or goal (hanoi: any, b) [default: route, trail,
@@ -92,6 +93,15 @@ pub fn reproduce(req: ReproduceArgs) -> Result<()> {
     };
     let plan = plan(&spec)?;
     let out = req.out.unwrap_or_else(|| default_out(req.profile));
+    // A whole reproduction writes the directory alone; `--run` workers of one plan (and
+    // `--plan-only`, `--collect`) share it, each run's own directory locked by its worker.
+    let whole = !(req.plan_only || req.collect || req.run.is_some());
+    let (mode, what) = if whole {
+        (Mode::Exclusive, "reproduce into")
+    } else {
+        (Mode::Shared, "work in")
+    };
+    let _lock = lock_dir(&out, mode, what)?;
     if req.plan_only {
         claim(&out, &spec)?;
         for p in &plan {

@@ -2,8 +2,12 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::interrupt::interrupted;
 use crate::env::{Env, EnvSpec, Family};
 use crate::policy::{Actor, argmax};
+
+/// The most episodes per variant `eval` plays (each can run to its variant's step limit).
+pub const MAX_EPISODES: usize = 1_000_000;
 
 /// The result of evaluating one policy on one variant.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -47,6 +51,8 @@ pub struct Episode {
 }
 
 /// [`evaluate`] on episodes with the given seeds, in order, each also handed to `on_episode`.
+/// A signal cuts the episode in progress short (its figures then mean nothing: callers check
+/// [`interrupted`]).
 pub fn evaluate_seeds(
     actor: &mut impl Actor,
     spec: &EnvSpec,
@@ -60,12 +66,19 @@ pub fn evaluate_seeds(
     let (mut steps, mut returns, mut successes, mut optimum) = (0u64, 0.0f64, 0usize, 0.0f64);
     let mut episodes = 0;
     for seed in seeds {
+        if interrupted() {
+            break;
+        }
         episodes += 1;
         env.reset(seed, &mut obs);
         let this_optimum = env.optimal_steps().map(f64::from);
         optimum += this_optimum.unwrap_or(0.0);
         let start = steps;
         loop {
+            if interrupted() {
+                // Cut short: the caller checks the flag and reports no result.
+                break;
+            }
             actor.probs(&obs, &mut probs);
             let s = env.step(argmax(&probs), &mut obs);
             steps += 1;

@@ -4,6 +4,7 @@
 //! states, and evaluated greedily against the optimum (`eval`); `reproduce` plans and runs
 //! many.
 
+pub mod bounds;
 pub mod checkpoint;
 pub mod config;
 pub mod eval;

@@ -25,7 +25,8 @@ use super::interrupt::interrupted;
 pub use super::profile::{Budgets, Profile};
 pub use super::resolve::settings_grid;
 use super::resolve::{Override, Sources, resolve};
-use super::train::{Found, find_run, resume, train};
+use super::lock::{self, Mode, lock_dir};
+use super::train::{Found, find_run, resume_locked, train_locked};
 use super::{checkpoint, user_error};
 use crate::algo::{ImitatePolicy, adapt};
 use crate::env::{EnvSpec, Family, parse_variants};
@@ -298,23 +299,26 @@ fn evaluate_size(
 /// Train (or continue the interrupted training of) a run, evaluate it zero-shot, adapt and
 /// evaluate few-shot; write `eval.json` last.
 fn run_one(p: &RunPlan, dir: &Path, few_shot: u64, bar: &ProgressBar) -> Result<RunResult> {
-    let found = dir.exists().then(|| find_run(dir));
+    let existed = dir.exists();
+    // Held through the evaluation too: eval.json is this run's.
+    let lock = lock_dir(dir, Mode::Exclusive, "run")?;
+    let found = existed.then(|| find_run(dir));
     let (train_steps, train_seconds) = match found {
         None => {
-            let s = train(&p.cfg, dir, bar)?;
+            let s = train_locked(&p.cfg, dir, bar, &lock)?;
             (s.steps, s.seconds)
         }
         // Interrupted inside training: continue from the last resumable state, exactly.
         Some(Ok(Found::Resumable(cfg) | Found::Unstarted(cfg))) if cfg == p.cfg => {
-            let s = resume(dir, bar)?.expect("an unfinished run");
+            let s = resume_locked(dir, bar, &lock)?.expect("an unfinished run");
             (s.steps, s.seconds)
         }
         // Trained, then interrupted in the evaluation: evaluate it.
         Some(Ok(Found::Finished(cfg, meta))) if cfg == p.cfg => (meta.steps, 0.0),
         // Anything else (another configuration, a damaged directory): start it again.
         Some(_) => {
-            std::fs::remove_dir_all(dir).with_context(|| format!("removing unfinished {}", dir.display()))?;
-            let s = train(&p.cfg, dir, bar)?;
+            clear_run_dir(dir)?;
+            let s = train_locked(&p.cfg, dir, bar, &lock)?;
             (s.steps, s.seconds)
         }
     };
@@ -322,6 +326,9 @@ fn run_one(p: &RunPlan, dir: &Path, few_shot: u64, bar: &ProgressBar) -> Result<
     let base = eval_base(p.cfg.seed);
     let specs = eval_specs(&p.train);
     let zero_shot = specs.iter().map(|v| evaluate(&mut actor, v, EPISODES, base)).collect();
+    if interrupted() {
+        return Err(user_error("interrupted"));
+    }
     let start = Instant::now();
     let mut few = Vec::new();
     for v in adapt_specs(&p.train) {
@@ -362,6 +369,24 @@ fn run_one(p: &RunPlan, dir: &Path, few_shot: u64, bar: &ProgressBar) -> Result<
     std::fs::write(&tmp, serde_json::to_string_pretty(&result)?)?;
     std::fs::rename(&tmp, dir.join("eval.json"))?;
     Ok(result)
+}
+
+/// Remove everything in the run directory `dir` but its lock file (which this process holds).
+fn clear_run_dir(dir: &Path) -> Result<()> {
+    let removing = |e| anyhow::Error::new(e).context(format!("removing unfinished {}", dir.display()));
+    for entry in std::fs::read_dir(dir).map_err(removing)? {
+        let path = entry.map_err(removing)?.path();
+        if path.file_name().is_some_and(|n| n == lock::FILE) {
+            continue;
+        }
+        if path.is_dir() {
+            std::fs::remove_dir_all(&path)
+        } else {
+            std::fs::remove_file(&path)
+        }
+        .map_err(removing)?;
+    }
+    Ok(())
 }
 
 /// The finished result of run `id` in `out`, if any.
@@ -693,7 +718,7 @@ mod tests {
         let e = settings_grid(&["ppo.actor_lr".into()]).unwrap_err().to_string();
         assert!(e.contains("no '='"), "{e}");
         let e = plan(&spec(&["hanoi"], &["ppo.actor_lr=-1"])).unwrap_err().to_string();
-        assert!(e.contains("learning rates must be in [0, 1]"), "{e}");
+        assert!(e.contains("actor_lr (the actor's learning rate) must be in [0, 1]"), "{e}");
         let e = plan(&spec(&["hanoi"], &["ppo.epoch=3"])).unwrap_err().to_string();
         assert!(e.contains("unknown field `epoch`"), "{e}");
         assert!(family_named("maze").is_err());

@@ -743,6 +743,6 @@ mod tests {
         let e = resolve_with(&["--env", "hanoi:2", "--epochs", "0"], None)
             .unwrap_err()
             .to_string();
-        assert!(e.contains("epochs must be at least 1"), "{e}");
+        assert!(e.contains("epochs") && e.contains("1 to 1000"), "{e}");
     }
 }

@@ -22,7 +22,7 @@ use super::select::{Selection, SelectionState};
 use super::user_error;
 use crate::algo::{Arrays, Learner, ObsNormalizer, SeenFeatures};
 use crate::env::EnvSpec;
-use crate::policy::Mlp;
+use crate::policy::{Actor, Mlp};
 use crate::policy::spec::AnyActor;
 
 /// What a finished run reports.
@@ -138,7 +138,7 @@ impl Run<'_> {
     fn restore(&mut self, state: &RunState, arrays: &Arrays) -> Result<()> {
         self.learner
             .restore(&state.learner, arrays)
-            .map_err(|e| user_error(format!("{}: {e:#}", self.out.display())))?;
+            .map_err(|e| user_error(format!("{}: {e:#}", self.out.join(resume::FILE).display())))?;
         if let Some(sel) = &mut self.selection {
             let (actor, critic) = self.learner.policy();
             sel.restore(
@@ -215,6 +215,10 @@ impl Run<'_> {
         }
         let trained = self.learner.trained();
         let (actor, critic) = self.learner.policy();
+        let finite = |p: &crate::nn::ParamSet| p.values().iter().all(|x| x.is_finite());
+        if !(finite(actor.params()) && finite(critic.params())) {
+            anyhow::bail!("training diverged (non-finite parameters): lower the learning rates");
+        }
         let cfg = self.cfg;
         let mut meta = CheckpointMeta::new(
             cfg.method.name(),

@@ -33,7 +33,7 @@ pub struct ProgramConfig {
     #[arg(long, value_enum, default_value = "linear")]
     pub cells: CellKind,
     /// Depth of the derivation graph: programs of depth 1 … graph_depth − 1 (paper: 6).
-    #[arg(long, default_value_t = 6)]
+    #[arg(long, default_value_t = 6, value_parser = crate::experiment::bounds::bounded(2, 10))]
     pub graph_depth: usize,
     /// Fraction of the training spent on the bilevel search before the program is extracted:
     /// of the steps of a single-task run, of the meta-iterations of a Reptile run (SPEC §3.2:
