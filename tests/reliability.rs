@@ -137,8 +137,15 @@ fn checkpoints_with_a_flipped_bit_or_a_nan_weight_are_refused() {
         assert!(err.contains("tensor 'critic.l0.weight' holds NaN at index 3"), "{err}");
     }
     let bytes = std::fs::read(run.join("policy.safetensors")).unwrap();
-    let names = SafeTensors::deserialize(&bytes).unwrap().names().into_iter().map(str::to_string).collect::<Vec<_>>();
-    let actor = names.iter().find(|n| n.starts_with("actor.")).unwrap();
+    let file = SafeTensors::deserialize(&bytes).unwrap();
+    let mut names: Vec<String> = file
+        .tensors()
+        .into_iter()
+        .filter(|(n, t)| n.starts_with("actor.") && !t.data().is_empty())
+        .map(|(n, _)| n)
+        .collect();
+    names.sort();
+    let actor = &names[0];
     poke_weight(run.path(), "critic.l0.weight", 3, 0.5);
     poke_weight(run.path(), actor, 0, f32::INFINITY);
     metaprl::experiment::seal::reseal_checkpoint(run.path()).unwrap();

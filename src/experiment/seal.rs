@@ -12,15 +12,14 @@ use std::collections::HashMap;
 use std::path::Path;
 
 use safetensors::{Dtype, SafeTensors};
+use serde::{Deserialize, Serialize};
 
 use super::config::TrainConfig;
 use super::user_error;
 
-/// The metadata key of the tensors' (and JSON's) checksum.
+/// The metadata key of a resumable state's checksum (of its tensors and JSON).
 pub const CHECKSUM_KEY: &str = "metaprl.crc32";
-/// The metadata key of the sidecar's checksum (checkpoints).
-pub const SIDECAR_KEY: &str = "metaprl.sidecar_crc32";
-/// The metadata key of the configuration's hash.
+/// The metadata key of a resumable state's configuration hash.
 pub const CONFIG_KEY: &str = "metaprl.config_crc32";
 
 /// Tensors as (name, shape, little-endian bytes), every one f32.
@@ -90,17 +89,37 @@ pub fn config_hash_in(dir: &Path) -> Result<Option<String>, String> {
     Ok(Some(config_hash(&cfg)))
 }
 
+/// The metadata key of a checkpoint's seal: one key, so the weights file's header is the same
+/// bytes in every process (safetensors writes its metadata map in the map's own order).
+pub const CHECKPOINT_KEY: &str = "metaprl.seal";
+
+/// What a checkpoint's seal holds.
+#[derive(Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CheckpointSeal {
+    /// Of the tensors.
+    weights_crc32: String,
+    /// Of `policy.json`'s bytes.
+    sidecar_crc32: String,
+    /// Of the run's configuration, when the checkpoint was saved beside one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    config_crc32: Option<String>,
+}
+
 /// The metadata of a checkpoint's weights file: the checksum of its tensors and of the
 /// sidecar `sidecar`, and the hash of `dir/config.toml` when it holds a run configuration.
 pub fn checkpoint_seal(dir: &Path, tensors: Tensors, sidecar: &[u8]) -> HashMap<String, String> {
-    let mut meta = HashMap::from([
-        (CHECKSUM_KEY.to_string(), digest(tensors, &[])),
-        (SIDECAR_KEY.to_string(), digest_bytes(sidecar)),
-    ]);
-    if let Ok(Some(hash)) = config_hash_in(dir) {
-        meta.insert(CONFIG_KEY.to_string(), hash);
-    }
-    meta
+    sealed(dir, digest(tensors, &[]), sidecar)
+}
+
+fn sealed(dir: &Path, weights_crc32: String, sidecar: &[u8]) -> HashMap<String, String> {
+    let seal = CheckpointSeal {
+        weights_crc32,
+        sidecar_crc32: digest_bytes(sidecar),
+        config_crc32: config_hash_in(dir).ok().flatten(),
+    };
+    let json = serde_json::to_string(&seal).expect("a seal serialises");
+    HashMap::from([(CHECKPOINT_KEY.to_string(), json)])
 }
 
 /// Verify the seal of the checkpoint in `dir` (weights file `bytes`, parsed as `file`, sidecar
@@ -113,22 +132,24 @@ pub fn verify_checkpoint(dir: &Path, bytes: &[u8], file: &SafeTensors, sidecar: 
     let Some(meta) = header.metadata() else {
         return Ok(());
     };
-    let want = get(meta, CHECKSUM_KEY).map_err(&damaged)?;
+    let seal: CheckpointSeal = serde_json::from_str(get(meta, CHECKPOINT_KEY).map_err(&damaged)?)
+        .map_err(|e| damaged(format!("its seal is damaged: {e}")))?;
     let have = digest_file(file, &[]);
-    if have != want {
+    if have != seal.weights_crc32 {
         return Err(damaged(format!(
-            "checksum {have}, saved as {want}: the weights are damaged or were edited"
+            "checksum {have}, saved as {}: the weights are damaged or were edited",
+            seal.weights_crc32
         )));
     }
-    let want = get(meta, SIDECAR_KEY).map_err(&damaged)?;
     let have = digest_bytes(sidecar);
-    if have != want {
+    if have != seal.sidecar_crc32 {
         return Err(user_error(format!(
-            "{}: checksum {have}, the checkpoint saved it as {want}: the sidecar is damaged or was edited",
-            dir.join(SIDECAR).display()
+            "{}: checksum {have}, the checkpoint saved it as {}: the sidecar is damaged or was edited",
+            dir.join(SIDECAR).display(),
+            seal.sidecar_crc32
         )));
     }
-    if let Some(saved) = meta.get(CONFIG_KEY) {
+    if let Some(saved) = &seal.config_crc32 {
         let config = dir.join("config.toml");
         match config_hash_in(dir).map_err(user_error)? {
             Some(now) if &now != saved => {
@@ -158,8 +179,7 @@ pub fn reseal_checkpoint(dir: &Path) -> anyhow::Result<()> {
         .iter()
         .map(|(n, t)| (n.clone(), t.shape().to_vec(), t.data().to_vec(), t.dtype()))
         .collect();
-    let mut meta = checkpoint_seal(dir, Vec::new(), &sidecar);
-    meta.insert(CHECKSUM_KEY.to_string(), digest_file(&file, &[]));
+    let meta = sealed(dir, digest_file(&file, &[]), &sidecar);
     let out = views
         .iter()
         .map(|(n, s, b, d)| Ok((n.as_str(), safetensors::tensor::TensorView::new(*d, s.clone(), b)?)))

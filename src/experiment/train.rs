@@ -128,6 +128,11 @@ fn learner(cfg: &TrainConfig, variants: &[EnvSpec]) -> Result<(Box<dyn Learner>,
 
 /// Train `cfg` into the fresh directory `out`, advancing `bar` by the environment steps done.
 pub fn train(cfg: &TrainConfig, out: &Path, bar: &ProgressBar) -> Result<TrainSummary> {
+    // A directory that exists may be another process's run in progress: that one is named.
+    let early = out
+        .exists()
+        .then(|| lock_dir(out, Mode::Exclusive, "train into"))
+        .transpose()?;
     ensure_fresh(out)?;
     let mut cfg = cfg.clone();
     if let Some(dir) = &cfg.init {
@@ -139,7 +144,10 @@ pub fn train(cfg: &TrainConfig, out: &Path, bar: &ProgressBar) -> Result<TrainSu
         let absolute = std::fs::canonicalize(dir).with_context(|| format!("init: resolving {dir}"))?;
         cfg.init = Some(absolute.display().to_string());
     }
-    let lock = lock_dir(out, Mode::Exclusive, "train into")?;
+    let lock = match early {
+        Some(lock) => lock,
+        None => lock_dir(out, Mode::Exclusive, "train into")?,
+    };
     train_locked(&cfg, out, bar, &lock)
 }
 
