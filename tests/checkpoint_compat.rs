@@ -36,8 +36,20 @@ fn candle_checkpoints_load_and_save_back_byte_identical() {
             std::fs::read(out.join(WEIGHTS)).unwrap(),
         );
         assert!(old.len() > 10_000, "{name}: fixture of {} bytes", old.len());
+        // The same tensors in the same bytes; the new header adds the seal (metadata).
+        let data = |b: &[u8]| b[8 + u64::from_le_bytes(b[..8].try_into().unwrap()) as usize..].to_vec();
+        let tensors = |b: &[u8]| {
+            let mut t: Vec<_> = safetensors::SafeTensors::deserialize(b)
+                .unwrap()
+                .tensors()
+                .into_iter()
+                .map(|(n, v)| (n, v.shape().to_vec(), v.data().to_vec()))
+                .collect();
+            t.sort();
+            t
+        };
         assert!(
-            old == new,
+            data(&old) == data(&new) && tensors(&old) == tensors(&new),
             "{name}: the checkpoint saved back differs from the one loaded"
         );
     }

@@ -56,16 +56,34 @@ fn numbers_out_of_range_are_clear_errors_naming_the_setting() {
     let run = TempDir::new("never");
     let out = run.path().to_str().unwrap();
     let cases: [(&[&str], &str); 21] = [
-        (&["--actor-lr", "inf"], "actor_lr (the actor's learning rate) must be in [0, 1] (got inf)"),
-        (&["--actor-lr", "1e300"], "actor_lr (the actor's learning rate) must be in [0, 1] (got 1e300)"),
-        (&["--actor-lr", "nan"], "actor_lr (the actor's learning rate) must be in [0, 1]"),
-        (&["--critic-lr=-1e-3"], "critic_lr (the critic's learning rate) must be in [0, 1] (got -0.001)"),
+        (
+            &["--actor-lr", "inf"],
+            "actor_lr (the actor's learning rate) must be in [0, 1] (got inf)",
+        ),
+        (
+            &["--actor-lr", "1e300"],
+            "actor_lr (the actor's learning rate) must be in [0, 1] (got 1e300)",
+        ),
+        (
+            &["--actor-lr", "nan"],
+            "actor_lr (the actor's learning rate) must be in [0, 1]",
+        ),
+        (
+            &["--critic-lr=-1e-3"],
+            "critic_lr (the critic's learning rate) must be in [0, 1] (got -0.001)",
+        ),
         (&["--ent-coef", "nan"], "ent_coef must be a finite number in [0, 1]"),
         (&["--ent-coef=-0.1"], "ent_coef must be a finite number in [0, 1]"),
-        (&["--ent-coef", "1e300"], "ent_coef must be a finite number in [0, 1] (got 1e300)"),
+        (
+            &["--ent-coef", "1e300"],
+            "ent_coef must be a finite number in [0, 1] (got 1e300)",
+        ),
         (&["--vf-coef", "nan"], "vf_coef must be a finite number in [0, 100]"),
         (&["--vf-coef=-1"], "vf_coef must be a finite number in [0, 100]"),
-        (&["--vf-coef", "1e300"], "vf_coef must be a finite number in [0, 100] (got 1e300)"),
+        (
+            &["--vf-coef", "1e300"],
+            "vf_coef must be a finite number in [0, 100] (got 1e300)",
+        ),
         (&["--adam-eps", "0"], "adam_eps must be in (0, 1]"),
         (&["--adam-eps=-1"], "adam_eps must be in (0, 1]"),
         (&["--target-kl=-1"], "target_kl must be a finite number ≥ 0"),
@@ -115,12 +133,21 @@ fn numbers_out_of_range_are_clear_errors_naming_the_setting() {
             let args = ["train", "--env", "hanoi:2", "--out", out, flag, value];
             let err = user_error(&metaprl(&args, &[]), flag);
             let want = format!("invalid value '{value}' for '{flag} <");
-            assert!(err.contains(&want) && err.contains(&format!("a whole number from {range}")), "{flag}: {err}");
+            assert!(
+                err.contains(&want) && err.contains(&format!("a whole number from {range}")),
+                "{flag}: {err}"
+            );
             assert!(!err.contains("too large"), "{flag}: {err}");
         }
     }
-    let err = user_error(&metaprl(&["eval", out, "--episodes", "9223372036854775808"], &[]), "--episodes");
-    assert!(err.contains("'--episodes <EPISODES>': a whole number from 1 to 1000000"), "{err}");
+    let err = user_error(
+        &metaprl(&["eval", out, "--episodes", "9223372036854775808"], &[]),
+        "--episodes",
+    );
+    assert!(
+        err.contains("'--episodes <EPISODES>': a whole number from 1 to 1000000"),
+        "{err}"
+    );
     // The same rule for seeds in every command.
     for args in [
         &["eval", "x", "--seed", "18446744073709551615"][..],
@@ -168,7 +195,10 @@ fn reproduce_rejects_bad_requests() {
         (&["--envs", "maze"][..], "unknown environment family 'maze'"),
         (&["--jobs", "0"], "'--jobs <JOBS>': a whole number from 1 to 256"),
         (&["--set", "ppo.actor_lr"], "no '='"),
-        (&["--set", "ppo.actor_lr=7"], "actor_lr (the actor's learning rate) must be in [0, 1] (got 7.0)"),
+        (
+            &["--set", "ppo.actor_lr=7"],
+            "actor_lr (the actor's learning rate) must be in [0, 1] (got 7.0)",
+        ),
         (&["--seeds", "0"], "--seeds"),
         (&["--run", "nope"], "no run 'nope' in this plan"),
     ] {

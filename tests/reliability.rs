@@ -54,7 +54,17 @@ fn finish_within(mut child: Child, limit: Duration) -> Output {
 /// A long PPO run into `out` (minutes: it is stopped by the tests).
 fn long_run(out: &Path) -> Child {
     let out = out.to_str().unwrap();
-    spawn(&["train", "--env", "hanoi:3", "--steps", "100000000", "--checkpoint-every", "1", "--out", out])
+    spawn(&[
+        "train",
+        "--env",
+        "hanoi:3",
+        "--steps",
+        "100000000",
+        "--checkpoint-every",
+        "1",
+        "--out",
+        out,
+    ])
 }
 
 #[test]
@@ -69,7 +79,10 @@ fn a_second_writer_is_refused_naming_the_first_and_the_lock_dies_with_it() {
         &["train", "--resume", out],
     ] {
         let err = user_error(&metaprl(args, &[]), &format!("{args:?}"));
-        assert!(err.contains(&format!("in use by another metaprl process (pid {pid}")), "{args:?}: {err}");
+        assert!(
+            err.contains(&format!("in use by another metaprl process (pid {pid}")),
+            "{args:?}: {err}"
+        );
         assert!(err.contains(".metaprl.lock"), "{err}");
     }
     // The first run's files are its own: its config still says seed 0.
@@ -92,15 +105,17 @@ fn a_second_writer_is_refused_naming_the_first_and_the_lock_dies_with_it() {
 fn reproduce_output_directories_have_one_whole_reproduction_at_a_time() {
     let run = TempDir::new("rep");
     let out = run.path().to_str().unwrap();
-    let _held = metaprl::experiment::lock::lock_dir(
-        run.path(),
-        metaprl::experiment::lock::Mode::Exclusive,
-        "test",
-    )
-    .unwrap();
-    let o = metaprl(&["reproduce", "--profile", "smoke", "--envs", "hanoi", "--out", out], &[]);
+    let _held =
+        metaprl::experiment::lock::lock_dir(run.path(), metaprl::experiment::lock::Mode::Exclusive, "test").unwrap();
+    let o = metaprl(
+        &["reproduce", "--profile", "smoke", "--envs", "hanoi", "--out", out],
+        &[],
+    );
     let err = user_error(&o, "a second reproduction");
-    assert!(err.contains(&format!("pid {}", std::process::id())) && err.contains("reproduce into"), "{err}");
+    assert!(
+        err.contains(&format!("pid {}", std::process::id())) && err.contains("reproduce into"),
+        "{err}"
+    );
 }
 
 /// The f32 at `index` of tensor `name` in `dir`'s weights file set to `value`, the file
@@ -156,7 +171,10 @@ fn checkpoints_with_a_flipped_bit_or_a_nan_weight_are_refused() {
     let text = std::fs::read_to_string(&sidecar).unwrap();
     std::fs::write(&sidecar, text.replace("\"seed\": 0", "\"seed\": 1")).unwrap();
     let err = user_error(&metaprl(&["eval"], &[run.path()]), "edited sidecar");
-    assert!(err.contains(&sidecar.display().to_string()) && err.contains("checksum"), "{err}");
+    assert!(
+        err.contains(&sidecar.display().to_string()) && err.contains("checksum"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -170,7 +188,10 @@ fn a_checkpoint_whose_config_toml_changed_is_refused_and_plays_alone() {
     assert!(metaprl(&["eval"], &[run.path()]).status.success());
     std::fs::write(&config, text.replace("gamma = 0.99", "gamma = 0.9")).unwrap();
     let err = user_error(&metaprl(&["eval"], &[run.path()]), "edited config");
-    assert!(err.contains(&config.display().to_string()) && err.contains("changed since"), "{err}");
+    assert!(
+        err.contains(&config.display().to_string()) && err.contains("changed since"),
+        "{err}"
+    );
     // Its two files alone are the policy.
     let alone = TempDir::new("alone");
     std::fs::create_dir_all(alone.path()).unwrap();
@@ -210,7 +231,10 @@ fn read_state(dir: &Path) -> (serde_json::Value, Arrays) {
         .tensors()
         .into_iter()
         .map(|(n, t)| {
-            let v = t.data().chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]));
+            let v = t
+                .data()
+                .chunks_exact(4)
+                .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]));
             (n, v.collect())
         })
         .collect();
@@ -264,8 +288,16 @@ fn damaged_or_edited_resumable_states_are_refused_before_anything_is_built() {
     // in the README's reliability section).
     type Edit = (&'static str, serde_json::Value, &'static str);
     let edits: [Edit; 4] = [
-        ("hidden", serde_json::json!([4_000_000_000u64]), "hidden [4000000000]: 1 to 8 widths"),
-        ("steps_done", serde_json::json!(1_000_000_000_000_000u64), "not whole 2048-step buffers"),
+        (
+            "hidden",
+            serde_json::json!([4_000_000_000u64]),
+            "hidden [4000000000]: 1 to 8 widths",
+        ),
+        (
+            "steps_done",
+            serde_json::json!(1_000_000_000_000_000u64),
+            "not whole 2048-step buffers",
+        ),
         ("updates_done", serde_json::json!(1_000_000u64), "updates for"),
         ("seconds", serde_json::json!(-1.0), "no duration"),
     ];
@@ -276,7 +308,11 @@ fn damaged_or_edited_resumable_states_are_refused_before_anything_is_built() {
         let t = Instant::now();
         let err = user_error(&resume(), key);
         assert!(err.contains(want) && err.contains("resume.safetensors"), "{key}: {err}");
-        assert!(t.elapsed() < Duration::from_secs(10), "{key}: refused in {:?}", t.elapsed());
+        assert!(
+            t.elapsed() < Duration::from_secs(10),
+            "{key}: refused in {:?}",
+            t.elapsed()
+        );
     }
     // A NaN among the Adam moments.
     let mut nan = arrays.clone();
@@ -291,7 +327,10 @@ fn damaged_or_edited_resumable_states_are_refused_before_anything_is_built() {
     let text = std::fs::read_to_string(&config).unwrap();
     std::fs::write(&config, text.replace("steps = 100000", "steps = 200000")).unwrap();
     let err = user_error(&resume(), "config.toml edited");
-    assert!(err.contains(&config.display().to_string()) && err.contains("changed since the run was interrupted"), "{err}");
+    assert!(
+        err.contains(&config.display().to_string()) && err.contains("changed since the run was interrupted"),
+        "{err}"
+    );
     // Restored (with a comment, which changes no setting), it resumes and finishes.
     std::fs::write(&config, format!("{text}# looked at\n")).unwrap();
     let o = resume();
@@ -301,7 +340,10 @@ fn damaged_or_edited_resumable_states_are_refused_before_anything_is_built() {
 #[test]
 fn eval_stops_on_the_first_sigint_within_a_second() {
     let run = TempDir::new("ev");
-    train_ok(&["--env", "hanoi:7", "--steps", "64", "--buffer-size", "64"], run.path());
+    train_ok(
+        &["--env", "hanoi:7", "--steps", "64", "--buffer-size", "64"],
+        run.path(),
+    );
     // An untrained policy on hanoi:7 fails most episodes at the step limit: hours of episodes.
     let dir = run.path().to_str().unwrap();
     let child = spawn(&["eval", dir, "--episodes", "1000000"]);
@@ -311,7 +353,11 @@ fn eval_stops_on_the_first_sigint_within_a_second() {
     let o = finish_within(child, Duration::from_secs(5));
     assert!(t.elapsed() < Duration::from_secs(1), "stopped after {:?}", t.elapsed());
     assert_eq!(o.status.code(), Some(130), "{}", stderr(&o));
-    assert!(stderr(&o).contains("interrupted: the evaluation stopped"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("interrupted: the evaluation stopped"),
+        "{}",
+        stderr(&o)
+    );
 }
 
 #[test]
@@ -348,7 +394,10 @@ fn a_signal_during_a_ppo_update_abandons_it_and_the_resumed_run_is_the_same() {
     let o = metaprl(&["train", "--resume"], &[cut.path()]);
     assert!(o.status.success(), "{}", stderr(&o));
     for f in ["metrics.csv", "policy.safetensors"] {
-        assert!(std::fs::read(whole.join(f)).unwrap() == std::fs::read(cut.join(f)).unwrap(), "{f} differs");
+        assert!(
+            std::fs::read(whole.join(f)).unwrap() == std::fs::read(cut.join(f)).unwrap(),
+            "{f} differs"
+        );
     }
 }
 
@@ -356,7 +405,16 @@ fn a_signal_during_a_ppo_update_abandons_it_and_the_resumed_run_is_the_same() {
 fn a_budget_that_rounds_up_to_whole_buffers_is_said_once() {
     let run = TempDir::new("round");
     let o = metaprl(
-        &["train", "--env", "hanoi:2", "--steps", "3000", "--buffer-size", "2048", "--out"],
+        &[
+            "train",
+            "--env",
+            "hanoi:2",
+            "--steps",
+            "3000",
+            "--buffer-size",
+            "2048",
+            "--out",
+        ],
         &[&run.join("ppo")],
     );
     assert!(o.status.success(), "{}", stderr(&o));
@@ -384,7 +442,10 @@ fn a_budget_that_rounds_up_to_whole_buffers_is_said_once() {
         stderr(&o)
     );
     // A budget of whole buffers says nothing.
-    let o = metaprl(&["train", "--env", "hanoi:2", "--steps", "2048", "--out"], &[&run.join("whole")]);
+    let o = metaprl(
+        &["train", "--env", "hanoi:2", "--steps", "2048", "--out"],
+        &[&run.join("whole")],
+    );
     assert!(!stderr(&o).contains("so the run trains"), "{}", stderr(&o));
 }
 

@@ -50,10 +50,16 @@ crate::clap_defaults!(ImitateConfig);
 impl ImitateConfig {
     pub fn validate(&self) -> std::result::Result<(), String> {
         if !(1..=MAX_ITERATIONS).contains(&self.iterations) {
-            return Err(format!("imitate.iterations must be between 1 and {MAX_ITERATIONS} (got {})", self.iterations));
+            return Err(format!(
+                "imitate.iterations must be between 1 and {MAX_ITERATIONS} (got {})",
+                self.iterations
+            ));
         }
         if !(self.lr.is_finite() && self.lr > 0.0 && self.lr <= 1.0) {
-            return Err(format!("imitate.lr (imitation's learning rate) must be in (0, 1] (got {:?})", self.lr));
+            return Err(format!(
+                "imitate.lr (imitation's learning rate) must be in (0, 1] (got {:?})",
+                self.lr
+            ));
         }
         if !(self.l1.is_finite() && (0.0..=1.0).contains(&self.l1)) {
             return Err(format!("imitate.l1 must be in [0, 1] (got {:?})", self.l1));
@@ -374,7 +380,10 @@ impl Learner for Imitation {
         };
         anyhow::ensure!(state.done <= self.total(), "the saved state is past the run's end");
         anyhow::ensure!(
-            state.adam_steps.iter().all(|&t| (0..=state.done as i64).contains(&i64::from(t))),
+            state
+                .adam_steps
+                .iter()
+                .all(|&t| (0..=state.done as i64).contains(&i64::from(t))),
             "the saved state's optimiser step counts {:?} do not fit its {} steps",
             state.adam_steps,
             state.done

@@ -137,7 +137,10 @@ impl PpoConfig {
         let checks = [
             (
                 (1..=MAX_BUFFER).contains(&self.buffer_size),
-                format!("buffer_size must be between 1 and {MAX_BUFFER} (got {})", self.buffer_size),
+                format!(
+                    "buffer_size must be between 1 and {MAX_BUFFER} (got {})",
+                    self.buffer_size
+                ),
             ),
             (
                 (1..=self.buffer_size).contains(&self.minibatch_size),
@@ -166,7 +169,10 @@ impl PpoConfig {
                     self.chunks_per_minibatch, self.chunks
                 ),
             ),
-            (unit(self.gamma), format!("gamma must be in [0, 1] (got {:?})", self.gamma)),
+            (
+                unit(self.gamma),
+                format!("gamma must be in [0, 1] (got {:?})", self.gamma),
+            ),
             (
                 unit(self.gae_lambda),
                 format!("gae_lambda must be in [0, 1] (got {:?})", self.gae_lambda),
@@ -199,11 +205,17 @@ impl PpoConfig {
             ),
             (
                 unit(self.actor_lr),
-                format!("actor_lr (the actor's learning rate) must be in [0, 1] (got {:?})", self.actor_lr),
+                format!(
+                    "actor_lr (the actor's learning rate) must be in [0, 1] (got {:?})",
+                    self.actor_lr
+                ),
             ),
             (
                 unit(self.critic_lr),
-                format!("critic_lr (the critic's learning rate) must be in [0, 1] (got {:?})", self.critic_lr),
+                format!(
+                    "critic_lr (the critic's learning rate) must be in [0, 1] (got {:?})",
+                    self.critic_lr
+                ),
             ),
             (
                 finite(self.arch_lr_scale) && self.arch_lr_scale >= 0.0 && self.arch_lr_scale * self.actor_lr <= 1.0,
@@ -218,7 +230,10 @@ impl PpoConfig {
             ),
             (
                 finite(self.max_grad_norm) && self.max_grad_norm > 0.0,
-                format!("max_grad_norm must be a finite number > 0 (got {:?})", self.max_grad_norm),
+                format!(
+                    "max_grad_norm must be a finite number > 0 (got {:?})",
+                    self.max_grad_norm
+                ),
             ),
             (
                 finite(self.target_kl) && self.target_kl >= 0.0,

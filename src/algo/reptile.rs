@@ -114,10 +114,16 @@ impl ReptileConfig {
             ));
         }
         if !(self.curriculum_fraction.is_finite() && (0.0..=1.0).contains(&self.curriculum_fraction)) {
-            return Err(format!("curriculum_fraction must be in [0, 1] (got {:?})", self.curriculum_fraction));
+            return Err(format!(
+                "curriculum_fraction must be in [0, 1] (got {:?})",
+                self.curriculum_fraction
+            ));
         }
         if !(self.meta_lr.is_finite() && (0.0..=1.0).contains(&self.meta_lr)) {
-            return Err(format!("meta_lr (Reptile's outer learning rate) must be in [0, 1] (got {:?})", self.meta_lr));
+            return Err(format!(
+                "meta_lr (Reptile's outer learning rate) must be in [0, 1] (got {:?})",
+                self.meta_lr
+            ));
         }
         let scaled = self.meta_lr * self.cond_meta_lr_scale;
         if !(self.cond_meta_lr_scale.is_finite() && self.cond_meta_lr_scale > 0.0 && scaled <= 1.0) {
@@ -127,7 +133,10 @@ impl ReptileConfig {
             ));
         }
         if !(1..=MAX_INNER_RUNS).contains(&self.inner_runs) {
-            return Err(format!("inner_runs must be between 1 and {MAX_INNER_RUNS} (got {})", self.inner_runs));
+            return Err(format!(
+                "inner_runs must be between 1 and {MAX_INNER_RUNS} (got {})",
+                self.inner_runs
+            ));
         }
         if !(1..=MAX_SELECT_EPISODES).contains(&self.select_episodes) {
             return Err(format!(
@@ -142,7 +151,10 @@ impl ReptileConfig {
             ));
         }
         if !(self.cond_sharpen.is_finite() && (1.0..=MAX_SHARPEN).contains(&self.cond_sharpen)) {
-            return Err(format!("cond_sharpen must be between 1 and {MAX_SHARPEN} (got {:?})", self.cond_sharpen));
+            return Err(format!(
+                "cond_sharpen must be between 1 and {MAX_SHARPEN} (got {:?})",
+                self.cond_sharpen
+            ));
         }
         Ok(())
     }

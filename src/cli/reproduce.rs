@@ -5,11 +5,11 @@ use std::time::Instant;
 
 use crate::cli::out::outln;
 use crate::experiment::config::Method;
+use crate::experiment::lock::{Mode, lock_dir};
 use crate::experiment::reproduce::{
     PAPER_METHODS, PlanSpec, Profile, claim, collect, default_out, family_named, plan, run_all, run_single,
     settings_grid, total_steps,
 };
-use crate::experiment::lock::{Mode, lock_dir};
 use crate::experiment::run::progress_bar;
 use crate::experiment::user_error;
 use crate::report::markdown::write_report;

@@ -52,8 +52,18 @@ mod tests {
     #[test]
     fn out_of_range_and_too_large_values_name_the_flag_and_its_range() {
         assert_eq!(Args::try_parse_from(["x", "--width", "64"]).unwrap().width, 64);
-        for bad in ["0", "65", "-1", "9223372036854775808", "18446744073709551616", "1e3", "x"] {
-            let err = Args::try_parse_from(["x", "--width", bad]).unwrap_err().to_string();
+        for bad in [
+            "0",
+            "65",
+            "-1",
+            "9223372036854775808",
+            "18446744073709551616",
+            "1e3",
+            "x",
+        ] {
+            let err = Args::try_parse_from(["x".to_string(), format!("--width={bad}")])
+                .unwrap_err()
+                .to_string();
             assert!(err.contains("--width"), "{bad}: {err}");
             assert!(err.contains("a whole number from 1 to 64"), "{bad}: {err}");
             assert!(err.contains(bad), "{bad}: {err}");

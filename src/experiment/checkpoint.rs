@@ -127,7 +127,10 @@ pub fn save(dir: &Path, meta: &CheckpointMeta, actor: &impl Actor, critic: &Mlp)
         .map(|(name, shape, bytes)| Ok((name.as_str(), TensorView::new(Dtype::F32, shape.clone(), bytes)?)))
         .collect::<Result<Vec<_>>>()?;
     let json = serde_json::to_string_pretty(meta)? + "\n";
-    let tensors = all.iter().map(|(n, s, b)| (n.as_str(), s.as_slice(), b.as_slice())).collect();
+    let tensors = all
+        .iter()
+        .map(|(n, s, b)| (n.as_str(), s.as_slice(), b.as_slice()))
+        .collect();
     let sealed = seal::checkpoint_seal(dir, tensors, json.as_bytes());
     write_atomically(&dir.join(WEIGHTS), |p| {
         Ok(safetensors::serialize_to_file(views, Some(sealed), p)?)
@@ -292,7 +295,11 @@ fn validate(meta: &CheckpointMeta, env: &EnvSpec, file: &SafeTensors) -> std::re
     {
         return Err(format!("search_distribution {v:?}: probabilities, each in [0, 1]"));
     }
-    if let Some((i, x)) = meta.constant_features.iter().find(|(i, x)| *i >= meta.obs_dim || !x.is_finite()) {
+    if let Some((i, x)) = meta
+        .constant_features
+        .iter()
+        .find(|(i, x)| *i >= meta.obs_dim || !x.is_finite())
+    {
         return Err(format!(
             "constant_features: feature {i} of value {x}: features below {}, finite values",
             meta.obs_dim

@@ -22,10 +22,10 @@ use serde::{Deserialize, Serialize};
 use super::config::{Method, TrainConfig, family_of};
 use super::eval::{VariantResult, evaluate};
 use super::interrupt::interrupted;
+use super::lock::{self, Mode, lock_dir};
 pub use super::profile::{Budgets, Profile};
 pub use super::resolve::settings_grid;
 use super::resolve::{Override, Sources, resolve};
-use super::lock::{self, Mode, lock_dir};
 use super::train::{Found, find_run, resume_locked, train_locked};
 use super::{checkpoint, user_error};
 use crate::algo::{ImitatePolicy, adapt};
@@ -718,7 +718,10 @@ mod tests {
         let e = settings_grid(&["ppo.actor_lr".into()]).unwrap_err().to_string();
         assert!(e.contains("no '='"), "{e}");
         let e = plan(&spec(&["hanoi"], &["ppo.actor_lr=-1"])).unwrap_err().to_string();
-        assert!(e.contains("actor_lr (the actor's learning rate) must be in [0, 1]"), "{e}");
+        assert!(
+            e.contains("actor_lr (the actor's learning rate) must be in [0, 1]"),
+            "{e}"
+        );
         let e = plan(&spec(&["hanoi"], &["ppo.epoch=3"])).unwrap_err().to_string();
         assert!(e.contains("unknown field `epoch`"), "{e}");
         assert!(family_named("maze").is_err());

@@ -22,8 +22,8 @@ use super::select::{Selection, SelectionState};
 use super::user_error;
 use crate::algo::{Arrays, Learner, ObsNormalizer, SeenFeatures};
 use crate::env::EnvSpec;
-use crate::policy::{Actor, Mlp};
 use crate::policy::spec::AnyActor;
+use crate::policy::{Actor, Mlp};
 
 /// What a finished run reports.
 #[derive(Clone, Debug)]

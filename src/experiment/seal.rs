@@ -62,7 +62,10 @@ pub fn digest_file(file: &SafeTensors, extra: &[&[u8]]) -> String {
             (name, t.shape().to_vec(), t.data())
         })
         .collect();
-    digest(views.iter().map(|(n, s, d)| (n.as_str(), s.as_slice(), *d)).collect(), extra)
+    digest(
+        views.iter().map(|(n, s, d)| (n.as_str(), s.as_slice(), *d)).collect(),
+        extra,
+    )
 }
 
 /// The checksum of some bytes (a sidecar).
@@ -85,7 +88,8 @@ pub fn config_hash_in(dir: &Path) -> Result<Option<String>, String> {
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
         Err(e) => return Err(format!("{}: {e}", path.display())),
     };
-    let cfg: TrainConfig = toml::from_str(&text).map_err(|e| format!("{}: not a run configuration: {e}", path.display()))?;
+    let cfg: TrainConfig =
+        toml::from_str(&text).map_err(|e| format!("{}: not a run configuration: {e}", path.display()))?;
     Ok(Some(config_hash(&cfg)))
 }
 
@@ -184,7 +188,9 @@ pub fn reseal_checkpoint(dir: &Path) -> anyhow::Result<()> {
         .iter()
         .map(|(n, s, b, d)| Ok((n.as_str(), safetensors::tensor::TensorView::new(*d, s.clone(), b)?)))
         .collect::<anyhow::Result<Vec<_>>>()?;
-    write_atomically(&dir.join(WEIGHTS), |p| Ok(safetensors::serialize_to_file(out, Some(meta), p)?))
+    write_atomically(&dir.join(WEIGHTS), |p| {
+        Ok(safetensors::serialize_to_file(out, Some(meta), p)?)
+    })
 }
 
 /// A metadata map's value, or the reason it cannot be trusted.

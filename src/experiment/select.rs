@@ -131,7 +131,12 @@ impl Selection {
     }
 
     /// Continue from a [`snapshot`](Self::snapshot) of a run whose θ has `theta_len` values.
-    pub fn restore(&mut self, state: &SelectionState, arrays: &Arrays, theta_len: usize) -> std::result::Result<(), String> {
+    pub fn restore(
+        &mut self,
+        state: &SelectionState,
+        arrays: &Arrays,
+        theta_len: usize,
+    ) -> std::result::Result<(), String> {
         let best = arrays.get("select.theta");
         if best.is_some_and(|b| b.len() != theta_len) || best.is_some() == state.history.is_empty() {
             return Err("the model selection's kept θ does not fit its scores or the policy".into());
@@ -308,7 +313,10 @@ mod tests {
         let state = sel.snapshot(&mut arrays);
         let (mut fresh, _, mut restored) = setup();
         let len = theta(&fresh.actor, &fresh.critic).len();
-        assert!(restored.restore(&state, &arrays, len + 1).is_err(), "a θ of another length");
+        assert!(
+            restored.restore(&state, &arrays, len + 1).is_err(),
+            "a θ of another length"
+        );
         restored.restore(&state, &arrays, len).unwrap();
         assert_eq!(restored.history, sel.history);
         restored.apply((&mut fresh.actor, &mut fresh.critic));
