@@ -85,9 +85,45 @@ pub fn resolve(sources: &Sources) -> Result<TrainConfig> {
             _ => table.remove(key.as_str()),
         };
     }
-    let cfg: TrainConfig = table.try_into().map_err(|e| bad(&e))?;
+    let cfg: TrainConfig = table.clone().try_into().map_err(|e| bad(&with_range(&e, &table)))?;
     cfg.validate().map_err(|e| bad(&e))?;
     Ok(cfg)
+}
+
+/// A setting's deserialisation error (a negative count, a float for an integer) with the range
+/// the setting's flag accepts: its own parser's message, so the range has one source.
+fn with_range(e: &toml::de::Error, table: &toml::Table) -> String {
+    use clap::Args;
+    let msg = e.to_string();
+    let Some(path) = msg.split("in `").nth(1).and_then(|r| r.split('`').next()) else {
+        return msg;
+    };
+    let (section, key) = path.split_once('.').unwrap_or(("", path));
+    let value = match section {
+        "" => table.get(key),
+        s => table.get(s).and_then(|t| t.get(key)),
+    };
+    let cmd = TrainFlags::augment_args(clap::Command::new("metaprl"));
+    let id = clap_id(section, key);
+    let (Some(value), Some(arg)) = (value, cmd.get_arguments().find(|a| a.get_id() == id.as_str())) else {
+        return msg;
+    };
+    let text = match value {
+        toml::Value::String(s) => s.clone(),
+        toml::Value::Array(a) => a.iter().map(toml::Value::to_string).collect::<Vec<_>>().join(","),
+        v => v.to_string(),
+    };
+    let Some(long) = arg.get_long().map(str::to_string) else {
+        return msg;
+    };
+    match cmd.clone().try_get_matches_from(["metaprl".to_string(), format!("--{long}={text}")]) {
+        Err(err) => {
+            let why = err.to_string();
+            let first = why.lines().next().unwrap_or_default().trim_start_matches("error: ");
+            format!("{path}: {first}")
+        }
+        Ok(_) => msg,
+    }
 }
 
 /// The method the layers name (the default if none does, or if it is not one: the error
@@ -158,7 +194,19 @@ pub fn read_table(path: &Path) -> Result<toml::Table> {
     let text = std::fs::read_to_string(path)
         .map_err(|e| user_error(format!("{}: cannot read the config file: {e}", path.display())))?;
     text.parse::<toml::Table>()
-        .map_err(|e| user_error(format!("{}: {e}", path.display())))
+        .map_err(|e| user_error(format!("{}: {}", path.display(), toml_error(&e))))
+}
+
+/// A TOML syntax error, with what bounds an integer the TOML reader itself refuses.
+fn toml_error(e: &toml::de::Error) -> String {
+    let msg = e.to_string();
+    if msg.contains("u64 value was too large") {
+        return format!(
+            "{}\nevery integer setting has a range far below 2⁶³ (`metaprl train --help` gives each one's)",
+            msg.trim_end()
+        );
+    }
+    msg
 }
 
 /// The flags given on the command line, as a config table, and those given with a value
@@ -255,7 +303,7 @@ pub fn resolve_command(
 pub fn from_toml_text(text: &str, origin: &str) -> Result<TrainConfig> {
     let file = text
         .parse::<toml::Table>()
-        .map_err(|e| user_error(format!("{origin}: {e}")))?;
+        .map_err(|e| user_error(format!("{origin}: {}", toml_error(&e))))?;
     resolve(&Sources {
         file,
         origin: origin.into(),
@@ -740,6 +788,14 @@ mod tests {
         assert!(e.contains("--env"), "{e}");
         let e = resolve_with(&["--env", "stacking:9"], None).unwrap_err().to_string();
         assert!(e.contains("1 to 8 plates"), "{e}");
+        // A count out of a type's range names the key and the flag's range.
+        let e = resolve_with(&[], Some("env = \"hanoi:3\"\n[ppo]\nepochs = -3\n"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("ppo.epochs: invalid value '-3' for '--epochs <EPOCHS>': a whole number from 1 to 1000"),
+            "{e}"
+        );
         let e = resolve_with(&["--env", "hanoi:2", "--epochs", "0"], None)
             .unwrap_err()
             .to_string();
