@@ -202,7 +202,7 @@ fn toml_error(e: &toml::de::Error) -> String {
     let msg = e.to_string();
     if msg.contains("u64 value was too large") {
         return format!(
-            "{}\nevery integer setting has a range far below 2⁶³ (`metaprl train --help` gives each one's)",
+            "{}\nTOML integers stop at 2⁶³ − 1, and every integer setting's range is far below that",
             msg.trim_end()
         );
     }
