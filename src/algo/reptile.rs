@@ -15,7 +15,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::learner::{Learner, LearnerState, Step, Trained, format_distribution};
+use super::learner::{Learner, LearnerState, Step, Trained, format_distribution, rounding_note};
 use super::{Arrays, ObsNormalizer, Ppo, PpoConfig, RolloutStats, SeenFeatures, bilevel_update, extract, searching};
 use crate::env::{AnyEnv, EnvSpec, episode_seed, make_training_env};
 use crate::nn::{Adam, AdamConfig};
@@ -29,7 +29,7 @@ use crate::policy::{Actor, Mlp};
 pub struct ReptileConfig {
     /// Meta-iterations; each runs `inner_runs` inner runs of steps / (meta_iterations ·
     /// inner_runs) steps (paper: 250, one inner run).
-    #[arg(long, default_value_t = 250)]
+    #[arg(long, default_value_t = 250, value_parser = crate::experiment::bounds::bounded(1, MAX_META_ITERATIONS))]
     pub meta_iterations: usize,
     /// Meta learning rate, decayed linearly to 0 (paper: 2e-2).
     #[arg(long, default_value_t = 2e-2)]
@@ -67,7 +67,7 @@ pub struct ReptileConfig {
     /// its own draw of a variant), θ then moved toward the mean of their fast weights: Nichol et
     /// al.'s batched Reptile (their Algorithm 2; not in the paper). The total steps stay the
     /// same, so each inner run is this many times shorter. 1: SPEC §3.2.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, value_parser = crate::experiment::bounds::bounded(1, MAX_INNER_RUNS))]
     pub inner_runs: usize,
     /// Model selection on the training variants (not in the paper): from the second half of the
     /// meta-iterations on (after the search, for a program), every this many meta-iterations and
@@ -75,10 +75,10 @@ pub struct ReptileConfig {
     /// training layouts (never an evaluation seed), scores the mean over variants of success ×
     /// optimum / steps (1: optimal on every episode), and the run ends on the best-scoring θ
     /// (the latest among equals) instead of the last. 0: off, the last θ (SPEC §3.2).
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, value_parser = crate::experiment::bounds::bounded(0, MAX_META_ITERATIONS))]
     pub select_every: usize,
     /// Greedy episodes per training variant for each score of `select_every`.
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = 10, value_parser = crate::experiment::bounds::bounded(1, MAX_SELECT_EPISODES))]
     pub select_episodes: usize,
     /// How `select_every` scores a variant: `steps`, success × optimum / mean steps (the
     /// evaluation's steps over the optimum, a failed episode counted at the step limit), or
@@ -109,26 +109,53 @@ crate::clap_defaults!(ReptileConfig);
 impl ReptileConfig {
     pub fn validate(&self) -> std::result::Result<(), String> {
         if !(1..=MAX_META_ITERATIONS).contains(&self.meta_iterations) {
-            return Err(format!("meta_iterations must be between 1 and {MAX_META_ITERATIONS}"));
+            return Err(format!(
+                "meta_iterations must be between 1 and {MAX_META_ITERATIONS} (got {})",
+                self.meta_iterations
+            ));
         }
         if !(self.curriculum_fraction.is_finite() && (0.0..=1.0).contains(&self.curriculum_fraction)) {
-            return Err("curriculum_fraction must be in [0, 1]".into());
+            return Err(format!(
+                "curriculum_fraction must be in [0, 1] (got {:?})",
+                self.curriculum_fraction
+            ));
         }
         if !(self.meta_lr.is_finite() && (0.0..=1.0).contains(&self.meta_lr)) {
-            return Err("meta_lr must be in [0, 1]".into());
+            return Err(format!(
+                "meta_lr (Reptile's outer learning rate) must be in [0, 1] (got {:?})",
+                self.meta_lr
+            ));
         }
         let scaled = self.meta_lr * self.cond_meta_lr_scale;
         if !(self.cond_meta_lr_scale.is_finite() && self.cond_meta_lr_scale > 0.0 && scaled <= 1.0) {
-            return Err("cond_meta_lr_scale must be > 0, with cond_meta_lr_scale × meta_lr ≤ 1".into());
+            return Err(format!(
+                "cond_meta_lr_scale must be > 0, with cond_meta_lr_scale × meta_lr ≤ 1 (got {:?})",
+                self.cond_meta_lr_scale
+            ));
         }
         if !(1..=MAX_INNER_RUNS).contains(&self.inner_runs) {
-            return Err(format!("inner_runs must be between 1 and {MAX_INNER_RUNS}"));
+            return Err(format!(
+                "inner_runs must be between 1 and {MAX_INNER_RUNS} (got {})",
+                self.inner_runs
+            ));
         }
         if !(1..=MAX_SELECT_EPISODES).contains(&self.select_episodes) {
-            return Err(format!("select_episodes must be between 1 and {MAX_SELECT_EPISODES}"));
+            return Err(format!(
+                "select_episodes must be between 1 and {MAX_SELECT_EPISODES} (got {})",
+                self.select_episodes
+            ));
+        }
+        if self.select_every > MAX_META_ITERATIONS {
+            return Err(format!(
+                "select_every must be between 0 and {MAX_META_ITERATIONS} (got {})",
+                self.select_every
+            ));
         }
         if !(self.cond_sharpen.is_finite() && (1.0..=MAX_SHARPEN).contains(&self.cond_sharpen)) {
-            return Err(format!("cond_sharpen must be between 1 and {MAX_SHARPEN}"));
+            return Err(format!(
+                "cond_sharpen must be between 1 and {MAX_SHARPEN} (got {:?})",
+                self.cond_sharpen
+            ));
         }
         Ok(())
     }
@@ -308,6 +335,8 @@ pub struct Reptile {
     rcfg: ReptileConfig,
     /// Environment steps of each inner run (at least one buffer).
     inner: u64,
+    /// The steps the run was given (it trains whole buffers: see `budget_note`).
+    total_steps: u64,
     theta: Vec<f32>,
     meta: MetaOptimizer,
     rng: ChaCha8Rng,
@@ -356,6 +385,7 @@ impl Reptile {
             ppo: ppo.clone(),
             rcfg: rcfg.clone(),
             inner: (steps / (n * rcfg.inner_runs) as u64).max(ppo.buffer_size as u64),
+            total_steps: steps,
             rng: ChaCha8Rng::seed_from_u64(seed ^ 0x0E7A_11CE),
             program: program.clone(),
             next: 0,
@@ -525,6 +555,27 @@ impl Reptile {
 
     /// Continue from a [`snapshot`](Self::snapshot) of a run with the same configuration.
     pub fn restore(&mut self, state: &ReptileState, arrays: &Arrays) -> Result<()> {
+        // The counts first: a state from another run, or edited, is refused before it is used.
+        let n = self.rcfg.meta_iterations;
+        anyhow::ensure!(
+            state.next <= n,
+            "saved Reptile state is at meta-iteration {}, past the run's {n}",
+            state.next
+        );
+        let per_run = self.inner.div_ceil(self.ppo.buffer_size as u64) * self.ppo.buffer_size as u64;
+        let steps = state.next as u64 * self.rcfg.inner_runs as u64 * per_run;
+        anyhow::ensure!(
+            state.done_steps == steps,
+            "saved Reptile state has {} steps done after {} meta-iterations, which make {steps}",
+            state.done_steps,
+            state.next
+        );
+        anyhow::ensure!(
+            (0..=state.next as i64).contains(&i64::from(state.meta_steps)),
+            "saved Reptile state has {} outer steps after {} meta-iterations",
+            state.meta_steps,
+            state.next
+        );
         if state.policy != self.actor.spec() {
             // Saved after the extraction: rebuild the extracted program's shape.
             let (actor, critic) = build(&state.policy, &self.variants[0].make(), &self.ppo.hidden, 0)?;
@@ -647,6 +698,24 @@ impl Learner for Reptile {
     fn policy_mut(&mut self) -> (&mut AnyActor, &mut Mlp) {
         (&mut self.actor, &mut self.critic)
     }
+    fn budget_note(&self) -> Option<String> {
+        let (n, runs, buffer) = (
+            self.rcfg.meta_iterations as u64,
+            self.rcfg.inner_runs as u64,
+            self.ppo.buffer_size as u64,
+        );
+        let per_run = self.inner.div_ceil(buffer) * buffer;
+        rounding_note(
+            self.total_steps,
+            n * runs * per_run,
+            &format!(
+                "{n} meta-iterations of {runs} inner run(s) of {} steps each, rounded up to whole \
+                 {buffer}-step buffers ({per_run})",
+                self.inner
+            ),
+        )
+    }
+
     fn trained(&self) -> Trained {
         Trained {
             steps: self.done_steps,
