@@ -8,6 +8,7 @@ use crate::cli::out::{out, outln};
 use crate::env::parse_variants;
 use crate::experiment::config::seed_parser;
 use crate::experiment::{checkpoint, eval, user_error};
+use crate::policy::spec::AnyActor;
 
 /// `metaprl eval`.
 #[derive(Clone, Debug, clap::Args)]
@@ -26,15 +27,22 @@ pub struct EvalArgs {
     /// Print one JSON array, an object per variant.
     #[arg(long)]
     pub json: bool,
-    /// Play a program as it prints: each condition true or false (B > 0.5), the first true
-    /// condition's leaf acting alone, instead of the trained soft chain.
+    /// Play a program in the crisp reading, whatever reading it was saved with: each condition
+    /// true or false (B > 0.5), the first true condition's leaf acting alone.
     #[arg(long)]
     pub crisp: bool,
     /// Play a program with the features that never varied in training folded into its
-    /// biases (as it prints): on unseen states it acts on their one training value, not on
-    /// the value it sees.
+    /// biases: on unseen states it acts on their one training value, not on the value it sees.
     #[arg(long)]
     pub fold_unseen: bool,
+    /// Play the text `metaprl program DIR` prints: read back (every weight is printed exactly)
+    /// and played in its printed reading. The same episodes as without it.
+    #[arg(long, conflicts_with_all = ["crisp", "fold_unseen", "trained"])]
+    pub as_printed: bool,
+    /// Play a simplified program as it was trained: the weights `trained.safetensors` kept,
+    /// in the soft reading (a program saved unsimplified: its own weights, soft).
+    #[arg(long)]
+    pub trained: bool,
 }
 
 pub fn eval(args: &EvalArgs) -> Result<()> {
@@ -42,7 +50,12 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
     if episodes == 0 {
         return Err(user_error("--episodes must be at least 1"));
     }
-    let (meta, mut actor, _) = checkpoint::load(dir)?;
+    let (meta, mut actor) = if args.trained {
+        checkpoint::load_trained(dir)?
+    } else {
+        let (meta, actor, _) = checkpoint::load(dir)?;
+        (meta, actor)
+    };
     let not_a_program = |flag: &str| {
         user_error(format!(
             "{flag}: {} holds a {} policy, not a program",
@@ -50,6 +63,13 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
             meta.method
         ))
     };
+    if args.as_printed {
+        let program = actor.program().ok_or_else(|| not_a_program("--as-printed"))?;
+        actor = AnyActor::Program(checkpoint::printed_program(&meta, program)?);
+    }
+    if args.trained && actor.program().is_none() {
+        return Err(not_a_program("--trained"));
+    }
     if args.crisp && !actor.set_crisp(true) {
         return Err(not_a_program("--crisp"));
     }
@@ -69,11 +89,18 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
         outln!("{}", serde_json::to_string(&results)?)?;
     } else {
         outln!(
-            "{} policy from {} ({} steps on {}), greedy{}{}:",
+            "{} policy from {} ({} steps on {}), greedy{}{}{}:",
             meta.method,
             dir.display(),
             meta.steps,
             meta.env,
+            if args.as_printed {
+                ", as printed"
+            } else if args.trained {
+                ", as trained"
+            } else {
+                ""
+            },
             if args.crisp { ", conditions crisp" } else { "" },
             if args.fold_unseen {
                 ", features unseen in training folded"

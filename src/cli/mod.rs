@@ -90,6 +90,18 @@ enum Command {
         #[arg(long, value_enum, default_value = "text")]
         format: crate::policy::program::print::Format,
     },
+    /// Simplify the program of a finished run in place, as training does at its end: choose the
+    /// reading, then drop terms and round weights wherever the greedy actions stay the same on
+    /// every state of greedy episodes on the training variants (from training seeds of their
+    /// own). The weights as trained stay in trained.safetensors (`eval --trained`); a second
+    /// call starts again from them.
+    Simplify {
+        /// Run directory holding an extracted program.
+        dir: PathBuf,
+        /// Greedy episodes per training variant the program is checked on.
+        #[arg(long, default_value_t = crate::policy::program::SIMPLIFY_EPISODES)]
+        episodes: usize,
+    },
     /// Write a family's hand-built reference program (optimal on every evaluation variant of
     /// the default layout) as a checkpoint, for `metaprl program` and `metaprl eval`.
     Reference {
@@ -100,7 +112,8 @@ enum Command {
         out: PathBuf,
         /// Multiply every weight of the program by this factor: below 1 a softened reference,
         /// less crisp in its conditions and leaves, as a start for `train --init` (how far from
-        /// the crisp program meta-training still finds its way back). Between 1e-3 and 1e3.
+        /// the crisp program meta-training still finds its way back). Between 1e-3 and 1e3. The
+        /// reference as built plays in the crisp reading, a scaled one in the soft reading.
         #[arg(long, default_value_t = 1.0)]
         scale: f64,
     },
@@ -128,6 +141,7 @@ fn run(args: Args, matches: &clap::ArgMatches) -> anyhow::Result<()> {
         Command::Presets => out::outln!("{}", crate::experiment::presets::markdown().trim_end()),
         Command::Reproduce(a) => reproduce::reproduce(a),
         Command::Program { dir, format } => program::program(&dir, format),
+        Command::Simplify { dir, episodes } => program::simplify(&dir, episodes),
         Command::Reference { family, out, scale } => program::reference(&family, &out, scale),
         Command::Eval(a) => eval::eval(&a),
         Command::Envs => envs::list(),

@@ -32,6 +32,12 @@ pub fn program(dir: &Path, format: Format) -> Result<()> {
     Ok(())
 }
 
+/// `metaprl simplify DIR`.
+pub fn simplify(dir: &Path, episodes: usize) -> Result<()> {
+    let s = crate::experiment::simplify::simplify_checkpoint(dir, episodes)?;
+    outln!("{}: {}", dir.display(), s.summary())
+}
+
 /// `metaprl reference FAMILY --out DIR [--scale A]`: the family's reference program (every
 /// weight times A) as a checkpoint whose training variants are its evaluation variants (nested
 /// layout), so `eval DIR` plays them all.
@@ -65,7 +71,7 @@ pub fn reference(family: &str, out: &Path, scale: f64) -> Result<()> {
     let hidden = crate::algo::PpoConfig::default().hidden;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
     let critic = crate::policy::critic(spec.make_obs_dim(), &hidden, &mut rng);
-    let meta = checkpoint::CheckpointMeta::new(
+    let mut meta = checkpoint::CheckpointMeta::new(
         "reference",
         &env_text,
         &spec,
@@ -74,6 +80,10 @@ pub fn reference(family: &str, out: &Path, scale: f64) -> Result<()> {
         PolicySpec::Program(program.shape().clone()),
         &hidden,
     );
+    // The hand-built program is an if / else-if chain: it plays as one (and is optimal so).
+    if scale == 1.0 {
+        meta.reading = checkpoint::Reading::Crisp;
+    }
     checkpoint::save(out, &meta, &AnyActor::Program(program), &critic)?;
     outln!(
         "the {} reference program{} is in {}: `metaprl program {}` prints it, `metaprl eval {}` plays {env_text}",

@@ -13,10 +13,15 @@ use super::user_error;
 use crate::env::{Env, EnvSpec};
 use crate::nn::ParamSet;
 pub use crate::policy::program::InputClip;
+pub use crate::policy::program::ir::Reading;
+pub use super::simplify::SimplifyRecord;
 use crate::policy::spec::{AnyActor, PolicySpec, build};
 use crate::policy::{Actor, Mlp};
 
 pub const WEIGHTS: &str = "policy.safetensors";
+/// The actor's weights as trained, beside a program the simplification after training changed
+/// (`metaprl eval --trained` plays them).
+pub const TRAINED: &str = "trained.safetensors";
 pub const SIDECAR: &str = "policy.json";
 const FORMAT: u32 = 1;
 
@@ -47,6 +52,13 @@ pub struct CheckpointMeta {
     /// the states seen in training, to which it clips its inputs when it plays.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub input_clip: Option<InputClip>,
+    /// For a program: the reading it plays, soft (the trained chain, every leaf weighted) or
+    /// crisp (the first condition that holds acts alone).
+    #[serde(default, skip_serializing_if = "Reading::is_soft")]
+    pub reading: Reading,
+    /// For a program simplified after training: what the simplification did.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub simplification: Option<SimplifyRecord>,
 }
 
 impl CheckpointMeta {
@@ -74,6 +86,8 @@ impl CheckpointMeta {
             search_distribution: None,
             constant_features: Vec::new(),
             input_clip: None,
+            reading: Reading::Soft,
+            simplification: None,
         }
     }
 
@@ -120,13 +134,7 @@ pub fn save(dir: &Path, meta: &CheckpointMeta, actor: &impl Actor, critic: &Mlp)
     let mut all = Vec::new();
     tensors("actor", actor.params(), &mut all);
     tensors("critic", critic.params(), &mut all);
-    let views = all
-        .iter()
-        .map(|(name, shape, bytes)| Ok((name.as_str(), TensorView::new(Dtype::F32, shape.clone(), bytes)?)))
-        .collect::<Result<Vec<_>>>()?;
-    write_atomically(&dir.join(WEIGHTS), |p| {
-        Ok(safetensors::serialize_to_file(views, None, p)?)
-    })?;
+    write_tensors(&dir.join(WEIGHTS), &all)?;
     let json = serde_json::to_string_pretty(meta)?;
     write_atomically(&dir.join(SIDECAR), |p| Ok(std::fs::write(p, json + "\n")?))
 }
@@ -184,27 +192,31 @@ pub fn read_meta(dir: &Path) -> Result<CheckpointMeta> {
 }
 
 /// The program of a checkpoint as readable text: the distribution it was extracted from, then
-/// the program over the features it read in training (SPEC §2.2's printing).
+/// the program, every weight exact, in the reading it plays (SPEC §2.2's printing).
 pub fn program_text(meta: &CheckpointMeta, program: &crate::policy::program::ProgramActor) -> Result<String> {
     use crate::policy::program::print;
     let env = crate::env::parse_variants(&meta.env).map_err(|e| user_error(e.to_string()))?[0].make();
-    let names = env.feature_names();
-    let constant: Vec<(usize, f32)> = meta
-        .constant_features
-        .iter()
-        .copied()
-        .filter(|&(i, _)| i < names.len())
-        .collect();
     let v = meta
         .search_distribution
         .as_deref()
         .map(print::distribution_line)
         .unwrap_or_default();
-    let features = print::Features {
-        names: &names,
-        constant: &constant,
-    };
-    Ok(v + &print::text(program, features, env.action_names())?)
+    Ok(v + &print::text(program, &env.feature_names(), env.action_names())?)
+}
+
+/// The program `program_text` prints, read back from the text and built into the actor that
+/// plays it (`metaprl eval --as-printed`): the text is the program.
+pub fn printed_program(meta: &CheckpointMeta, program: &crate::policy::program::ProgramActor) -> Result<crate::policy::program::ProgramActor> {
+    use crate::policy::program::parse;
+    if program.shape().depths.len() > 1 {
+        return Err(user_error(
+            "the run stopped before extraction: a search graph plays every depth at once, its printout shows only the most likely program",
+        ));
+    }
+    let env = crate::env::parse_variants(&meta.env).map_err(|e| user_error(e.to_string()))?[0].make();
+    let text = program_text(meta, program)?;
+    let parsed = parse::program(&text, &env.feature_names(), env.action_names()).context("reading back the printed program")?;
+    parsed.to_actor()
 }
 
 /// Widths of an MLP's hidden layers within the bounds training accepts.
@@ -253,6 +265,10 @@ fn validate(meta: &CheckpointMeta, env: &EnvSpec, file: &SafeTensors) -> std::re
         ));
     }
     check_hidden(&meta.critic_hidden, "critic_hidden")?;
+    let program = matches!(meta.policy, PolicySpec::Program(_));
+    if !program && (meta.reading != Reading::Soft || meta.simplification.is_some()) {
+        return Err("reading and simplification are for a program policy only".into());
+    }
     if let Some(InputClip { lo, hi }) = &meta.input_clip {
         if !matches!(meta.policy, PolicySpec::Program(_)) {
             return Err("input_clip is for a program policy only".into());
@@ -320,6 +336,49 @@ pub fn load(dir: &Path) -> Result<(CheckpointMeta, AnyActor, Mlp)> {
     load_into(critic.params_mut(), "critic", &tensors, &file)?;
     if let Some(program) = actor.program_mut() {
         program.set_input_clip(meta.input_clip.clone());
+        program.set_crisp(meta.reading == Reading::Crisp);
     }
     Ok((meta, actor, critic))
+}
+
+/// Save `actor`'s weights as trained into `dir`/[`TRAINED`], before the simplification after
+/// training changes the checkpoint's.
+pub fn save_trained(dir: &Path, actor: &impl Actor) -> Result<()> {
+    let mut all = Vec::new();
+    tensors("actor", actor.params(), &mut all);
+    write_tensors(&dir.join(TRAINED), &all)
+}
+
+/// A safetensors file of `tensors` (name, shape, bytes), written atomically.
+fn write_tensors(path: &Path, tensors: &[(String, Vec<usize>, Vec<u8>)]) -> Result<()> {
+    let views = tensors
+        .iter()
+        .map(|(name, shape, bytes)| Ok((name.as_str(), TensorView::new(Dtype::F32, shape.clone(), bytes)?)))
+        .collect::<Result<Vec<_>>>()?;
+    write_atomically(path, |p| Ok(safetensors::serialize_to_file(views, None, p)?))
+}
+
+/// The checkpoint in `dir` with its actor as trained (`metaprl eval --trained`): the weights of
+/// [`TRAINED`] in the soft reading, where the simplification after training left them; the
+/// checkpoint itself where it did not change the program.
+pub fn load_trained(dir: &Path) -> Result<(CheckpointMeta, AnyActor)> {
+    let (meta, actor, _) = load(dir)?;
+    let Some(record) = &meta.simplification else {
+        let mut actor = actor;
+        actor.set_crisp(false);
+        return Ok((meta, actor));
+    };
+    let file = dir.join(TRAINED);
+    let bytes = std::fs::read(&file).map_err(|e| {
+        user_error(format!("{}: cannot read the weights as trained: {e}", file.display()))
+    })?;
+    let tensors = SafeTensors::deserialize(&bytes)
+        .map_err(|e| user_error(format!("{}: not a weights file: {e}", file.display())))?;
+    let env = crate::env::parse_variants(&meta.env).map_err(|e| user_error(e.to_string()))?;
+    let (mut trained, _) = build(&record.trained, &env[0].make(), &meta.critic_hidden, 0)?;
+    load_into(trained.params_mut(), "actor", &tensors, &file)?;
+    if let Some(program) = trained.program_mut() {
+        program.set_input_clip(meta.input_clip.clone());
+    }
+    Ok((meta, trained))
 }

@@ -51,6 +51,18 @@ pub fn evaluate_seeds(
     actor: &mut impl Actor,
     spec: &EnvSpec,
     seeds: impl IntoIterator<Item = u64>,
+    on_episode: impl FnMut(Episode),
+) -> VariantResult {
+    evaluate_observed(actor, spec, seeds, |_, _| {}, on_episode)
+}
+
+/// [`evaluate_seeds`], with every observation acted on and the action taken handed to `on_step`
+/// (what the simplification after training checks a program on).
+pub fn evaluate_observed(
+    actor: &mut impl Actor,
+    spec: &EnvSpec,
+    seeds: impl IntoIterator<Item = u64>,
+    mut on_step: impl FnMut(&[f32], usize),
     mut on_episode: impl FnMut(Episode),
 ) -> VariantResult {
     let mut env = spec.make();
@@ -67,7 +79,9 @@ pub fn evaluate_seeds(
         let start = steps;
         loop {
             actor.probs(&obs, &mut probs);
-            let s = env.step(argmax(&probs), &mut obs);
+            let action = argmax(&probs);
+            on_step(&obs, action);
+            let s = env.step(action, &mut obs);
             steps += 1;
             returns += f64::from(s.reward);
             if s.done() {

@@ -15,6 +15,7 @@ pub mod resolve;
 pub mod resume;
 pub mod run;
 pub mod select;
+pub mod simplify;
 pub mod train;
 
 /// An error the user can act on (bad flag, bad file): `metaprl` exits with code 2.

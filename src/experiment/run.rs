@@ -181,10 +181,15 @@ impl Run<'_> {
             &cfg.ppo.hidden,
         );
         meta.search_distribution = trained.search_distribution;
-        if actor.program().is_some() {
+        let (mut actor, critic) = raw_policy(actor, critic, trained.obs_norm.as_ref());
+        if let Some(program) = actor.program_mut() {
             record_seen(&mut meta, &trained.seen, cfg.program.clip_to_seen);
+            // The simplification checks the program as the checkpoint plays it: clipped.
+            program.set_input_clip(meta.input_clip.clone());
+            let (out, variants) = (self.out, &self.variants);
+            super::simplify::after_training(out, &cfg.program, variants, cfg.seed, &mut meta, &mut actor, self.bar)?;
         }
-        save_raw(self.out, &meta, actor, critic, trained.obs_norm.as_ref())?;
+        checkpoint::save(self.out, &meta, &actor, &critic)?;
         resume::remove(self.out)?;
         if let Some(summary) = trained.summary {
             say(self.bar, summary);
@@ -201,22 +206,14 @@ fn record_seen(meta: &mut CheckpointMeta, seen: &SeenFeatures, clip: bool) {
     meta.input_clip = if clip { seen.range() } else { None };
 }
 
-/// Save a finished run's policy. A policy trained on normalised observations
-/// (`ppo.normalize_obs`) is saved with the statistics folded in, so every checkpoint reads raw
-/// features.
-fn save_raw(
-    out: &Path,
-    meta: &CheckpointMeta,
-    actor: &AnyActor,
-    critic: &Mlp,
-    norm: Option<&ObsNormalizer>,
-) -> Result<()> {
-    let Some(norm) = norm else {
-        return checkpoint::save(out, meta, actor, critic);
-    };
+/// A finished run's policy as its checkpoint reads raw features: a policy trained on
+/// normalised observations (`ppo.normalize_obs`) with the statistics folded in.
+fn raw_policy(actor: &AnyActor, critic: &Mlp, norm: Option<&ObsNormalizer>) -> (AnyActor, Mlp) {
     let (mut actor, mut critic) = (actor.clone(), critic.clone());
-    norm.fold_into(&mut actor, &mut critic);
-    checkpoint::save(out, meta, &actor, &critic)
+    if let Some(norm) = norm {
+        norm.fold_into(&mut actor, &mut critic);
+    }
+    (actor, critic)
 }
 
 /// `metrics.csv` and `timing.csv`, each row flushed as it is written, their lengths known.

@@ -10,8 +10,11 @@
 
 mod cells;
 mod graph;
+pub mod ir;
+pub mod parse;
 pub mod print;
 pub mod reference;
+pub mod simplify;
 
 pub use cells::{CellKind, Cells, CellsTape};
 pub use graph::{Graph, GraphTape, MAX_ACTIONS};
@@ -72,6 +75,31 @@ pub struct ProgramConfig {
     // Left out of config.toml when empty: the runs written before it keep their names.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub cond_features: Vec<String>,
+    /// Simplify the trained program before it is saved (SPEC §2.2): play greedy episodes on the
+    /// training variants (training layouts from seeds of their own, never an evaluation's),
+    /// choose the reading (crisp if the crisp reading acts as the trained soft chain on every
+    /// state, else soft), then drop terms and round weights wherever the actions stay the same
+    /// on every state. The checkpoint holds the simplified program (what `eval` plays and
+    /// `program` prints), `trained.safetensors` the weights as trained (`eval --trained`).
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
+    // Left out of config.toml when on: the runs written before it keep their names.
+    #[serde(skip_serializing_if = "is_true")]
+    pub simplify: bool,
+    /// Greedy episodes per training variant that the simplification checks the program on (the
+    /// GRU state carried across the episodes of a variant, as evaluation carries it).
+    #[arg(long, default_value_t = SIMPLIFY_EPISODES)]
+    #[serde(skip_serializing_if = "is_simplify_episodes")]
+    pub simplify_episodes: usize,
+}
+
+/// The default of [`ProgramConfig::simplify_episodes`] (SPEC §4's 10 evaluation episodes).
+pub const SIMPLIFY_EPISODES: usize = 10;
+
+fn is_true(b: &bool) -> bool {
+    *b
+}
+fn is_simplify_episodes(n: &usize) -> bool {
+    *n == SIMPLIFY_EPISODES
 }
 
 crate::clap_defaults!(ProgramConfig);
@@ -109,6 +137,9 @@ impl ProgramConfig {
         }
         if !(self.search_fraction.is_finite() && (0.0..=1.0).contains(&self.search_fraction)) {
             return Err("search_fraction must be in [0, 1]".into());
+        }
+        if !(1..=10_000).contains(&self.simplify_episodes) {
+            return Err("simplify_episodes must be between 1 and 10000".into());
         }
         Ok(())
     }
@@ -257,6 +288,10 @@ impl ProgramActor {
     /// passes always use the soft chain the gradients are taken through (SPEC §2.2).
     pub fn set_crisp(&mut self, crisp: bool) {
         self.crisp = crisp;
+    }
+    /// Whether rollouts play the crisp reading ([`set_crisp`](Self::set_crisp)).
+    pub fn is_crisp(&self) -> bool {
+        self.crisp
     }
     /// Play with each feature clipped to `range`, the range seen in training (`program.clip_to_seen`; `None` plays the features as they are). Rollouts only:
     /// on every state seen in training the clip changes nothing, so the training passes need

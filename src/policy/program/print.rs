@@ -1,14 +1,18 @@
 //! Printing an extracted program as readable code, and exporting it as a standalone Rust or
 //! Python function whose greedy action equals the policy's.
 //!
-//! The text is the crisp reading of the program (a condition holds when B(s) > 0.5, i.e. when
-//! its affine argument is positive); the exports compute the policy's own soft chain, so their
-//! actions match the trained policy's exactly, not only where the conditions are crisp.
+//! The text is rendered from the program's [IR](super::ir) with every weight exact (the shortest
+//! decimal that reads back as the same f32), in the reading the program plays: crisp (an if /
+//! else-if chain, the first condition that holds picks its leaf) or soft (every leaf weighted by
+//! the chain, the action the argmax of the mixture). [`parse`](super::parse) reads it back into
+//! the same program, so the text is the program that plays (`metaprl eval --as-printed`). The
+//! exports compute the same reading on the same weights.
 
 use std::fmt::Write;
 
 use anyhow::Result;
 
+use super::ir::{Affine, Conditions, Gate, Program, Reading};
 use super::{CellKind, InputClip, ProgramActor};
 use crate::policy::Actor;
 
@@ -20,63 +24,252 @@ pub enum Format {
     Python,
 }
 
-/// Weights below this fraction of a row's largest are dropped from printed expressions.
-const DROP: f32 = 0.01;
-
-/// `a + b` for two printed expressions, `a − …` when `b` starts with a minus sign.
-fn plus(a: &str, b: &str) -> String {
-    match b.strip_prefix('−').or_else(|| b.strip_prefix('-')) {
-        Some(rest) => format!("{a} − {}", rest.trim_start()),
-        None => format!("{a} + {b}"),
+/// A magnitude as the shortest decimal that reads back as the same f32 (Rust's float
+/// formatting), in exponent notation outside 10⁻⁴ … 10⁷: 3.1, 0.083333336, 1.5e-7.
+pub fn num(x: f32) -> String {
+    let a = x.abs();
+    if a == 0.0 || !a.is_finite() || (1e-4..1e7).contains(&a) {
+        format!("{a}")
+    } else {
+        format!("{a:e}")
     }
 }
 
-/// `w·x + b` over named features, e.g. `3.10·top_A − 2.90·top_C + 0.20`.
-pub fn affine(weights: &[f32], bias: f32, names: &[String]) -> String {
-    let max = weights.iter().chain([&bias]).fold(0.0f32, |m, w| m.max(w.abs()));
-    let mut s = String::new();
-    let mut term = |w: f32, name: Option<&str>| {
-        if w.abs() < DROP * max || w == 0.0 {
-            return;
+/// A signed value as [`num`] writes it, with a leading minus sign (−) when negative.
+pub fn signed(x: f32) -> String {
+    if x < 0.0 { format!("−{}", num(x)) } else { num(x) }
+}
+
+/// A sum of terms as the text writes it: `3.1·top_A − 2.9·top_C + 0.2`, `0` when empty.
+#[derive(Default)]
+struct Sum(String);
+
+impl Sum {
+    fn sign(&mut self, negative: bool) {
+        match (self.0.is_empty(), negative) {
+            (true, true) => self.0.push('−'),
+            (true, false) => {}
+            (false, true) => self.0.push_str(" − "),
+            (false, false) => self.0.push_str(" + "),
         }
-        let sign = if w < 0.0 { "−" } else { "+" };
-        if s.is_empty() {
-            if w < 0.0 {
-                s.push('−');
+    }
+    /// `w·name` (a constant without a name); nothing when w is 0.
+    fn term(&mut self, w: f32, name: Option<&str>) -> &mut Self {
+        if w != 0.0 {
+            self.sign(w < 0.0);
+            self.0 += &num(w);
+            if let Some(name) = name {
+                let _ = write!(self.0, "·{name}");
             }
-        } else {
-            let _ = write!(s, " {sign} ");
         }
-        match name {
-            Some(n) => {
-                let _ = write!(s, "{:.2}·{n}", w.abs());
-            }
-            None => {
-                let _ = write!(s, "{:.2}", w.abs());
-            }
+        self
+    }
+    fn affine(&mut self, a: &Affine, names: &[String]) -> &mut Self {
+        for (&w, name) in a.w.iter().zip(names) {
+            self.term(w, Some(name));
+        }
+        self.term(a.b, None)
+    }
+    /// `+ text` for a parenthesised or product part.
+    fn part(&mut self, text: &str) -> &mut Self {
+        self.sign(false);
+        self.0 += text;
+        self
+    }
+    fn is_empty(&self) -> bool {
+        self.0.is_empty()
+    }
+    fn text(&self) -> String {
+        if self.0.is_empty() { "0".into() } else { self.0.clone() }
+    }
+}
+
+/// The name of GRU unit i's state.
+pub fn state_name(i: usize) -> String {
+    format!("h{i}")
+}
+
+/// The r or z gate's argument: `input + w_h·hᵢ`, or `input + (w_h·hᵢ + b_h)` when the
+/// recurrent part has a bias of its own.
+fn gate_rz(g: &Gate, h: &str, names: &[String]) -> String {
+    let mut s = Sum::default();
+    s.affine(&g.input, names);
+    if g.b_h == 0.0 {
+        s.term(g.w_h, Some(h));
+    } else {
+        let rec = Sum::default().term(g.w_h, Some(h)).term(g.b_h, None).text();
+        s.part(&format!("({rec})"));
+    }
+    s.text()
+}
+
+/// The n gate's argument: `input + r·(w_h·hᵢ + b_h)` (the reset gate scales the recurrent part).
+fn gate_n(g: &Gate, h: &str, names: &[String]) -> String {
+    let mut s = Sum::default();
+    s.affine(&g.input, names);
+    let mut rec = Sum::default();
+    rec.term(g.w_h, Some(h)).term(g.b_h, None);
+    if !rec.is_empty() {
+        s.part(&format!("r·({})", rec.text()));
+    }
+    s.text()
+}
+
+/// Condition i's expression: `w·s + b` (linear), `a·hᵢ + b` (GRU).
+fn condition(p: &Program, i: usize, names: &[String]) -> String {
+    match &p.conditions {
+        Conditions::Linear(c) => Sum::default().affine(&c[i], names).text(),
+        Conditions::Gru(u) => Sum::default()
+            .term(u[i].read_a, Some(&state_name(i)))
+            .term(u[i].read_b, None)
+            .text(),
+    }
+}
+
+fn leaf_rows(out: &mut String, leaf: &[Affine], names: &[String], actions: &[&str], indent: &str) {
+    for (row, action) in leaf.iter().zip(actions) {
+        let _ = writeln!(out, "{indent}{action}: {},", Sum::default().affine(row, names).text());
+    }
+}
+
+/// The header line: `program of depth 4: 3 GRU conditions, crisp reading, 28 terms`.
+pub fn header(p: &Program) -> String {
+    let k = p.conditions.len();
+    let cells = match p.conditions.kind() {
+        CellKind::Linear => "linear",
+        CellKind::Gru => "GRU",
+    };
+    let size = p.size();
+    format!(
+        "program of depth {}: {k} {cells} condition{}, {} reading, {size} term{}",
+        p.depth(),
+        if k == 1 { "" } else { "s" },
+        p.reading.name(),
+        if size == 1 { "" } else { "s" }
+    )
+}
+
+/// The soft chain's weight of leaf i of a chain of k conditions: `(1 − B0)·(1 − B1)·B2`.
+pub fn branch_weight(i: usize, k: usize) -> String {
+    let mut factors: Vec<String> = (0..i.min(k)).map(|j| format!("(1 − B{j})")).collect();
+    if i < k {
+        factors.push(format!("B{i}"));
+    }
+    if factors.is_empty() { "1".into() } else { factors.join("·") }
+}
+
+/// The soft reading's action rule: `action = argmax over actions of w0·C0 + w1·C1 + w2·C2`.
+pub fn soft_action_line(k: usize) -> String {
+    let mix: Vec<String> = (0..=k)
+        .map(|i| if k == 0 { format!("C{i}") } else { format!("w{i}·C{i}") })
+        .collect();
+    format!("action = argmax over actions of {}", mix.join(" + "))
+}
+
+/// The program as readable code over the feature and action names, every weight exact: what
+/// [`parse::program`](super::parse::program) reads back into `p` (with
+/// [`Program::with_printed_clip`]).
+pub fn render(p: &Program, names: &[String], actions: &[&str]) -> String {
+    let k = p.conditions.len();
+    let mut out = header(p) + "\n";
+    out += match p.reading {
+        Reading::Crisp => {
+            "// a condition holds when its expression is positive (B = σ(expression) > 0.5, in f32);\n\
+             // the first that holds picks its leaf, the leaf acts by argmax (ties: the first action).\n"
+        }
+        Reading::Soft => {
+            "// soft reading: every leaf Cᵢ acts, weighted by wᵢ = Bᵢ·Π_{j<i}(1 − Bⱼ) (the last leaf\n\
+             // by Π_j(1 − Bⱼ)); the action is the argmax of the weighted sum of the leaves' scores\n\
+             // (ties: the first action).\n"
         }
     };
-    for (w, n) in weights.iter().zip(names) {
-        term(*w, Some(n));
+    if let Some(InputClip { lo, hi }) = &p.clip {
+        let reads = p.reads();
+        if reads.contains(&true) {
+            out += "// the program reads each feature clipped to the range it took in training:\nclip {\n";
+            for i in (0..names.len()).filter(|&i| reads[i]) {
+                let _ = writeln!(out, "    {} ∈ [{}, {}]", names[i], signed(lo[i]), signed(hi[i]));
+            }
+            out += "}\n";
+        }
     }
-    term(bias, None);
-    if s.is_empty() { "0".into() } else { s }
+    if let Conditions::Gru(units) = &p.conditions {
+        out += "// one GRU unit per condition: its state hᵢ starts at 0, is carried across steps and\n\
+                // episodes, and is updated from the observation before the tests:\n";
+        for (i, u) in units.iter().enumerate() {
+            let h = state_name(i);
+            let _ = writeln!(out, "update {h} {{");
+            let _ = writeln!(out, "    r = σ({})", gate_rz(&u.gates[0], &h, names));
+            let _ = writeln!(out, "    z = σ({})", gate_rz(&u.gates[1], &h, names));
+            let _ = writeln!(out, "    n = tanh({})", gate_n(&u.gates[2], &h, names));
+            let _ = writeln!(out, "    {h} ← (1 − z)·n + z·{h}\n}}");
+        }
+    }
+    match p.reading {
+        Reading::Crisp if k == 0 => {
+            out += "argmax {\n";
+            leaf_rows(&mut out, &p.leaves[0], names, actions, "    ");
+            out += "}\n";
+        }
+        Reading::Crisp => {
+            for i in 0..k {
+                let kw = if i == 0 { "if" } else { "} else if" };
+                let _ = writeln!(out, "{kw} {} > 0 {{\n    argmax {{", condition(p, i, names));
+                leaf_rows(&mut out, &p.leaves[i], names, actions, "        ");
+                out += "    }\n";
+            }
+            out += "} else {\n    argmax {\n";
+            leaf_rows(&mut out, &p.leaves[k], names, actions, "        ");
+            out += "    }\n}\n";
+        }
+        Reading::Soft => {
+            for i in 0..k {
+                let _ = writeln!(out, "B{i} = σ({})", condition(p, i, names));
+            }
+            for (i, leaf) in p.leaves.iter().enumerate() {
+                let _ = writeln!(out, "C{i} {{");
+                leaf_rows(&mut out, leaf, names, actions, "    ");
+                out += "}\n";
+            }
+            if k > 0 {
+                for i in 0..=k {
+                    let _ = writeln!(out, "w{i} = {}", branch_weight(i, k));
+                }
+            }
+            out += &soft_action_line(k);
+            out += "\n";
+        }
+    }
+    out
 }
 
-/// `affine` after folding the features that never varied in training into the bias: their
-/// terms (weight × the one value they ever had) become constants, so the printed expression
-/// equals the program's on every state it was trained on and shows only what it reads.
-fn affine_seen(weights: &[f32], bias: f32, names: &[String], constant: &[(usize, f32)]) -> String {
-    if constant.is_empty() {
-        return affine(weights, bias, names);
+/// The program as readable code (see [`render`]). A search graph prints its architecture
+/// distribution and its most likely program.
+pub fn text(p: &ProgramActor, names: &[String], actions: &[&str]) -> Result<String> {
+    if p.shape.depths.len() > 1 {
+        let v: Vec<String> = p
+            .shape
+            .depths
+            .iter()
+            .zip(p.depth_distribution())
+            .map(|(d, v)| format!("depth {d}: {v:.3}"))
+            .collect();
+        let mut out = format!("// search graph, architecture distribution v = [{}]\n", v.join(", "));
+        let _ = writeln!(out, "// its most likely program (depth {}):", p.best_depth());
+        let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
+        return Ok(out + &text(&p.extract(None, &mut rng)?, names, actions)?);
     }
-    let mut w = weights.to_vec();
-    let mut b = bias;
-    for &(i, value) in constant {
-        b += w[i] * value;
-        w[i] = 0.0;
-    }
-    affine(&w, b, names)
+    Ok(render(&Program::from_actor(p)?, names, actions))
+}
+
+/// The comment line naming the architecture distribution v a program was extracted from.
+pub fn distribution_line(v: &[f32]) -> String {
+    let v: Vec<String> = v
+        .iter()
+        .enumerate()
+        .map(|(d, p)| format!("depth {}: {p:.3}", d + 1))
+        .collect();
+    format!("// architecture distribution v at extraction: [{}]\n", v.join(", "))
 }
 
 /// The values a program is made of, flat, as f32.
@@ -106,167 +299,6 @@ fn values_of(p: &ProgramActor) -> Values {
     }
 }
 
-/// What the printing knows about the features: their names, and those that never varied in
-/// training with the value they had (left out of the expressions, folded into the biases).
-#[derive(Clone, Copy, Debug)]
-pub struct Features<'a> {
-    pub names: &'a [String],
-    pub constant: &'a [(usize, f32)],
-}
-
-impl<'a> Features<'a> {
-    /// Every feature, none known to be constant.
-    pub fn all(names: &'a [String]) -> Self {
-        Features { names, constant: &[] }
-    }
-}
-
-fn leaf_text(w: &[f32], b: &[f32], cell: usize, v: &Values, f: Features, actions: &[&str], indent: &str) -> String {
-    let mut s = format!("{indent}argmax {{\n");
-    for (j, action) in actions.iter().enumerate() {
-        let row = cell * v.a + j;
-        let expr = affine_seen(&w[row * v.d..(row + 1) * v.d], b[row], f.names, f.constant);
-        let _ = writeln!(s, "{indent}    {action}: {expr},");
-    }
-    s + indent + "}"
-}
-
-/// The program as readable if / else-if code over feature and action names. A search graph
-/// prints its architecture distribution and its most likely program.
-pub fn text(p: &ProgramActor, f: Features, actions: &[&str]) -> Result<String> {
-    let features = f.names;
-    let mut out = String::new();
-    if p.shape.depths.len() > 1 {
-        let v: Vec<String> = p
-            .shape
-            .depths
-            .iter()
-            .zip(p.depth_distribution())
-            .map(|(d, v)| format!("depth {d}: {v:.3}"))
-            .collect();
-        let _ = writeln!(out, "// search graph, architecture distribution v = [{}]", v.join(", "));
-        let _ = writeln!(out, "// its most likely program (depth {}):", p.best_depth());
-        let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
-        return Ok(out + &text(&p.extract(None, &mut rng)?, f, actions)?);
-    }
-    let v = values_of(p);
-    let cells = match p.shape.cells {
-        CellKind::Linear => "linear",
-        CellKind::Gru => "GRU",
-    };
-    let _ = writeln!(
-        out,
-        "// program of depth {} ({} {cells} condition{}); a condition holds when its",
-        v.k + 1,
-        v.k,
-        if v.k == 1 { "" } else { "s" }
-    );
-    let _ = writeln!(
-        out,
-        "// expression is positive (B = σ(expression) > 0.5); leaves act by argmax."
-    );
-    if !f.constant.is_empty() {
-        let _ = writeln!(
-            out,
-            "// {} of {} features never varied in training and are left out (their values are",
-            f.constant.len(),
-            features.len()
-        );
-        let _ = writeln!(out, "// folded into the biases; the exports keep every feature).");
-    }
-    if let Some(InputClip { lo, hi }) = p.input_clip() {
-        let ranges: Vec<String> = (0..v.d)
-            .filter(|i| !f.constant.iter().any(|&(c, _)| c == *i))
-            .map(|i| format!("{} {}…{}", features[i], trim(lo[i]), trim(hi[i])))
-            .collect();
-        // A short list reads; a long one (a Hiking map) is in policy.json and the exports.
-        if ranges.len() <= MAX_LISTED_RANGES {
-            let _ = writeln!(
-                out,
-                "// the program reads each feature clipped to the range seen in training:"
-            );
-            for chunk in ranges.chunks(6) {
-                let _ = writeln!(out, "//   {}", chunk.join(", "));
-            }
-        } else {
-            let _ = writeln!(
-                out,
-                "// the program reads each feature clipped to the range seen in training (input_clip in\n\
-                 // policy.json; the exports clip too)."
-            );
-        }
-    }
-    let condition = |i: usize| -> String {
-        match p.shape.cells {
-            CellKind::Linear => affine_seen(&v.cond[0][i * v.d..(i + 1) * v.d], v.cond[1][i], features, f.constant),
-            CellKind::Gru => affine(&[v.cond[4][i]], v.cond[5][i], &[format!("h{i}")]),
-        }
-    };
-    if p.shape.cells == CellKind::Gru && v.k > 0 {
-        let _ = writeln!(
-            out,
-            "// state {} (one GRU unit per condition, starts at 0, carried across steps",
-            if v.k == 1 {
-                "h0".to_string()
-            } else {
-                format!("h0…h{}", v.k - 1)
-            }
-        );
-        let _ = writeln!(
-            out,
-            "// and episodes), updated from the observation s before the tests:"
-        );
-        let [w_ih, b_ih, w_hh, b_hh] = [&v.cond[0], &v.cond[1], &v.cond[2], &v.cond[3]];
-        for i in 0..v.k {
-            let mut names = features.to_vec();
-            names.push(format!("h{i}"));
-            // The reset and update gates read one affine expression of (s, h): their input and
-            // recurrent biases add up, so they print as one.
-            let gate = |g: usize| {
-                let row = g * v.k + i;
-                let mut w = w_ih[row * v.d..(row + 1) * v.d].to_vec();
-                w.push(w_hh[row]);
-                affine_seen(&w, b_ih[row] + b_hh[row], &names, f.constant)
-            };
-            let row = 2 * v.k + i;
-            let xn = affine_seen(&w_ih[row * v.d..(row + 1) * v.d], b_ih[row], features, f.constant);
-            let hn = affine(&[w_hh[row]], b_hh[row], &[format!("h{i}")]);
-            let _ = writeln!(out, "//   r = σ({})", gate(0));
-            let _ = writeln!(out, "//   z = σ({})", gate(1));
-            let n = if hn == "0" {
-                xn
-            } else {
-                plus(&xn, &format!("r·({hn})"))
-            };
-            let _ = writeln!(out, "//   n = tanh({n})");
-            let _ = writeln!(out, "//   h{i} ← (1 − z)·n + z·h{i}");
-        }
-    }
-    for i in 0..v.k {
-        let kw = if i == 0 { "if" } else { "} else if" };
-        let _ = writeln!(out, "{kw} {} > 0 {{", condition(i));
-        let _ = writeln!(out, "{}", leaf_text(&v.then_w, &v.then_b, i, &v, f, actions, "    "));
-    }
-    if v.k > 0 {
-        let _ = writeln!(out, "}} else {{");
-        let _ = writeln!(out, "{}", leaf_text(&v.else_w, &v.else_b, 0, &v, f, actions, "    "));
-        let _ = writeln!(out, "}}");
-    } else {
-        let _ = writeln!(out, "{}", leaf_text(&v.else_w, &v.else_b, 0, &v, f, actions, ""));
-    }
-    Ok(out)
-}
-
-/// The comment line naming the architecture distribution v a program was extracted from.
-pub fn distribution_line(v: &[f32]) -> String {
-    let v: Vec<String> = v
-        .iter()
-        .enumerate()
-        .map(|(d, p)| format!("depth {}: {p:.3}", d + 1))
-        .collect();
-    format!("// architecture distribution v at extraction: [{}]\n", v.join(", "))
-}
-
 /// The named constant arrays an export embeds, in the order its code reads them.
 fn constants(v: &Values, gru: bool) -> Vec<(&'static str, &[f32])> {
     let cond_names: &[&'static str] = if gru {
@@ -288,18 +320,12 @@ fn constants(v: &Values, gru: bool) -> Vec<(&'static str, &[f32])> {
     out
 }
 
-/// The most clip ranges a printed program lists (the features it reads).
-const MAX_LISTED_RANGES: usize = 16;
-
-/// A range bound as short as it reads: 0, 1, 0.75.
-fn trim(x: f32) -> String {
-    let s = format!("{x:.2}");
-    let s = s.trim_end_matches('0').trim_end_matches('.');
-    if s == "-0" { "0".into() } else { s.into() }
-}
-
 fn list(xs: &[f32]) -> String {
     xs.iter().map(|x| format!("{x:e}")).collect::<Vec<_>>().join(", ")
+}
+
+fn reading_of(p: &ProgramActor) -> Reading {
+    if p.is_crisp() { Reading::Crisp } else { Reading::Soft }
 }
 
 /// A standalone Rust function `act(obs, h) -> usize` (no metaprl dependency).
@@ -307,13 +333,14 @@ pub fn rust(p: &ProgramActor, env_name: &str) -> Result<String> {
     let v = values_of(p);
     let gru = p.shape.cells == CellKind::Gru;
     let mut s = format!(
-        "/// Greedy action of a metaprl program for {env_name}: `obs` has {d} features, `h` is the GRU\n\
-         /// state ({state} values; start at 0, keep across steps and episodes of one task).\n\
+        "/// Greedy action of a metaprl program for {env_name} ({reading} reading): `obs` has {d}\n\
+         /// features, `h` is the GRU state ({state} values; start at 0, keep across steps and episodes of one task).\n\
          pub fn act(obs: &[f32], h: &mut [f32]) -> usize {{\n\
          \x20   const D: usize = {d};\n    const A: usize = {a};\n    const K: usize = {k};\n",
         d = v.d,
         a = v.a,
         k = v.k,
+        reading = reading_of(p).name(),
         state = if gru { v.k } else { 0 }
     );
     for (name, vals) in constants(&v, gru) {
@@ -338,6 +365,10 @@ pub fn rust(p: &ProgramActor, env_name: &str) -> Result<String> {
     } else {
         s += "        cond[i] = sig(dot(&COND_W[i * D..(i + 1) * D], obs) + COND_B[i]);\n";
     }
+    if p.is_crisp() {
+        s += "        // The crisp reading: a condition holds or not, the first that holds acts alone.\n";
+        s += "        cond[i] = if cond[i] > 0.5 { 1.0 } else { 0.0 };\n";
+    }
     s += "    }\n    let mut logits = [0.0f32; A];\n    let mut reach = 1.0f32;\n";
     s += "    for i in 0..K {\n        for j in 0..A {\n            let r = i * A + j;\n";
     s += "            logits[j] += reach * cond[i] * (dot(&THEN_W[r * D..(r + 1) * D], obs) + THEN_B[r]);\n";
@@ -352,7 +383,8 @@ pub fn python(p: &ProgramActor, env_name: &str) -> Result<String> {
     let v = values_of(p);
     let gru = p.shape.cells == CellKind::Gru;
     let mut s = format!(
-        "import math\n\n\ndef act(obs, h):\n    \"\"\"Greedy action of a metaprl program for {env_name}: obs has {} features, h is the\n    GRU state (a list of {} floats, start at 0, keep across steps and episodes of one task).\"\"\"\n",
+        "import math\n\n\ndef act(obs, h):\n    \"\"\"Greedy action of a metaprl program for {env_name} ({} reading): obs has {} features, h\n    is the GRU state (a list of {} floats, start at 0, keep across steps and episodes of one task).\"\"\"\n",
+        reading_of(p).name(),
         v.d,
         if gru { v.k } else { 0 }
     );
@@ -375,6 +407,10 @@ pub fn python(p: &ProgramActor, env_name: &str) -> Result<String> {
     } else {
         s += "        cond[i] = sig(dot(COND_W, i * D) + COND_B[i])\n";
     }
+    if p.is_crisp() {
+        s += "        # The crisp reading: a condition holds or not, the first that holds acts alone.\n";
+        s += "        cond[i] = 1.0 if cond[i] > 0.5 else 0.0\n";
+    }
     s += "    logits = [0.0] * A\n    reach = 1.0\n    for i in range(K):\n        for j in range(A):\n";
     s += "            r = i * A + j\n            logits[j] += reach * cond[i] * (dot(THEN_W, r * D) + THEN_B[r])\n";
     s += "        reach *= 1.0 - cond[i]\n    for j in range(A):\n        logits[j] += reach * (dot(ELSE_W, j * D) + ELSE_B[j])\n";
@@ -385,22 +421,41 @@ pub fn python(p: &ProgramActor, env_name: &str) -> Result<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rand::{Rng, SeedableRng};
 
     #[test]
-    fn affine_drops_tiny_weights_and_signs_terms() {
+    fn sums_print_every_nonzero_weight_with_its_sign() {
         let names: Vec<String> = ["top_A", "top_B", "top_C"].map(String::from).to_vec();
-        assert_eq!(
-            affine(&[3.1, 0.001, -2.9], 0.2, &names),
-            "3.10·top_A − 2.90·top_C + 0.20"
-        );
-        assert_eq!(affine(&[-1.0, 0.0, 0.0], 0.0, &names), "−1.00·top_A");
-        assert_eq!(affine(&[0.0, 0.0, 0.0], 0.0, &names), "0");
+        let a = |w: [f32; 3], b: f32| Sum::default().affine(&Affine { w: w.to_vec(), b }, &names).text();
+        assert_eq!(a([3.1, 0.001, -2.9], 0.2), "3.1·top_A + 0.001·top_B − 2.9·top_C + 0.2");
+        assert_eq!(a([-1.0, 0.0, 0.0], 0.0), "−1·top_A");
+        assert_eq!(a([0.0, 0.0, 0.0], -0.5), "−0.5");
+        assert_eq!(a([0.0; 3], 0.0), "0");
     }
 
-    /// One GRU condition over two features: the r and z gates print one bias (input plus
-    /// recurrent), n keeps its recurrent part apart (the reset gate scales it).
+    /// Every printed number reads back as the same f32 (the shortest such decimal).
     #[test]
-    fn gru_gates_print_their_summed_biases() {
+    fn numbers_print_as_the_shortest_decimal_that_reads_back() {
+        assert_eq!(num(0.1), "0.1");
+        assert_eq!(num(-384.0), "384");
+        assert_eq!(num(1.5e-7), "1.5e-7");
+        assert_eq!(num(2.5e9), "2.5e9");
+        assert_eq!(num(1.0 / 12.0), "0.083333336");
+        assert_eq!(signed(-0.25), "−0.25");
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        for _ in 0..100_000 {
+            let x = f32::from_bits(rng.random::<u32>() & 0x7fff_ffff);
+            if x.is_finite() {
+                let back: f32 = num(x).parse().unwrap();
+                assert_eq!(back.to_bits(), x.to_bits(), "{x:e} printed {}", num(x));
+            }
+        }
+    }
+
+    /// One GRU condition over two features: a recurrent bias of the r or z gate prints in the
+    /// parenthesised recurrent part, n's recurrent part is scaled by r.
+    #[test]
+    fn gru_gates_print_their_input_and_recurrent_parts() {
         use super::super::ProgramShape;
         use super::super::reference::program_from_values;
         let shape = ProgramShape {
@@ -411,7 +466,7 @@ mod tests {
             ("cond.gru.w_ih", vec![1.0, 0.0, 0.0, 2.0, 0.5, -0.5]),
             ("cond.gru.b_ih", vec![0.25, -1.0, 0.75]),
             ("cond.gru.w_hh", vec![-0.5, 0.0, 1.5]),
-            ("cond.gru.b_hh", vec![0.5, -0.25, -0.2]),
+            ("cond.gru.b_hh", vec![0.0, -0.25, -0.2]),
             ("cond.read.a", vec![2.0]),
             ("cond.read.b", vec![-1.0]),
             ("then.weight", vec![0.0; 4]),
@@ -419,16 +474,41 @@ mod tests {
             ("else.weight", vec![0.0; 4]),
             ("else.bias", vec![0.0, 1.0]),
         ];
-        let p = program_from_values(shape, 2, 2, &values).unwrap();
+        let mut p = program_from_values(shape, 2, 2, &values).unwrap();
         let names = ["x".to_string(), "y".to_string()];
-        let text = text(&p, Features::all(&names), &["left", "right"]).unwrap();
+        p.set_crisp(true);
+        let crisp = text(&p, &names, &["left", "right"]).unwrap();
         for line in [
-            "//   r = σ(1.00·x − 0.50·h0 + 0.75)",
-            "//   z = σ(2.00·y − 1.25)",
-            "//   n = tanh(0.50·x − 0.50·y + 0.75 + r·(1.50·h0 − 0.20))",
-            "if 2.00·h0 − 1.00 > 0 {",
+            "program of depth 2: 1 GRU condition, crisp reading, 6 terms",
+            "    r = σ(1·x + 0.25 − 0.5·h0)",
+            "    z = σ(2·y − 1 + (−0.25))",
+            "    n = tanh(0.5·x − 0.5·y + 0.75 + r·(1.5·h0 − 0.2))",
+            "    h0 ← (1 − z)·n + z·h0",
+            "if 2·h0 − 1 > 0 {",
+            "        left: 1,",
+            "        right: 0,",
         ] {
-            assert!(text.lines().any(|l| l == line), "no line {line:?} in\n{text}");
+            assert!(crisp.lines().any(|l| l == line), "no line {line:?} in\n{crisp}");
         }
+        p.set_crisp(false);
+        let soft = text(&p, &names, &["left", "right"]).unwrap();
+        for line in [
+            "program of depth 2: 1 GRU condition, soft reading, 6 terms",
+            "B0 = σ(2·h0 − 1)",
+            "C1 {",
+            "w0 = B0",
+            "w1 = (1 − B0)",
+            "action = argmax over actions of w0·C0 + w1·C1",
+        ] {
+            assert!(soft.lines().any(|l| l == line), "no line {line:?} in\n{soft}");
+        }
+    }
+
+    #[test]
+    fn branch_weights_follow_the_chain() {
+        assert_eq!(branch_weight(0, 3), "B0");
+        assert_eq!(branch_weight(2, 3), "(1 − B0)·(1 − B1)·B2");
+        assert_eq!(branch_weight(3, 3), "(1 − B0)·(1 − B1)·(1 − B2)");
+        assert_eq!(branch_weight(0, 0), "1");
     }
 }

@@ -1,0 +1,178 @@
+//! The simplification after training, wired (SPEC §2.2, [`policy::program::simplify`]): the
+//! trained program plays greedy episodes on its training variants, from training seeds of their
+//! own (never an evaluation variant or seed), the GRU state carried across the episodes of a
+//! variant as evaluation carries it; the pass chooses the reading and simplifies on those
+//! states; the checkpoint then holds the simplified program, `trained.safetensors` the weights
+//! as trained, and `policy.json` what the pass did.
+//!
+//! [`policy::program::simplify`]: crate::policy::program::simplify
+
+use std::path::Path;
+use std::time::Instant;
+
+use anyhow::Result;
+use indicatif::ProgressBar;
+use serde::{Deserialize, Serialize};
+
+use super::checkpoint::{self, CheckpointMeta, Reading};
+use super::eval::evaluate_observed;
+use super::run::say;
+use super::user_error;
+use crate::env::{EnvSpec, episode_seed};
+use crate::policy::program::ProgramActor;
+use crate::policy::program::ir::Program;
+use crate::policy::program::simplify::{self, Recorded, Sequence};
+use crate::policy::spec::{AnyActor, PolicySpec};
+
+/// The salt of the simplification's episode seeds: training seeds (top bit set) from a stream
+/// of their own, apart from training's and model selection's.
+const SALT: u64 = 0x5151_3B1F_1ED5_0000;
+
+/// What `policy.json` records of the simplification after training.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimplifyRecord {
+    /// The program's size (weighted terms, `metaprl program`'s header) as trained and as saved.
+    pub size_before: usize,
+    pub size_after: usize,
+    /// The states of the training variants' greedy episodes the program was checked on.
+    pub states: usize,
+    /// The share of those states on which the trained program's crisp reading acts otherwise
+    /// than its soft one (0: the crisp reading was chosen).
+    pub crisp_disagreement: f64,
+    /// The policy as trained, whose weights are in `trained.safetensors`.
+    pub trained: PolicySpec,
+}
+
+/// A simplified program and what the pass did.
+#[derive(Clone)]
+pub struct Simplified {
+    pub actor: ProgramActor,
+    pub record: SimplifyRecord,
+    pub reading: Reading,
+    /// Replays the pass made, and its wall time (not recorded: not deterministic).
+    pub checks: usize,
+    pub seconds: f64,
+}
+
+impl Simplified {
+    /// One line for the user.
+    pub fn summary(&self) -> String {
+        let r = &self.record;
+        format!(
+            "simplified the program from {} to {} terms, {} reading, checked on {} states of the training \
+             variants (the crisp and soft readings differ on {:.1}% of them); {} replays, {:.1} s",
+            r.size_before,
+            r.size_after,
+            self.reading.name(),
+            r.states,
+            100.0 * r.crisp_disagreement,
+            self.checks,
+            self.seconds
+        )
+    }
+}
+
+/// The greedy episodes of `actor` on `variants` (`episodes` each, training seeds of their own
+/// under `seed`), one sequence per variant, its recurrent state carried across the episodes.
+pub fn record(actor: &mut ProgramActor, variants: &[EnvSpec], seed: u64, episodes: usize) -> Recorded {
+    let sequences = variants
+        .iter()
+        .enumerate()
+        .map(|(v, spec)| {
+            let mut seq = Sequence::default();
+            let seeds = (0..episodes as u64).map(|j| episode_seed(seed ^ SALT, v, j));
+            let on_step = |obs: &[f32], a: usize| {
+                seq.obs.extend_from_slice(obs);
+                seq.actions.push(a);
+            };
+            evaluate_observed(actor, spec, seeds, on_step, |_| {});
+            seq
+        })
+        .collect();
+    Recorded { sequences }
+}
+
+/// Simplify `trained`, an extracted program, on `episodes` greedy episodes per training variant.
+pub fn simplify_program(trained: &ProgramActor, variants: &[EnvSpec], seed: u64, episodes: usize) -> Result<Simplified> {
+    let start = Instant::now();
+    let mut soft = trained.clone();
+    soft.set_crisp(false);
+    let rec = record(&mut soft, variants, seed, episodes);
+    let out = simplify::simplify(&Program::from_actor(&soft)?, &rec)?;
+    let actor = out.program.to_actor()?;
+    let record = SimplifyRecord {
+        size_before: out.size_before,
+        size_after: out.size_after,
+        states: out.states,
+        crisp_disagreement: out.crisp_disagreements as f64 / out.states.max(1) as f64,
+        trained: PolicySpec::Program(trained.shape().clone()),
+    };
+    Ok(Simplified {
+        actor,
+        record,
+        reading: out.program.reading,
+        checks: out.checks,
+        seconds: start.elapsed().as_secs_f64(),
+    })
+}
+
+/// Put a simplified program into a checkpoint being written to `dir` whose trained actor is
+/// `actor`: `trained.safetensors` gets the weights as trained, `meta` and `actor` the
+/// simplified program.
+pub fn apply(dir: &Path, s: Simplified, meta: &mut CheckpointMeta, actor: &mut AnyActor) -> Result<()> {
+    checkpoint::save_trained(dir, actor)?;
+    meta.policy = PolicySpec::Program(s.actor.shape().clone());
+    meta.reading = s.reading;
+    meta.simplification = Some(s.record);
+    *actor = AnyActor::Program(s.actor);
+    Ok(())
+}
+
+/// At the end of training: simplify an extracted program (`program.simplify`) before the
+/// checkpoint is saved; a search graph or an MLP is saved as it is.
+pub fn after_training(
+    dir: &Path,
+    cfg: &crate::policy::program::ProgramConfig,
+    variants: &[EnvSpec],
+    seed: u64,
+    meta: &mut CheckpointMeta,
+    actor: &mut AnyActor,
+    bar: &ProgressBar,
+) -> Result<()> {
+    let Some(program) = actor.program().filter(|p| cfg.simplify && p.shape().depths.len() == 1) else {
+        return Ok(());
+    };
+    let s = simplify_program(program, variants, seed, cfg.simplify_episodes)?;
+    say(bar, s.summary());
+    apply(dir, s, meta, actor)
+}
+
+/// `metaprl simplify DIR`: simplify the program of a finished run in place, from its weights as
+/// trained (`trained.safetensors` if an earlier simplification left it, else the checkpoint's),
+/// on its training variants and seed.
+pub fn simplify_checkpoint(dir: &Path, episodes: usize) -> Result<Simplified> {
+    if !(1..=10_000).contains(&episodes) {
+        return Err(user_error("--episodes must be between 1 and 10000"));
+    }
+    let (mut meta, _, critic) = checkpoint::load(dir)?;
+    let (_, mut trained) = checkpoint::load_trained(dir)?;
+    let Some(program) = trained.program() else {
+        return Err(user_error(format!(
+            "{}: a {} policy is not a program",
+            dir.display(),
+            meta.method
+        )));
+    };
+    if program.shape().depths.len() != 1 {
+        return Err(user_error(format!(
+            "{}: the run stopped before extraction (a search graph); only an extracted program simplifies",
+            dir.display()
+        )));
+    }
+    let variants = crate::env::parse_variants(&meta.env).map_err(|e| user_error(e.to_string()))?;
+    let s = simplify_program(program, &variants, meta.seed, episodes)?;
+    apply(dir, s.clone(), &mut meta, &mut trained)?;
+    checkpoint::save(dir, &meta, &trained, &critic)?;
+    Ok(s)
+}

@@ -1,0 +1,481 @@
+//! The verified simplification of a trained program (SPEC §2.2): choose the reading it plays,
+//! then drop terms and round weights wherever its greedy actions stay the same on every
+//! recorded state.
+//!
+//! The states are recorded sequences of observations (one per training variant, the GRU state
+//! carried along, as evaluation carries it) with the trained policy's greedy action at each.
+//! Every candidate change is checked by replaying every sequence with the program's own
+//! recurrent state, exactly as it plays ([`ProgramActor::probs`]), and kept only if every action
+//! is the recorded one: the closed-loop episodes the states came from are then the same.
+//!
+//! The reading is crisp if the crisp reading already acts as the trained (soft) policy on every
+//! recorded state, else soft. Candidates are tried smallest effect first (|weight| times the
+//! range of what it multiplies over the recorded states), in runs that double while they are
+//! accepted and halve when one is not, so a program whose terms mostly go takes few checks.
+//! A feature that never varied over the recorded states has its term folded into the bias
+//! (w·x → the bias plus w·value), the others dropped (w → 0). Then conditions left without a
+//! term are removed (crisp reading: such a condition always or never holds), and the weights
+//! rounded to 2 significant digits, then 1.
+
+use anyhow::Result;
+
+use super::ir::{Affine, Conditions, Gate, Program, Reading};
+use super::{MAX_ACTIONS, ProgramActor};
+use crate::policy::{Actor, argmax};
+
+/// The states a program is checked on: observation sequences, each replayed from a zero
+/// recurrent state, and the action the trained policy took at each state.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Recorded {
+    pub sequences: Vec<Sequence>,
+}
+
+/// One training variant's greedy episodes in a row: observations `[n, D]`, actions `[n]`.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Sequence {
+    pub obs: Vec<f32>,
+    pub actions: Vec<usize>,
+}
+
+impl Recorded {
+    pub fn states(&self) -> usize {
+        self.sequences.iter().map(|s| s.actions.len()).sum()
+    }
+}
+
+/// What the pass did.
+#[derive(Clone, Debug)]
+pub struct Outcome {
+    /// The simplified program, in its reading.
+    pub program: Program,
+    /// Sizes ([`Program::size`]) before and after.
+    pub size_before: usize,
+    pub size_after: usize,
+    /// The recorded states, and those on which the trained program's crisp reading acts
+    /// otherwise than its soft one.
+    pub states: usize,
+    pub crisp_disagreements: usize,
+    /// Replays made (each of every recorded state).
+    pub checks: usize,
+}
+
+/// The actions of `actor` on every recorded state, in order.
+pub fn actions(actor: &mut ProgramActor, rec: &Recorded) -> Vec<usize> {
+    let (d, a) = (actor.obs_dim(), actor.n_actions());
+    let mut probs = [0.0f32; MAX_ACTIONS];
+    let mut out = Vec::with_capacity(rec.states());
+    for seq in &rec.sequences {
+        actor.reset_state();
+        for obs in seq.obs.chunks_exact(d) {
+            actor.probs(obs, &mut probs[..a]);
+            out.push(argmax(&probs[..a]));
+        }
+    }
+    out
+}
+
+/// Whether `actor` takes the recorded action on every recorded state (stops at the first that
+/// differs).
+pub fn agrees(actor: &mut ProgramActor, rec: &Recorded) -> bool {
+    let (d, a) = (actor.obs_dim(), actor.n_actions());
+    let mut probs = [0.0f32; MAX_ACTIONS];
+    for seq in &rec.sequences {
+        actor.reset_state();
+        for (obs, &want) in seq.obs.chunks_exact(d).zip(&seq.actions) {
+            actor.probs(obs, &mut probs[..a]);
+            if argmax(&probs[..a]) != want {
+                return false;
+            }
+        }
+    }
+    true
+}
+
+/// The states on which the crisp reading of `trained` acts otherwise than the recorded actions.
+pub fn crisp_disagreements(trained: &Program, rec: &Recorded) -> Result<usize> {
+    let mut crisp = Program {
+        reading: Reading::Crisp,
+        ..trained.clone()
+    }
+    .to_actor()?;
+    let want = rec.sequences.iter().flat_map(|s| s.actions.iter().copied());
+    Ok(actions(&mut crisp, rec).into_iter().zip(want).filter(|(a, b)| a != b).count())
+}
+
+/// Simplify `trained` (its soft reading acts as `rec` recorded) on the recorded states.
+pub fn simplify(trained: &Program, rec: &Recorded) -> Result<Outcome> {
+    let disagreements = crisp_disagreements(trained, rec)?;
+    let reading = if disagreements == 0 {
+        Reading::Crisp
+    } else {
+        Reading::Soft
+    };
+    let mut pass = Pass {
+        program: Program {
+            reading,
+            ..trained.clone()
+        },
+        actor: Program {
+            reading,
+            ..trained.clone()
+        }
+        .to_actor()?,
+        rec,
+        ranges: Ranges::of(trained, rec)?,
+        checks: 0,
+    };
+    pass.drop_terms()?;
+    pass.remove_constant_conditions()?;
+    for digits in [2, 1] {
+        pass.round(digits)?;
+    }
+    Ok(Outcome {
+        size_before: trained.size(),
+        size_after: pass.program.size(),
+        program: pass.program,
+        states: rec.states(),
+        crisp_disagreements: disagreements,
+        checks: pass.checks,
+    })
+}
+
+/// Over the recorded states: each feature's range (as the program reads it, clipped) and its
+/// value where it never varied, and each GRU unit's state range.
+struct Ranges {
+    feature: Vec<f32>,
+    constant: Vec<Option<f32>>,
+    state: Vec<f32>,
+}
+
+impl Ranges {
+    fn of(p: &Program, rec: &Recorded) -> Result<Ranges> {
+        let d = p.obs_dim();
+        let (mut lo, mut hi) = (vec![f32::INFINITY; d], vec![f32::NEG_INFINITY; d]);
+        for seq in &rec.sequences {
+            for obs in seq.obs.chunks_exact(d) {
+                for i in 0..d {
+                    let x = match &p.clip {
+                        Some(c) => obs[i].max(c.lo[i]).min(c.hi[i]),
+                        None => obs[i],
+                    };
+                    (lo[i], hi[i]) = (lo[i].min(x), hi[i].max(x));
+                }
+            }
+        }
+        let k = p.conditions.len();
+        let (mut hlo, mut hhi) = (vec![0.0f32; k], vec![0.0f32; k]);
+        if matches!(p.conditions, Conditions::Gru(_)) {
+            let mut actor = p.to_actor()?;
+            let mut probs = [0.0f32; MAX_ACTIONS];
+            let a = p.n_actions();
+            for seq in &rec.sequences {
+                actor.reset_state();
+                for obs in seq.obs.chunks_exact(d) {
+                    actor.probs(obs, &mut probs[..a]);
+                    for (i, &h) in actor.state().iter().enumerate() {
+                        (hlo[i], hhi[i]) = (hlo[i].min(h), hhi[i].max(h));
+                    }
+                }
+            }
+        }
+        Ok(Ranges {
+            feature: lo.iter().zip(&hi).map(|(l, h)| (h - l).max(0.0)).collect(),
+            constant: lo.iter().zip(&hi).map(|(&l, &h)| (l == h).then_some(l)).collect(),
+            state: hlo.iter().zip(&hhi).map(|(l, h)| h - l).collect(),
+        })
+    }
+}
+
+/// One value of a program: `w·x` or a bias.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Slot {
+    /// Row `row` of condition `i` (linear), of gate `row` of unit `i` (GRU), of leaf `i`'s
+    /// action `row`: its weight on feature `f`, or (`None`) its bias.
+    Input(Where, usize, usize, Option<usize>),
+    /// Gate `g` of GRU unit `i`: its recurrent weight (`true`) or bias.
+    Recurrent(usize, usize, bool),
+    /// GRU unit `i`'s read-out weight (`true`) or bias.
+    Read(usize, bool),
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Where {
+    Condition,
+    Leaf,
+}
+
+/// What a slot's value multiplies.
+enum Times {
+    Feature(usize),
+    State(usize),
+    One,
+}
+
+impl Slot {
+    fn times(self) -> Times {
+        match self {
+            Slot::Input(.., Some(f)) => Times::Feature(f),
+            Slot::Recurrent(i, _, true) | Slot::Read(i, true) => Times::State(i),
+            _ => Times::One,
+        }
+    }
+    fn is_weight(self) -> bool {
+        !matches!(self.times(), Times::One)
+    }
+    /// The bias of the expression this weight is a term of (where a constant term folds).
+    fn bias(self) -> Slot {
+        match self {
+            Slot::Input(w, i, row, _) => Slot::Input(w, i, row, None),
+            Slot::Recurrent(i, g, _) => Slot::Recurrent(i, g, false),
+            Slot::Read(i, _) => Slot::Read(i, false),
+        }
+    }
+}
+
+fn affine_mut(p: &mut Program, w: Where, i: usize, row: usize) -> &mut Affine {
+    match (w, &mut p.conditions) {
+        (Where::Leaf, _) => &mut p.leaves[i][row],
+        (Where::Condition, Conditions::Linear(c)) => &mut c[i],
+        (Where::Condition, Conditions::Gru(u)) => &mut u[i].gates[row].input,
+    }
+}
+
+fn gru_mut(p: &mut Program, i: usize, g: usize) -> &mut Gate {
+    match &mut p.conditions {
+        Conditions::Gru(u) => &mut u[i].gates[g],
+        Conditions::Linear(_) => unreachable!("a recurrent slot of a linear program"),
+    }
+}
+
+fn value_mut(p: &mut Program, s: Slot) -> &mut f32 {
+    match s {
+        Slot::Input(w, i, row, Some(f)) => &mut affine_mut(p, w, i, row).w[f],
+        Slot::Input(w, i, row, None) => &mut affine_mut(p, w, i, row).b,
+        Slot::Recurrent(i, g, true) => &mut gru_mut(p, i, g).w_h,
+        Slot::Recurrent(i, g, false) => &mut gru_mut(p, i, g).b_h,
+        Slot::Read(i, a) => {
+            let Conditions::Gru(u) = &mut p.conditions else {
+                unreachable!("a read-out of a linear program")
+            };
+            if a { &mut u[i].read_a } else { &mut u[i].read_b }
+        }
+    }
+}
+
+fn value(p: &Program, s: Slot) -> f32 {
+    let affine = |w: Where, i: usize, row: usize| -> &Affine {
+        match (w, &p.conditions) {
+            (Where::Leaf, _) => &p.leaves[i][row],
+            (Where::Condition, Conditions::Linear(c)) => &c[i],
+            (Where::Condition, Conditions::Gru(u)) => &u[i].gates[row].input,
+        }
+    };
+    let units = || match &p.conditions {
+        Conditions::Gru(u) => u,
+        Conditions::Linear(_) => unreachable!("a GRU slot of a linear program"),
+    };
+    match s {
+        Slot::Input(w, i, row, Some(f)) => affine(w, i, row).w[f],
+        Slot::Input(w, i, row, None) => affine(w, i, row).b,
+        Slot::Recurrent(i, g, true) => units()[i].gates[g].w_h,
+        Slot::Recurrent(i, g, false) => units()[i].gates[g].b_h,
+        Slot::Read(i, true) => units()[i].read_a,
+        Slot::Read(i, false) => units()[i].read_b,
+    }
+}
+
+/// Every value of `p`, in a fixed order.
+fn slots(p: &Program) -> Vec<Slot> {
+    let (d, a) = (p.obs_dim(), p.n_actions());
+    let row = |w: Where, i: usize, r: usize| (0..d).map(Some).chain([None]).map(move |f| Slot::Input(w, i, r, f));
+    let mut out = Vec::new();
+    match &p.conditions {
+        Conditions::Linear(c) => (0..c.len()).for_each(|i| out.extend(row(Where::Condition, i, 0))),
+        Conditions::Gru(u) => {
+            for i in 0..u.len() {
+                for g in 0..3 {
+                    out.extend(row(Where::Condition, i, g));
+                    out.extend([Slot::Recurrent(i, g, true), Slot::Recurrent(i, g, false)]);
+                }
+                out.extend([Slot::Read(i, true), Slot::Read(i, false)]);
+            }
+        }
+    }
+    for l in 0..p.leaves.len() {
+        (0..a).for_each(|j| out.extend(row(Where::Leaf, l, j)));
+    }
+    out
+}
+
+/// `x` rounded to `digits` significant decimal digits (computed in f64, rounded once to f32).
+pub fn round_to(x: f32, digits: i32) -> f32 {
+    if x == 0.0 || !x.is_finite() {
+        return x;
+    }
+    let x = f64::from(x);
+    let scale = 10f64.powi(digits - 1 - x.abs().log10().floor() as i32);
+    let r = ((x * scale).round() / scale) as f32;
+    if r.is_finite() { r } else { x as f32 }
+}
+
+/// One change: values of slots set.
+type Change = Vec<(Slot, f32)>;
+
+struct Pass<'a> {
+    program: Program,
+    /// An actor of the program's shape and reading, for the replays.
+    actor: ProgramActor,
+    rec: &'a Recorded,
+    ranges: Ranges,
+    checks: usize,
+}
+
+impl Pass<'_> {
+    fn range(&self, s: Slot) -> f64 {
+        f64::from(match s.times() {
+            Times::Feature(f) => self.ranges.feature[f],
+            Times::State(i) => self.ranges.state[i],
+            Times::One => 1.0,
+        })
+    }
+
+    /// Whether the program with `changes` applied acts as recorded; if so it is kept.
+    fn try_apply(&mut self, changes: &[Change]) -> bool {
+        let mut trial = self.program.clone();
+        for &(slot, v) in changes.iter().flatten() {
+            *value_mut(&mut trial, slot) = v;
+        }
+        trial.write_into(&mut self.actor);
+        self.checks += 1;
+        let ok = agrees(&mut self.actor, self.rec);
+        if ok {
+            self.program = trial;
+        } else {
+            self.program.write_into(&mut self.actor);
+        }
+        ok
+    }
+
+    /// Try `changes` in order, in runs that double while accepted and halve when not; a
+    /// change refused alone is left out.
+    fn greedy(&mut self, mut changes: Vec<(f64, Change)>) {
+        // Smallest effect first; the slot order breaks ties (a stable sort).
+        changes.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let changes: Vec<Change> = changes.into_iter().map(|(_, c)| c).collect();
+        let (mut at, mut run) = (0, 1);
+        while at < changes.len() {
+            let end = (at + run).min(changes.len());
+            if self.try_apply(&changes[at..end]) {
+                at = end;
+                run *= 2;
+            } else if run == 1 {
+                at += 1;
+            } else {
+                run /= 2;
+            }
+        }
+    }
+
+    /// Drop every term that can go: a constant feature's term folded into its bias, any other
+    /// set to 0.
+    fn drop_terms(&mut self) -> Result<()> {
+        let p = &self.program;
+        let changes = slots(p)
+            .into_iter()
+            .filter(|&s| s.is_weight() && value(p, s) != 0.0)
+            .map(|s| {
+                let w = value(p, s);
+                let mut change = vec![(s, 0.0)];
+                if let Times::Feature(f) = s.times()
+                    && let Some(c) = self.ranges.constant[f]
+                {
+                    let b = s.bias();
+                    change.push((b, (f64::from(value(p, b)) + f64::from(w) * f64::from(c)) as f32));
+                }
+                (f64::from(w).abs() * self.range(s), change)
+            })
+            .collect();
+        self.greedy(changes);
+        Ok(())
+    }
+
+    /// In the crisp reading, a condition without a term always holds or never does: one that
+    /// never holds goes with its leaf, one that always holds ends the chain (its leaf the last).
+    fn remove_constant_conditions(&mut self) -> Result<()> {
+        let p = &self.program;
+        if p.reading != Reading::Crisp {
+            return Ok(());
+        }
+        let k = p.conditions.len();
+        let (mut conds, mut leaves) = (Vec::new(), Vec::new());
+        for i in 0..=k {
+            let constant = match &p.conditions {
+                _ if i == k => None,
+                Conditions::Linear(c) => (c[i].terms() == 0).then_some(c[i].b),
+                Conditions::Gru(u) => (u[i].read_a == 0.0).then_some(u[i].read_b),
+            };
+            match constant {
+                // B = σ(b) > 0.5, as the crisp reading computes it: the chain ends at leaf i.
+                Some(b) if crate::nn::Float::sigmoid(b) > 0.5 => {
+                    leaves.push(i);
+                    break;
+                }
+                Some(_) => {}
+                None => {
+                    conds.extend((i < k).then_some(i));
+                    leaves.push(i);
+                }
+            }
+        }
+        if conds.len() == k {
+            return Ok(());
+        }
+        let pick = |all: &[f32]| -> Vec<f32> { conds.iter().map(|&i| all[i]).collect() };
+        let trial = Program {
+            conditions: match &p.conditions {
+                Conditions::Linear(c) => Conditions::Linear(conds.iter().map(|&i| c[i].clone()).collect()),
+                Conditions::Gru(u) => Conditions::Gru(conds.iter().map(|&i| u[i].clone()).collect()),
+            },
+            leaves: leaves.iter().map(|&i| p.leaves[i].clone()).collect(),
+            ..p.clone()
+        };
+        let mut actor = trial.to_actor()?;
+        self.checks += 1;
+        if agrees(&mut actor, self.rec) {
+            self.ranges.state = pick(&self.ranges.state);
+            (self.program, self.actor) = (trial, actor);
+        }
+        Ok(())
+    }
+
+    /// Round every value to `digits` significant digits where it can be.
+    fn round(&mut self, digits: i32) -> Result<()> {
+        let p = &self.program;
+        let changes = slots(p)
+            .into_iter()
+            .filter_map(|s| {
+                let v = value(p, s);
+                let r = round_to(v, digits);
+                (r != v && (v != 0.0 || !s.is_weight())).then(|| (f64::from(r - v).abs() * self.range(s), vec![(s, r)]))
+            })
+            .collect();
+        self.greedy(changes);
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rounding_keeps_significant_digits() {
+        assert_eq!(round_to(384.0, 2), 380.0);
+        assert_eq!(round_to(384.0, 1), 400.0);
+        assert_eq!(round_to(-0.0123456, 2), -0.012);
+        assert_eq!(round_to(0.96, 1), 1.0);
+        assert_eq!(round_to(1.0 / 12.0, 2), 0.083);
+        assert_eq!(round_to(0.0, 2), 0.0);
+        assert_eq!(round_to(9.96, 2), 10.0);
+    }
+}
