@@ -42,15 +42,23 @@ fn deterministic_across_jobs_and_resumable() {
     // subsets) × 2 modes, plus the header.
     assert_eq!(csv.lines().count(), 1 + 7 * 8 * 2 * 2);
     assert!(
-        csv.lines().next().unwrap() == "setting,method,env,variant,layout,seed,mode,mean_steps,success,return,optimal"
+        csv.lines().next().unwrap()
+            == "setting,method,env,variant,layout,seed,mode,mean_steps,success,return,optimal,program_size,crisp_agreement"
     );
     let first = csv.lines().nth(1).unwrap();
     assert!(
         first.starts_with("defaults,PPO-Stacking1,stacking,1,nested,0,zero-shot,"),
         "{first}"
     );
-    // The nested optimum of Stacking-1 is 2: one step to (0, 1) and a stack.
-    assert!(first.ends_with(",2"), "{first}");
+    // The nested optimum of Stacking-1 is 2: one step to (0, 1) and a stack; an MLP has no
+    // program size or crisp agreement.
+    assert!(first.ends_with(",2,,"), "{first}");
+    // A simplified program's row has both: its size (terms) and the share of agreeing states.
+    let prl = csv.lines().find(|l| l.contains(",ReptilePRL,")).unwrap();
+    let fields: Vec<&str> = prl.split(',').collect();
+    let (size, agree) = (fields[fields.len() - 2], fields[fields.len() - 1]);
+    assert!(size.parse::<usize>().is_ok(), "{prl}");
+    assert!(agree.parse::<f64>().is_ok_and(|a| (0.0..=1.0).contains(&a)), "{prl}");
     assert_eq!(csv.lines().filter(|l| l.contains(",random,")).count(), 7 * 8 * 2);
     for f in [
         "report.md",

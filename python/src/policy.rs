@@ -147,7 +147,8 @@ impl Policy {
     }
 
     /// `metaprl eval DIR --env ENV --episodes N --seed S --json [--crisp]`: greedy episodes with
-    /// seeds base + variant + j, as a JSON array (one object per variant).
+    /// seeds base + variant + j, as a JSON array (one object per variant), in the reading the
+    /// checkpoint was saved with (`crisp`: the crisp reading whatever it was saved with).
     #[pyo3(signature = (env = None, episodes = 10, seed = 0, crisp = false))]
     fn evaluate(&self, env: Option<&str>, episodes: usize, seed: u64, crisp: bool) -> PyResult<String> {
         if episodes == 0 {
@@ -171,8 +172,8 @@ impl Policy {
             .iter()
             .map(|s| eval::evaluate(&mut *actor, s, episodes, seed))
             .collect();
-        // Acting (`act`) keeps playing the trained soft chain.
-        actor.set_crisp(false);
+        // Acting (`act`) keeps playing the reading the checkpoint was saved with.
+        actor.set_crisp(self.meta.reading == checkpoint::Reading::Crisp);
         serde_json::to_string(&results).map_err(value_error)
     }
 }

@@ -244,10 +244,12 @@ pub fn adapt(
     mut on_update: impl FnMut(&RolloutStats, u64),
 ) -> Result<Adapted> {
     // A policy that learns again plays its features unclipped (`program.clip_to_seen`): its
-    // rollouts reach states beyond the range it was trained on.
+    // rollouts reach states beyond the range it was trained on. It plays the soft chain its
+    // training passes compute, whatever reading it was saved with.
     let mut actor = actor.clone();
     if let Some(program) = actor.program_mut() {
         program.set_input_clip(None);
+        program.set_crisp(false);
     }
     let mut learner = Ppo::new(actor, critic.clone(), env, ppo.clone(), seed, steps)?;
     learner.set_obs_normalizer(obs_norm);

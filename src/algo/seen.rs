@@ -1,6 +1,7 @@
 //! The range of every observation feature over the states a learner saw: the features that
-//! never varied in training are left out of a printed program (their weights could not learn
-//! anything the bias could not), SPEC §2.2's printing.
+//! never varied in training are recorded with the checkpoint (their weights could not learn
+//! anything the bias could not: `eval --fold-unseen`), and the range is a program's input clip
+//! (`program.clip_to_seen`).
 
 use crate::policy::program::InputClip;
 

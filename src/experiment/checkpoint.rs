@@ -9,12 +9,12 @@ use anyhow::{Context, Result};
 use safetensors::{Dtype, SafeTensors, tensor::TensorView};
 use serde::{Deserialize, Serialize};
 
+pub use super::simplify::SimplifyRecord;
 use super::user_error;
 use crate::env::{Env, EnvSpec};
 use crate::nn::ParamSet;
 pub use crate::policy::program::InputClip;
 pub use crate::policy::program::ir::Reading;
-pub use super::simplify::SimplifyRecord;
 use crate::policy::spec::{AnyActor, PolicySpec, build};
 use crate::policy::{Actor, Mlp};
 
@@ -45,7 +45,7 @@ pub struct CheckpointMeta {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub search_distribution: Option<Vec<f32>>,
     /// For a program: the features that never varied over the states it was trained on, with
-    /// their one value (left out of the printed program, folded into its biases).
+    /// their one value (`eval --fold-unseen` folds them into the biases).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub constant_features: Vec<(usize, f32)>,
     /// For a program trained with `program.clip_to_seen`: the range of every feature over
@@ -206,7 +206,10 @@ pub fn program_text(meta: &CheckpointMeta, program: &crate::policy::program::Pro
 
 /// The program `program_text` prints, read back from the text and built into the actor that
 /// plays it (`metaprl eval --as-printed`): the text is the program.
-pub fn printed_program(meta: &CheckpointMeta, program: &crate::policy::program::ProgramActor) -> Result<crate::policy::program::ProgramActor> {
+pub fn printed_program(
+    meta: &CheckpointMeta,
+    program: &crate::policy::program::ProgramActor,
+) -> Result<crate::policy::program::ProgramActor> {
     use crate::policy::program::parse;
     if program.shape().depths.len() > 1 {
         return Err(user_error(
@@ -215,7 +218,8 @@ pub fn printed_program(meta: &CheckpointMeta, program: &crate::policy::program::
     }
     let env = crate::env::parse_variants(&meta.env).map_err(|e| user_error(e.to_string()))?[0].make();
     let text = program_text(meta, program)?;
-    let parsed = parse::program(&text, &env.feature_names(), env.action_names()).context("reading back the printed program")?;
+    let parsed =
+        parse::program(&text, &env.feature_names(), env.action_names()).context("reading back the printed program")?;
     parsed.to_actor()
 }
 
@@ -369,9 +373,8 @@ pub fn load_trained(dir: &Path) -> Result<(CheckpointMeta, AnyActor)> {
         return Ok((meta, actor));
     };
     let file = dir.join(TRAINED);
-    let bytes = std::fs::read(&file).map_err(|e| {
-        user_error(format!("{}: cannot read the weights as trained: {e}", file.display()))
-    })?;
+    let bytes = std::fs::read(&file)
+        .map_err(|e| user_error(format!("{}: cannot read the weights as trained: {e}", file.display())))?;
     let tensors = SafeTensors::deserialize(&bytes)
         .map_err(|e| user_error(format!("{}: not a weights file: {e}", file.display())))?;
     let env = crate::env::parse_variants(&meta.env).map_err(|e| user_error(e.to_string()))?;

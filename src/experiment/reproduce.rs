@@ -84,6 +84,13 @@ pub struct RunResult {
     pub few_shot: Vec<VariantResult>,
     /// The learned program as text, for programmatic policies.
     pub program: Option<String>,
+    /// For an extracted program: its size (weighted terms, `metaprl program`'s header).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub program_size: Option<usize>,
+    /// For a program simplified after training: the share of the training variants' states it
+    /// was checked on where its crisp and soft readings (as trained) act alike.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub crisp_agreement: Option<f64>,
 }
 
 fn label(cfg: &TrainConfig, family: Family, size: usize) -> String {
@@ -345,6 +352,11 @@ fn run_one(p: &RunPlan, dir: &Path, few_shot: u64, bar: &ProgressBar) -> Result<
         .program()
         .map(|prog| checkpoint::program_text(&meta, prog))
         .transpose()?;
+    let program_size = actor
+        .program()
+        .and_then(|p| crate::policy::program::ir::Program::from_actor(p).ok())
+        .map(|p| p.size());
+    let crisp_agreement = meta.simplification.as_ref().map(|s| 1.0 - s.crisp_disagreement);
     let result = RunResult {
         id: p.id.clone(),
         label: p.label.clone(),
@@ -357,6 +369,8 @@ fn run_one(p: &RunPlan, dir: &Path, few_shot: u64, bar: &ProgressBar) -> Result<
         zero_shot,
         few_shot: few,
         program,
+        program_size,
+        crisp_agreement,
     };
     let tmp = dir.join("eval.json.tmp");
     std::fs::write(&tmp, serde_json::to_string_pretty(&result)?)?;

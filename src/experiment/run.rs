@@ -199,7 +199,7 @@ impl Run<'_> {
 }
 
 /// What a program's sidecar keeps of the states it was trained on: the features that never
-/// varied (left out of the printed program), and with `clip` their whole range (its
+/// varied (`eval --fold-unseen`), and with `clip` their whole range (its
 /// `input_clip`, `program.clip_to_seen`).
 fn record_seen(meta: &mut CheckpointMeta, seen: &SeenFeatures, clip: bool) {
     meta.constant_features = seen.constant();

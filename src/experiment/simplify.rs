@@ -94,7 +94,12 @@ pub fn record(actor: &mut ProgramActor, variants: &[EnvSpec], seed: u64, episode
 }
 
 /// Simplify `trained`, an extracted program, on `episodes` greedy episodes per training variant.
-pub fn simplify_program(trained: &ProgramActor, variants: &[EnvSpec], seed: u64, episodes: usize) -> Result<Simplified> {
+pub fn simplify_program(
+    trained: &ProgramActor,
+    variants: &[EnvSpec],
+    seed: u64,
+    episodes: usize,
+) -> Result<Simplified> {
     let start = Instant::now();
     let mut soft = trained.clone();
     soft.set_crisp(false);

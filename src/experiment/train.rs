@@ -66,11 +66,13 @@ fn initial_policy(cfg: &TrainConfig, env: &EnvSpec) -> Result<(AnyActor, Mlp)> {
     }
     let (meta, mut actor, critic) = checkpoint::load(dir)?;
     meta.check_env(env, dir)?;
-    // Training starts again: the clip of `program.clip_to_seen` is for a policy that stopped;
+    // Training starts again: the clip of `program.clip_to_seen` and the reading are for a
+    // policy that stopped (it learns in the soft chain its training passes compute);
     // `program.cond_features` restricts the conditions from here on.
     let mask = cond_feature_mask(&cfg.program.cond_features, &env.make())?;
     if let Some(program) = actor.program_mut() {
         program.set_input_clip(None);
+        program.set_crisp(false);
         program.set_cond_features(mask);
     }
     let matches = match (&want, &meta.policy) {

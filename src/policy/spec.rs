@@ -47,7 +47,7 @@ impl AnyActor {
             AnyActor::Mlp(_) => None,
         }
     }
-    /// Play a program as it prints ([`ProgramActor::set_crisp`]); false, and nothing changed,
+    /// Play a program in the crisp reading or not ([`ProgramActor::set_crisp`]); false, and nothing changed,
     /// for an MLP, which has no conditions.
     pub fn set_crisp(&mut self, crisp: bool) -> bool {
         self.program_mut().map(|p| p.set_crisp(crisp)).is_some()

@@ -191,18 +191,23 @@ pub fn write_report(
             let _ = writeln!(md, "### {} (`programs/{}.txt`)\n\n```\n{p}```\n", r.id, r.id);
         }
     }
-    md +=
-        "## Runs\n\n| run | policy | training steps | training s | steps/s | few-shot s |\n|---|---|---|---|---|---|\n";
+    md += "## Runs\n\nProgram terms: the size of the program as saved (weighted terms, `metaprl program`'s header); \
+           crisp agreement: the share of the training variants' states the simplification checked on which the \
+           trained program's crisp and soft readings act alike.\n\n\
+           | run | policy | training steps | training s | steps/s | few-shot s | program terms | crisp agreement |\n\
+           |---|---|---|---|---|---|---|---|\n";
     for r in results {
         let _ = writeln!(
             md,
-            "| {} | {} | {} | {:.1} | {:.0} | {:.1} |",
+            "| {} | {} | {} | {:.1} | {:.0} | {:.1} | {} | {} |",
             r.id,
             r.label,
             r.train_steps,
             r.train_seconds,
             r.train_steps as f64 / r.train_seconds.max(1e-9),
-            r.adapt_seconds
+            r.adapt_seconds,
+            r.program_size.map_or("–".into(), |n| n.to_string()),
+            r.crisp_agreement.map_or("–".into(), |a| format!("{:.1}%", 100.0 * a))
         );
     }
     md += "\n## Configurations\n\nThe resolved configuration of each method (first seed, each setting), as \

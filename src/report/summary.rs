@@ -39,6 +39,9 @@ pub struct EvalRow {
     pub success: f64,
     pub mean_return: f64,
     pub optimal: Option<f64>,
+    /// The run's program size and crisp agreement ([`RunResult`]'s), if it has them.
+    pub program_size: Option<usize>,
+    pub crisp_agreement: Option<f64>,
 }
 
 /// "nested" or "random" for an evaluated variant string.
@@ -67,6 +70,8 @@ pub fn rows(plan: &[RunPlan], results: &[RunResult]) -> Vec<EvalRow> {
                     success: v.success_rate,
                     mean_return: v.mean_return,
                     optimal: v.optimal_steps,
+                    program_size: r.program_size,
+                    crisp_agreement: r.crisp_agreement,
                 }));
             }
         }
@@ -85,11 +90,15 @@ pub fn setting_name(spec: &PlanSpec, setting: usize) -> String {
 
 /// `eval.csv`: one row per run, setting, variant, layout and mode.
 pub fn eval_csv(spec: &PlanSpec, rows: &[EvalRow]) -> String {
-    let mut s = String::from("setting,method,env,variant,layout,seed,mode,mean_steps,success,return,optimal\n");
+    let mut s = String::from(
+        "setting,method,env,variant,layout,seed,mode,mean_steps,success,return,optimal,program_size,crisp_agreement\n",
+    );
     for r in rows {
         let opt = r.optimal.map_or(String::new(), |o| o.to_string());
+        let size = r.program_size.map_or(String::new(), |n| n.to_string());
+        let agree = r.crisp_agreement.map_or(String::new(), |a| a.to_string());
         s += &format!(
-            "{},{},{},{},{},{},{},{},{},{},{opt}\n",
+            "{},{},{},{},{},{},{},{},{},{},{opt},{size},{agree}\n",
             csv_field(&setting_name(spec, r.setting)),
             csv_field(&r.label),
             r.family.name(),

@@ -45,7 +45,10 @@ pub struct Affine {
 
 impl Affine {
     pub fn zero(d: usize) -> Self {
-        Self { w: vec![0.0; d], b: 0.0 }
+        Self {
+            w: vec![0.0; d],
+            b: 0.0,
+        }
     }
     /// The weighted terms (nonzero weights).
     pub fn terms(&self) -> usize {
@@ -129,7 +132,9 @@ impl Program {
         // −0 and +0 weigh alike everywhere; the text, which drops zero terms, reads back +0.
         let get = |name: &str| -> Vec<f32> { p.params().get(name).iter().map(|&x| x + 0.0).collect() };
         let affine = |w: &[f32], b: f32| Affine { w: w.to_vec(), b };
-        let rows = |w: &[f32], b: &[f32]| -> Vec<Affine> { (0..b.len()).map(|r| affine(&w[r * d..(r + 1) * d], b[r])).collect() };
+        let rows = |w: &[f32], b: &[f32]| -> Vec<Affine> {
+            (0..b.len()).map(|r| affine(&w[r * d..(r + 1) * d], b[r])).collect()
+        };
         let conditions = match p.shape().cells {
             CellKind::Linear => Conditions::Linear(rows(&get("cond.theta"), &get("cond.bias"))),
             CellKind::Gru => {
@@ -222,9 +227,18 @@ impl Program {
     /// The sizes agree: K + 1 leaves of A rows, every row over D features, a clip of D ranges.
     pub fn check(&self) -> Result<()> {
         let (k, d, a) = (self.conditions.len(), self.obs_dim(), self.n_actions());
-        ensure!(self.leaves.len() == k + 1, "{k} conditions need {} leaves, not {}", k + 1, self.leaves.len());
+        ensure!(
+            self.leaves.len() == k + 1,
+            "{k} conditions need {} leaves, not {}",
+            k + 1,
+            self.leaves.len()
+        );
         ensure!(a >= 1, "a leaf scores at least one action");
-        ensure!(k < super::MAX_PROGRAM_DEPTH, "at most {} conditions", super::MAX_PROGRAM_DEPTH - 1);
+        ensure!(
+            k < super::MAX_PROGRAM_DEPTH,
+            "at most {} conditions",
+            super::MAX_PROGRAM_DEPTH - 1
+        );
         ensure!(
             self.leaves.iter().all(|l| l.len() == a),
             "every leaf scores the same {a} actions"
@@ -234,7 +248,10 @@ impl Program {
             Conditions::Linear(c) => rows.extend(c),
             Conditions::Gru(u) => rows.extend(u.iter().flat_map(|u| u.gates.iter().map(|g| &g.input))),
         }
-        ensure!(rows.iter().all(|r| r.w.len() == d), "every expression reads the same {d} features");
+        ensure!(
+            rows.iter().all(|r| r.w.len() == d),
+            "every expression reads the same {d} features"
+        );
         if let Some(InputClip { lo, hi }) = &self.clip {
             ensure!(lo.len() == d && hi.len() == d, "one clip range per feature");
         }
@@ -287,8 +304,18 @@ impl Program {
     pub fn with_printed_clip(&self) -> Program {
         let reads = self.reads();
         let clip = self.clip.as_ref().filter(|_| reads.contains(&true)).map(|c| InputClip {
-            lo: c.lo.iter().zip(&reads).map(|(&l, &r)| if r { l } else { f32::NEG_INFINITY }).collect(),
-            hi: c.hi.iter().zip(&reads).map(|(&h, &r)| if r { h } else { f32::INFINITY }).collect(),
+            lo: c
+                .lo
+                .iter()
+                .zip(&reads)
+                .map(|(&l, &r)| if r { l } else { f32::NEG_INFINITY })
+                .collect(),
+            hi: c
+                .hi
+                .iter()
+                .zip(&reads)
+                .map(|(&h, &r)| if r { h } else { f32::INFINITY })
+                .collect(),
         });
         Program { clip, ..self.clone() }
     }
@@ -302,7 +329,10 @@ mod tests {
     fn random(cells: CellKind, seed: u64) -> ProgramActor {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
         let mut p = ProgramActor::new(ProgramShape { cells, depths: vec![4] }, 7, 5, &mut rng);
-        p.params_mut().values_mut().iter_mut().for_each(|w| *w = rng.random_range(-2.0..2.0));
+        p.params_mut()
+            .values_mut()
+            .iter_mut()
+            .for_each(|w| *w = rng.random_range(-2.0..2.0));
         p
     }
 
@@ -312,7 +342,10 @@ mod tests {
         for cells in [CellKind::Linear, CellKind::Gru] {
             let mut p = random(cells, 3);
             p.set_crisp(true);
-            let clip = InputClip { lo: vec![-0.5; 7], hi: vec![0.5; 7] };
+            let clip = InputClip {
+                lo: vec![-0.5; 7],
+                hi: vec![0.5; 7],
+            };
             p.set_input_clip(Some(clip.clone()));
             let ir = Program::from_actor(&p).unwrap();
             assert_eq!((ir.depth(), ir.obs_dim(), ir.n_actions()), (4, 7, 5));
@@ -334,11 +367,16 @@ mod tests {
     fn a_gru_unit_reads_its_gates_in_pytorch_order() {
         let p = random(CellKind::Gru, 4);
         let ir = Program::from_actor(&p).unwrap();
-        let Conditions::Gru(units) = &ir.conditions else { panic!("GRU") };
+        let Conditions::Gru(units) = &ir.conditions else {
+            panic!("GRU")
+        };
         let (k, d) = (3, 7);
         // Unit 1's n gate is row 2K + 1 of the gate-major tensors.
         let row = 2 * k + 1;
-        assert_eq!(units[1].gates[2].input.w, p.params().get("cond.gru.w_ih")[row * d..(row + 1) * d]);
+        assert_eq!(
+            units[1].gates[2].input.w,
+            p.params().get("cond.gru.w_ih")[row * d..(row + 1) * d]
+        );
         assert_eq!(units[1].gates[2].b_h, p.params().get("cond.gru.b_hh")[row]);
         assert_eq!(units[2].read_a, p.params().get("cond.read.a")[2]);
     }
@@ -353,12 +391,17 @@ mod tests {
     #[test]
     fn the_printed_clip_drops_the_ranges_of_unread_features() {
         let mut p = random(CellKind::Linear, 5);
-        p.set_input_clip(Some(InputClip { lo: vec![0.0; 7], hi: vec![1.0; 7] }));
+        p.set_input_clip(Some(InputClip {
+            lo: vec![0.0; 7],
+            hi: vec![1.0; 7],
+        }));
         let mut ir = Program::from_actor(&p).unwrap();
         for row in ir.leaves.iter_mut().flatten() {
             row.w[2] = 0.0;
         }
-        let Conditions::Linear(c) = &mut ir.conditions else { panic!() };
+        let Conditions::Linear(c) = &mut ir.conditions else {
+            panic!()
+        };
         c.iter_mut().for_each(|c| c.w[2] = 0.0);
         let printed = ir.with_printed_clip();
         let clip = printed.clip.unwrap();

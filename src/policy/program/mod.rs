@@ -92,8 +92,10 @@ pub struct ProgramConfig {
     pub simplify_episodes: usize,
 }
 
-/// The default of [`ProgramConfig::simplify_episodes`] (SPEC §4's 10 evaluation episodes).
-pub const SIMPLIFY_EPISODES: usize = 10;
+/// The default of [`ProgramConfig::simplify_episodes`]: on the 30 meta-learned programs of
+/// `results/paper/`, 10 episodes per variant (SPEC §4's count) let the pass make changes that
+/// altered the nested evaluation of 4 of the 10 Hiking programs, 100 of 2, at 0.3–5 s a program.
+pub const SIMPLIFY_EPISODES: usize = 100;
 
 fn is_true(b: &bool) -> bool {
     *b
@@ -203,8 +205,8 @@ pub struct ProgramActor {
     els: Vec<f32>,
     chain: Vec<f32>,
     lsm: Vec<f32>,
-    /// Rollouts read each condition as true or false (B > 0.5), as the printed program does,
-    /// instead of the trained soft chain ([`set_crisp`](Self::set_crisp)).
+    /// Rollouts play the crisp reading, each condition true or false (B > 0.5), instead of the
+    /// soft chain ([`set_crisp`](Self::set_crisp)).
     crisp: bool,
     /// Rollouts read each feature clipped to this range
     /// ([`set_input_clip`](Self::set_input_clip)), into `clipped`.
@@ -283,9 +285,10 @@ impl ProgramActor {
             }
         }
     }
-    /// Play as the printed program reads (`metaprl eval --crisp`): every condition is true or
-    /// false (B > 0.5), so the first true condition's leaf acts alone. Rollouts only; training
-    /// passes always use the soft chain the gradients are taken through (SPEC §2.2).
+    /// Play the crisp reading (`metaprl eval --crisp`, a checkpoint saved with `reading: crisp`):
+    /// every condition is true or false (B > 0.5), so the first true condition's leaf acts
+    /// alone. Rollouts only; training passes always use the soft chain the gradients are taken
+    /// through (SPEC §2.2).
     pub fn set_crisp(&mut self, crisp: bool) {
         self.crisp = crisp;
     }
@@ -341,8 +344,7 @@ impl ProgramActor {
     /// its one value), in every affine map over the observation: the conditions' weights (linear
     /// θ, GRU input weights) and the leaves'. On every state seen in training the program acts
     /// bit for bit as before up to rounding; on an unseen state it no longer reads those
-    /// features, whose weights no gradient ever reached (they kept their initial values), so
-    /// it acts as the printed program reads (`print::text`).
+    /// features, whose weights no gradient ever reached (they kept their initial values).
     pub fn fold_constant_features(&mut self, constant: &[(usize, f32)]) {
         // The feature's column reads 0 and its value goes into the bias: x' = 0·x + value.
         let (mut scale, mut shift) = (vec![1.0; self.obs_dim()], vec![0.0; self.obs_dim()]);
@@ -753,7 +755,7 @@ mod tests {
         );
     }
 
-    /// Crisp play is the printed reading: the first condition with B > 0.5 (the soft policy's
+    /// Crisp play is the crisp reading: the first condition with B > 0.5 (the soft policy's
     /// own B, GRU state included) picks its then-leaf, else the final leaf, which acts alone.
     fn check_crisp_plays_the_first_true_condition(cells: CellKind) {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);

@@ -98,7 +98,11 @@ pub fn program(text: &str, names: &[String], actions: &[&str]) -> Result<Program
         reading,
         clip,
     };
-    ensure!(p.obs_dim() == d || p.leaves.is_empty(), "the program reads {} features, not {d}", p.obs_dim());
+    ensure!(
+        p.obs_dim() == d || p.leaves.is_empty(),
+        "the program reads {} features, not {d}",
+        p.obs_dim()
+    );
     ensure!(
         p.size() == size,
         "the header says {size} terms, the program holds {}",
@@ -152,7 +156,12 @@ impl<'a> Lines<'a> {
 /// `program of depth 4: 3 GRU conditions, crisp reading, 28 terms` → (3, "GRU", crisp, 28).
 fn header(lines: &mut Lines) -> Result<(usize, &'static str, Reading, usize)> {
     let (n, line) = lines.next("the header `program of depth …`")?;
-    let bad = || anyhow!("{}: expected `program of depth D: K linear|GRU conditions, crisp|soft reading, S terms`, found `{line}`", at(n));
+    let bad = || {
+        anyhow!(
+            "{}: expected `program of depth D: K linear|GRU conditions, crisp|soft reading, S terms`, found `{line}`",
+            at(n)
+        )
+    };
     let rest = line.strip_prefix("program of depth ").ok_or_else(bad)?;
     let (depth, rest) = rest.split_once(": ").ok_or_else(bad)?;
     let parts: Vec<&str> = rest.split(", ").collect();
@@ -168,8 +177,18 @@ fn header(lines: &mut Lines) -> Result<(usize, &'static str, Reading, usize)> {
         return Err(bad());
     }
     let k = number(&c[0])?;
-    ensure!(k < super::MAX_PROGRAM_DEPTH, "{}: at most {} conditions", at(n), super::MAX_PROGRAM_DEPTH - 1);
-    ensure!(number(depth)? == k + 1, "{}: a program of depth {depth} has {} conditions, not {k}", at(n), number(depth)?.saturating_sub(1));
+    ensure!(
+        k < super::MAX_PROGRAM_DEPTH,
+        "{}: at most {} conditions",
+        at(n),
+        super::MAX_PROGRAM_DEPTH - 1
+    );
+    ensure!(
+        number(depth)? == k + 1,
+        "{}: a program of depth {depth} has {} conditions, not {k}",
+        at(n),
+        number(depth)?.saturating_sub(1)
+    );
     let cells = match c[1].as_str() {
         "linear" => "linear",
         "GRU" => "GRU",
@@ -197,7 +216,10 @@ fn clip(lines: &mut Lines, names: &[String]) -> Result<Option<(Vec<f32>, Vec<f32
         }
         let bad = || anyhow!("{}: expected `feature ∈ [lo, hi]`, found `{line}`", at(n));
         let (name, range) = line.split_once(" ∈ [").ok_or_else(bad)?;
-        let (l, h) = range.strip_suffix(']').and_then(|r| r.split_once(", ")).ok_or_else(bad)?;
+        let (l, h) = range
+            .strip_suffix(']')
+            .and_then(|r| r.split_once(", "))
+            .ok_or_else(bad)?;
         let i = feature(name, names).with_context(|| at(n))?;
         ensure!(lo[i] == f32::NEG_INFINITY, "{}: {name} is clipped twice", at(n));
         (lo[i], hi[i]) = (signed(l).with_context(|| at(n))?, signed(h).with_context(|| at(n))?);
@@ -233,7 +255,11 @@ fn unit(lines: &mut Lines, i: usize, names: &[String]) -> Result<GruUnit> {
             .ok_or_else(|| anyhow!("{}: expected `{head}…{tail}`, found `{line}`", at(n)))?;
         gate_of(&items(expr).with_context(|| at(n))?, names, &h, n_gate).with_context(|| at(n))
     };
-    let gates = [gate("r = σ(", ')', false)?, gate("z = σ(", ')', false)?, gate("n = tanh(", ')', true)?];
+    let gates = [
+        gate("r = σ(", ')', false)?,
+        gate("z = σ(", ')', false)?,
+        gate("n = tanh(", ')', true)?,
+    ];
     lines.expect(&format!("{h} ← (1 − z)·n + z·{h}"))?;
     lines.expect("}")?;
     Ok(GruUnit {
@@ -454,9 +480,27 @@ mod tests {
     fn sums_read_back_with_their_signs() {
         let names: Vec<String> = ["x", "y"].map(String::from).to_vec();
         let a = |t: &str| affine(&items(t).unwrap(), &names).unwrap();
-        assert_eq!(a("3.1·x − 2.9·y + 0.2"), Affine { w: vec![3.1, -2.9], b: 0.2 });
-        assert_eq!(a("−1·y"), Affine { w: vec![0.0, -1.0], b: 0.0 });
-        assert_eq!(a("1.5e-7·x − 2e9"), Affine { w: vec![1.5e-7, 0.0], b: -2e9 });
+        assert_eq!(
+            a("3.1·x − 2.9·y + 0.2"),
+            Affine {
+                w: vec![3.1, -2.9],
+                b: 0.2
+            }
+        );
+        assert_eq!(
+            a("−1·y"),
+            Affine {
+                w: vec![0.0, -1.0],
+                b: 0.0
+            }
+        );
+        assert_eq!(
+            a("1.5e-7·x − 2e9"),
+            Affine {
+                w: vec![1.5e-7, 0.0],
+                b: -2e9
+            }
+        );
         assert_eq!(a("0"), Affine::zero(2));
         for bad in ["3·z", "1·x + 2·x", "1 + 2", "1·x +", "(1·x)", "1·x 2"] {
             assert!(items(bad).and_then(|i| affine(&i, &names)).is_err(), "{bad}");
@@ -473,6 +517,9 @@ mod tests {
         assert_eq!((z.input.w[0], z.w_h, z.b_h), (2.0, 0.0, -0.25));
         let n = g("5 + r·(−15·h0 + 1)", true);
         assert_eq!((n.input.b, n.w_h, n.b_h), (5.0, -15.0, 1.0));
-        assert!(gate_of(&items("1·h0").unwrap(), &names, "h0", true).is_err(), "n reads h through r only");
+        assert!(
+            gate_of(&items("1·h0").unwrap(), &names, "h0", true).is_err(),
+            "n reads h through r only"
+        );
     }
 }

@@ -155,7 +155,11 @@ pub fn branch_weight(i: usize, k: usize) -> String {
     if i < k {
         factors.push(format!("B{i}"));
     }
-    if factors.is_empty() { "1".into() } else { factors.join("·") }
+    if factors.is_empty() {
+        "1".into()
+    } else {
+        factors.join("·")
+    }
 }
 
 /// The soft reading's action rule: `action = argmax over actions of w0·C0 + w1·C1 + w2·C2`.

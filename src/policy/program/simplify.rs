@@ -99,7 +99,11 @@ pub fn crisp_disagreements(trained: &Program, rec: &Recorded) -> Result<usize> {
     }
     .to_actor()?;
     let want = rec.sequences.iter().flat_map(|s| s.actions.iter().copied());
-    Ok(actions(&mut crisp, rec).into_iter().zip(want).filter(|(a, b)| a != b).count())
+    Ok(actions(&mut crisp, rec)
+        .into_iter()
+        .zip(want)
+        .filter(|(a, b)| a != b)
+        .count())
 }
 
 /// Simplify `trained` (its soft reading acts as `rec` recorded) on the recorded states.
@@ -318,8 +322,28 @@ pub fn round_to(x: f32, digits: i32) -> f32 {
     if r.is_finite() { r } else { x as f32 }
 }
 
-/// One change: values of slots set.
-type Change = Vec<(Slot, f32)>;
+/// One change to a program.
+#[derive(Clone, Copy, Debug)]
+enum Change {
+    /// A value set.
+    Set(Slot, f32),
+    /// A weight on a feature that keeps the value `c` folded into its expression's bias:
+    /// w·x → 0, bias → bias + w·c (in f64, rounded once).
+    Fold(Slot, f32),
+}
+
+impl Change {
+    fn apply(self, p: &mut Program) {
+        match self {
+            Change::Set(slot, v) => *value_mut(p, slot) = v,
+            Change::Fold(slot, c) => {
+                let w = std::mem::replace(value_mut(p, slot), 0.0);
+                let b = value_mut(p, slot.bias());
+                *b = (f64::from(*b) + f64::from(w) * f64::from(c)) as f32;
+            }
+        }
+    }
+}
 
 struct Pass<'a> {
     program: Program,
@@ -342,8 +366,8 @@ impl Pass<'_> {
     /// Whether the program with `changes` applied acts as recorded; if so it is kept.
     fn try_apply(&mut self, changes: &[Change]) -> bool {
         let mut trial = self.program.clone();
-        for &(slot, v) in changes.iter().flatten() {
-            *value_mut(&mut trial, slot) = v;
+        for &change in changes {
+            change.apply(&mut trial);
         }
         trial.write_into(&mut self.actor);
         self.checks += 1;
@@ -384,15 +408,11 @@ impl Pass<'_> {
             .into_iter()
             .filter(|&s| s.is_weight() && value(p, s) != 0.0)
             .map(|s| {
-                let w = value(p, s);
-                let mut change = vec![(s, 0.0)];
-                if let Times::Feature(f) = s.times()
-                    && let Some(c) = self.ranges.constant[f]
-                {
-                    let b = s.bias();
-                    change.push((b, (f64::from(value(p, b)) + f64::from(w) * f64::from(c)) as f32));
-                }
-                (f64::from(w).abs() * self.range(s), change)
+                let change = match s.times() {
+                    Times::Feature(f) => self.ranges.constant[f].map_or(Change::Set(s, 0.0), |c| Change::Fold(s, c)),
+                    _ => Change::Set(s, 0.0),
+                };
+                (f64::from(value(p, s)).abs() * self.range(s), change)
             })
             .collect();
         self.greedy(changes);
@@ -456,7 +476,7 @@ impl Pass<'_> {
             .filter_map(|s| {
                 let v = value(p, s);
                 let r = round_to(v, digits);
-                (r != v && (v != 0.0 || !s.is_weight())).then(|| (f64::from(r - v).abs() * self.range(s), vec![(s, r)]))
+                (r != v).then(|| (f64::from(r - v).abs() * self.range(s), Change::Set(s, r)))
             })
             .collect();
         self.greedy(changes);
