@@ -7,8 +7,10 @@
 use std::collections::BTreeMap;
 
 use metaprl::env::{Env, EnvSpec, Family};
+use metaprl::experiment::checkpoint::Reading;
 use metaprl::experiment::eval::evaluate;
-use metaprl::policy::program::{ProgramActor, print, reference};
+use metaprl::experiment::simplify;
+use metaprl::policy::program::{ProgramActor, ir, parse, print, reference};
 use metaprl::policy::{Actor, argmax};
 
 /// Play one greedy episode from `seed`: (steps, completed, optimum).
@@ -141,21 +143,72 @@ fn references_are_not_optimal_off_their_layouts() {
     }
 }
 
+/// Hanoi 1–10 from the start state, ten episodes each in a row (the GRU state carried).
+fn optimal_on_hanoi(mut p: ProgramActor) {
+    for n in 1..=10 {
+        let spec = EnvSpec::parse(&format!("hanoi:{n}")).unwrap();
+        let r = evaluate(&mut p, &spec, 10, 0);
+        assert_eq!(
+            (r.success_rate, Some(r.mean_steps)),
+            (1.0, r.optimal_steps),
+            "{spec}: {r:?}"
+        );
+    }
+}
+
+fn optimal_everywhere(family: Family, p: ProgramActor) {
+    match family {
+        Family::Hanoi => optimal_on_hanoi(p),
+        _ => optimal_on_every_subset(family.name(), p),
+    }
+}
+
+/// The references print as readable programs of 28 (Hanoi: 3 GRU units), 24 (Stacking) and 18
+/// (Hiking) weighted terms, and the text read back plays optimally in the crisp reading
+/// (`metaprl reference` saves them crisp).
 #[test]
-fn references_print_as_readable_programs() {
-    for family in [Family::Hanoi, Family::Stacking, Family::Hiking] {
-        let p = reference::for_family(family).unwrap();
+fn references_print_as_readable_programs_that_play_optimally_as_printed() {
+    for (family, size) in [(Family::Hanoi, 28), (Family::Stacking, 24), (Family::Hiking, 18)] {
+        let mut p = reference::for_family(family).unwrap();
+        p.set_crisp(true);
         let env = EnvSpec::parse(&format!("{}:3", family.name())).unwrap().make();
         let names = env.feature_names();
-        let text = print::text(&p, print::Features::all(&names), env.action_names()).unwrap();
+        let text = print::text(&p, &names, env.action_names()).unwrap();
         eprintln!("{}:\n{text}", family.name());
+        let header = text.lines().next().unwrap();
+        assert!(header.ends_with(&format!(", crisp reading, {size} terms")), "{header}");
+        assert_eq!(ir::Program::from_actor(&p).unwrap().size(), size);
         match family {
             Family::Hiking => assert!(!text.contains("if ") && text.contains("cell_5_4"), "{text}"),
             Family::Stacking => assert_eq!(text.matches("if ").count(), 4, "{text}"),
-            _ => assert!(
-                text.contains("gru") || text.contains("GRU") || text.contains("h0"),
-                "{text}"
-            ),
+            _ => assert_eq!(text.matches("update h").count(), 3, "{text}"),
         }
+        let printed = parse::program(&text, &names, env.action_names())
+            .unwrap()
+            .to_actor()
+            .unwrap();
+        assert!(printed.is_crisp());
+        optimal_everywhere(family, printed);
+    }
+}
+
+/// Simplified on greedy episodes of every variant of 1–8 (Hanoi 1–10) from random training
+/// layouts, the references stay optimal on every subset and variant, and lose terms.
+#[test]
+fn simplified_references_stay_optimal() {
+    for (family, variants, size) in [
+        (Family::Hanoi, "hanoi:1-10", 28),
+        (Family::Stacking, "stacking:1-8", 24),
+        (Family::Hiking, "hiking:1-8", 18),
+    ] {
+        let p = reference::for_family(family).unwrap();
+        let variants = metaprl::env::parse_variants(variants).unwrap();
+        let s = simplify::simplify_program(&p, &variants, 0, 20).unwrap();
+        assert_eq!(s.reading, Reading::Crisp, "{family:?}: the references are crisp");
+        assert_eq!(s.record.crisp_disagreement, 0.0);
+        assert_eq!(s.record.size_before, size);
+        assert!(s.record.size_after < size, "{family:?}: {} terms", s.record.size_after);
+        eprintln!("{family:?}: {}", s.summary());
+        optimal_everywhere(family, s.actor);
     }
 }

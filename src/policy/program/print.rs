@@ -483,7 +483,7 @@ mod tests {
         p.set_crisp(true);
         let crisp = text(&p, &names, &["left", "right"]).unwrap();
         for line in [
-            "program of depth 2: 1 GRU condition, crisp reading, 6 terms",
+            "program of depth 2: 1 GRU condition, crisp reading, 7 terms",
             "    r = σ(1·x + 0.25 − 0.5·h0)",
             "    z = σ(2·y − 1 + (−0.25))",
             "    n = tanh(0.5·x − 0.5·y + 0.75 + r·(1.5·h0 − 0.2))",
@@ -497,7 +497,7 @@ mod tests {
         p.set_crisp(false);
         let soft = text(&p, &names, &["left", "right"]).unwrap();
         for line in [
-            "program of depth 2: 1 GRU condition, soft reading, 6 terms",
+            "program of depth 2: 1 GRU condition, soft reading, 7 terms",
             "B0 = σ(2·h0 − 1)",
             "C1 {",
             "w0 = B0",

@@ -1,0 +1,152 @@
+//! The simplification after training never changes an action on the states it was checked on
+//! (a property over random programs and recorded sequences), chooses the crisp reading exactly
+//! when it acts as the trained soft chain on every recorded state, and folds the features that
+//! never varied.
+
+use metaprl::env::{Env, EnvSpec};
+use metaprl::policy::Actor;
+use metaprl::policy::program::ir::{Program, Reading};
+use metaprl::policy::program::simplify::{Recorded, Sequence, actions, simplify};
+use metaprl::policy::program::{CellKind, ProgramActor, ProgramShape, reference};
+use proptest::prelude::*;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// A random program of `depth` on `env`: weights in ±2, a share of them 0.
+fn random_program(cells: CellKind, depth: usize, env: &str, sparsity: f64, seed: u64) -> ProgramActor {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let e = EnvSpec::parse(env).unwrap().make();
+    let shape = ProgramShape {
+        cells,
+        depths: vec![depth],
+    };
+    let mut p = ProgramActor::new(shape, e.obs_dim(), e.n_actions(), &mut rng);
+    p.params_mut().values_mut().iter_mut().for_each(|w| {
+        *w = if rng.random_bool(sparsity) {
+            0.0
+        } else {
+            rng.random_range(-2.0..2.0)
+        };
+    });
+    p
+}
+
+/// `n` random-walk sequences of `len` states on `env`, with `p`'s soft actions recorded.
+fn record(p: &ProgramActor, env: &str, n: usize, len: usize, seed: u64) -> Recorded {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut e = EnvSpec::parse(env).unwrap().make();
+    let mut obs = vec![0.0; e.obs_dim()];
+    let mut rec = Recorded::default();
+    for s in 0..n {
+        let mut seq = Sequence::default();
+        e.reset(seed + s as u64, &mut obs);
+        for _ in 0..len {
+            seq.obs.extend_from_slice(&obs);
+            if e.step(rng.random_range(0..e.n_actions()), &mut obs).done() {
+                e.reset(rng.random(), &mut obs);
+            }
+        }
+        rec.sequences.push(seq);
+    }
+    let mut soft = p.clone();
+    soft.set_crisp(false);
+    let all = actions(&mut soft, &rec);
+    let mut at = 0;
+    for seq in &mut rec.sequences {
+        seq.actions = all[at..at + len].to_vec();
+        at += len;
+    }
+    rec
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(48))]
+
+    #[test]
+    fn simplification_never_changes_an_action_on_the_states_it_was_checked_on(
+        gru in any::<bool>(),
+        depth in 1usize..5,
+        env in prop::sample::select(vec!["hanoi:3", "stacking:2", "hiking:2"]),
+        sparsity in 0.0f64..0.9,
+        seed in 0u64..10_000,
+    ) {
+        let cells = if gru { CellKind::Gru } else { CellKind::Linear };
+        let trained = random_program(cells, depth, env, sparsity, seed);
+        let rec = record(&trained, env, 3, 60, seed);
+        let ir = Program::from_actor(&trained).unwrap();
+        let out = simplify(&ir, &rec).unwrap();
+        let want: Vec<usize> = rec.sequences.iter().flat_map(|s| s.actions.clone()).collect();
+        let mut simplified = out.program.to_actor().unwrap();
+        prop_assert_eq!(actions(&mut simplified, &rec), want.clone());
+        prop_assert!(out.size_after <= out.size_before);
+        prop_assert_eq!(out.size_before, ir.size());
+        prop_assert_eq!(out.states, want.len());
+        // The reading: crisp exactly when the crisp reading of the trained program acts as
+        // the soft one on every recorded state.
+        let mut crisp = trained.clone();
+        crisp.set_crisp(true);
+        let differ = actions(&mut crisp, &rec).iter().zip(&want).filter(|(a, b)| a != b).count();
+        prop_assert_eq!(out.crisp_disagreements, differ);
+        let reading = if differ == 0 { Reading::Crisp } else { Reading::Soft };
+        prop_assert_eq!(out.program.reading, reading);
+        prop_assert_eq!(simplified.is_crisp(), differ == 0);
+    }
+}
+
+/// A crisp program (the Stacking reference, conditions at gain 100) reads crisp; the same
+/// program with every weight × 0.02 no longer acts alike in its two readings and stays soft.
+#[test]
+fn the_reading_is_crisp_only_where_both_readings_act_alike() {
+    let sharp = reference::stacking().unwrap();
+    let mut soft = sharp.clone();
+    soft.params_mut().values_mut().iter_mut().for_each(|w| *w *= 0.02);
+    for (p, crisp) in [(sharp, true), (soft, false)] {
+        let rec = record(&p, "stacking:4", 4, 200, 3);
+        let out = simplify(&Program::from_actor(&p).unwrap(), &rec).unwrap();
+        assert_eq!(
+            out.program.reading == Reading::Crisp,
+            crisp,
+            "{} disagreements",
+            out.crisp_disagreements
+        );
+        assert_eq!(out.crisp_disagreements == 0, crisp);
+    }
+}
+
+/// The weights on features that never varied over the recorded states go (folded into the
+/// biases); the simplification is deterministic.
+#[test]
+fn features_that_never_varied_are_folded_and_the_pass_is_deterministic() {
+    for cells in [CellKind::Linear, CellKind::Gru] {
+        // Stacking with 2 plates: the piles 2… and most cells never change.
+        let trained = random_program(cells, 3, "stacking:2", 0.0, 5);
+        let rec = record(&trained, "stacking:2", 3, 80, 5);
+        let out = simplify(&Program::from_actor(&trained).unwrap(), &rec).unwrap();
+        let d = trained.obs_dim();
+        let varied: Vec<bool> = (0..d)
+            .map(|i| {
+                let mut x = rec.sequences.iter().flat_map(|s| s.obs.chunks(d).map(move |o| o[i]));
+                let first = x.next().unwrap();
+                x.any(|v| v != first)
+            })
+            .collect();
+        let reads = out.program.reads();
+        let constant_read = (0..d).filter(|&i| !varied[i] && reads[i]).count();
+        assert_eq!(
+            constant_read, 0,
+            "{cells:?}: {constant_read} constant features still read"
+        );
+        assert!(
+            varied.iter().filter(|&&v| !v).count() > 20,
+            "most Stacking features are constant here"
+        );
+        assert!(
+            out.size_after < out.size_before / 2,
+            "{cells:?}: {} of {}",
+            out.size_after,
+            out.size_before
+        );
+        let again = simplify(&Program::from_actor(&trained).unwrap(), &rec).unwrap();
+        assert_eq!(again.program, out.program, "{cells:?}: not deterministic");
+    }
+}
