@@ -171,9 +171,8 @@ fn header(lines: &mut Lines) -> Result<(usize, &'static str, Reading, usize)> {
     let words = |s: &'_ str| s.split(' ').map(str::to_string).collect::<Vec<_>>();
     let (c, r, s) = (words(conds), words(reading), words(size));
     let number = |w: &str| w.parse::<usize>().map_err(|_| bad());
-    if !(c.len() == 3 && c[2].starts_with("condition") && r.len() == 2 && r[1] == "reading")
-        || !(s.len() == 2 && s[1].starts_with("term"))
-    {
+    let shaped = c.len() == 3 && c[2].starts_with("condition") && r.len() == 2 && r[1] == "reading";
+    if !(shaped && s.len() == 2 && s[1].starts_with("term")) {
         return Err(bad());
     }
     let k = number(&c[0])?;
