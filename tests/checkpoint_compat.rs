@@ -2,7 +2,9 @@
 //! (`tests/fixtures/candle-checkpoints`: an MLP and an extracted depth-4 GRU program on
 //! Hanoi-2, with what that version's `metaprl eval --json` and `metaprl program` printed) load
 //! into the flat parameters under the same tensor names: saving them again writes the same
-//! bytes, and evaluation and the printed program are what the candle version printed.
+//! bytes, and evaluation is what the candle version printed. The program prints as
+//! `program.txt` (the exact printout, whose format the parser reads), reads back into the
+//! same weights, and plays as printed what `eval` plays.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -56,6 +58,24 @@ fn candle_checkpoints_evaluate_and_print_as_before() {
     }
     let dir = fixture("gru");
     let text = metaprl(&["program", dir.to_str().unwrap()]);
-    assert!(text.contains("program of depth 4 (3 GRU conditions)"), "{text}");
+    assert!(
+        text.contains("program of depth 4: 3 GRU conditions, soft reading, 309 terms"),
+        "{text}"
+    );
     assert_eq!(text, std::fs::read_to_string(dir.join("program.txt")).unwrap());
+    let (meta, actor, _) = checkpoint::load(&dir).unwrap();
+    let program = actor.program().unwrap();
+    let printed = checkpoint::printed_program(&meta, program).unwrap();
+    use metaprl::policy::Actor;
+    assert_eq!(printed.params(), program.params(), "the text reads back as the weights");
+    let as_printed = metaprl(&[
+        "eval",
+        dir.to_str().unwrap(),
+        "--env",
+        "hanoi:2:b",
+        "--json",
+        "--as-printed",
+    ])
+    .replace("hanoi:2:b", "hanoi:2");
+    assert_eq!(as_printed, std::fs::read_to_string(dir.join("eval.json")).unwrap());
 }

@@ -15,8 +15,8 @@ fn reference(run: &TempDir) -> String {
 #[test]
 fn a_run_with_learning_rates_zero_ends_on_its_init_weights() {
     // Learning rates 0 leave every weight where it starts, so the final checkpoint's tensors must
-    // be the init checkpoint's, bit for bit: a fresh start (init ignored) would be a search
-    // graph of other shape and values. The extracted program also skips the search.
+    // be the init checkpoint's, bit for bit (unsimplified): a fresh start (init ignored) would be
+    // a search graph of other shape and values. The extracted program also skips the search.
     let run = TempDir::new("init");
     let init = reference(&run);
     let cases: [(&str, &[&str]); 2] = [
@@ -35,6 +35,8 @@ fn a_run_with_learning_rates_zero_ends_on_its_init_weights() {
                 "2",
                 "--meta-lr",
                 "0",
+                "--simplify",
+                "false",
             ],
         ),
         (
@@ -52,6 +54,8 @@ fn a_run_with_learning_rates_zero_ends_on_its_init_weights() {
                 "0",
                 "--critic-lr",
                 "0",
+                "--simplify",
+                "false",
             ],
         ),
     ];
@@ -100,6 +104,8 @@ fn imitation_from_a_checkpoint_fine_tunes_its_program() {
             "3",
             "--imitate-lr",
             "0.01",
+            "--simplify",
+            "false",
             "--init",
             &init,
             "--out",

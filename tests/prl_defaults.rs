@@ -27,7 +27,14 @@ fn single_task_prl_with_defaults_solves_stacking_2_with_a_program_with_condition
     let next = format!("`metaprl program {}` prints the learned program", run.display());
     assert!(stdout(&o).contains(&next), "{}", stdout(&o));
     let program = stdout(&metaprl(&["program"], &[&run]));
-    assert!(program.contains("if "), "a program without conditions:\n{program}");
+    let header = program
+        .lines()
+        .find(|l| l.starts_with("program of depth "))
+        .unwrap_or_default();
+    assert!(
+        !header.starts_with("program of depth 1:"),
+        "a program without conditions:\n{program}"
+    );
     let o = metaprl(&["eval", "--json", "--episodes", "50"], &[&run]);
     assert!(o.status.success(), "{}", stderr(&o));
     let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();

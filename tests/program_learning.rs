@@ -131,11 +131,19 @@ fn assert_prl_solves(env: &'static str, steps: u64, seeds: &[u64], extra: &[&str
         let depth = p.shape().depths[0];
         let lib = evaluate(&mut actor, &EnvSpec::parse(env).unwrap(), 10, 0);
         assert_eq!((lib.mean_steps, lib.success_rate), (steps_taken, success));
-        // A readable program: its header, one `if` per condition, the final else, and leaves
-        // over the environment's action names.
-        assert!(header.starts_with(&format!("// program of depth {depth} ")), "{header}");
-        assert_eq!(text.matches("if ").count(), depth - 1, "{text}");
-        assert_eq!(text.matches("} else {").count(), usize::from(depth > 1), "{text}");
+        // A readable program: its header, one `if` (crisp) or `Bᵢ = σ(…)` (soft) per condition,
+        // the final else, and leaves over the environment's action names.
+        assert!(header.starts_with(&format!("program of depth {depth}: ")), "{header}");
+        if header.contains("crisp reading") {
+            assert_eq!(text.matches("if ").count(), depth - 1, "{text}");
+            assert_eq!(text.matches("} else {").count(), usize::from(depth > 1), "{text}");
+        } else {
+            let conditions = text
+                .lines()
+                .filter(|l| l.starts_with('B') && l.contains(" = σ("))
+                .count();
+            assert_eq!(conditions, depth - 1, "{text}");
+        }
         let action = if env.starts_with("hanoi") { "A_to_B:" } else { "stack:" };
         assert_eq!(text.matches(action).count(), depth, "{text}");
         // metrics.csv: the search's v over depths 1…5 first, then the extracted program's 1.

@@ -190,7 +190,7 @@ pub fn render(p: &Program, names: &[String], actions: &[&str]) -> String {
     if let Some(InputClip { lo, hi }) = &p.clip {
         let reads = p.reads();
         if reads.contains(&true) {
-            out += "// the program reads each feature clipped to the range it took in training:\nclip {\n";
+            out += "// the program reads each feature clipped to the range seen in training:\nclip {\n";
             for i in (0..names.len()).filter(|&i| reads[i]) {
                 let _ = writeln!(out, "    {} ∈ [{}, {}]", names[i], signed(lo[i]), signed(hi[i]));
             }
