@@ -92,9 +92,10 @@ pub struct ProgramConfig {
     pub simplify_episodes: usize,
 }
 
-/// The default of [`ProgramConfig::simplify_episodes`]: on the 30 meta-learned programs of
-/// `results/paper/`, 10 episodes per variant (SPEC §4's count) let the pass make changes that
-/// altered the nested evaluation of 4 of the 10 Hiking programs, 100 of 2, at 0.3–5 s a program.
+/// The default of [`ProgramConfig::simplify_episodes`]. Measured on the 30 meta-learned
+/// programs of `results/paper/runs/` (nested 1–8, Hanoi 1–10): checked on 10 episodes per
+/// variant (SPEC §4's count), the simplified programs lost 23 optimally played variants over 9
+/// programs; on 100, 9 over 6, at 0.3–5 s a program.
 pub const SIMPLIFY_EPISODES: usize = 100;
 
 fn is_true(b: &bool) -> bool {
