@@ -18,6 +18,7 @@ pub mod resume;
 pub mod run;
 pub mod seal;
 pub mod select;
+pub mod simplify;
 pub mod train;
 
 /// An error the user can act on (bad flag, bad file): `metaprl` exits with code 2.

@@ -230,10 +230,19 @@ impl Run<'_> {
             &cfg.ppo.hidden,
         );
         meta.search_distribution = trained.search_distribution;
-        if actor.program().is_some() {
+        let (mut actor, critic) = raw_policy(actor, critic, trained.obs_norm.as_ref());
+        if let Some(program) = actor.program_mut() {
             record_seen(&mut meta, &trained.seen, cfg.program.clip_to_seen);
+            // A program trained crisp (`program.conditions = crisp`) plays crisp.
+            if program.is_crisp() {
+                meta.reading = checkpoint::Reading::Crisp;
+            }
+            // The simplification checks the program as the checkpoint plays it: clipped.
+            program.set_input_clip(meta.input_clip.clone());
+            let (out, variants) = (self.out, &self.variants);
+            super::simplify::after_training(out, &cfg.program, variants, cfg.seed, &mut meta, &mut actor, self.bar)?;
         }
-        save_raw(self.out, &meta, actor, critic, trained.obs_norm.as_ref())?;
+        checkpoint::save(self.out, &meta, &actor, &critic)?;
         resume::remove(self.out)?;
         if let Some(summary) = trained.summary {
             say(self.bar, summary);
@@ -243,29 +252,21 @@ impl Run<'_> {
 }
 
 /// What a program's sidecar keeps of the states it was trained on: the features that never
-/// varied (left out of the printed program), and with `clip` their whole range (its
+/// varied (`eval --fold-unseen`), and with `clip` their whole range (its
 /// `input_clip`, `program.clip_to_seen`).
 fn record_seen(meta: &mut CheckpointMeta, seen: &SeenFeatures, clip: bool) {
     meta.constant_features = seen.constant();
     meta.input_clip = if clip { seen.range() } else { None };
 }
 
-/// Save a finished run's policy. A policy trained on normalised observations
-/// (`ppo.normalize_obs`) is saved with the statistics folded in, so every checkpoint reads raw
-/// features.
-fn save_raw(
-    out: &Path,
-    meta: &CheckpointMeta,
-    actor: &AnyActor,
-    critic: &Mlp,
-    norm: Option<&ObsNormalizer>,
-) -> Result<()> {
-    let Some(norm) = norm else {
-        return checkpoint::save(out, meta, actor, critic);
-    };
+/// A finished run's policy as its checkpoint reads raw features: a policy trained on
+/// normalised observations (`ppo.normalize_obs`) with the statistics folded in.
+fn raw_policy(actor: &AnyActor, critic: &Mlp, norm: Option<&ObsNormalizer>) -> (AnyActor, Mlp) {
     let (mut actor, mut critic) = (actor.clone(), critic.clone());
-    norm.fold_into(&mut actor, &mut critic);
-    checkpoint::save(out, meta, &actor, &critic)
+    if let Some(norm) = norm {
+        norm.fold_into(&mut actor, &mut critic);
+    }
+    (actor, critic)
 }
 
 /// `metrics.csv` and `timing.csv`, each row flushed as it is written, their lengths known.

@@ -10,8 +10,11 @@
 
 mod cells;
 mod graph;
+pub mod ir;
+pub mod parse;
 pub mod print;
 pub mod reference;
+pub mod simplify;
 
 pub use cells::{CellKind, Cells, CellsTape};
 pub use graph::{Graph, GraphTape, MAX_ACTIONS};
@@ -86,6 +89,21 @@ pub struct ProgramConfig {
     #[arg(long, default_value_t = 0.0)]
     #[serde(default, skip_serializing_if = "is_zero")]
     pub crisp_ramp: f64,
+    /// Simplify the trained program before it is saved (SPEC §2.2): play greedy episodes on the
+    /// training variants (training layouts from seeds of their own, never an evaluation's),
+    /// choose the reading (crisp if the crisp reading acts as the trained soft chain on every
+    /// state, else soft), then drop terms and round weights wherever the actions stay the same
+    /// on every state. The checkpoint holds the simplified program (what `eval` plays and
+    /// `program` prints), `trained.safetensors` the weights as trained (`eval --trained`).
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
+    // Left out of config.toml when on: the runs written before it keep their names.
+    #[serde(skip_serializing_if = "is_true")]
+    pub simplify: bool,
+    /// Greedy episodes per training variant that the simplification checks the program on (the
+    /// GRU state carried across the episodes of a variant, as evaluation carries it).
+    #[arg(long, default_value_t = SIMPLIFY_EPISODES)]
+    #[serde(skip_serializing_if = "is_simplify_episodes")]
+    pub simplify_episodes: usize,
 }
 
 fn is_zero(x: &f64) -> bool {
@@ -118,6 +136,19 @@ impl ProgramConfig {
             Conditions::Crisp => (progress / self.crisp_ramp).clamp(0.0, 1.0) as f32,
         }
     }
+}
+
+/// The default of [`ProgramConfig::simplify_episodes`]. Measured on the 30 meta-learned
+/// programs of `results/paper/runs/` (nested 1–8, Hanoi 1–10): checked on 10 episodes per
+/// variant (SPEC §4's count), the simplified programs lost 23 optimally played variants over 9
+/// programs; on 100, 9 over 6, at 0.3–5 s a program.
+pub const SIMPLIFY_EPISODES: usize = 100;
+
+fn is_true(b: &bool) -> bool {
+    *b
+}
+fn is_simplify_episodes(n: &usize) -> bool {
+    *n == SIMPLIFY_EPISODES
 }
 
 crate::clap_defaults!(ProgramConfig);
@@ -158,6 +189,9 @@ impl ProgramConfig {
         }
         if !(self.crisp_ramp.is_finite() && (0.0..=1.0).contains(&self.crisp_ramp)) {
             return Err("crisp_ramp must be in [0, 1]".into());
+        }
+        if !(1..=10_000).contains(&self.simplify_episodes) {
+            return Err("simplify_episodes must be between 1 and 10000".into());
         }
         Ok(())
     }
@@ -221,9 +255,9 @@ pub struct ProgramActor {
     els: Vec<f32>,
     chain: Vec<f32>,
     lsm: Vec<f32>,
-    /// How crisp the conditions act, 0 (the soft chain) to 1 (each condition true or false, as
-    /// the printed program reads), in rollouts and in the training pass
-    /// ([`set_hardness`](Self::set_hardness)).
+    /// Rollouts play the crisp reading, each condition true or false (B > 0.5), instead of the
+    /// soft chain: in rollouts and, with `program.conditions = crisp`, in the training pass
+    /// ([`set_hardness`](Self::set_hardness); 0 soft, 1 crisp).
     hardness: f32,
     /// Rollouts read each feature clipped to this range
     /// ([`set_input_clip`](Self::set_input_clip)), into `clipped`.
@@ -302,10 +336,11 @@ impl ProgramActor {
             }
         }
     }
-    /// Play and learn as the printed program reads (`metaprl eval --crisp`, `program.conditions
-    /// = crisp`): every condition is true or false (B > 0.5), so the first true condition's leaf
-    /// acts alone, in rollouts and in the training pass, whose gradient reaches each soft B
-    /// straight through ([`Graph::crisp`]). Off: the paper's soft chain (SPEC §2.2).
+    /// Play the crisp reading (`metaprl eval --crisp`, a checkpoint saved with `reading: crisp`,
+    /// `program.conditions = crisp`): every condition is true or false (B > 0.5), so the first
+    /// true condition's leaf acts alone, in rollouts and in the training pass, whose gradient
+    /// reaches each soft B straight through ([`Graph::hardness`]). Off: the paper's soft chain
+    /// (SPEC §2.2).
     pub fn set_crisp(&mut self, crisp: bool) {
         self.set_hardness(if crisp { 1.0 } else { 0.0 });
     }
@@ -378,8 +413,7 @@ impl ProgramActor {
     /// its one value), in every affine map over the observation: the conditions' weights (linear
     /// θ, GRU input weights) and the leaves'. On every state seen in training the program acts
     /// bit for bit as before up to rounding; on an unseen state it no longer reads those
-    /// features, whose weights no gradient ever reached (they kept their initial values), so
-    /// it acts as the printed program reads (`print::text`).
+    /// features, whose weights no gradient ever reached (they kept their initial values).
     pub fn fold_constant_features(&mut self, constant: &[(usize, f32)]) {
         // The feature's column reads 0 and its value goes into the bias: x' = 0·x + value.
         let (mut scale, mut shift) = (vec![1.0; self.obs_dim()], vec![0.0; self.obs_dim()]);
@@ -790,7 +824,7 @@ mod tests {
         );
     }
 
-    /// Crisp play is the printed reading: the first condition with B > 0.5 (the soft policy's
+    /// Crisp play is the crisp reading: the first condition with B > 0.5 (the soft policy's
     /// own B, GRU state included) picks its then-leaf, else the final leaf, which acts alone.
     fn check_crisp_plays_the_first_true_condition(cells: CellKind) {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
