@@ -420,7 +420,7 @@ impl Rules for AnyEnv {
             AnyEnv::Stacking(e) => e.rewards(),
             AnyEnv::Hiking(e) => e.rewards(),
             AnyEnv::CartPole(e) => e.rewards(),
-            AnyEnv::Mixture(_) => unreachable!("the properties are checked per variant"),
+            AnyEnv::Mixture(_) | AnyEnv::PreviousAction(_) => unreachable!("the properties are checked per variant"),
         }
     }
     fn check_reset(&self, size: usize) {
@@ -429,7 +429,7 @@ impl Rules for AnyEnv {
             AnyEnv::Stacking(e) => e.check_reset(size),
             AnyEnv::Hiking(e) => e.check_reset(size),
             AnyEnv::CartPole(e) => e.check_reset(size),
-            AnyEnv::Mixture(_) => unreachable!("the properties are checked per variant"),
+            AnyEnv::Mixture(_) | AnyEnv::PreviousAction(_) => unreachable!("the properties are checked per variant"),
         }
     }
     fn check_state(&self, size: usize, obs: &[f32]) {
@@ -438,7 +438,7 @@ impl Rules for AnyEnv {
             AnyEnv::Stacking(e) => e.check_state(size, obs),
             AnyEnv::Hiking(e) => e.check_state(size, obs),
             AnyEnv::CartPole(e) => e.check_state(size, obs),
-            AnyEnv::Mixture(_) => unreachable!("the properties are checked per variant"),
+            AnyEnv::Mixture(_) | AnyEnv::PreviousAction(_) => unreachable!("the properties are checked per variant"),
         }
     }
     fn check_step(&self, before: &Self, action: usize, step: &Step, size: usize, seen: &mut HashSet<u32>) {

@@ -271,7 +271,7 @@ fn recomputed_log_probs_equal_rollout_log_probs() {
     let spec = EnvSpec::parse("hanoi:3").unwrap();
     let env = spec.make();
     let n_actions = env.n_actions();
-    let (actor, critic) = build(&PolicySpec::Mlp { hidden: vec![64, 64] }, &env, &[64, 64], 11).unwrap();
+    let (actor, critic) = build(&PolicySpec::mlp(&[64, 64]), &env, &[64, 64], 11).unwrap();
     let cfg = PpoConfig {
         buffer_size: 256,
         ..Default::default()

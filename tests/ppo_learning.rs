@@ -18,15 +18,7 @@ use metaprl::policy::spec::{AnyActor, PolicySpec, build};
 /// `seed`, through the library API.
 fn train(env: &str, steps: u64, seed: u64, cfg: &PpoConfig) -> AnyActor {
     let env = make_training_env(&parse_variants(env).unwrap()).unwrap();
-    let (actor, critic) = build(
-        &PolicySpec::Mlp {
-            hidden: cfg.hidden.clone(),
-        },
-        &env,
-        &cfg.hidden,
-        seed,
-    )
-    .unwrap();
+    let (actor, critic) = build(&PolicySpec::mlp(&cfg.hidden), &env, &cfg.hidden, seed).unwrap();
     let mut ppo = Ppo::new(actor, critic, env, cfg.clone(), seed, steps).unwrap();
     while ppo.steps_done() < steps {
         ppo.iterate().unwrap();

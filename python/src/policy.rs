@@ -118,6 +118,12 @@ impl Policy {
             )));
         }
         let mut actor = self.actor();
+        if actor.reads_previous_action() {
+            return Err(value_error(
+                "this policy reads the previous action too (ppo-mix), which act() is not given; \
+                 play it with evaluate() or `metaprl eval`",
+            ));
+        }
         actor.reset_state();
         if let Some(state) = state {
             let state = state.as_slice().map_err(value_error)?;

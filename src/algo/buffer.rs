@@ -16,6 +16,9 @@ pub struct RolloutBuffer {
     pub dones: Vec<bool>,
     /// The actor's recurrent state before each step (empty for feed-forward actors).
     pub states: Vec<f32>,
+    /// The critic's, likewise (empty but for a recurrent critic).
+    pub critic_states: Vec<f32>,
+    critic_state_dim: usize,
     pub advantages: Vec<f32>,
     pub returns: Vec<f32>,
 }
@@ -32,6 +35,8 @@ impl RolloutBuffer {
             rewards: Vec::with_capacity(capacity),
             dones: Vec::with_capacity(capacity),
             states: Vec::with_capacity(capacity * state_dim),
+            critic_states: Vec::new(),
+            critic_state_dim: 0,
             advantages: Vec::with_capacity(capacity),
             returns: Vec::with_capacity(capacity),
         }
@@ -45,6 +50,14 @@ impl RolloutBuffer {
         self.rewards.clear();
         self.dones.clear();
         self.states.clear();
+        self.critic_states.clear();
+    }
+
+    /// Keep the critic's recurrent state of `dim` values before each step too.
+    pub fn with_critic_state(mut self, dim: usize) -> Self {
+        self.critic_state_dim = dim;
+        self.critic_states = Vec::with_capacity(self.actions.capacity() * dim);
+        self
     }
 
     pub fn len(&self) -> usize {
@@ -64,6 +77,18 @@ impl RolloutBuffer {
     }
     pub fn state_row(&self, t: usize) -> &[f32] {
         &self.states[t * self.state_dim..(t + 1) * self.state_dim]
+    }
+
+    pub fn critic_state_dim(&self) -> usize {
+        self.critic_state_dim
+    }
+    pub fn critic_state_row(&self, t: usize) -> &[f32] {
+        &self.critic_states[t * self.critic_state_dim..(t + 1) * self.critic_state_dim]
+    }
+    /// Record the critic's recurrent state before the next step.
+    pub fn push_critic_state(&mut self, state: &[f32]) {
+        debug_assert_eq!(state.len(), self.critic_state_dim);
+        self.critic_states.extend_from_slice(state);
     }
 
     /// Record the actor's recurrent state before the next step.

@@ -20,7 +20,7 @@ use crate::env::{Env, EnvSpec, episode_seed};
 use crate::nn::{Adam, AdamConfig, clip_grad_norm};
 use crate::policy::program::Conditions;
 use crate::policy::spec::{AnyActor, PolicySpec, build};
-use crate::policy::{Actor, Mlp, Sequences, argmax};
+use crate::policy::{Actor, Critic, Sequences, argmax};
 
 /// How a policy is fitted to the solver (the `[imitate]` section).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, clap::Args)]
@@ -226,7 +226,7 @@ pub const IMITATE_HEADER: &str = "iteration,phase,loss,accuracy,depth_distributi
 /// twice as many.
 pub struct Imitation {
     actor: AnyActor,
-    critic: Mlp,
+    critic: Critic,
     data: Demonstrations,
     fitter: Fitter,
     cfg: ImitateConfig,
@@ -256,7 +256,7 @@ impl Imitation {
     /// `seed`).
     pub fn new(
         mut actor: AnyActor,
-        critic: Mlp,
+        critic: Critic,
         variants: &[EnvSpec],
         (steps, seed): (u64, u64),
         cfg: &ImitateConfig,
@@ -412,10 +412,10 @@ impl Learner for Imitation {
         Ok(())
     }
 
-    fn policy(&self) -> (&AnyActor, &Mlp) {
+    fn policy(&self) -> (&AnyActor, &Critic) {
         (&self.actor, &self.critic)
     }
-    fn policy_mut(&mut self) -> (&mut AnyActor, &mut Mlp) {
+    fn policy_mut(&mut self) -> (&mut AnyActor, &mut Critic) {
         (&mut self.actor, &mut self.critic)
     }
 

@@ -9,7 +9,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::{Arrays, ImitateState, ObsNormalizer, PpoState, ReptileState, SeenFeatures};
-use crate::policy::Mlp;
+use crate::policy::Critic;
 use crate::policy::spec::{AnyActor, PolicySpec};
 
 /// A training procedure, one unit of work per [`step`](Learner::step).
@@ -31,8 +31,8 @@ pub trait Learner {
     /// Continue from a [`snapshot`](Learner::snapshot) of a learner of the same configuration.
     fn restore(&mut self, state: &LearnerState, arrays: &Arrays) -> Result<()>;
     /// The policy as it stands.
-    fn policy(&self) -> (&AnyActor, &Mlp);
-    fn policy_mut(&mut self) -> (&mut AnyActor, &mut Mlp);
+    fn policy(&self) -> (&AnyActor, &Critic);
+    fn policy_mut(&mut self) -> (&mut AnyActor, &mut Critic);
     /// What the final checkpoint records besides the policy.
     fn trained(&self) -> Trained;
 }

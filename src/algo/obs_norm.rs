@@ -8,7 +8,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::policy::{Actor, Mlp};
+use crate::policy::{Actor, Critic};
 
 /// Added to the variance before the square root (SB3's `epsilon`).
 const EPS: f64 = 1e-8;
@@ -57,7 +57,7 @@ impl ObsNormalizer {
 
     /// Make `actor` and `critic`, trained on normalised observations, read raw ones: x' =
     /// x / σ − μ / σ folded into their first affine maps (exact: the normalisation is affine).
-    pub fn fold_into(&self, actor: &mut impl Actor, critic: &mut Mlp) {
+    pub fn fold_into(&self, actor: &mut impl Actor, critic: &mut Critic) {
         let scale: Vec<f64> = self.std().map(|s| 1.0 / s).collect();
         let shift: Vec<f64> = self.mean.iter().zip(&scale).map(|(m, a)| -m * a).collect();
         actor.fold_input_affine(&scale, &shift);
@@ -143,8 +143,8 @@ mod tests {
     }
 
     /// The folded policy on raw observations plays what the trained one plays on normalised
-    /// ones: the MLP actor and critic, a linear and a GRU search graph (every affine map over
-    /// the observation, the GRU's state carried over 60 steps). A wrong scale or shift in any
+    /// ones: the MLP actor and critic, a linear and a GRU search graph, the GRU actor-critic
+    /// (every affine map over the observation, the GRUs' states carried over 60 steps). A wrong scale or shift in any
     /// map moves the probabilities far beyond the tolerance.
     #[test]
     fn the_folded_policy_reads_raw_features_as_the_trained_one_reads_normalised_ones() {
@@ -164,9 +164,13 @@ mod tests {
         let mut norm = ObsNormalizer::new(d);
         (0..300).for_each(|_| norm.update(&draw(&mut rng)));
         let specs = [
-            PolicySpec::Mlp { hidden: vec![64, 64] },
+            PolicySpec::mlp(&[64, 64]),
             PolicySpec::Program(ProgramShape::search(CellKind::Linear, 6)),
             PolicySpec::Program(ProgramShape::search(CellKind::Gru, 6)),
+            PolicySpec::Recurrent {
+                gru: 16,
+                hidden: vec![64, 64],
+            },
         ];
         for spec in &specs {
             let (mut trained, mut critic) = build(spec, &env, &[64, 64], 3).unwrap();
@@ -182,8 +186,8 @@ mod tests {
                 norm.normalize(&mut x);
                 trained.probs(&x, &mut p);
                 folded.probs(&raw, &mut q);
-                critic.forward_fast(&x, &mut v);
-                folded_critic.forward_fast(&raw, &mut w);
+                v[0] = critic.value(&x);
+                w[0] = folded_critic.value(&raw);
                 worst = p.iter().zip(&q).map(|(a, b)| (a - b).abs()).fold(worst, f32::max);
                 assert!(
                     (v[0] - w[0]).abs() < 1e-4 * (1.0 + v[0].abs()),

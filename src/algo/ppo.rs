@@ -12,9 +12,9 @@ use serde::{Deserialize, Serialize};
 
 use super::loss::{LossInputs, ppo_loss};
 use super::{ObsNormalizer, RewardScaler, RolloutBuffer, SeenFeatures};
-use crate::env::{AnyEnv, Env, VecEnv, VecEnvState};
+use crate::env::{AnyEnv, Env, VecEnv, VecEnvState, for_policy};
 use crate::nn::{Adam, AdamConfig, clip_grad_norm};
-use crate::policy::{Actor, Mlp, Sequences};
+use crate::policy::{Actor, Critic, Sequences};
 
 /// PPO's hyper-parameters (SPEC §3.1; the paper's values are the defaults).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, clap::Args)]
@@ -112,6 +112,15 @@ pub struct PpoConfig {
     /// Hidden layer widths of the MLP actor and critic (paper: 64,64).
     #[arg(long, value_delimiter = ',', default_value = "64,64")]
     pub hidden: Vec<usize>,
+    /// GRU units of the recurrent actor and of its critic, before their MLPs (`recurrent-ppo`;
+    /// sb3-contrib's RecurrentPPO has an LSTM of 256).
+    #[arg(long, default_value_t = crate::policy::recurrent::DEFAULT_GRU_HIDDEN)]
+    #[serde(skip_serializing_if = "is_default_gru_hidden")]
+    pub gru_hidden: usize,
+}
+
+fn is_default_gru_hidden(units: &usize) -> bool {
+    *units == crate::policy::recurrent::DEFAULT_GRU_HIDDEN
 }
 
 crate::clap_defaults!(PpoConfig);
@@ -202,6 +211,10 @@ impl PpoConfig {
                     && self.hidden.len() <= MAX_LAYERS
                     && self.hidden.iter().all(|&h| (1..=MAX_WIDTH).contains(&h)),
                 format!("hidden needs 1 to {MAX_LAYERS} widths, each between 1 and {MAX_WIDTH}"),
+            ),
+            (
+                (1..=MAX_WIDTH).contains(&self.gru_hidden),
+                format!("gru_hidden must be between 1 and {MAX_WIDTH}"),
             ),
         ];
         match checks.into_iter().find(|(ok, _)| !ok) {
@@ -295,11 +308,11 @@ pub struct PpoState {
     pub obs_norm: Option<ObsNormalizer>,
 }
 
-/// A PPO learner: one environment, an actor, an MLP critic, their optimisers.
+/// A PPO learner: one environment, an actor, a critic, their optimisers.
 pub struct Ppo<A: Actor> {
     pub cfg: PpoConfig,
     pub actor: A,
-    pub critic: Mlp,
+    pub critic: Critic,
     actor_groups: Vec<Group>,
     critic_group: Group,
     /// Gradient buffers laid out as the actor's and the critic's parameters.
@@ -310,6 +323,8 @@ pub struct Ppo<A: Actor> {
     d_values: Vec<f32>,
     batch: Minibatch,
     seq: Sequences,
+    /// A recurrent critic's pieces and start states.
+    critic_seq: Sequences,
     env: VecEnv<AnyEnv>,
     buffer: RolloutBuffer,
     rng: ChaCha8Rng,
@@ -318,7 +333,6 @@ pub struct Ppo<A: Actor> {
     updates_done: usize,
     steps_done: u64,
     probs: Vec<f32>,
-    value_out: [f32; 1],
     final_obs: Vec<f32>,
     /// The range of every feature over the observations the policy acted on.
     seen: SeenFeatures,
@@ -330,10 +344,22 @@ pub struct Ppo<A: Actor> {
 }
 
 impl<A: Actor> Ppo<A> {
-    /// A learner on `env` for a run of `total_steps` (which sets the learning-rate schedule).
-    pub fn new(mut actor: A, critic: Mlp, env: AnyEnv, cfg: PpoConfig, seed: u64, total_steps: u64) -> Result<Self> {
+    /// A learner on `env` for a run of `total_steps` (which sets the learning-rate schedule);
+    /// an actor that reads the previous action plays `env` with it appended
+    /// ([`crate::env::PreviousAction`]).
+    pub fn new(
+        mut actor: A,
+        critic: impl Into<Critic>,
+        env: AnyEnv,
+        cfg: PpoConfig,
+        seed: u64,
+        total_steps: u64,
+    ) -> Result<Self> {
         // A new task: recurrent state starts from zero (SPEC §2.2).
         actor.reset_state();
+        let mut critic = critic.into();
+        critic.reset_state();
+        let env = for_policy(env, actor.reads_previous_action());
         if let Err(msg) = cfg.validate() {
             anyhow::bail!("invalid PPO configuration: {msg}");
         }
@@ -348,9 +374,10 @@ impl<A: Actor> Ppo<A> {
             .collect();
         let critic_group = Group::new(0..critic.params().len(), cfg.adam_eps);
         let state_dim = actor.state().len();
+        let buffer = RolloutBuffer::new(cfg.buffer_size, obs_dim, state_dim).with_critic_state(critic.state().len());
         Ok(Self {
             total_steps: total_steps.max(1),
-            buffer: RolloutBuffer::new(cfg.buffer_size, obs_dim, state_dim),
+            buffer,
             cfg,
             actor_grad: vec![0.0; actor.params().len()],
             critic_grad: vec![0.0; critic.params().len()],
@@ -358,6 +385,7 @@ impl<A: Actor> Ppo<A> {
             d_values: Vec::new(),
             batch: Minibatch::default(),
             seq: Sequences::default(),
+            critic_seq: Sequences::default(),
             actor,
             critic,
             actor_groups,
@@ -367,7 +395,6 @@ impl<A: Actor> Ppo<A> {
             updates_done: 0,
             steps_done: 0,
             probs: vec![0.0; n_actions],
-            value_out: [0.0],
             final_obs: vec![0.0; obs_dim],
             seen: SeenFeatures::new(obs_dim),
             reward_scale: RewardScaler::default(),
@@ -423,11 +450,6 @@ impl<A: Actor> Ppo<A> {
         &mut self.rng
     }
 
-    fn value(&mut self, obs: &[f32]) -> f32 {
-        self.critic.forward_fast(obs, &mut self.value_out);
-        self.value_out[0]
-    }
-
     /// Fill the buffer with `buffer_size` steps of the current policy.
     pub fn collect(&mut self) -> RolloutStats {
         self.buffer.clear();
@@ -443,8 +465,9 @@ impl<A: Actor> Ppo<A> {
                 norm.update(&obs);
                 norm.normalize(&mut obs);
             }
-            let value = self.value(&obs);
-            // The recurrent state before this step, from which a chunk starting here replays.
+            // The recurrent states before this step, from which a chunk starting here replays.
+            self.buffer.push_critic_state(self.critic.state());
+            let value = self.critic.value(&obs);
             self.buffer.push_state(self.actor.state());
             self.actor.probs(&obs, &mut self.probs);
             let action = sample(&self.probs, &mut self.rng);
@@ -462,8 +485,7 @@ impl<A: Actor> Ppo<A> {
                 if let Some(norm) = &self.obs_norm {
                     norm.normalize(&mut self.final_obs);
                 }
-                self.critic.forward_fast(&self.final_obs, &mut self.value_out);
-                reward += gamma * self.value_out[0];
+                reward += gamma * self.critic.peek(&self.final_obs);
             }
             self.buffer.finish(reward, done);
             if done {
@@ -478,6 +500,11 @@ impl<A: Actor> Ppo<A> {
                 });
                 ret_sum += f64::from(r);
                 len_sum += f64::from(l);
+                // A new episode: a per-episode memory starts again (the GRU programs' does not).
+                if self.actor.resets_each_episode() {
+                    self.actor.reset_state();
+                }
+                self.critic.reset_state();
             }
         }
         self.steps_done += self.cfg.buffer_size as u64;
@@ -486,7 +513,7 @@ impl<A: Actor> Ppo<A> {
         if let Some(norm) = &self.obs_norm {
             norm.normalize(&mut obs);
         }
-        let last_value = self.value(&obs);
+        let last_value = self.critic.peek(&obs);
         self.buffer.compute_gae(last_value, gamma, self.cfg.gae_lambda as f32);
         if stats.episodes > 0 {
             stats.mean_return = ret_sum / stats.episodes as f64;
@@ -512,7 +539,9 @@ impl<A: Actor> Ppo<A> {
         let frac = self.lr_fraction().max(0.0);
         let (actor_lr, critic_lr) = (self.cfg.actor_lr * frac, self.cfg.critic_lr * frac);
         let n = self.buffer.len();
-        let recurrent = self.buffer.state_dim() > 0;
+        let recurrent = self.buffer.state_dim() > 0 || self.buffer.critic_state_dim() > 0;
+        // A per-episode state replays each episode's part of a chunk from the zero state.
+        let split = self.actor.resets_each_episode();
         // Feed-forward: minibatches of single steps. Recurrent: minibatches of whole chunks of
         // consecutive steps, each replayed from the state stored at its start (SPEC §3.1).
         let pieces: Vec<(usize, usize)> = if recurrent {
@@ -543,7 +572,7 @@ impl<A: Actor> Ppo<A> {
         // same in every epoch: the actor may compute it once for the whole buffer.
         let precomputed = {
             let whole = recurrent.then(|| {
-                sequences(&pieces, &self.buffer, &mut self.seq);
+                sequences(&pieces, &self.buffer, split, false, &mut self.seq);
                 &self.seq
             });
             self.actor.precompute_frozen(&self.buffer.obs, whole)
@@ -559,12 +588,17 @@ impl<A: Actor> Ppo<A> {
                     self.actor.forward_rows(&batch.rows)
                 } else {
                     let seq = recurrent.then(|| {
-                        sequences(&batch.pieces, &self.buffer, &mut self.seq);
+                        sequences(&batch.pieces, &self.buffer, split, false, &mut self.seq);
                         &self.seq
                     });
                     self.actor.forward(&batch.obs, seq)
                 };
-                let values = self.critic.forward(&batch.obs, b);
+                // A recurrent critic's state is one episode's (reset at every episode start).
+                let critic_seq = (self.buffer.critic_state_dim() > 0).then(|| {
+                    sequences(&batch.pieces, &self.buffer, true, true, &mut self.critic_seq);
+                    &self.critic_seq
+                });
+                let values = self.critic.forward(&batch.obs, critic_seq);
                 self.d_log_probs.resize(b * n_actions, 0.0);
                 self.d_values.resize(b, 0.0);
                 let inputs = LossInputs {
@@ -626,7 +660,8 @@ impl<A: Actor> Ppo<A> {
             .map(|g| Group::new(g, self.cfg.adam_eps))
             .collect();
         self.actor_grad = vec![0.0; actor.params().len()];
-        self.buffer = RolloutBuffer::new(self.cfg.buffer_size, self.env.obs_dim(), actor.state().len());
+        self.buffer = RolloutBuffer::new(self.cfg.buffer_size, self.env.obs_dim(), actor.state().len())
+            .with_critic_state(self.critic.state().len());
         self.actor = actor;
         Ok(())
     }
@@ -638,6 +673,9 @@ impl<A: Actor> Ppo<A> {
         arrays.insert("actor".into(), self.actor.params().to_flat());
         arrays.insert("critic".into(), self.critic.params().to_flat());
         arrays.insert("actor.state".into(), self.actor.state().to_vec());
+        if !self.critic.state().is_empty() {
+            arrays.insert("critic.state".into(), self.critic.state().to_vec());
+        }
         arrays.insert("seen.lo".into(), self.seen.lo.clone());
         arrays.insert("seen.hi".into(), self.seen.hi.clone());
         let groups = self.actor_groups.iter().chain([&self.critic_group]);
@@ -682,6 +720,10 @@ impl<A: Actor> Ppo<A> {
         self.critic.params_mut().set_flat(&critic);
         let h = get("actor.state", self.actor.state().len())?.to_vec();
         self.actor.set_state(&h);
+        if !self.critic.state().is_empty() {
+            let h = get("critic.state", self.critic.state().len())?.to_vec();
+            self.critic.set_state(&h);
+        }
         let d = self.seen.lo.len();
         self.seen = SeenFeatures {
             lo: get("seen.lo", d)?.to_vec(),
@@ -800,14 +842,30 @@ impl Minibatch {
     }
 }
 
-/// The chunk layout and start states of the recurrent `pieces` (start, length) of `buf`, into
-/// `out`.
-fn sequences(pieces: &[(usize, usize)], buf: &RolloutBuffer, out: &mut Sequences) {
+/// The chunk layout of the recurrent `pieces` (start, length) of `buf` and the states they
+/// start from (the actor's, or with `critic` the critic's), into `out`. With `split`, a piece is
+/// cut where an episode starts: a per-episode state replays each part from the zero state the
+/// rollout stored there (sb3-contrib's RecurrentPPO splits its sequences at episode starts).
+fn sequences(pieces: &[(usize, usize)], buf: &RolloutBuffer, split: bool, critic: bool, out: &mut Sequences) {
     out.lengths.clear();
-    out.lengths.extend(pieces.iter().map(|&(_, l)| l));
     out.h0.clear();
-    for &(s, _) in pieces {
-        out.h0.extend_from_slice(buf.state_row(s));
+    let mut push = |start: usize, len: usize| {
+        out.lengths.push(len);
+        out.h0.extend_from_slice(if critic {
+            buf.critic_state_row(start)
+        } else {
+            buf.state_row(start)
+        });
+    };
+    for &(s, l) in pieces {
+        let mut start = s;
+        for i in s + 1..s + l {
+            if split && buf.dones[i - 1] {
+                push(start, i - start);
+                start = i;
+            }
+        }
+        push(start, s + l - start);
     }
 }
 
@@ -823,9 +881,7 @@ mod tests {
             ..PpoConfig::default()
         };
         let env = EnvSpec::parse("hanoi:2").unwrap().make();
-        let policy = PolicySpec::Mlp {
-            hidden: cfg.hidden.clone(),
-        };
+        let policy = PolicySpec::mlp(&cfg.hidden);
         let (actor, critic) = build(&policy, &env, &cfg.hidden, 3).unwrap();
         let mut ppo = Ppo::new(actor, critic, env, cfg, 3, 1 << 20).unwrap();
         ppo.collect();
@@ -846,5 +902,87 @@ mod tests {
             assert_eq!(s.to_bits(), scaler.scale(r, 0.99, done).to_bits());
         }
         assert_ne!(raw.rewards, scaled.rewards);
+    }
+
+    /// A recurrent actor-critic whose states are per episode (`recurrent-ppo`): replaying the
+    /// rollout in chunks split where episodes start gives the rollout's log-probabilities and
+    /// values; without the split (the state carried into the next episode, as the GRU
+    /// programs' is) it would not.
+    #[test]
+    fn per_episode_states_replay_the_rollout_exactly() {
+        let cfg = PpoConfig {
+            buffer_size: 256,
+            chunks: 8,
+            ..PpoConfig::default()
+        };
+        let env = EnvSpec::parse("hanoi:2").unwrap().make();
+        let policy = PolicySpec::Recurrent {
+            gru: 8,
+            hidden: vec![16],
+        };
+        let (mut actor, critic) = build(&policy, &env, &[16], 5).unwrap();
+        // Far from uniform, so that a wrong state shows in the log-probabilities.
+        actor.params_mut().values_mut().iter_mut().for_each(|w| *w *= 4.0);
+        let mut ppo = Ppo::new(actor, critic, env, cfg.clone(), 5, 1 << 20).unwrap();
+        ppo.collect();
+        let buf = ppo.buffer.clone();
+        let pieces = chunk_bounds(buf.len(), cfg.chunks);
+        let inside = (1..buf.len()).filter(|&i| buf.dones[i - 1] && i % 32 != 0).count();
+        assert!(inside >= 5, "episodes start inside chunks ({inside})");
+        let mut worst = |split: bool| -> (f32, f32) {
+            let (mut seq, mut cseq) = (Sequences::default(), Sequences::default());
+            sequences(&pieces, &buf, split, false, &mut seq);
+            sequences(&pieces, &buf, split, true, &mut cseq);
+            assert_eq!(
+                seq.lengths.len(),
+                if split { pieces.len() + inside } else { pieces.len() }
+            );
+            let lp = ppo.actor.forward(&buf.obs, Some(&seq)).to_vec();
+            let v = ppo.critic.forward(&buf.obs, Some(&cseq)).to_vec();
+            let a = (0..buf.len())
+                .map(|i| (lp[i * 6 + buf.actions[i] as usize] - buf.log_probs[i]).abs())
+                .fold(0.0, f32::max);
+            let c = v
+                .iter()
+                .zip(&buf.values)
+                .map(|(x, y)| (x - y).abs())
+                .fold(0.0, f32::max);
+            (a, c)
+        };
+        let (a, c) = worst(true);
+        assert!(a < 1e-5 && c < 1e-5, "replay differs from the rollout: {a} {c}");
+        let (a, c) = worst(false);
+        assert!(
+            a > 1e-3 && c > 1e-3,
+            "carried states replay alike ({a} {c}): the check is vacuous"
+        );
+    }
+
+    /// An actor that reads the previous action (`ppo-mix`) is given it: every stored
+    /// observation ends in the one-hot of the action before it, zeros at an episode's start.
+    #[test]
+    fn an_actor_that_reads_the_previous_action_is_given_it() {
+        let cfg = PpoConfig {
+            buffer_size: 128,
+            ..PpoConfig::default()
+        };
+        let env = EnvSpec::parse("hanoi:2").unwrap().make();
+        let policy = PolicySpec::Mlp {
+            hidden: vec![8],
+            previous_action: true,
+        };
+        let (actor, critic) = build(&policy, &env, &[8], 2).unwrap();
+        let mut ppo = Ppo::new(actor, critic, env, cfg, 2, 1 << 20).unwrap();
+        ppo.collect();
+        let buf = &ppo.buffer;
+        assert_eq!(buf.obs_dim(), 9 + 6);
+        assert!(buf.dones.iter().filter(|&&d| d).count() >= 3, "several episodes");
+        for t in 0..buf.len() {
+            let mut want = [0.0f32; 6];
+            if t > 0 && !buf.dones[t - 1] {
+                want[buf.actions[t - 1] as usize] = 1.0;
+            }
+            assert_eq!(&buf.obs_row(t)[9..], &want, "step {t}");
+        }
     }
 }

@@ -14,7 +14,7 @@ use rand_chacha::ChaCha8Rng;
 use super::learner::{Learner, LearnerState, Step, Trained, format_distribution};
 use super::{Arrays, ObsNormalizer, Ppo, PpoConfig, RolloutStats, UpdateStats, bilevel_update, extract, searching};
 use crate::env::{EnvSpec, make_training_env};
-use crate::policy::Mlp;
+use crate::policy::Critic;
 use crate::policy::program::{Conditions, ProgramConfig};
 use crate::policy::spec::{AnyActor, build};
 
@@ -47,7 +47,7 @@ impl Prl {
     /// `program.conditions`.
     pub fn new(
         actor: AnyActor,
-        critic: Mlp,
+        critic: Critic,
         variants: &[EnvSpec],
         steps: u64,
         seed: u64,
@@ -184,10 +184,10 @@ impl Learner for Prl {
         Ok(())
     }
 
-    fn policy(&self) -> (&AnyActor, &Mlp) {
+    fn policy(&self) -> (&AnyActor, &Critic) {
         (&self.ppo.actor, &self.ppo.critic)
     }
-    fn policy_mut(&mut self) -> (&mut AnyActor, &mut Mlp) {
+    fn policy_mut(&mut self) -> (&mut AnyActor, &mut Critic) {
         (&mut self.ppo.actor, &mut self.ppo.critic)
     }
 

@@ -21,7 +21,7 @@ use crate::env::{AnyEnv, EnvSpec, episode_seed, make_training_env};
 use crate::nn::{Adam, AdamConfig};
 use crate::policy::program::{Conditions, ProgramConfig};
 use crate::policy::spec::{AnyActor, PolicySpec, build};
-use crate::policy::{Actor, Mlp};
+use crate::policy::{Actor, Critic};
 
 /// Reptile's hyper-parameters (SPEC §3.2, §3.3).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, clap::Args)]
@@ -179,7 +179,7 @@ fn mixture_label(variants: &[EnvSpec]) -> String {
 }
 
 /// θ: the actor's parameters followed by the critic's.
-pub fn theta(actor: &AnyActor, critic: &Mlp) -> Vec<f32> {
+pub fn theta(actor: &AnyActor, critic: &Critic) -> Vec<f32> {
     let mut t = actor.params().to_flat();
     t.extend(critic.params().values());
     t
@@ -212,7 +212,7 @@ fn ranges_named(actor: &AnyActor, keep: impl Fn(&str) -> bool) -> Vec<Range<usiz
 }
 
 /// Write θ into an actor and critic.
-pub fn set_theta(actor: &mut AnyActor, critic: &mut Mlp, theta: &[f32]) {
+pub fn set_theta(actor: &mut AnyActor, critic: &mut Critic, theta: &[f32]) {
     let n = actor.params().len();
     actor.params_mut().set_flat(&theta[..n]);
     critic.params_mut().set_flat(&theta[n..]);
@@ -221,7 +221,7 @@ pub fn set_theta(actor: &mut AnyActor, critic: &mut Mlp, theta: &[f32]) {
 /// A copy of an actor and critic trained by [`adapt`].
 pub struct Adapted {
     pub actor: AnyActor,
-    pub critic: Mlp,
+    pub critic: Critic,
     /// Environment steps run (whole buffers).
     pub steps: u64,
     pub seen: SeenFeatures,
@@ -236,7 +236,7 @@ pub struct Adapted {
 #[allow(clippy::too_many_arguments)] // each is a distinct input of one inner run
 pub fn adapt(
     actor: &AnyActor,
-    critic: &Mlp,
+    critic: &Critic,
     env: AnyEnv,
     ppo: &PpoConfig,
     seed: u64,
@@ -301,7 +301,7 @@ pub struct ReptileState {
 /// Reptile over training variants, one meta-iteration at a time.
 pub struct Reptile {
     pub actor: AnyActor,
-    pub critic: Mlp,
+    pub critic: Critic,
     variants: Vec<EnvSpec>,
     seed: u64,
     ppo: PpoConfig,
@@ -334,7 +334,7 @@ impl Reptile {
     #[allow(clippy::too_many_arguments)] // each is a distinct input of the run
     pub fn new(
         mut actor: AnyActor,
-        critic: Mlp,
+        critic: Critic,
         variants: &[EnvSpec],
         steps: u64,
         seed: u64,
@@ -406,7 +406,8 @@ impl Reptile {
             self.actor = e.program;
             self.actor.set_conditions(self.conditions);
             // A fresh critic for the extracted program.
-            self.critic = crate::policy::critic(self.variants[0].make_obs_dim(), &self.ppo.hidden, &mut self.rng);
+            self.critic =
+                crate::policy::critic(self.variants[0].make_obs_dim(), &self.ppo.hidden, &mut self.rng).into();
             self.theta = theta(&self.actor, &self.critic);
             self.meta = MetaOptimizer::new(self.theta.len(), self.rcfg.outer, conditions(&self.actor, &self.rcfg));
         }
@@ -639,10 +640,10 @@ impl Learner for Reptile {
         };
         Reptile::restore(self, state, arrays)
     }
-    fn policy(&self) -> (&AnyActor, &Mlp) {
+    fn policy(&self) -> (&AnyActor, &Critic) {
         (&self.actor, &self.critic)
     }
-    fn policy_mut(&mut self) -> (&mut AnyActor, &mut Mlp) {
+    fn policy_mut(&mut self) -> (&mut AnyActor, &mut Critic) {
         (&mut self.actor, &mut self.critic)
     }
     fn trained(&self) -> Trained {
@@ -777,7 +778,7 @@ mod tests {
         assert_eq!(ranges, vec![p.range("cond.theta"), p.range("cond.bias")]);
         // The default, and an MLP, scale nothing.
         assert!(conditions(&actor, &ReptileConfig::default()).is_none());
-        let (mlp, _) = build(&PolicySpec::Mlp { hidden: vec![64, 64] }, &env.make(), &[64, 64], 0).unwrap();
+        let (mlp, _) = build(&PolicySpec::mlp(&[64, 64]), &env.make(), &[64, 64], 0).unwrap();
         assert!(conditions(&mlp, &rcfg).is_none());
     }
 
@@ -919,7 +920,7 @@ mod tests {
         };
         assert_eq!(names(CellKind::Linear), ["cond.theta", "cond.bias"]);
         assert_eq!(names(CellKind::Gru), ["cond.read.a", "cond.read.b"]);
-        let (mlp, _) = build(&PolicySpec::Mlp { hidden: vec![64, 64] }, &env.make(), &[64, 64], 0).unwrap();
+        let (mlp, _) = build(&PolicySpec::mlp(&[64, 64]), &env.make(), &[64, 64], 0).unwrap();
         assert!(condition_readouts(&mlp).is_empty());
     }
 
@@ -935,7 +936,7 @@ mod tests {
             inner_task: InnerTask::Mixture,
             ..ReptileConfig::default()
         };
-        let (actor, critic) = build(&PolicySpec::Mlp { hidden: vec![8] }, &variants[0].make(), &[8], 5).unwrap();
+        let (actor, critic) = build(&PolicySpec::mlp(&[8]), &variants[0].make(), &[8], 5).unwrap();
         // Inner runs of 1,024 steps: more than two episodes at the 500-step limit.
         let inner = 1024;
         let mut r = Reptile::new(
@@ -984,7 +985,7 @@ mod tests {
     fn batched_inner_runs_average_their_fast_weights() {
         let variants = crate::env::parse_variants("stacking:1-2:route-nested").unwrap();
         let ppo = tiny_ppo();
-        let (actor, critic) = build(&PolicySpec::Mlp { hidden: vec![8] }, &variants[0].make(), &[8], 3).unwrap();
+        let (actor, critic) = build(&PolicySpec::mlp(&[8]), &variants[0].make(), &[8], 3).unwrap();
         let rcfg = ReptileConfig {
             meta_iterations: 2,
             meta_lr: 1.0,

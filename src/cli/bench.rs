@@ -41,15 +41,17 @@ pub struct PpoBench {
     /// Repeats (the median is reported).
     #[arg(long, default_value_t = 1)]
     repeats: usize,
-    /// Policy: the paper's MLP, or the program search graph (depth 6) with linear or GRU cells
-    /// (GRU: the GRU programs' preset, buffer 500 in one-step chunks, 63 a minibatch, and SPEC's
-    /// 16 chunks, 2 a minibatch, on Hanoi; `--chunks` and `--chunks-per-minibatch` change it).
+    /// Policy: the paper's MLP, the MLP reading the previous action (`ppo-mix`), the GRU
+    /// actor-critic of `recurrent-ppo` (its preset's chunks), or the program search graph (depth
+    /// 6) with linear or GRU cells (GRU: the GRU programs' preset, buffer 500 in one-step
+    /// chunks, 63 a minibatch, and SPEC's 16 chunks, 2 a minibatch, on Hanoi; `--chunks` and
+    /// `--chunks-per-minibatch` change it).
     #[arg(long, value_enum, default_value = "mlp")]
     policy: BenchPolicy,
-    /// Chunks of a GRU graph's buffer (default: the GRU programs' preset for the family).
+    /// Chunks of a recurrent policy's buffer (default: its method's preset for the family).
     #[arg(long)]
     chunks: Option<usize>,
-    /// Chunks per minibatch of a GRU graph (default: the GRU programs' preset for the family).
+    /// Chunks per minibatch of a recurrent policy (default: its method's preset for the family).
     #[arg(long)]
     chunks_per_minibatch: Option<usize>,
 }
@@ -57,6 +59,8 @@ pub struct PpoBench {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum BenchPolicy {
     Mlp,
+    MlpPreviousAction,
+    Recurrent,
     ProgramLinear,
     ProgramGru,
 }
@@ -76,22 +80,37 @@ fn ppo(b: &PpoBench) -> Result<()> {
     use crate::policy::spec::{PolicySpec, build};
     let spec = EnvSpec::parse(&b.env)?;
     anyhow::ensure!(b.steps > 0 && b.repeats > 0, "--steps and --repeats must be at least 1");
+    let recurrent = matches!(b.policy, BenchPolicy::ProgramGru | BenchPolicy::Recurrent);
     anyhow::ensure!(
-        b.policy == BenchPolicy::ProgramGru || (b.chunks.is_none() && b.chunks_per_minibatch.is_none()),
-        "--chunks and --chunks-per-minibatch apply to --policy program-gru only"
+        recurrent || (b.chunks.is_none() && b.chunks_per_minibatch.is_none()),
+        "--chunks and --chunks-per-minibatch apply to --policy program-gru and recurrent only"
     );
     let mut cfg = PpoConfig::default();
+    let mut chunked = |method: &str, cells: &str| -> Result<()> {
+        // The method's buffer and chunks on this family, as a run resolves them.
+        let preset = recurrent_ppo(&b.env, method, cells)?;
+        cfg.buffer_size = preset.buffer_size;
+        cfg.chunks = b.chunks.unwrap_or(preset.chunks);
+        cfg.chunks_per_minibatch = b.chunks_per_minibatch.unwrap_or(preset.chunks_per_minibatch);
+        cfg.gru_hidden = preset.gru_hidden;
+        Ok(())
+    };
     let policy = match b.policy {
-        BenchPolicy::Mlp => PolicySpec::Mlp {
+        BenchPolicy::Mlp => PolicySpec::mlp(&cfg.hidden),
+        BenchPolicy::MlpPreviousAction => PolicySpec::Mlp {
             hidden: cfg.hidden.clone(),
+            previous_action: true,
         },
+        BenchPolicy::Recurrent => {
+            chunked("recurrent-ppo", "linear")?;
+            PolicySpec::Recurrent {
+                gru: cfg.gru_hidden,
+                hidden: cfg.hidden.clone(),
+            }
+        }
         BenchPolicy::ProgramLinear => PolicySpec::Program(ProgramShape::search(CellKind::Linear, 6)),
         BenchPolicy::ProgramGru => {
-            // The GRU programs' buffer and chunks on this family, as a run resolves them.
-            let gru = gru_ppo(&b.env)?;
-            cfg.buffer_size = gru.buffer_size;
-            cfg.chunks = b.chunks.unwrap_or(gru.chunks);
-            cfg.chunks_per_minibatch = b.chunks_per_minibatch.unwrap_or(gru.chunks_per_minibatch);
+            chunked("prl", "gru")?;
             PolicySpec::Program(ProgramShape::search(CellKind::Gru, 6))
         }
     };
@@ -125,20 +144,24 @@ fn ppo(b: &PpoBench) -> Result<()> {
     if let Some(mib) = peak_memory_mib() {
         println!("peak memory: {mib:.1} MiB");
     }
-    let critic = critic_minibatch_us(spec.make_obs_dim(), &cfg);
-    println!(
-        "critic alone: {critic:.0} us per {}-row minibatch (forward, backward, clip, Adam), the part of every \
-         minibatch that no actor changes",
-        cfg.minibatch_size
-    );
+    // The MLP critic's share (the recurrent policy's critic is a GRU network of its own).
+    if b.policy != BenchPolicy::Recurrent {
+        let env = spec.make();
+        let critic = critic_minibatch_us(policy.input_width(env.obs_dim(), env.n_actions()), &cfg);
+        println!(
+            "critic alone: {critic:.0} us per {}-row minibatch (forward, backward, clip, Adam), the part of every \
+             minibatch that no actor changes",
+            cfg.minibatch_size
+        );
+    }
     println!("metaprl {spec} steps/s: {:.1}", median(runs));
     Ok(())
 }
 
-/// PPO's settings for single-task PRL with GRU conditions on `env` (presets included).
-fn gru_ppo(env: &str) -> Result<crate::algo::PpoConfig> {
+/// PPO's settings for `method` with condition cells `cells` on `env` (presets included).
+fn recurrent_ppo(env: &str, method: &str, cells: &str) -> Result<crate::algo::PpoConfig> {
     let flags: toml::Table = toml::from_str(&format!(
-        "method = \"prl\"\nenv = \"{env}\"\n[program]\ncells = \"gru\"\n"
+        "method = \"{method}\"\nenv = \"{env}\"\n[program]\ncells = \"{cells}\"\n"
     ))?;
     let sources = crate::experiment::resolve::Sources {
         flags,

@@ -74,7 +74,7 @@ pub fn reference(family: &str, out: &Path, scale: f64) -> Result<()> {
         PolicySpec::Program(program.shape().clone()),
         &hidden,
     );
-    checkpoint::save(out, &meta, &AnyActor::Program(program), &critic)?;
+    checkpoint::save(out, &meta, &AnyActor::Program(program), &critic.into())?;
     outln!(
         "the {} reference program{} is in {}: `metaprl program {}` prints it, `metaprl eval {}` plays {env_text}",
         family.name(),

@@ -6,7 +6,7 @@ use std::time::Instant;
 use crate::cli::out::outln;
 use crate::experiment::config::Method;
 use crate::experiment::reproduce::{
-    PAPER_METHODS, PlanSpec, Profile, claim, collect, default_out, family_named, plan, run_all, run_single,
+    DEFAULT_METHODS, PlanSpec, Profile, claim, collect, default_out, family_named, plan, run_all, run_single,
     settings_grid, total_steps,
 };
 use crate::experiment::run::progress_bar;
@@ -23,7 +23,8 @@ pub struct ReproduceArgs {
     /// Environment families.
     #[arg(long, value_delimiter = ',', default_value = "hanoi,stacking,hiking")]
     pub envs: Vec<String>,
-    /// Methods [default: ppo (one per training variant), reptile-ppo, reptile-prl, reptile-prl-gru].
+    /// Methods [default: ppo (one per training variant), reptile-ppo, reptile-prl, reptile-prl-gru,
+    /// ppo-scratch (few-shot only), ppo-mix, recurrent-ppo].
     #[arg(long, value_enum, value_delimiter = ',')]
     pub methods: Vec<Method>,
     /// Seeds per method: first-seed, first-seed + 1, … [default: 5 for the paper profile, 1
@@ -69,7 +70,7 @@ pub fn reproduce(req: ReproduceArgs) -> Result<()> {
         }
     }
     let mut methods = if req.methods.is_empty() {
-        PAPER_METHODS.to_vec()
+        DEFAULT_METHODS.to_vec()
     } else {
         req.methods.clone()
     };

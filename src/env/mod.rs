@@ -14,6 +14,7 @@ mod clock;
 mod hanoi;
 mod hiking;
 mod mixture;
+mod previous_action;
 mod spec;
 mod stacking;
 mod vec_env;
@@ -23,6 +24,7 @@ pub use clock::{EpisodeClock, Reward};
 pub use hanoi::Hanoi;
 pub use hiking::{Hiking, HikingMap, TRAIL, TRAIL_SLOTS};
 pub use mixture::Mixture;
+pub use previous_action::{PreviousAction, for_policy};
 pub use spec::{EnvSpec, Family, Goal, Layout, SpecError, make_training_env, parse_variants};
 pub use stacking::{ROUTE, Stacking};
 pub use vec_env::{TRAINING_SEED_BIT, VecEnv, VecEnvState, episode_seed};
@@ -101,6 +103,8 @@ pub enum AnyEnv {
     CartPole(CartPole),
     /// Several variants of one family, one per episode (multi-task training).
     Mixture(Mixture),
+    /// Another environment with the previous action appended to its observation.
+    PreviousAction(PreviousAction),
 }
 
 macro_rules! dispatch {
@@ -111,6 +115,7 @@ macro_rules! dispatch {
             AnyEnv::Hiking($e) => $body,
             AnyEnv::CartPole($e) => $body,
             AnyEnv::Mixture($e) => $body,
+            AnyEnv::PreviousAction($e) => $body,
         }
     };
 }

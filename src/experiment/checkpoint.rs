@@ -14,7 +14,7 @@ use crate::env::{Env, EnvSpec};
 use crate::nn::ParamSet;
 pub use crate::policy::program::InputClip;
 use crate::policy::spec::{AnyActor, PolicySpec, build};
-use crate::policy::{Actor, Mlp};
+use crate::policy::{Actor, Critic};
 
 pub const WEIGHTS: &str = "policy.safetensors";
 pub const SIDECAR: &str = "policy.json";
@@ -115,7 +115,7 @@ pub(crate) fn write_atomically(path: &Path, write: impl FnOnce(&Path) -> Result<
 }
 
 /// Save actor, critic and sidecar into `dir`.
-pub fn save(dir: &Path, meta: &CheckpointMeta, actor: &impl Actor, critic: &Mlp) -> Result<()> {
+pub fn save(dir: &Path, meta: &CheckpointMeta, actor: &impl Actor, critic: &Critic) -> Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let mut all = Vec::new();
     tensors("actor", actor.params(), &mut all);
@@ -223,20 +223,35 @@ fn check_hidden(hidden: &[usize], what: &str) -> std::result::Result<(), String>
 fn check_mlp_tensors(prefix: &str, sizes: &[usize], file: &SafeTensors) -> std::result::Result<(), String> {
     for (i, pair) in sizes.windows(2).enumerate() {
         for (name, shape) in [("weight", vec![pair[1], pair[0]]), ("bias", vec![1, pair[1]])] {
-            let key = format!("{prefix}.l{i}.{name}");
-            match file.tensor(&key) {
-                Ok(t) if t.shape() == shape.as_slice() => {}
-                Ok(t) => {
-                    return Err(format!(
-                        "tensor '{key}' has shape {:?}, the sidecar says {shape:?}",
-                        t.shape()
-                    ));
-                }
-                Err(_) => return Err(format!("no tensor '{key}'")),
-            }
+            check_tensor(&format!("{prefix}.l{i}.{name}"), &shape, file)?;
         }
     }
     Ok(())
+}
+
+/// A GRU's tensors (`recurrent-ppo`) likewise: `units` over `inputs` features.
+fn check_gru_tensors(prefix: &str, inputs: usize, units: usize, file: &SafeTensors) -> std::result::Result<(), String> {
+    let h = 3 * units;
+    for (name, shape) in [
+        ("w_ih", [h, inputs]),
+        ("b_ih", [1, h]),
+        ("w_hh", [h, units]),
+        ("b_hh", [1, h]),
+    ] {
+        check_tensor(&format!("{prefix}.gru.{name}"), &shape, file)?;
+    }
+    Ok(())
+}
+
+fn check_tensor(key: &str, shape: &[usize], file: &SafeTensors) -> std::result::Result<(), String> {
+    match file.tensor(key) {
+        Ok(t) if t.shape() == shape => Ok(()),
+        Ok(t) => Err(format!(
+            "tensor '{key}' has shape {:?}, the sidecar says {shape:?}",
+            t.shape()
+        )),
+        Err(_) => Err(format!("no tensor '{key}'")),
+    }
 }
 
 /// Everything the sidecar says about the policy, checked against the environment, the bounds
@@ -270,17 +285,31 @@ fn validate(meta: &CheckpointMeta, env: &EnvSpec, file: &SafeTensors) -> std::re
             ));
         }
     }
-    let with_ends = |hidden: &[usize], out: usize| -> Vec<usize> {
-        std::iter::once(meta.obs_dim)
+    // What the networks read: the observation, and the previous action for a policy that reads it.
+    let input = meta.policy.input_width(meta.obs_dim, meta.n_actions);
+    let with_ends = |first: usize, hidden: &[usize], out: usize| -> Vec<usize> {
+        std::iter::once(first)
             .chain(hidden.iter().copied())
             .chain([out])
             .collect()
     };
-    check_mlp_tensors("critic", &with_ends(&meta.critic_hidden, 1), file)?;
     match &meta.policy {
-        PolicySpec::Mlp { hidden } => {
+        PolicySpec::Recurrent { gru, .. } => {
+            check_hidden(&[*gru], "gru")?;
+            check_gru_tensors("critic", input, *gru, file)?;
+            check_mlp_tensors("critic", &with_ends(*gru, &meta.critic_hidden, 1), file)?;
+        }
+        _ => check_mlp_tensors("critic", &with_ends(input, &meta.critic_hidden, 1), file)?,
+    }
+    match &meta.policy {
+        PolicySpec::Mlp { hidden, .. } => {
             check_hidden(hidden, "hidden")?;
-            check_mlp_tensors("actor", &with_ends(hidden, meta.n_actions), file)?;
+            check_mlp_tensors("actor", &with_ends(input, hidden, meta.n_actions), file)?;
+        }
+        PolicySpec::Recurrent { gru, hidden } => {
+            check_hidden(hidden, "hidden")?;
+            check_gru_tensors("actor", input, *gru, file)?;
+            check_mlp_tensors("actor", &with_ends(*gru, hidden, meta.n_actions), file)?;
         }
         PolicySpec::Program(shape) => {
             let d = &shape.depths;
@@ -296,7 +325,7 @@ fn validate(meta: &CheckpointMeta, env: &EnvSpec, file: &SafeTensors) -> std::re
 }
 
 /// Load the checkpoint in `dir`: its sidecar, and actor and critic with their weights.
-pub fn load(dir: &Path) -> Result<(CheckpointMeta, AnyActor, Mlp)> {
+pub fn load(dir: &Path) -> Result<(CheckpointMeta, AnyActor, Critic)> {
     let meta = read_meta(dir)?;
     let sidecar = dir.join(SIDECAR);
     let env = crate::env::parse_variants(&meta.env).map_err(|e| user_error(format!("{}: {e}", sidecar.display())))?;

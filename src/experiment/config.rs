@@ -24,6 +24,16 @@ pub enum Method {
     ReptilePrl,
     /// The paper's method: Reptile around the programmatic policy with GRU conditions.
     ReptilePrlGru,
+    /// The few-shot reference of `reproduce`: PPO from a fresh MLP for the few-shot budget on
+    /// each evaluated variant (does a meta-learned start beat a random one?). It trains nothing
+    /// itself (`train` refuses it).
+    PpoScratch,
+    /// A strong neural baseline: PPO with the MLP actor-critic reading the previous action's
+    /// one-hot after the observation, on the mixture of the training variants.
+    PpoMix,
+    /// A strong neural baseline with memory: PPO with a GRU actor-critic trained on sequences,
+    /// as sb3-contrib's RecurrentPPO, on the mixture of the training variants.
+    RecurrentPpo,
     /// Not reinforcement learning: fit a policy ([imitate] policy) to the exact solver's
     /// actions on the training variants (steps: demonstration steps), the upper reference.
     Imitate,
@@ -37,16 +47,22 @@ impl Method {
             Method::ReptilePpo => "reptile-ppo",
             Method::ReptilePrl => "reptile-prl",
             Method::ReptilePrlGru => "reptile-prl-gru",
+            Method::PpoScratch => "ppo-scratch",
+            Method::PpoMix => "ppo-mix",
+            Method::RecurrentPpo => "recurrent-ppo",
             Method::Imitate => "imitate",
         }
     }
 
-    pub const ALL: [Method; 6] = [
+    pub const ALL: [Method; 9] = [
         Method::Ppo,
         Method::Prl,
         Method::ReptilePpo,
         Method::ReptilePrl,
         Method::ReptilePrlGru,
+        Method::PpoScratch,
+        Method::PpoMix,
+        Method::RecurrentPpo,
         Method::Imitate,
     ];
 

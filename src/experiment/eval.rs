@@ -29,7 +29,8 @@ impl VariantResult {
 }
 
 /// Run `episodes` greedy episodes of `actor` on `spec`. A recurrent actor's state is reset once
-/// at the start and carried across the episodes of the variant (SPEC §4).
+/// at the start and carried across the episodes of the variant (SPEC §4), but for a per-episode
+/// one (`recurrent-ppo`), which restarts at every episode as it trained.
 pub fn evaluate(actor: &mut impl Actor, spec: &EnvSpec, episodes: usize, base_seed: u64) -> VariantResult {
     // Evaluation seeds never have the training seeds' top bit (see `episode_seed`).
     let seeds =
@@ -53,7 +54,7 @@ pub fn evaluate_seeds(
     seeds: impl IntoIterator<Item = u64>,
     mut on_episode: impl FnMut(Episode),
 ) -> VariantResult {
-    let mut env = spec.make();
+    let mut env = crate::env::for_policy(spec.make(), actor.reads_previous_action());
     let mut obs = vec![0.0; env.obs_dim()];
     let mut probs = vec![0.0; env.n_actions()];
     actor.reset_state();
@@ -62,6 +63,9 @@ pub fn evaluate_seeds(
     for seed in seeds {
         episodes += 1;
         env.reset(seed, &mut obs);
+        if actor.resets_each_episode() {
+            actor.reset_state();
+        }
         let this_optimum = env.optimal_steps().map(f64::from);
         optimum += this_optimum.unwrap_or(0.0);
         let start = steps;

@@ -64,12 +64,14 @@ pub struct Preset {
     pub study: &'static str,
 }
 
-use Method::{Imitate, Prl, ReptilePpo, ReptilePrl, ReptilePrlGru};
+use Method::{Imitate, PpoMix, PpoScratch, Prl, RecurrentPpo, ReptilePpo, ReptilePrl, ReptilePrlGru};
 use Value::{B, F, I, S};
 
 const REPTILE: &[Method] = &[ReptilePpo, ReptilePrl, ReptilePrlGru];
 const REPTILE_PROGRAMS: &[Method] = &[ReptilePrl, ReptilePrlGru];
 const PROGRAMS: &[Method] = &[Prl, ReptilePrl, ReptilePrlGru];
+/// The neural baselines on the mixture of the training variants.
+const MIXTURE_BASELINES: &[Method] = &[PpoMix, RecurrentPpo];
 
 const fn p(
     methods: &'static [Method],
@@ -113,6 +115,8 @@ const fn except(mut preset: Preset, families: &'static [Family]) -> Preset {
 pub const PRESETS: &[Preset] = &[
     p(REPTILE, "steps", I(5_000_000), "5e6 (§3.3)", "the paper's budget", "SPEC"),
     p(&[Imitate], "steps", I(8192), "-", "demonstration steps: 1–4 several times over", "results/imitation/"),
+    p(MIXTURE_BASELINES, "steps", I(5_000_000), "5e6 (§3.3)", "Reptile's budget, on the mixture of 1–4", "SPEC"),
+    p(&[PpoScratch], "steps", I(40_000), "40k (§4)", "the few-shot budget, on each evaluated variant", "SPEC"),
     with(p(&[Prl], "steps", I(1_000_000), "2e6 (§3.3, PPO's)",
         "500k steps make 5 of 5 seeds optimal on stacking:2 at actor_lr 2e-3; 1e6 for margin",
         "results/study/prl-stacking2/"), CellKind::Linear),
@@ -174,6 +178,11 @@ pub const PRESETS: &[Preset] = &[
     with(except(p(PROGRAMS, "ppo.chunks_per_minibatch", I(63), "2 (§3.1)",
         "the 62–63 steps of SPEC's two chunks, so an epoch keeps its 8 minibatches",
         "results/study/one-step-replay/"), &[Family::Hanoi]), CellKind::Gru),
+    p(&[RecurrentPpo], "ppo.chunks", I(64), "16 (§3.1)",
+        "32-step chunks of the 2048-step buffer, backpropagation through time over each",
+        "results/study/neural-baselines/"),
+    p(&[RecurrentPpo], "ppo.chunks_per_minibatch", I(2), "2 (§3.1)",
+        "two chunks: the MLP's 64 steps a minibatch, 32 minibatches an epoch", "SPEC"),
 ];
 
 impl Preset {

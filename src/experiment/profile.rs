@@ -37,7 +37,10 @@ impl Budgets {
             Method::Ppo | Method::Prl => self.ppo,
             Method::ReptilePrlGru => self.reptile_gru,
             Method::Imitate => self.imitate,
-            Method::ReptilePpo | Method::ReptilePrl => self.reptile,
+            // The neural baselines on the mixture get Reptile's whole budget.
+            Method::ReptilePpo | Method::ReptilePrl | Method::PpoMix | Method::RecurrentPpo => self.reptile,
+            // Trained for the few-shot budget on each evaluated variant.
+            Method::PpoScratch => self.few_shot,
         }
     }
 }

@@ -29,6 +29,7 @@ use super::train::{Found, find_run, resume, train};
 use super::{checkpoint, user_error};
 use crate::algo::{ImitatePolicy, adapt};
 use crate::env::{EnvSpec, Family, parse_variants};
+use crate::policy::spec::fresh;
 
 /// What defines a reproduction; `plan.json` holds it, so a directory is only ever resumed with
 /// the plan that made it.
@@ -103,6 +104,12 @@ fn label(cfg: &TrainConfig, family: Family, size: usize) -> String {
         Method::ReptilePpo => "ReptilePPO".into(),
         Method::ReptilePrl => "ReptilePRL".into(),
         Method::ReptilePrlGru => "ReptilePRL-GRU (ours)".into(),
+        Method::PpoScratch => "PPO-Scratch".into(),
+        Method::PpoMix => {
+            let (lo, hi) = family.train_sizes();
+            format!("PPO-Mix{lo}to{hi}")
+        }
+        Method::RecurrentPpo => "RecurrentPPO".into(),
         Method::Imitate => match cfg.imitate.policy {
             ImitatePolicy::Mlp => "Imitation-MLP".into(),
             ImitatePolicy::ProgramLinear => "Imitation-PRL".into(),
@@ -126,6 +133,18 @@ pub const PAPER_METHODS: [Method; 4] = [
     Method::ReptilePpo,
     Method::ReptilePrl,
     Method::ReptilePrlGru,
+];
+
+/// What `reproduce` trains unless told: the paper's methods, the few-shot reference and the
+/// two neural baselines on the mixture of the training variants (SPEC §3.3).
+pub const DEFAULT_METHODS: [Method; 7] = [
+    Method::Ppo,
+    Method::ReptilePpo,
+    Method::ReptilePrl,
+    Method::ReptilePrlGru,
+    Method::PpoScratch,
+    Method::PpoMix,
+    Method::RecurrentPpo,
 ];
 
 /// A family by name (`hanoi`, `stacking`, `hiking`).
@@ -197,7 +216,8 @@ pub fn plan(spec: &PlanSpec) -> Result<Vec<RunPlan>> {
 }
 
 /// The runs each method makes on `family` (method, training variants, the size a per-variant
-/// run is named by): PPO and PRL one per training variant, the others one over all of them.
+/// run is named by): PPO and PRL one per training variant, PPO from scratch one over every
+/// evaluated variant (each its own few-shot run), the others one over the training variants.
 /// They train on the layout / goal (`suffix`) they are evaluated from.
 fn method_runs(methods: &[Method], family: Family, suffix: &str) -> Vec<(Method, String, usize)> {
     let (lo, hi) = family.train_sizes();
@@ -208,6 +228,10 @@ fn method_runs(methods: &[Method], family: Family, suffix: &str) -> Vec<(Method,
             Method::Ppo | Method::Prl => (lo..=hi)
                 .map(|size| (method, format!("{f}:{size}{suffix}"), size))
                 .collect(),
+            Method::PpoScratch => {
+                let (lo, hi) = family.eval_sizes();
+                vec![(method, format!("{f}:{lo}-{hi}{suffix}"), 0)]
+            }
             _ => vec![(method, format!("{f}:{lo}-{hi}{suffix}"), 0)],
         })
         .collect()
@@ -270,7 +294,12 @@ fn adapt_specs(train: &EnvSpec) -> Vec<EnvSpec> {
 
 /// Steps a run will take (training plus few-shot adaptation), for the progress display.
 fn planned_steps(p: &RunPlan, few_shot: u64) -> u64 {
-    p.cfg.steps + few_shot * adapt_specs(&p.train).len() as u64
+    let training = if p.cfg.method == Method::PpoScratch {
+        0
+    } else {
+        p.cfg.steps
+    };
+    training + few_shot * adapt_specs(&p.train).len() as u64
 }
 
 /// Greedy episodes per evaluated variant *(authors' code: 10)*.
@@ -298,6 +327,9 @@ fn evaluate_size(
 /// Train (or continue the interrupted training of) a run, evaluate it zero-shot, adapt and
 /// evaluate few-shot; write `eval.json` last.
 fn run_one(p: &RunPlan, dir: &Path, few_shot: u64, bar: &ProgressBar) -> Result<RunResult> {
+    if p.cfg.method == Method::PpoScratch {
+        return run_scratch(p, dir, few_shot, bar);
+    }
     let found = dir.exists().then(|| find_run(dir));
     let (train_steps, train_seconds) = match found {
         None => {
@@ -360,9 +392,57 @@ fn run_one(p: &RunPlan, dir: &Path, few_shot: u64, bar: &ProgressBar) -> Result<
         few_shot: few,
         program,
     };
+    write_result(dir, &result)?;
+    Ok(result)
+}
+
+fn write_result(dir: &Path, result: &RunResult) -> Result<()> {
     let tmp = dir.join("eval.json.tmp");
-    std::fs::write(&tmp, serde_json::to_string_pretty(&result)?)?;
+    std::fs::write(&tmp, serde_json::to_string_pretty(result)?)?;
     std::fs::rename(&tmp, dir.join("eval.json"))?;
+    Ok(())
+}
+
+/// PPO from scratch at the few-shot budget: on each evaluated variant, the policy a fresh `ppo`
+/// run starts from, trained as few-shot adaptation trains a meta-learned one (same steps and
+/// seeds) and evaluated few-shot only (a fresh policy's zero-shot play means nothing). Its
+/// directory holds the configuration and the result, no checkpoint: there is no one policy.
+fn run_scratch(p: &RunPlan, dir: &Path, few_shot: u64, bar: &ProgressBar) -> Result<RunResult> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    checkpoint::write_atomically(&dir.join("config.toml"), |path| {
+        Ok(std::fs::write(path, toml::to_string(&p.cfg)?)?)
+    })?;
+    let policy = super::train::policy_spec(&p.cfg);
+    let (actor, critic) = fresh(&policy, &p.train.make(), &p.cfg.ppo.hidden, p.cfg.seed, &p.cfg.program)?;
+    let base = eval_base(p.cfg.seed);
+    let specs = eval_specs(&p.train);
+    let start = Instant::now();
+    let mut few = Vec::new();
+    for v in adapt_specs(&p.train) {
+        let seed = base + v.size as u64;
+        let mut adapted = adapt(&actor, &critic, v.make(), &p.cfg.ppo, seed, few_shot, None, |_, s| {
+            bar.inc(s)
+        })?;
+        few.extend(evaluate_size(&mut adapted.actor, &specs, v.size, base));
+        if interrupted() {
+            return Err(user_error("interrupted"));
+        }
+    }
+    let seconds = start.elapsed().as_secs_f64();
+    let result = RunResult {
+        id: p.id.clone(),
+        label: p.label.clone(),
+        method: p.cfg.method.name().into(),
+        family: p.family.name().into(),
+        seed: p.cfg.seed,
+        train_steps: 0,
+        train_seconds: 0.0,
+        adapt_seconds: seconds,
+        zero_shot: Vec::new(),
+        few_shot: few,
+        program: None,
+    };
+    write_result(dir, &result)?;
     Ok(result)
 }
 
@@ -473,10 +553,10 @@ pub fn run_all(plan: &[RunPlan], out: &Path, few_shot: u64, jobs: usize, bar: &P
         });
     }
     // Longest runs first, so that the last ones to finish are short (measured relative costs
-    // per step: MLP 1, linear program ~2.5, GRU program ~6).
+    // per step: MLP 1, linear program ~2.5, GRU program ~6, GRU actor-critic ~6).
     let cost = |p: &RunPlan| {
         let per_step = match p.cfg.method {
-            Method::ReptilePrlGru => 6.0,
+            Method::ReptilePrlGru | Method::RecurrentPpo => 6.0,
             m if m.is_program() => 2.5,
             _ => 1.0,
         };

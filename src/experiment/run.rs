@@ -22,7 +22,7 @@ use super::select::{Selection, SelectionState};
 use super::user_error;
 use crate::algo::{Arrays, Learner, ObsNormalizer, SeenFeatures};
 use crate::env::EnvSpec;
-use crate::policy::Mlp;
+use crate::policy::Critic;
 use crate::policy::spec::AnyActor;
 
 /// What a finished run reports.
@@ -208,7 +208,7 @@ fn save_raw(
     out: &Path,
     meta: &CheckpointMeta,
     actor: &AnyActor,
-    critic: &Mlp,
+    critic: &Critic,
     norm: Option<&ObsNormalizer>,
 ) -> Result<()> {
     let Some(norm) = norm else {

@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 use super::eval::{Episode, VariantResult, evaluate_seeds};
 use crate::algo::{Arrays, ReptileConfig, SelectScore, set_theta, theta};
 use crate::env::{EnvSpec, episode_seed};
-use crate::policy::Mlp;
+use crate::policy::Critic;
 use crate::policy::spec::AnyActor;
 
 /// Keeps the best-scoring θ seen so far.
@@ -70,7 +70,7 @@ impl Selection {
     }
 
     /// Score θ after meta-iteration `it` if it is one to score; returns the score.
-    pub fn consider(&mut self, it: usize, (actor, critic): (&AnyActor, &Mlp), variants: &[EnvSpec]) -> Option<f64> {
+    pub fn consider(&mut self, it: usize, (actor, critic): (&AnyActor, &Critic), variants: &[EnvSpec]) -> Option<f64> {
         let due = it >= self.from && ((it - self.from + 1).is_multiple_of(self.every) || it == self.last);
         if !due {
             return None;
@@ -115,7 +115,7 @@ impl Selection {
     }
 
     /// Put the kept θ into the run's actor and critic (at the end of the run).
-    pub fn apply(&self, (actor, critic): (&mut AnyActor, &mut Mlp)) {
+    pub fn apply(&self, (actor, critic): (&mut AnyActor, &mut Critic)) {
         if let Some(best) = &self.best {
             set_theta(actor, critic, best);
         }
@@ -214,7 +214,7 @@ mod tests {
         let ppo = PpoConfig::default();
         let actor = AnyActor::Program(reference::for_family(Family::Stacking).unwrap());
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
-        let critic = crate::policy::critic(variants[0].make_obs_dim(), &ppo.hidden, &mut rng);
+        let critic = crate::policy::critic(variants[0].make_obs_dim(), &ppo.hidden, &mut rng).into();
         let reptile = Reptile::new(
             actor,
             critic,

@@ -15,7 +15,7 @@ use super::select::Selection;
 use super::user_error;
 use crate::algo::{ImitatePolicy, Imitation, Learner, Prl, Reptile};
 use crate::env::{EnvSpec, parse_variants};
-use crate::policy::Mlp;
+use crate::policy::Critic;
 use crate::policy::program::{CellKind, ProgramShape};
 use crate::policy::spec::{AnyActor, PolicySpec, cond_feature_mask, fresh};
 
@@ -37,14 +37,20 @@ pub fn ensure_fresh(out: &Path) -> Result<()> {
 /// The policy a method trains.
 pub fn policy_spec(cfg: &TrainConfig) -> PolicySpec {
     let program = |cells| PolicySpec::Program(ProgramShape::search(cells, cfg.program.graph_depth));
-    let mlp = || PolicySpec::Mlp {
-        hidden: cfg.ppo.hidden.clone(),
-    };
+    let mlp = || PolicySpec::mlp(&cfg.ppo.hidden);
     match (cfg.method, cfg.imitate.policy) {
         (Method::Imitate, ImitatePolicy::Mlp) => mlp(),
         (Method::Imitate, ImitatePolicy::ProgramLinear) => program(CellKind::Linear),
         (Method::Imitate, ImitatePolicy::ProgramGru) => program(CellKind::Gru),
         (m, _) if m.is_program() => program(cfg.program.cells),
+        (Method::PpoMix, _) => PolicySpec::Mlp {
+            hidden: cfg.ppo.hidden.clone(),
+            previous_action: true,
+        },
+        (Method::RecurrentPpo, _) => PolicySpec::Recurrent {
+            gru: cfg.ppo.gru_hidden,
+            hidden: cfg.ppo.hidden.clone(),
+        },
         _ => mlp(),
     }
 }
@@ -52,7 +58,7 @@ pub fn policy_spec(cfg: &TrainConfig) -> PolicySpec {
 /// The actor and critic a run starts from: fresh ones of the method's policy, or `cfg.init`'s
 /// checkpoint, which must be of that policy (else the run would train something its
 /// configuration does not describe).
-fn initial_policy(cfg: &TrainConfig, env: &EnvSpec) -> Result<(AnyActor, Mlp)> {
+fn initial_policy(cfg: &TrainConfig, env: &EnvSpec) -> Result<(AnyActor, Critic)> {
     let want = policy_spec(cfg);
     let Some(dir) = &cfg.init else {
         return fresh(&want, &env.make(), &cfg.ppo.hidden, cfg.seed, &cfg.program);
@@ -74,13 +80,25 @@ fn initial_policy(cfg: &TrainConfig, env: &EnvSpec) -> Result<(AnyActor, Mlp)> {
         program.set_cond_features(mask);
     }
     let matches = match (&want, &meta.policy) {
-        (PolicySpec::Mlp { hidden: a }, PolicySpec::Mlp { hidden: b }) => a == b,
         (PolicySpec::Program(a), PolicySpec::Program(b)) => a.cells == b.cells,
-        _ => false,
+        (a, b) => a == b,
     };
     let describe = |p: &PolicySpec| match p {
-        PolicySpec::Mlp { hidden } => format!("an MLP of hidden widths {hidden:?}"),
+        PolicySpec::Mlp {
+            hidden,
+            previous_action,
+        } => format!(
+            "an MLP of hidden widths {hidden:?}{}",
+            if *previous_action {
+                " reading the previous action"
+            } else {
+                ""
+            }
+        ),
         PolicySpec::Program(s) => format!("a program with {:?} cells", s.cells).to_lowercase(),
+        PolicySpec::Recurrent { gru, hidden } => {
+            format!("a GRU of {gru} units then an MLP of hidden widths {hidden:?}")
+        }
     };
     if !matches {
         return Err(user_error(format!(
@@ -105,6 +123,12 @@ fn initial_policy(cfg: &TrainConfig, env: &EnvSpec) -> Result<(AnyActor, Mlp)> {
 /// The learner of `cfg`'s method, over its training variants, and its model selection (if it
 /// selects).
 fn learner(cfg: &TrainConfig, variants: &[EnvSpec]) -> Result<(Box<dyn Learner>, Option<Selection>)> {
+    if cfg.method == Method::PpoScratch {
+        return Err(user_error(
+            "ppo-scratch is the few-shot reference of `metaprl reproduce` (PPO from a fresh policy for the \
+             few-shot budget on each evaluated variant) and trains nothing on its own: to train PPO, use --method ppo",
+        ));
+    }
     let (actor, critic) = initial_policy(cfg, &variants[0])?;
     let (steps, seed) = (cfg.steps, cfg.seed);
     Ok(match cfg.method {

@@ -45,11 +45,11 @@ impl MlpShape {
     pub fn outputs(&self) -> usize {
         self.sizes[self.sizes.len() - 1]
     }
-    fn layers(&self) -> usize {
+    pub(crate) fn layers(&self) -> usize {
         self.sizes.len() - 1
     }
     /// (input width, output width, offset of the weight, offset of the bias) of layer `l`.
-    fn layer(&self, l: usize) -> (usize, usize, usize, usize) {
+    pub(crate) fn layer(&self, l: usize) -> (usize, usize, usize, usize) {
         let mut at = 0;
         for pair in self.sizes.windows(2).take(l) {
             at += pair[1] * (pair[0] + 1);
@@ -87,6 +87,19 @@ impl MlpShape {
     /// The gradient of a loss with respect to the parameters, given its gradient `d_out` with
     /// respect to the outputs of the last [`forward`](Self::forward); overwrites `grad`.
     pub fn backward<F: Float>(&self, p: &[F], tape: &mut MlpTape<F>, d_out: &[F], grad: &mut [F]) {
+        self.backward_to_input(p, tape, d_out, grad, None);
+    }
+
+    /// [`backward`](Self::backward), and the gradient with respect to the inputs into `d_in`
+    /// (`[n, in]`) when given: what a network feeding this one (a recurrent trunk) needs.
+    pub fn backward_to_input<F: Float>(
+        &self,
+        p: &[F],
+        tape: &mut MlpTape<F>,
+        d_out: &[F],
+        grad: &mut [F],
+        mut d_in: Option<&mut [F]>,
+    ) {
         assert_eq!(grad.len(), self.n_params(), "gradient vector of the wrong length");
         let n = tape.n;
         grad.fill(F::ZERO);
@@ -100,7 +113,11 @@ impl MlpShape {
             let (inp, out, wo, bo) = self.layer(l);
             let (dw, rest) = grad[wo..].split_at_mut(bo - wo);
             let x = &tape.acts[l];
-            let dx = (l > 0).then(|| &mut g_prev[..n * inp]);
+            let dx = if l > 0 {
+                Some(&mut g_prev[..n * inp])
+            } else {
+                d_in.as_deref_mut().map(|d| &mut d[..n * inp])
+            };
             affine_backward(x, n, &p[wo..bo], &g[..n * out], dw, &mut rest[..out], dx);
             if l > 0 {
                 // Through tanh: d/dz tanh(z) = 1 − tanh(z)².
@@ -237,6 +254,8 @@ with_avx2! {
 pub struct MlpActor {
     net: Mlp,
     tape: MlpActorTape<f32>,
+    /// It reads the previous action's one-hot after the observation (`ppo-mix`).
+    previous_action: bool,
 }
 
 /// The MLP's tape, and the log-probabilities it ends in.
@@ -291,6 +310,16 @@ impl MlpActor {
         Self {
             net: Mlp::new(&sizes, 0.01, rng),
             tape: MlpActorTape::default(),
+            previous_action: false,
+        }
+    }
+
+    /// The same over the observation and the previous action's one-hot (`n_actions` more
+    /// inputs): the actor of `ppo-mix`, played in [`crate::env::PreviousAction`].
+    pub fn with_previous_action(obs_dim: usize, hidden: &[usize], n_actions: usize, rng: &mut impl Rng) -> Self {
+        Self {
+            previous_action: true,
+            ..Self::new(obs_dim + n_actions, hidden, n_actions, rng)
         }
     }
 
@@ -327,6 +356,9 @@ impl Actor for MlpActor {
     fn probs(&mut self, obs: &[f32], out: &mut [f32]) {
         self.net.forward_fast(obs, out);
         softmax_in_place(out);
+    }
+    fn reads_previous_action(&self) -> bool {
+        self.previous_action
     }
 }
 

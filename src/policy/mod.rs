@@ -1,10 +1,13 @@
 //! Policies: the MLP actor and critic of the paper's PPO, and (in `program`) programmatic
 //! policies. PPO trains any [`Actor`] with an MLP critic.
 
+mod critic;
 mod mlp;
 pub mod program;
+pub mod recurrent;
 pub mod spec;
 
+pub use critic::Critic;
 pub use mlp::{Mlp, MlpActor, MlpActorTape, MlpShape, MlpTape, critic};
 
 use std::ops::Range;
@@ -85,6 +88,17 @@ pub trait Actor: Send {
     fn set_state(&mut self, _state: &[f32]) {}
     /// Reset the recurrent state (between tasks).
     fn reset_state(&mut self) {}
+    /// Whether the recurrent state is one episode's: reset at every episode start, in rollouts,
+    /// replay and evaluation, as sb3-contrib's RecurrentPPO resets it (`recurrent-ppo`). The GRU
+    /// programs instead carry theirs across the episodes of a task (SPEC §2.2).
+    fn resets_each_episode(&self) -> bool {
+        false
+    }
+    /// Whether the actor reads the previous action too: every environment it plays is then
+    /// wrapped in [`crate::env::PreviousAction`] (`ppo-mix`).
+    fn reads_previous_action(&self) -> bool {
+        false
+    }
 }
 
 /// An actor's training pass on any parameter vector, generic over the scalar type: the f32
@@ -115,7 +129,8 @@ pub trait ActorPass {
 }
 
 /// How a recurrent actor's minibatch is laid out: chunks of consecutive steps, one after the
-/// other in `obs`, with the recurrent state before each chunk's first step.
+/// other in `obs`, with the recurrent state before each chunk's first step (for an actor whose
+/// state is per episode, PPO splits the chunks where episodes start).
 #[derive(Clone, Debug, Default)]
 pub struct Sequences {
     /// Steps in each chunk.

@@ -12,16 +12,50 @@ use crate::env::{AnyEnv, Env};
 use crate::nn::ParamSet;
 use crate::policy::program::MAX_ACTIONS;
 use crate::policy::program::{Conditions, ProgramActor, ProgramConfig, ProgramShape};
-use crate::policy::{Actor, Mlp, MlpActor, Sequences, critic};
+use crate::policy::recurrent::{GruCritic, RecurrentActor};
+use crate::policy::{Actor, Critic, MlpActor, Sequences, critic};
 
 /// How to build a run's actor and critic.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum PolicySpec {
-    /// The paper's MLP actor (SPEC §2.1).
-    Mlp { hidden: Vec<usize> },
+    /// The paper's MLP actor (SPEC §2.1); with `previous_action`, actor and critic also read the
+    /// previous action's one-hot (`ppo-mix`).
+    Mlp {
+        hidden: Vec<usize>,
+        #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+        previous_action: bool,
+    },
     /// A programmatic policy (SPEC §2.2): the search graph or an extracted program.
     Program(ProgramShape),
+    /// `recurrent-ppo`'s actor-critic: a GRU of `gru` units then the MLP of widths `hidden`,
+    /// the critic likewise with its own GRU ([`crate::policy::recurrent`]).
+    Recurrent { gru: usize, hidden: Vec<usize> },
+}
+
+impl PolicySpec {
+    /// The paper's MLP.
+    pub fn mlp(hidden: &[usize]) -> Self {
+        PolicySpec::Mlp {
+            hidden: hidden.to_vec(),
+            previous_action: false,
+        }
+    }
+    /// Whether the policy reads the previous action after the observation.
+    pub fn reads_previous_action(&self) -> bool {
+        matches!(
+            self,
+            PolicySpec::Mlp {
+                previous_action: true,
+                ..
+            }
+        )
+    }
+    /// The width of the policy's input for an environment of `obs_dim` features and
+    /// `n_actions` actions.
+    pub fn input_width(&self, obs_dim: usize, n_actions: usize) -> usize {
+        obs_dim + if self.reads_previous_action() { n_actions } else { 0 }
+    }
 }
 
 /// Any actor a run can train (dispatch by `match`, so training code is written once).
@@ -31,6 +65,7 @@ pub enum PolicySpec {
 pub enum AnyActor {
     Mlp(MlpActor),
     Program(ProgramActor),
+    Recurrent(RecurrentActor),
 }
 
 impl AnyActor {
@@ -38,13 +73,13 @@ impl AnyActor {
     pub fn program(&self) -> Option<&ProgramActor> {
         match self {
             AnyActor::Program(p) => Some(p),
-            AnyActor::Mlp(_) => None,
+            _ => None,
         }
     }
     pub fn program_mut(&mut self) -> Option<&mut ProgramActor> {
         match self {
             AnyActor::Program(p) => Some(p),
-            AnyActor::Mlp(_) => None,
+            _ => None,
         }
     }
     /// Play a program as it prints ([`ProgramActor::set_crisp`]); false, and nothing changed,
@@ -64,8 +99,13 @@ impl AnyActor {
         match self {
             AnyActor::Mlp(m) => PolicySpec::Mlp {
                 hidden: m.net().hidden(),
+                previous_action: m.reads_previous_action(),
             },
             AnyActor::Program(p) => PolicySpec::Program(p.shape().clone()),
+            AnyActor::Recurrent(r) => PolicySpec::Recurrent {
+                gru: r.shape().hidden(),
+                hidden: r.shape().head_hidden(),
+            },
         }
     }
 }
@@ -75,6 +115,7 @@ macro_rules! each {
         match $self {
             AnyActor::Mlp($a) => $body,
             AnyActor::Program($a) => $body,
+            AnyActor::Recurrent($a) => $body,
         }
     };
 }
@@ -132,14 +173,34 @@ impl Actor for AnyActor {
     fn reset_state(&mut self) {
         each!(self, a => a.reset_state())
     }
+    fn resets_each_episode(&self) -> bool {
+        each!(self, a => a.resets_each_episode())
+    }
+    fn reads_previous_action(&self) -> bool {
+        each!(self, a => a.reads_previous_action())
+    }
 }
 
-/// A freshly initialised actor and critic for `env`, from `seed`. The critic is always the
-/// paper's MLP with the given hidden widths.
-pub fn build(spec: &PolicySpec, env: &AnyEnv, critic_hidden: &[usize], seed: u64) -> Result<(AnyActor, Mlp)> {
+/// A freshly initialised actor and critic for `env`, from `seed`. The critic is the paper's MLP
+/// with the given hidden widths over what the actor reads, but for a recurrent policy's, which
+/// puts a GRU of its own before them.
+pub fn build(spec: &PolicySpec, env: &AnyEnv, critic_hidden: &[usize], seed: u64) -> Result<(AnyActor, Critic)> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let (d, a) = (env.obs_dim(), env.n_actions());
     let actor = match spec {
-        PolicySpec::Mlp { hidden } => AnyActor::Mlp(MlpActor::new(env.obs_dim(), hidden, env.n_actions(), &mut rng)),
+        PolicySpec::Mlp {
+            hidden,
+            previous_action: false,
+        } => AnyActor::Mlp(MlpActor::new(d, hidden, a, &mut rng)),
+        PolicySpec::Mlp {
+            hidden,
+            previous_action: true,
+        } => AnyActor::Mlp(MlpActor::with_previous_action(d, hidden, a, &mut rng)),
+        PolicySpec::Recurrent { gru, hidden } => {
+            let actor = AnyActor::Recurrent(RecurrentActor::new(d, *gru, hidden, a, &mut rng));
+            let critic = GruCritic::new(d, *gru, critic_hidden, &mut rng);
+            return Ok((actor, Critic::Gru(critic)));
+        }
         PolicySpec::Program(shape) => {
             anyhow::ensure!(
                 env.n_actions() <= MAX_ACTIONS,
@@ -154,8 +215,8 @@ pub fn build(spec: &PolicySpec, env: &AnyEnv, critic_hidden: &[usize], seed: u64
             ))
         }
     };
-    let critic = critic(env.obs_dim(), critic_hidden, &mut rng);
-    Ok((actor, critic))
+    let critic = critic(spec.input_width(d, a), critic_hidden, &mut rng);
+    Ok((actor, Critic::Mlp(critic)))
 }
 
 /// [`build`], then a program's weights re-initialised as `program` says (leaf and condition
@@ -166,7 +227,7 @@ pub fn fresh(
     critic_hidden: &[usize],
     seed: u64,
     program: &ProgramConfig,
-) -> Result<(AnyActor, Mlp)> {
+) -> Result<(AnyActor, Critic)> {
     let (mut actor, critic) = build(spec, env, critic_hidden, seed)?;
     let mask = cond_feature_mask(&program.cond_features, env)?;
     if let Some(p) = actor.program_mut() {

@@ -212,3 +212,42 @@ pub fn ppo_total(
     let value = (values - &ret)?.sqr()?.mean_all()?;
     (&policy - (&entropy * cfg.ent_coef)?)? + (&value * cfg.vf_coef)?
 }
+
+/// The GRU network of `recurrent-ppo` (`gru.w_ih` `[3H, D]`, `gru.b_ih`, `gru.w_hh` `[3H, H]`,
+/// `gru.b_hh`, then the MLP `l{i}`) over the pieces of `seq`, each from its start state:
+/// PyTorch's GRU equations, `[N, out]`.
+pub fn recurrent(v: &Vars, units: usize, obs: &Tensor, seq: &Sequences) -> Result<Tensor> {
+    let h = units;
+    let x = affine(obs, v.get("gru.w_ih"), v.get("gru.b_ih"))?;
+    let (w_hh, b_hh) = (v.get("gru.w_hh"), v.get("gru.b_hh"));
+    let gate = |t: &Tensor, g: usize| t.narrow(1, g * h, h);
+    let mut outs = Vec::new();
+    let mut start = 0;
+    for (c, &len) in seq.lengths.iter().enumerate() {
+        let h0: Vec<f64> = seq.h0[c * h..(c + 1) * h].iter().map(|&s| f64::from(s)).collect();
+        let mut state = Tensor::from_slice(&h0, (1, h), obs.device())?.to_dtype(obs.dtype())?;
+        for t in start..start + len {
+            let xt = x.narrow(0, t, 1)?;
+            let hg = affine(&state, w_hh, b_hh)?;
+            let r = sigmoid(&(gate(&xt, 0)? + gate(&hg, 0)?)?)?;
+            let z = sigmoid(&(gate(&xt, 1)? + gate(&hg, 1)?)?)?;
+            let n = tanh(&(gate(&xt, 2)? + r.mul(&gate(&hg, 2)?)?)?)?;
+            state = (&n + z.mul(&(&state - &n)?)?)?;
+            outs.push(state.clone());
+        }
+        start += len;
+    }
+    let mut a = Tensor::cat(&outs, 0)?;
+    let layers = v
+        .names
+        .iter()
+        .filter(|n| n.starts_with('l') && n.ends_with(".weight"))
+        .count();
+    for i in 0..layers {
+        a = affine(&a, v.get(&format!("l{i}.weight")), v.get(&format!("l{i}.bias")))?;
+        if i + 1 < layers {
+            a = tanh(&a)?;
+        }
+    }
+    Ok(a)
+}
