@@ -141,6 +141,22 @@ pub fn write_report(
         md += "\n";
     }
     for setting in 0..spec.settings.len() {
+        let table = super::comparison::comparison(&rows, setting, &families);
+        if !table.is_empty() {
+            let tag = if spec.settings.len() > 1 {
+                format!(" — setting {setting}: {}", setting_name(spec, setting))
+            } else {
+                String::new()
+            };
+            let _ = writeln!(
+                md,
+                "## Neural policies against programs: zero-shot on the unseen variants{tag}\n"
+            );
+            md += &table;
+            md += "\n";
+        }
+    }
+    for setting in 0..spec.settings.len() {
         let tag = if spec.settings.len() > 1 {
             format!(" — setting {setting}: {}", setting_name(spec, setting))
         } else {

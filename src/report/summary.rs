@@ -28,6 +28,8 @@ impl Mode {
 pub struct EvalRow {
     /// Index into the plan's settings.
     pub setting: usize,
+    /// The method's name (`reptile-prl`).
+    pub method: String,
     pub label: String,
     pub family: Family,
     pub size: usize,
@@ -57,6 +59,7 @@ pub fn rows(plan: &[RunPlan], results: &[RunResult]) -> Vec<EvalRow> {
             for (mode, variants) in [(Mode::ZeroShot, &r.zero_shot), (Mode::FewShot, &r.few_shot)] {
                 out.extend(variants.iter().map(|v: &VariantResult| EvalRow {
                     setting,
+                    method: r.method.clone(),
                     label: r.label.clone(),
                     family: p.family,
                     size: EnvSpec::parse(&v.variant).map_or(0, |s| s.size),
