@@ -266,3 +266,44 @@ fn imitation_killed_mid_search_resumes_byte_identically() {
     // SIGINT saves the state it claims to save, and the resumed run is the same again.
     interrupted_run_resumes_identically(&args, "-INT", Some(130));
 }
+
+#[test]
+fn recurrent_ppo_killed_resumes_byte_identically() {
+    // Hiking's long episodes run across updates: the actor's and the critic's GRU states at the
+    // cut are part of the resumable state.
+    interrupted_run_resumes_identically(
+        &[
+            "train",
+            "--method",
+            "recurrent-ppo",
+            "--env",
+            "hiking:1-4",
+            "--steps",
+            "40960",
+            "--checkpoint-every",
+            "2",
+        ],
+        "-KILL",
+        None,
+    );
+}
+
+#[test]
+fn ppo_mix_killed_resumes_byte_identically() {
+    // The previous action of the episode under way comes back with the replayed episode.
+    interrupted_run_resumes_identically(
+        &[
+            "train",
+            "--method",
+            "ppo-mix",
+            "--env",
+            "stacking:1-4",
+            "--steps",
+            "61440",
+            "--checkpoint-every",
+            "2",
+        ],
+        "-KILL",
+        None,
+    );
+}
