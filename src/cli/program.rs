@@ -84,7 +84,7 @@ pub fn reference(family: &str, out: &Path, scale: f64) -> Result<()> {
     if scale == 1.0 {
         meta.reading = checkpoint::Reading::Crisp;
     }
-    checkpoint::save(out, &meta, &AnyActor::Program(program), &critic)?;
+    checkpoint::save(out, &meta, &AnyActor::Program(program), &critic.into())?;
     outln!(
         "the {} reference program{} is in {}: `metaprl program {}` prints it, `metaprl eval {}` plays {env_text}",
         family.name(),

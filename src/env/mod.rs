@@ -15,6 +15,7 @@ mod hanoi;
 mod hiking;
 mod mixture;
 mod scene;
+mod previous_action;
 mod spec;
 mod stacking;
 mod vec_env;
@@ -25,6 +26,7 @@ pub use hanoi::Hanoi;
 pub use hiking::{Hiking, HikingMap, TRAIL, TRAIL_SLOTS};
 pub use mixture::Mixture;
 pub use scene::{Cell, Ground, Scene};
+pub use previous_action::{PreviousAction, for_policy};
 pub use spec::{EnvSpec, Family, Goal, Layout, SpecError, make_training_env, parse_variants};
 pub use stacking::{ROUTE, Stacking};
 pub use vec_env::{TRAINING_SEED_BIT, VecEnv, VecEnvState, episode_seed};
@@ -105,6 +107,8 @@ pub enum AnyEnv {
     CartPole(CartPole),
     /// Several variants of one family, one per episode (multi-task training).
     Mixture(Mixture),
+    /// Another environment with the previous action appended to its observation.
+    PreviousAction(PreviousAction),
 }
 
 macro_rules! dispatch {
@@ -115,6 +119,7 @@ macro_rules! dispatch {
             AnyEnv::Hiking($e) => $body,
             AnyEnv::CartPole($e) => $body,
             AnyEnv::Mixture($e) => $body,
+            AnyEnv::PreviousAction($e) => $body,
         }
     };
 }

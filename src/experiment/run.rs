@@ -22,8 +22,9 @@ use super::select::{Selection, SelectionState};
 use super::user_error;
 use crate::algo::{Arrays, Learner, ObsNormalizer, SeenFeatures};
 use crate::env::EnvSpec;
+use crate::policy::Critic;
 use crate::policy::spec::AnyActor;
-use crate::policy::{Actor, Mlp};
+use crate::policy::Actor;
 
 /// What a finished run reports.
 #[derive(Clone, Debug)]
@@ -261,7 +262,7 @@ fn record_seen(meta: &mut CheckpointMeta, seen: &SeenFeatures, clip: bool) {
 
 /// A finished run's policy as its checkpoint reads raw features: a policy trained on
 /// normalised observations (`ppo.normalize_obs`) with the statistics folded in.
-fn raw_policy(actor: &AnyActor, critic: &Mlp, norm: Option<&ObsNormalizer>) -> (AnyActor, Mlp) {
+fn raw_policy(actor: &AnyActor, critic: &Critic, norm: Option<&ObsNormalizer>) -> (AnyActor, Critic) {
     let (mut actor, mut critic) = (actor.clone(), critic.clone());
     if let Some(norm) = norm {
         norm.fold_into(&mut actor, &mut critic);
