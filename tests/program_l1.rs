@@ -17,7 +17,7 @@ fn random_program(cells: CellKind, search: bool, seed: u64) -> ProgramActor {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let shape = match search {
         true => ProgramShape::search(cells, 4),
-        false => ProgramShape { cells, depths: vec![3] },
+        false => ProgramShape { cells, depths: vec![3], leaf: Default::default() },
     };
     let mut p = ProgramActor::new(shape, 5, 3, &mut rng);
     for w in p.params_mut().values_mut() {
@@ -97,6 +97,7 @@ fn fit(l1: f64, data: &Demonstrations) -> (f64, f64) {
     let shape = ProgramShape {
         cells: CellKind::Linear,
         depths: vec![3],
+        leaf: Default::default(),
     };
     let mut p = ProgramActor::new(shape, data.obs_dim, 5, &mut rng);
     let mut fitter = Fitter::new(&p, data);
@@ -146,6 +147,7 @@ fn after_one_update(l1: f64, search: bool, l1_search: bool) -> ProgramActor {
         false => ProgramShape {
             cells: CellKind::Linear,
             depths: vec![3],
+            leaf: Default::default(),
         },
     });
     let (actor, critic) = build(&spec, &env, &cfg.hidden, 11).unwrap();

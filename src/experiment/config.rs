@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::algo::{ImitateConfig, PpoConfig, ReptileConfig};
 use crate::env::{Family, parse_variants};
-use crate::policy::program::ProgramConfig;
+use crate::policy::program::{LeafKind, ProgramConfig};
 
 /// The training methods (SPEC §3.3). Each trains with its presets (`metaprl presets` lists
 /// them; `metaprl config --method M --env E` prints a run's resolved settings).
@@ -180,6 +180,22 @@ impl TrainConfig {
         if !self.program.cond_features.is_empty() {
             crate::policy::spec::cond_feature_mask(&self.program.cond_features, &variants[0].make())
                 .map_err(|e| format!("{e:#}"))?;
+        }
+        if self.program.leaf == LeafKind::Shared {
+            if variants[0].family != Family::Hanoi {
+                return Err(format!(
+                    "program.leaf = shared is for Hanoi, whose actions move a disc from one peg to another; \
+                     {}'s actions are not moves between objects (use program.leaf = standard)",
+                    variants[0].family.name()
+                ));
+            }
+            if self.ppo.normalize_obs {
+                return Err(
+                    "ppo.normalize_obs with program.leaf = shared is not supported: a shared weight reads a \
+                     feature of every peg, so per-feature statistics cannot be folded into it"
+                        .into(),
+                );
+            }
         }
         if self.ppo.normalize_obs {
             // The statistics start with the policy and are folded into it at the end, so a

@@ -36,7 +36,9 @@ pub fn ensure_fresh(out: &Path) -> Result<()> {
 
 /// The policy a method trains.
 pub fn policy_spec(cfg: &TrainConfig) -> PolicySpec {
-    let program = |cells| PolicySpec::Program(ProgramShape::search(cells, cfg.program.graph_depth));
+    let program = |cells| {
+        PolicySpec::Program(ProgramShape::search(cells, cfg.program.graph_depth).with_leaf(cfg.program.leaf))
+    };
     let mlp = || PolicySpec::Mlp {
         hidden: cfg.ppo.hidden.clone(),
     };
@@ -75,12 +77,12 @@ fn initial_policy(cfg: &TrainConfig, env: &EnvSpec) -> Result<(AnyActor, Mlp)> {
     }
     let matches = match (&want, &meta.policy) {
         (PolicySpec::Mlp { hidden: a }, PolicySpec::Mlp { hidden: b }) => a == b,
-        (PolicySpec::Program(a), PolicySpec::Program(b)) => a.cells == b.cells,
+        (PolicySpec::Program(a), PolicySpec::Program(b)) => a.cells == b.cells && a.leaf == b.leaf,
         _ => false,
     };
     let describe = |p: &PolicySpec| match p {
         PolicySpec::Mlp { hidden } => format!("an MLP of hidden widths {hidden:?}"),
-        PolicySpec::Program(s) => format!("a program with {:?} cells", s.cells).to_lowercase(),
+        PolicySpec::Program(s) => format!("a program with {:?} cells and {:?} leaves", s.cells, s.leaf).to_lowercase(),
     };
     if !matches {
         return Err(user_error(format!(

@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 use crate::env::{AnyEnv, Env};
 use crate::nn::ParamSet;
 use crate::policy::program::MAX_ACTIONS;
-use crate::policy::program::{Conditions, ProgramActor, ProgramConfig, ProgramShape};
+use crate::policy::program::{Conditions, LeafKind, MoveFeatures, ProgramActor, ProgramConfig, ProgramShape};
 use crate::policy::{Actor, Mlp, MlpActor, Sequences, critic};
 
 /// How to build a run's actor and critic.
@@ -146,6 +146,11 @@ pub fn build(spec: &PolicySpec, env: &AnyEnv, critic_hidden: &[usize], seed: u64
                 "a program policy handles at most {MAX_ACTIONS} actions, this environment has {}",
                 env.n_actions()
             );
+            anyhow::ensure!(
+                shape.leaf == LeafKind::Standard || is_hanoi(env),
+                "program.leaf = shared is for Hanoi, whose actions move a disc from one peg to another; \
+                 this environment's actions are not moves between objects (use program.leaf = standard)"
+            );
             AnyActor::Program(ProgramActor::new(
                 shape.clone(),
                 env.obs_dim(),
@@ -156,6 +161,13 @@ pub fn build(spec: &PolicySpec, env: &AnyEnv, critic_hidden: &[usize], seed: u64
     };
     let critic = critic(env.obs_dim(), critic_hidden, &mut rng);
     Ok((actor, critic))
+}
+
+/// Whether `env` is a Hanoi variant (the family move-shared leaves are built for): its sizes and
+/// its first feature's name.
+fn is_hanoi(env: &AnyEnv) -> bool {
+    MoveFeatures::for_sizes(env.obs_dim(), env.n_actions()).is_some()
+        && env.feature_names().first().map(String::as_str) == Some("count_A")
 }
 
 /// [`build`], then a program's weights re-initialised as `program` says (leaf and condition

@@ -5,8 +5,12 @@
 //! Layout of the parameters: the cells (see [`Cells`]), `then.weight` `[K·A, D]`, `then.bias`
 //! `[1, K·A]`, `else.weight` `[E·A, D]`, `else.bias` `[1, E·A]`, then `arch.logits` `[E−1, 2]`
 //! for a search graph. Everything before `arch.logits` is the cells group φ, the rest W.
+//! Move-shared leaves (`program.leaf = shared`) hold `then.shared` `[K, F]` and `else.shared`
+//! `[E, F]` instead of the four leaf tensors: the passes expand them into the standard layout
+//! ([`MoveFeatures::expand`]) and project the leaves' gradient back.
 
 use super::cells::{Cells, CellsTape};
+use super::shared::{LeafKind, MoveFeatures};
 use super::{BETA, ProgramShape};
 use crate::nn::{
     Float, affine, affine_backward, log_softmax, log_softmax_backward, log_softmax_backward_lanes, log_softmax_lanes,
@@ -24,6 +28,8 @@ pub struct Graph {
     pub a: usize,
     then_w: usize,
     else_w: usize,
+    /// Move-shared leaves: how their weights expand into the standard layout.
+    pub shared: Option<MoveFeatures>,
     /// Offset of `arch.logits` (the start of group W), or the parameter count without it.
     arch: usize,
     len: usize,
@@ -41,6 +47,9 @@ pub struct GraphTape<F> {
     lengths: Vec<usize>,
     obs: Vec<F>,
     cells: CellsTape<F>,
+    /// Move-shared leaves expanded into the standard layout, and that layout's gradient.
+    leaf: Vec<F>,
+    d_leaf: Vec<F>,
     /// Then-leaf logits `[N, K·A]`, else-leaf logits `[N, E·A]`.
     then: Vec<F>,
     els: Vec<F>,
@@ -94,9 +103,18 @@ impl Graph {
     /// The layout that [`ProgramActor::new`](super::ProgramActor::new) builds.
     pub fn new(cells: Cells, shape: &ProgramShape, d: usize, a: usize) -> Self {
         let (k, e) = (cells.k, shape.depths.len());
+        let shared = match shape.leaf {
+            LeafKind::Standard => None,
+            LeafKind::Shared => Some(
+                MoveFeatures::for_sizes(d, a)
+                    .unwrap_or_else(|| panic!("move-shared leaves are for Hanoi, not {d} features and {a} actions")),
+            ),
+        };
+        // Parameters per leaf.
+        let per_leaf = shared.as_ref().map_or(a * (d + 1), MoveFeatures::n_features);
         let then_w = cells.n_params();
-        let else_w = then_w + k * a * (d + 1);
-        let arch = else_w + e * a * (d + 1);
+        let else_w = then_w + k * per_leaf;
+        let arch = else_w + e * per_leaf;
         let len = arch + if e > 1 { 2 * (e - 1) } else { 0 };
         assert!(shape.depths.windows(2).all(|w| w[0] < w[1]), "depths ascending");
         Self {
@@ -106,6 +124,7 @@ impl Graph {
             a,
             then_w,
             else_w,
+            shared,
             arch,
             len,
             crisp: false,
@@ -454,9 +473,38 @@ impl Graph {
         let (k, e, a) = (self.k(), self.e(), self.a);
         [k, k * a, e * a, a]
     }
-    /// Offsets of the then- and else-leaf weights and biases.
+    /// Offsets of the then- and else-leaf weights and biases (standard leaves; shared leaves'
+    /// are those of [`expand_leaves`](Self::expand_leaves)'s buffer).
     pub fn leaves(&self) -> [usize; 4] {
-        [self.then_w, self.then_b(), self.else_w, self.else_b()]
+        match self.shared {
+            None => [self.then_w, self.then_b(), self.else_w, self.else_b()],
+            Some(_) => {
+                let (k, e, a, d) = (self.k(), self.e(), self.a, self.d);
+                [0, k * a * d, k * a * (d + 1), k * a * (d + 1) + e * a * d]
+            }
+        }
+    }
+    /// Move-shared leaves: write them into `buf` in the standard layout (then weights, then
+    /// biases, else weights, else biases); nothing for standard leaves, which are `p`'s own.
+    pub fn expand_leaves<F: Float>(&self, p: &[F], buf: &mut Vec<F>) {
+        let Some(mf) = &self.shared else { return };
+        let (k, e, a, d) = (self.k(), self.e(), self.a, self.d);
+        let buf = sized(buf, (k + e) * a * (d + 1));
+        let (then, els) = buf.split_at_mut(k * a * (d + 1));
+        let (tw, tb) = then.split_at_mut(k * a * d);
+        let (ew, eb) = els.split_at_mut(e * a * d);
+        mf.expand(&p[self.then_w..self.else_w], tw, tb);
+        mf.expand(&p[self.else_w..self.arch], ew, eb);
+    }
+    /// The leaves' weights and biases in the standard layout: `p`'s own, or the shared
+    /// leaves expanded in `buf` by [`expand_leaves`](Self::expand_leaves).
+    pub fn leaf_slices<'a, F: Float>(&self, p: &'a [F], buf: &'a [F]) -> [&'a [F]; 4] {
+        let [tw, tb, ew, eb] = self.leaves();
+        let (src, end) = match self.shared {
+            None => (p, self.arch),
+            Some(_) => (buf, buf.len()),
+        };
+        [&src[tw..tb], &src[tb..ew], &src[ew..eb], &src[eb..end]]
     }
 }
 
@@ -570,9 +618,10 @@ impl ActorPass for Graph {
         }
         sized(&mut tape.obs, n * d).copy_from_slice(&obs[..n * d]);
         self.cells.forward(p, obs, n, seq, &mut tape.cells);
-        let [tw, tb, ew, eb] = self.leaves();
-        affine(obs, n, &p[tw..tb], &p[tb..ew], sized(&mut tape.then, n * k * a));
-        affine(obs, n, &p[ew..eb], &p[eb..self.arch], sized(&mut tape.els, n * e * a));
+        self.expand_leaves(p, &mut tape.leaf);
+        let [tw, tb, ew, eb] = self.leaf_slices(p, &tape.leaf);
+        affine(obs, n, tw, tb, sized(&mut tape.then, n * k * a));
+        affine(obs, n, ew, eb, sized(&mut tape.els, n * e * a));
         self.tape_log_v(p, tape);
         sized(&mut tape.reach, n * (k + 1));
         sized(&mut tape.lpd, n * e * a);
@@ -668,11 +717,27 @@ impl ActorPass for Graph {
             return;
         }
         let [tw, tb, ew, eb] = self.leaves();
-        let (then_g, else_g) = grad[tw..self.arch].split_at_mut(ew - tw);
+        let [w_then, _, w_else, _] = self.leaf_slices(p, &tape.leaf);
+        let d_leaf = match self.shared {
+            None => &mut grad[..self.arch],
+            Some(_) => {
+                let d_leaf = sized(&mut tape.d_leaf, tape.leaf.len());
+                d_leaf.fill(F::ZERO);
+                d_leaf
+            }
+        };
+        let (then_g, else_g) = d_leaf[tw..].split_at_mut(ew - tw);
         let (dtw, dtb) = then_g.split_at_mut(tb - tw);
-        affine_backward(&tape.obs, n, &p[tw..tb], &tape.d_then, dtw, dtb, None);
-        let (dew, deb) = else_g.split_at_mut(eb - ew);
-        affine_backward(&tape.obs, n, &p[ew..eb], &tape.d_els, dew, deb, None);
+        affine_backward(&tape.obs, n, w_then, &tape.d_then, dtw, dtb, None);
+        let (dew, deb) = else_g[..].split_at_mut(eb - ew);
+        affine_backward(&tape.obs, n, w_else, &tape.d_els, dew, &mut deb[..e * a], None);
+        if let Some(mf) = &self.shared {
+            let (d, ka) = (self.d, k * a);
+            let (gt, ge) = grad[self.then_w..self.arch].split_at_mut(self.else_w - self.then_w);
+            mf.project(&tape.d_leaf[..ka * d], &tape.d_leaf[ka * d..ka * (d + 1)], gt);
+            let at = ka * (d + 1);
+            mf.project(&tape.d_leaf[at..at + e * a * d], &tape.d_leaf[at + e * a * d..], ge);
+        }
         self.cells
             .backward(p, &tape.obs, n, &tape.lengths, &mut tape.cells, &tape.d_b, grad);
     }

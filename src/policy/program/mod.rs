@@ -12,9 +12,11 @@ mod cells;
 mod graph;
 pub mod print;
 pub mod reference;
+pub mod shared;
 
 pub use cells::{CellKind, Cells, CellsTape};
 pub use graph::{Graph, GraphTape, MAX_ACTIONS};
+pub use shared::{LeafKind, MoveFeatures};
 
 use std::ops::Range;
 
@@ -79,6 +81,12 @@ pub struct ProgramConfig {
     #[arg(long, value_enum, default_value = "soft")]
     #[serde(default, skip_serializing_if = "Conditions::is_soft")]
     pub conditions: Conditions,
+    /// The leaves: standard (an affine map of the observation per action, the paper's) or
+    /// shared (Hanoi only, beyond the paper: one weight vector scores every move X→Y over that
+    /// move's features top_X, top_Y, top_Z, count_X/Y/Z, bottom_X/Y/Z and cyclic(X→Y), SPEC §2.2).
+    #[arg(long, value_enum, default_value = "standard")]
+    #[serde(default, skip_serializing_if = "LeafKind::is_standard")]
+    pub leaf: LeafKind,
 }
 
 /// [`ProgramConfig::conditions`].
@@ -157,6 +165,9 @@ pub struct ProgramShape {
     pub cells: CellKind,
     /// Program depths present: 1…(graph depth − 1) while searching, [d*] once extracted.
     pub depths: Vec<usize>,
+    /// Standard or move-shared leaves (left out of a standard program's sidecar).
+    #[serde(default, skip_serializing_if = "LeafKind::is_standard")]
+    pub leaf: LeafKind,
 }
 
 impl ProgramShape {
@@ -165,7 +176,12 @@ impl ProgramShape {
         Self {
             cells,
             depths: (1..graph_depth).collect(),
+            leaf: LeafKind::Standard,
         }
+    }
+    /// This shape with `leaf` leaves.
+    pub fn with_leaf(self, leaf: LeafKind) -> Self {
+        Self { leaf, ..self }
     }
     /// Number of condition cells (and then-leaves).
     pub fn conditions(&self) -> usize {
@@ -188,6 +204,9 @@ pub struct ProgramActor {
     log_v: Vec<f32>,
     v: Vec<f32>,
     log_v_stale: bool,
+    /// Move-shared leaves expanded into the standard layout ([`Graph::expand_leaves`]), with
+    /// log v when the parameters may have changed.
+    leaf_cache: Vec<f32>,
     /// Rollout scratch: condition values, leaf logits, the chain's scratch, log-probabilities.
     cond: Vec<f32>,
     then: Vec<f32>,
@@ -216,10 +235,21 @@ impl ProgramActor {
         let cells = Cells::new(shape.cells, k, d, &mut params, rng);
         let small = Normal::new(0.0f32, 0.01).expect("valid normal");
         let mut leaf = |n: usize| -> Vec<f32> { (0..n).map(|_| small.sample(rng)).collect() };
-        params.add("then.weight", &leaf(k * a * d), &[k * a, d]);
-        params.add("then.bias", &vec![0.0; k * a], &[1, k * a]);
-        params.add("else.weight", &leaf(e * a * d), &[e * a, d]);
-        params.add("else.bias", &vec![0.0; e * a], &[1, e * a]);
+        match shape.leaf {
+            LeafKind::Standard => {
+                params.add("then.weight", &leaf(k * a * d), &[k * a, d]);
+                params.add("then.bias", &vec![0.0; k * a], &[1, k * a]);
+                params.add("else.weight", &leaf(e * a * d), &[e * a, d]);
+                params.add("else.bias", &vec![0.0; e * a], &[1, e * a]);
+            }
+            LeafKind::Shared => {
+                let f = MoveFeatures::for_sizes(d, a)
+                    .unwrap_or_else(|| panic!("move-shared leaves are for Hanoi, not {d} features and {a} actions"))
+                    .n_features();
+                params.add("then.shared", &leaf(k * f), &[k, f]);
+                params.add("else.shared", &leaf(e * f), &[e, f]);
+            }
+        }
         if e > 1 {
             params.add("arch.logits", &vec![0.0; (e - 1) * 2], &[e - 1, 2]);
         }
@@ -230,6 +260,7 @@ impl ProgramActor {
             log_v: vec![0.0; e],
             v: vec![0.0; e],
             log_v_stale: true,
+            leaf_cache: Vec::new(),
             cond: vec![0.0; k],
             then: vec![0.0; k * a],
             els: vec![0.0; e * a],
@@ -251,6 +282,23 @@ impl ProgramActor {
         &self.shape
     }
 
+    /// The leaves' weight tensors (their biases apart): the then-leaves' and the else-leaves'.
+    fn leaf_weights(&self) -> [&'static str; 2] {
+        match self.shape.leaf {
+            LeafKind::Standard => ["then.weight", "else.weight"],
+            LeafKind::Shared => ["then.shared", "else.shared"],
+        }
+    }
+
+    /// The leaves in the standard layout, `[then weights [K·A, D], then biases [K·A], else
+    /// weights [E·A, D], else biases [E·A]]`: a move-shared program's expanded, so that
+    /// printing and exports read every program's leaves alike.
+    pub fn standard_leaves(&self) -> [Vec<f32>; 4] {
+        let mut buf = Vec::new();
+        self.graph.expand_leaves(self.params.values(), &mut buf);
+        self.graph.leaf_slices(self.params.values(), &buf).map(<[f32]>::to_vec)
+    }
+
     /// Re-initialise the leaves' and conditions' weights as `cfg` says (the default, normal
     /// for both, is what [`new`](Self::new) drew, and is left as it is).
     pub fn initialise(&mut self, cfg: &ProgramConfig) {
@@ -260,7 +308,7 @@ impl ProgramActor {
             LeafInit::Ones => Some(1.0),
         };
         if let Some(x) = fill {
-            for name in ["then.weight", "else.weight"] {
+            for name in self.leaf_weights() {
                 self.params_mut().get_mut(name).fill(x);
             }
         }
@@ -344,8 +392,18 @@ impl ProgramActor {
         self.fold_input_affine(&scale, &shift);
     }
     /// Every affine map over the observation, as (weight `[out, d]`, bias) tensor names: the
-    /// conditions' (linear θ, GRU input weights) and the leaves'.
+    /// conditions' (linear θ, GRU input weights) and the leaves'. Move-shared leaves are no
+    /// such map of their own (one weight reads a feature of every peg), so only the
+    /// conditions are listed: a shared program cannot fold a per-feature transform into its
+    /// leaves (`program.leaf = shared` refuses `ppo.normalize_obs`; a constant feature stays
+    /// in its leaves, as they print).
     fn input_maps(&self) -> &'static [(&'static str, &'static str)] {
+        if self.shape.leaf == LeafKind::Shared {
+            return match self.shape.cells {
+                CellKind::Linear => &[("cond.theta", "cond.bias")],
+                CellKind::Gru => &[("cond.gru.w_ih", "cond.gru.b_ih")],
+            };
+        }
         match self.shape.cells {
             CellKind::Linear => &[
                 ("cond.theta", "cond.bias"),
@@ -426,28 +484,37 @@ impl ProgramActor {
         let shape = ProgramShape {
             cells: self.shape.cells,
             depths: vec![depth],
+            leaf: self.shape.leaf,
         };
         let mut out = ProgramActor::new(shape, self.obs_dim(), self.n_actions(), rng);
-        let (keep, a, d) = (depth - 1, self.n_actions(), self.obs_dim());
+        let keep = depth - 1;
         out.graph
             .cells
             .copy_from(&mut out.params, &self.graph.cells, &self.params, keep);
         let src = &self.params;
         let dst = &mut out.params;
-        dst.get_mut("then.weight")
-            .copy_from_slice(&src.get("then.weight")[..keep * a * d]);
-        dst.get_mut("then.bias")
-            .copy_from_slice(&src.get("then.bias")[..keep * a]);
-        dst.get_mut("else.weight")
-            .copy_from_slice(&src.get("else.weight")[pos * a * d..(pos + 1) * a * d]);
-        dst.get_mut("else.bias")
-            .copy_from_slice(&src.get("else.bias")[pos * a..(pos + 1) * a]);
+        // Per leaf, each tensor's length: (then, else) for weights and biases of standard
+        // leaves, the shared weights alone.
+        let (a, d) = (self.n_actions(), self.obs_dim());
+        let per_leaf: Vec<(&str, &str, usize)> = match self.shape.leaf {
+            LeafKind::Standard => vec![("then.weight", "else.weight", a * d), ("then.bias", "else.bias", a)],
+            LeafKind::Shared => {
+                let f = self.graph.shared.as_ref().map_or(0, MoveFeatures::n_features);
+                vec![("then.shared", "else.shared", f)]
+            }
+        };
+        for (then, els, n) in per_leaf {
+            dst.get_mut(then).copy_from_slice(&src.get(then)[..keep * n]);
+            dst.get_mut(els).copy_from_slice(&src.get(els)[pos * n..(pos + 1) * n]);
+        }
         out.cond_mask = self.cond_mask.clone();
         Ok(out)
     }
 
+    /// Recompute log v, v and the expanded shared leaves if the parameters may have changed.
     fn refresh_log_v(&mut self) {
         if self.log_v_stale {
+            self.graph.expand_leaves(self.params.values(), &mut self.leaf_cache);
             let mut sm = [0.0f32; 2 * graph::MAX_DEPTHS];
             self.graph
                 .log_v(self.params.values(), &mut self.log_v, &mut self.lsm, &mut sm);
@@ -494,7 +561,8 @@ impl Actor for ProgramActor {
         );
     }
 
-    /// The weights are the leaves' (`then.weight`, `else.weight`) and the conditions' input
+    /// The weights are the leaves' (`then.weight`, `else.weight`, or a move-shared program's
+    /// `then.shared`, `else.shared`) and the conditions' input
     /// weights (linear θ, GRU `w_ih`): the terms a printed program shows. Biases, the GRU's
     /// recurrent weights and read-outs are not penalised. In a search graph, only while its
     /// cells train (W has no weights to make sparse); whether a search graph is penalised at
@@ -505,7 +573,8 @@ impl Actor for ProgramActor {
         }
         let cond = self.cond_input();
         let values = self.params.values();
-        for (name, l1) in [("then.weight", leaves), ("else.weight", leaves), (cond, conditions)] {
+        let [then, els] = self.leaf_weights();
+        for (name, l1) in [(then, leaves), (els, leaves), (cond, conditions)] {
             if l1 == 0.0 {
                 continue;
             }
@@ -577,7 +646,7 @@ impl Actor for ProgramActor {
         };
         rollout(
             &self.graph,
-            self.params.values(),
+            (self.params.values(), &self.leaf_cache),
             (&self.log_v, &self.v),
             obs,
             scratch,
@@ -607,16 +676,17 @@ struct Scratch<'a> {
 }
 
 crate::nn::with_avx2! {
-    /// [`ProgramActor::probs`] on parameters `p` with `v` = (log v, v).
-    fn rollout(graph: &Graph, p: &[f32], v: (&[f32], &[f32]), obs: &[f32], s: Scratch, out: &mut [f32]) {
+    /// [`ProgramActor::probs`] on parameters `p` (and a move-shared program's expanded leaves)
+    /// with `v` = (log v, v).
+    fn rollout(graph: &Graph, p: (&[f32], &[f32]), v: (&[f32], &[f32]), obs: &[f32], s: Scratch, out: &mut [f32]) {
+        let (p, leaves) = p;
         graph.cells.step(p, obs, s.h, s.cond);
         if s.crisp {
             s.cond.iter_mut().for_each(|b| *b = graph::crisp_value(*b));
         }
-        let [tw, tb, ew, eb] = graph.leaves();
-        let (k, e, a) = (graph.k(), graph.e(), graph.a);
-        affine_one(&p[tw..tb], &p[tb..tb + k * a], obs, s.then);
-        affine_one(&p[ew..eb], &p[eb..eb + e * a], obs, s.els);
+        let [tw, tb, ew, eb] = graph.leaf_slices(p, leaves);
+        affine_one(tw, tb, obs, s.then);
+        affine_one(ew, eb, obs, s.els);
         graph.row_log_probs(s.cond, s.then, s.els, v, s.chain, out);
         out.iter_mut().for_each(|l| *l = l.exp());
     }

@@ -89,20 +89,30 @@ struct Values {
     then_b: Vec<f32>,
     else_w: Vec<f32>,
     else_b: Vec<f32>,
+    /// Move-shared leaves: their features and weights (then `[K, F]`, else `[1, F]`), which
+    /// the text prints; the standard-layout leaves above are their expansion, which the
+    /// exports embed.
+    shared: Option<(super::MoveFeatures, Vec<f32>, Vec<f32>)>,
 }
 
 fn values_of(p: &ProgramActor) -> Values {
     let params = p.params();
     let get = |name: &str| params.get(name).to_vec();
+    let [then_w, then_b, else_w, else_b] = p.standard_leaves();
     Values {
         k: p.shape.conditions(),
         a: p.n_actions(),
         d: p.obs_dim(),
         cond: p.shape.cells.params().iter().map(|&(name, ..)| get(name)).collect(),
-        then_w: get("then.weight"),
-        then_b: get("then.bias"),
-        else_w: get("else.weight"),
-        else_b: get("else.bias"),
+        then_w,
+        then_b,
+        else_w,
+        else_b,
+        shared: p
+            .graph()
+            .shared
+            .clone()
+            .map(|mf| (mf, get("then.shared"), get("else.shared"))),
     }
 }
 
@@ -121,7 +131,18 @@ impl<'a> Features<'a> {
     }
 }
 
-fn leaf_text(w: &[f32], b: &[f32], cell: usize, v: &Values, f: Features, actions: &[&str], indent: &str) -> String {
+/// Then-leaf `Some(i)` or the else leaf (`None`), as an argmax over the actions.
+fn leaf_text(then: Option<usize>, v: &Values, f: Features, actions: &[&str], indent: &str) -> String {
+    let cell = then.unwrap_or(0);
+    if let Some((mf, then_w, else_w)) = &v.shared {
+        let w = if then.is_some() { then_w } else { else_w };
+        let n = mf.n_features();
+        return mf.leaf_text(&w[cell * n..(cell + 1) * n], indent);
+    }
+    let (w, b) = match then {
+        Some(_) => (&v.then_w, &v.then_b),
+        None => (&v.else_w, &v.else_b),
+    };
     let mut s = format!("{indent}argmax {{\n");
     for (j, action) in actions.iter().enumerate() {
         let row = cell * v.a + j;
@@ -245,14 +266,14 @@ pub fn text(p: &ProgramActor, f: Features, actions: &[&str]) -> Result<String> {
     for i in 0..v.k {
         let kw = if i == 0 { "if" } else { "} else if" };
         let _ = writeln!(out, "{kw} {} > 0 {{", condition(i));
-        let _ = writeln!(out, "{}", leaf_text(&v.then_w, &v.then_b, i, &v, f, actions, "    "));
+        let _ = writeln!(out, "{}", leaf_text(Some(i), &v, f, actions, "    "));
     }
     if v.k > 0 {
         let _ = writeln!(out, "}} else {{");
-        let _ = writeln!(out, "{}", leaf_text(&v.else_w, &v.else_b, 0, &v, f, actions, "    "));
+        let _ = writeln!(out, "{}", leaf_text(None, &v, f, actions, "    "));
         let _ = writeln!(out, "}}");
     } else {
-        let _ = writeln!(out, "{}", leaf_text(&v.else_w, &v.else_b, 0, &v, f, actions, ""));
+        let _ = writeln!(out, "{}", leaf_text(None, &v, f, actions, ""));
     }
     Ok(out)
 }
@@ -406,6 +427,7 @@ mod tests {
         let shape = ProgramShape {
             cells: CellKind::Gru,
             depths: vec![2],
+            leaf: Default::default(),
         };
         let values = [
             ("cond.gru.w_ih", vec![1.0, 0.0, 0.0, 2.0, 0.5, -0.5]),

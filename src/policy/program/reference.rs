@@ -118,6 +118,7 @@ pub fn hiking() -> Result<ProgramActor> {
         ProgramShape {
             cells: CellKind::Linear,
             depths: vec![1],
+            leaf: Default::default(),
         },
         H_CELLS,
         4,
@@ -192,6 +193,7 @@ pub fn stacking() -> Result<ProgramActor> {
         ProgramShape {
             cells: CellKind::Linear,
             depths: vec![5],
+            leaf: Default::default(),
         },
         S_D,
         S_A,
@@ -302,6 +304,7 @@ pub fn hanoi() -> Result<ProgramActor> {
         ProgramShape {
             cells: CellKind::Gru,
             depths: vec![K + 1],
+            leaf: Default::default(),
         },
         T_D,
         T_A,
