@@ -13,7 +13,7 @@ use candle_core::{DType, Device, Tensor};
 use common::grad::{assert_close, scalar_names};
 use metaprl::algo::{LossInputs, PpoConfig, ppo_loss};
 use metaprl::nn::{Float, ParamSet};
-use metaprl::policy::program::{CellKind, ProgramActor, ProgramShape};
+use metaprl::policy::program::{CellKind, LeafKind, ProgramActor, ProgramShape};
 use metaprl::policy::{Actor, ActorPass, Mlp, MlpActor, MlpTape, Sequences, critic};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -24,6 +24,7 @@ const ACTIONS: usize = 6;
 
 struct Case {
     name: String,
+    obs_dim: usize,
     actor_params: ParamSet,
     critic: Mlp,
     /// Random values for every actor and critic parameter.
@@ -74,7 +75,7 @@ fn candle(
     let va = Vars::new(&c.actor_params, &c.pa, dtype);
     let vc = Vars::new(c.critic.params(), &c.pc, dtype);
     let n = c.actions.len();
-    let obs = Tensor::from_slice(&c.obs, (n, OBS), &Device::Cpu)
+    let obs = Tensor::from_slice(&c.obs, (n, c.obs_dim), &Device::Cpu)
         .unwrap()
         .to_dtype(dtype)
         .unwrap();
@@ -153,16 +154,29 @@ fn case(
     spread: f64,
     rng: &mut ChaCha8Rng,
 ) -> Case {
-    let critic = critic(OBS, &[64, 64], rng);
+    case_of(OBS, name, actor_params, seq, (n, spread), rng)
+}
+
+/// [`case`] over `obs_dim` features.
+fn case_of(
+    obs_dim: usize,
+    name: &str,
+    actor_params: &ParamSet,
+    seq: Option<Sequences>,
+    (n, spread): (usize, f64),
+    rng: &mut ChaCha8Rng,
+) -> Case {
+    let critic = critic(obs_dim, &[64, 64], rng);
     let mut random = |len: usize, s: f64| -> Vec<f64> { (0..len).map(|_| rng.random_range(-s..s)).collect() };
     let pa = random(actor_params.len(), spread);
     // The critic's weights near their init scale (1/√fan-in), so values stay O(1).
     let pc = random(critic.params().len(), 0.2);
-    let obs = random(n * OBS, 1.5);
+    let obs = random(n * obs_dim, 1.5);
     let returns = random(n, 3.0);
     let advantages = random(n, 2.0);
     Case {
         name: name.into(),
+        obs_dim,
         actor_params: actor_params.clone(),
         critic,
         pa,
@@ -187,8 +201,12 @@ fn mlp_actor_critic_matches_candle() {
 }
 
 fn program_case(cells: CellKind, extracted: bool, seed: u64) {
+    program_case_of(cells, LeafKind::Standard, OBS, extracted, seed);
+}
+
+fn program_case_of(cells: CellKind, leaf: LeafKind, obs_dim: usize, extracted: bool, seed: u64) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let graph = ProgramActor::new(ProgramShape::search(cells, 6), OBS, ACTIONS, &mut rng);
+    let graph = ProgramActor::new(ProgramShape::search(cells, 6).with_leaf(leaf), obs_dim, ACTIONS, &mut rng);
     let actor = if extracted {
         graph.extract(Some(4), &mut rng).unwrap()
     } else {
@@ -207,10 +225,10 @@ fn program_case(cells: CellKind, extracted: bool, seed: u64) {
         ),
     };
     let name = format!(
-        "{cells:?} {}",
+        "{cells:?} {leaf:?} {}",
         if extracted { "program depth 4" } else { "search graph" }
     );
-    let c = case(&name, actor.params(), seq, n, 1.0, &mut rng);
+    let c = case_of(obs_dim, &name, actor.params(), seq, (n, 1.0), &mut rng);
     let shape = actor.shape().clone();
     let seq = c.seq.clone();
     compare(actor.graph(), &c, |v, obs| {
@@ -226,6 +244,15 @@ fn linear_search_graph_matches_candle() {
 #[test]
 fn gru_search_graph_matches_candle_through_time() {
     program_case(CellKind::Gru, false, 32);
+}
+
+/// Move-shared leaves on Hanoi's 9 features and 6 moves, against candle's leaves built from
+/// SPEC §2.2's per-move features (not from the crate's expansion).
+#[test]
+fn move_shared_leaves_match_candle() {
+    program_case_of(CellKind::Linear, LeafKind::Shared, 9, false, 35);
+    program_case_of(CellKind::Gru, LeafKind::Shared, 9, false, 36);
+    program_case_of(CellKind::Gru, LeafKind::Shared, 9, true, 37);
 }
 
 #[test]

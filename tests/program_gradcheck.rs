@@ -13,7 +13,7 @@
 mod common;
 
 use common::grad::{assert_close, central_differences, scalar_names};
-use metaprl::policy::program::{CellKind, Graph, GraphTape, ProgramActor, ProgramShape};
+use metaprl::policy::program::{CellKind, Graph, GraphTape, LeafKind, ProgramActor, ProgramShape};
 use metaprl::policy::{Actor, ActorPass, Sequences};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -28,6 +28,7 @@ const ATOL: f64 = 1e-9;
 
 struct Problem {
     actor: ProgramActor,
+    actions: usize,
     p: Vec<f64>,
     obs: Vec<f64>,
     weights: Vec<f64>,
@@ -35,16 +36,28 @@ struct Problem {
 }
 
 fn problem(cells: CellKind, seed: u64, extracted: Option<usize>) -> Problem {
+    problem_of(cells, LeafKind::Standard, (OBS, ACTIONS), seed, extracted)
+}
+
+/// A problem of `obs` features and `actions` actions with `leaf` leaves.
+fn problem_of(
+    cells: CellKind,
+    leaf: LeafKind,
+    (obs, actions): (usize, usize),
+    seed: u64,
+    extracted: Option<usize>,
+) -> Problem {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let graph = ProgramActor::new(ProgramShape::search(cells, GRAPH_DEPTH), OBS, ACTIONS, &mut rng);
+    let shape = ProgramShape::search(cells, GRAPH_DEPTH).with_leaf(leaf);
+    let graph = ProgramActor::new(shape, obs, actions, &mut rng);
     assert_eq!(graph.shape().depths, [1, 2, 3]);
     let actor = match extracted {
         Some(depth) => graph.extract(Some(depth), &mut rng).unwrap(),
         None => graph,
     };
     let p: Vec<f64> = (0..actor.params().len()).map(|_| rng.random_range(-1.0..1.0)).collect();
-    let obs: Vec<f64> = (0..BATCH * OBS).map(|_| rng.random_range(-1.0..1.0)).collect();
-    let weights: Vec<f64> = (0..BATCH * ACTIONS).map(|_| rng.random_range(-1.0..1.0)).collect();
+    let obs: Vec<f64> = (0..BATCH * obs).map(|_| rng.random_range(-1.0..1.0)).collect();
+    let weights: Vec<f64> = (0..BATCH * actions).map(|_| rng.random_range(-1.0..1.0)).collect();
     let k = actor.shape().conditions();
     // Two chunks of three steps, each from its own non-zero start state, so the gradient flows
     // through the recurrence across steps and the chunk boundary cuts it.
@@ -54,6 +67,7 @@ fn problem(cells: CellKind, seed: u64, extracted: Option<usize>) -> Problem {
     });
     Problem {
         actor,
+        actions,
         p,
         obs,
         weights,
@@ -68,7 +82,7 @@ fn graph(p: &Problem) -> &Graph {
 fn loss_at(pr: &Problem, p: &[f64]) -> f64 {
     let mut tape = GraphTape::<f64>::default();
     let lp = graph(pr).log_probs(p, &pr.obs, pr.seq.as_ref(), &mut tape);
-    assert_eq!(lp.len(), BATCH * ACTIONS);
+    assert_eq!(lp.len(), BATCH * pr.actions);
     lp.iter().zip(&pr.weights).map(|(l, w)| l * w).sum()
 }
 
@@ -82,13 +96,23 @@ fn gradient(pr: &Problem, group: Option<usize>) -> Vec<f64> {
 }
 
 fn check(cells: CellKind, extracted: Option<usize>, expected_params: usize) {
+    check_leaves(cells, LeafKind::Standard, (OBS, ACTIONS), extracted, expected_params);
+}
+
+fn check_leaves(
+    cells: CellKind,
+    leaf: LeafKind,
+    sizes: (usize, usize),
+    extracted: Option<usize>,
+    expected_params: usize,
+) {
     for seed in [1, 2] {
-        let pr = problem(cells, seed, extracted);
+        let pr = problem_of(cells, leaf, sizes, seed, extracted);
         let g = gradient(&pr, None);
         assert_eq!(g.len(), expected_params, "{cells:?}: parameter count");
         let fd = central_differences(&pr.p, H, |p| loss_at(&pr, p));
         let names = scalar_names(pr.actor.params());
-        let what = format!("{cells:?} extracted {extracted:?} seed {seed}");
+        let what = format!("{cells:?} {leaf:?} leaves, extracted {extracted:?} seed {seed}");
         let worst = assert_close(&what, &names, &g, &fd, RTOL, ATOL);
         eprintln!(
             "{what}: {} scalars, worst relative error vs finite differences {worst:.2e}",
@@ -139,6 +163,19 @@ fn extracted_program_gradients_match_finite_differences() {
     check(CellKind::Gru, Some(3), 24 + 6 + 6 + 6 + 2 + 2 + 24 + 6 + 12 + 3);
     check(CellKind::Linear, Some(1), 12 + 3);
     check(CellKind::Gru, Some(1), 12 + 3);
+}
+
+/// Move-shared leaves over Hanoi's 9 features and 6 moves (10 weights per leaf, the leaves'
+/// gradient the sum over the moves that share each weight): the search graph and an extracted
+/// depth-3 program, both cell kinds. Linear cells: θ 2×9 + 2, then 2×10, else 3×10, W 4.
+#[test]
+fn move_shared_leaf_gradients_match_finite_differences() {
+    let hanoi = (9, 6);
+    check_leaves(CellKind::Linear, LeafKind::Shared, hanoi, None, 18 + 2 + 20 + 30 + 4);
+    check_leaves(CellKind::Linear, LeafKind::Shared, hanoi, Some(3), 18 + 2 + 20 + 10);
+    let gru = 54 + 6 + 6 + 6 + 2 + 2;
+    check_leaves(CellKind::Gru, LeafKind::Shared, hanoi, None, gru + 20 + 30 + 4);
+    check_leaves(CellKind::Gru, LeafKind::Shared, hanoi, Some(3), gru + 20 + 10);
 }
 
 /// The GRU's gradient really goes through the recurrence: the loss of the second chunk depends

@@ -86,6 +86,8 @@ pub struct Demonstrations {
     pub actions: Vec<u32>,
     pub chunks: Vec<usize>,
     pub episodes: usize,
+    /// Each episode's variant (an index into the variants collected) and seed, in order.
+    pub seeds: Vec<(usize, u64)>,
 }
 
 impl Demonstrations {
@@ -109,7 +111,9 @@ impl Demonstrations {
             let mut obs = vec![0.0; obs_dim];
             let (mut taken, mut episode, mut chunk) = (0u64, 0u64, 0usize);
             while taken < per_variant {
-                env.reset(episode_seed(seed, v, episode), &mut obs);
+                let s = episode_seed(seed, v, episode);
+                env.reset(s, &mut obs);
+                d.seeds.push((v, s));
                 let plan = env
                     .solve()
                     .ok_or_else(|| anyhow::anyhow!("{spec} has no exact solver to imitate"))?;

@@ -79,6 +79,8 @@ pub enum LearnerState {
     },
     Reptile(ReptileState),
     Imitate(ImitateState),
+    /// Program search ([`super::Synthesis`]).
+    Search(super::SearchState),
 }
 
 /// The architecture distribution v of a program policy, space-separated (empty otherwise).

@@ -13,6 +13,7 @@ mod prl;
 mod reptile;
 mod reward_scale;
 mod seen;
+pub mod synthesize;
 
 pub use bilevel::{Extracted, bilevel_update, extract, searching};
 pub use buffer::RolloutBuffer;
@@ -34,6 +35,7 @@ pub use reptile::{
 };
 pub use reward_scale::RewardScaler;
 pub use seen::SeenFeatures;
+pub use synthesize::{SearchConfig, SearchState, Synthesis};
 
 /// A configuration struct's defaults are its clap defaults: one source of truth for the
 /// `--help` text, the TOML documentation and `Default`.

@@ -76,6 +76,16 @@ enum Command {
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
         args: Vec<String>,
     },
+    /// Search for the smallest program that plays training variants optimally (enumeration and
+    /// exact fits on the solver's plans, no gradient), e.g. `metaprl synthesize --env hanoi:1-4
+    /// --cells gru --leaf shared --out DIR`: the same as `metaprl train --method program-search
+    /// …`, which lists every setting.
+    #[command(disable_help_flag = true)]
+    Synthesize {
+        /// The arguments of `metaprl train --method program-search`.
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<String>,
+    },
     /// Evaluate a checkpoint greedily on variants, against the optimum.
     Eval(eval::EvalArgs),
     /// Train every method on every environment, evaluate zero-shot and few-shot, and write
@@ -111,11 +121,17 @@ enum Command {
     },
 }
 
+/// The name of the subcommand `matches` holds.
+fn sub_name(matches: &clap::ArgMatches) -> &str {
+    matches.subcommand_name().unwrap_or_default()
+}
+
 fn run(args: Args, matches: &clap::ArgMatches) -> anyhow::Result<()> {
     let sub = |name: &str| matches.subcommand_matches(name).expect("the subcommand's matches");
     match args.command {
-        Command::Imitate { args } => {
-            let argv = ["metaprl", "train", "--method", "imitate"]
+        Command::Imitate { args } | Command::Synthesize { args } => {
+            let method = if sub_name(matches) == "imitate" { "imitate" } else { "program-search" };
+            let argv = ["metaprl", "train", "--method", method]
                 .into_iter()
                 .map(String::from)
                 .chain(args);

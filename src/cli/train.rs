@@ -114,7 +114,9 @@ fn next_steps(cfg: &TrainConfig, dir: &Path) -> Result<()> {
     use crate::algo::ImitatePolicy;
     use crate::experiment::config::Method;
     let program =
-        cfg.method.is_program() || (cfg.method == Method::Imitate && cfg.imitate.policy != ImitatePolicy::Mlp);
+        cfg.method.is_program()
+            || cfg.method == Method::ProgramSearch
+            || (cfg.method == Method::Imitate && cfg.imitate.policy != ImitatePolicy::Mlp);
     let d = dir.display();
     if program {
         outln!(

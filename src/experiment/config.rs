@@ -4,7 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::algo::{ImitateConfig, PpoConfig, ReptileConfig};
+use crate::algo::{ImitateConfig, PpoConfig, ReptileConfig, SearchConfig};
 use crate::env::{Family, parse_variants};
 use crate::policy::program::{LeafKind, ProgramConfig};
 
@@ -27,6 +27,10 @@ pub enum Method {
     /// Not reinforcement learning: fit a policy ([imitate] policy) to the exact solver's
     /// actions on the training variants (steps: demonstration steps), the upper reference.
     Imitate,
+    /// Not learning by gradient: the smallest program of the class ([program] cells and leaf)
+    /// that plays the training variants optimally, by enumeration and exact fits on the
+    /// solver's plans ([search]; steps: plan steps), as `metaprl synthesize`.
+    ProgramSearch,
 }
 
 impl Method {
@@ -38,16 +42,18 @@ impl Method {
             Method::ReptilePrl => "reptile-prl",
             Method::ReptilePrlGru => "reptile-prl-gru",
             Method::Imitate => "imitate",
+            Method::ProgramSearch => "program-search",
         }
     }
 
-    pub const ALL: [Method; 6] = [
+    pub const ALL: [Method; 7] = [
         Method::Ppo,
         Method::Prl,
         Method::ReptilePpo,
         Method::ReptilePrl,
         Method::ReptilePrlGru,
         Method::Imitate,
+        Method::ProgramSearch,
     ];
 
     /// Whether the method meta-learns over several variants.
@@ -129,6 +135,9 @@ pub struct TrainConfig {
     pub reptile: ReptileConfig,
     #[serde(default)]
     pub imitate: ImitateConfig,
+    /// The program search's settings (left out of other methods' config.toml).
+    #[serde(default, skip_serializing_if = "SearchConfig::is_default")]
+    pub search: SearchConfig,
 }
 
 /// Every setting `train` takes as a flag, as clap parsed them (defaults where not given).
@@ -144,6 +153,8 @@ pub struct TrainFlags {
     pub reptile: ReptileConfig,
     #[command(flatten)]
     pub imitate: ImitateConfig,
+    #[command(flatten)]
+    pub search: SearchConfig,
 }
 
 crate::clap_defaults!(TrainFlags);
@@ -167,6 +178,10 @@ impl TrainConfig {
         self.program.validate()?;
         self.reptile.validate()?;
         self.imitate.validate()?;
+        self.search.validate()?;
+        if self.method == Method::ProgramSearch && self.init.is_some() {
+            return Err("program-search builds its program from nothing: it takes no --init".into());
+        }
         if !(1..=MAX_STEPS).contains(&self.steps) {
             return Err(format!("steps must be between 1 and {MAX_STEPS}"));
         }

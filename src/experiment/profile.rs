@@ -26,7 +26,7 @@ pub struct Budgets {
     pub reptile_gru: u64,
     pub meta_iterations: usize,
     pub few_shot: u64,
-    /// Demonstration steps of imitation.
+    /// Demonstration steps of imitation, plan steps of the program search.
     pub imitate: u64,
 }
 
@@ -36,7 +36,7 @@ impl Budgets {
         match method {
             Method::Ppo | Method::Prl => self.ppo,
             Method::ReptilePrlGru => self.reptile_gru,
-            Method::Imitate => self.imitate,
+            Method::Imitate | Method::ProgramSearch => self.imitate,
             Method::ReptilePpo | Method::ReptilePrl => self.reptile,
         }
     }

@@ -103,6 +103,7 @@ fn label(cfg: &TrainConfig, family: Family, size: usize) -> String {
         Method::ReptilePpo => "ReptilePPO".into(),
         Method::ReptilePrl => "ReptilePRL".into(),
         Method::ReptilePrlGru => "ReptilePRL-GRU (ours)".into(),
+        Method::ProgramSearch => "ProgramSearch".into(),
         Method::Imitate => match cfg.imitate.policy {
             ImitatePolicy::Mlp => "Imitation-MLP".into(),
             ImitatePolicy::ProgramLinear => "Imitation-PRL".into(),

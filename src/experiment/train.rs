@@ -13,7 +13,7 @@ use super::resume;
 use super::run::{Run, TrainSummary};
 use super::select::Selection;
 use super::user_error;
-use crate::algo::{ImitatePolicy, Imitation, Learner, Prl, Reptile};
+use crate::algo::{ImitatePolicy, Imitation, Learner, Prl, Reptile, Synthesis};
 use crate::env::{EnvSpec, parse_variants};
 use crate::policy::Mlp;
 use crate::policy::program::{CellKind, ProgramShape};
@@ -107,6 +107,10 @@ fn initial_policy(cfg: &TrainConfig, env: &EnvSpec) -> Result<(AnyActor, Mlp)> {
 /// The learner of `cfg`'s method, over its training variants, and its model selection (if it
 /// selects).
 fn learner(cfg: &TrainConfig, variants: &[EnvSpec]) -> Result<(Box<dyn Learner>, Option<Selection>)> {
+    if cfg.method == Method::ProgramSearch {
+        let search = Synthesis::new(variants, (cfg.steps, cfg.seed), &cfg.search, &cfg.program, &cfg.ppo.hidden)?;
+        return Ok((Box::new(search), None));
+    }
     let (actor, critic) = initial_policy(cfg, &variants[0])?;
     let (steps, seed) = (cfg.steps, cfg.seed);
     Ok(match cfg.method {

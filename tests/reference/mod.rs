@@ -8,7 +8,7 @@ use candle_nn::ops::{log_softmax, sigmoid};
 use metaprl::algo::PpoConfig;
 use metaprl::nn::{ParamSet, fast_tanh};
 use metaprl::policy::Sequences;
-use metaprl::policy::program::{BETA, CellKind, ProgramShape};
+use metaprl::policy::program::{BETA, CellKind, LeafKind, ProgramShape};
 
 /// `fast_tanh` as a candle op with the gradient 1 − tanh², as the training graph had it.
 struct FastTanh;
@@ -148,12 +148,45 @@ fn conditions(v: &Vars, cells: CellKind, k: usize, obs: &Tensor, seq: Option<&Se
     }
 }
 
+/// Move-shared leaves on Hanoi, from SPEC §2.2 directly: leaf l scores move X→Y (Z the third
+/// peg) by w_l · [top_X, top_Y, top_Z, count_X, count_Y, count_Z, bottom_X, bottom_Y, bottom_Z,
+/// cyclic(X→Y)] over the observation `count/n, top/n, bottom/n` per peg (SPEC §1.1): `[N, L·6]`,
+/// leaf-major, from `w` `[L, 10]`.
+pub fn hanoi_shared(obs: &Tensor, w: &Tensor) -> Result<Tensor> {
+    let n = obs.dim(0)?;
+    let column = |peg: usize, kind: usize| obs.narrow(1, 3 * peg + kind, 1);
+    let mut scores = Vec::new();
+    for (x, y) in [(0, 1), (0, 2), (1, 0), (1, 2), (2, 0), (2, 1)] {
+        let z = 3 - x - y;
+        let mut parts = Vec::new();
+        for kind in [1, 0, 2] {
+            for peg in [x, y, z] {
+                parts.push(column(peg, kind)?);
+            }
+        }
+        let cyclic = if y == (x + 1) % 3 { 1.0 } else { 0.0 };
+        parts.push((Tensor::ones((n, 1), obs.dtype(), obs.device())? * cyclic)?);
+        let phi = Tensor::cat(&parts, 1)?; // [N, 10]
+        scores.push(phi.matmul(&w.t()?)?); // [N, L]
+    }
+    let l = w.dim(0)?;
+    Tensor::stack(&scores, 2)?.reshape((n, l * 6))
+}
+
 /// log π(·|s) `[N, A]` of the derivation graph (or extracted program) of `shape`.
 pub fn program(v: &Vars, shape: &ProgramShape, a: usize, obs: &Tensor, seq: Option<&Sequences>) -> Result<Tensor> {
     let (n, k) = (obs.dim(0)?, shape.conditions());
     let cond = conditions(v, shape.cells, k, obs, seq)?;
-    let then = affine(obs, v.get("then.weight"), v.get("then.bias"))?;
-    let els = affine(obs, v.get("else.weight"), v.get("else.bias"))?;
+    let (then, els) = match shape.leaf {
+        LeafKind::Standard => (
+            affine(obs, v.get("then.weight"), v.get("then.bias"))?,
+            affine(obs, v.get("else.weight"), v.get("else.bias"))?,
+        ),
+        LeafKind::Shared => (
+            hanoi_shared(obs, v.get("then.shared"))?,
+            hanoi_shared(obs, v.get("else.shared"))?,
+        ),
+    };
     let mut reach = Tensor::ones((n, 1), obs.dtype(), obs.device())?;
     let mut mixed = Tensor::zeros((n, a), obs.dtype(), obs.device())?;
     let mut per_depth = Vec::new();
