@@ -266,3 +266,23 @@ fn imitation_killed_mid_search_resumes_byte_identically() {
     // SIGINT saves the state it claims to save, and the resumed run is the same again.
     interrupted_run_resumes_identically(&args, "-INT", Some(130));
 }
+
+#[test]
+fn program_search_killed_mid_search_resumes_to_the_same_program() {
+    let args = [
+        "synthesize",
+        "--env",
+        "hanoi:1-4",
+        "--cells",
+        "gru",
+        "--leaf",
+        "shared",
+        "--steps",
+        "240",
+        "--max-conditions",
+        "40000",
+        "--checkpoint-every",
+        "1",
+    ];
+    interrupted_run_resumes_identically(&args, "-KILL", None);
+}

@@ -16,6 +16,8 @@ pub enum Value {
     I(i64),
     B(bool),
     S(&'static str),
+    /// A list of strings (`program.cond_features`).
+    L(&'static [&'static str]),
 }
 
 impl Value {
@@ -25,6 +27,7 @@ impl Value {
             Value::I(x) => toml::Value::Integer(x),
             Value::B(x) => toml::Value::Boolean(x),
             Value::S(x) => toml::Value::String(x.into()),
+            Value::L(xs) => toml::Value::Array(xs.iter().map(|x| toml::Value::String((*x).into())).collect()),
         }
     }
 }
@@ -38,6 +41,7 @@ impl std::fmt::Display for Value {
             Value::I(x) => write!(f, "{x}"),
             Value::B(x) => write!(f, "{x}"),
             Value::S(x) => write!(f, "{x}"),
+            Value::L(xs) => write!(f, "{}", xs.join(",")),
         }
     }
 }
@@ -64,8 +68,8 @@ pub struct Preset {
     pub study: &'static str,
 }
 
-use Method::{Imitate, Prl, ReptilePpo, ReptilePrl, ReptilePrlGru};
-use Value::{B, F, I, S};
+use Method::{Imitate, ProgramSearch, Prl, ReptilePpo, ReptilePrl, ReptilePrlGru};
+use Value::{B, F, I, L, S};
 
 const REPTILE: &[Method] = &[ReptilePpo, ReptilePrl, ReptilePrlGru];
 const REPTILE_PROGRAMS: &[Method] = &[ReptilePrl, ReptilePrlGru];
@@ -113,6 +117,18 @@ const fn except(mut preset: Preset, families: &'static [Family]) -> Preset {
 pub const PRESETS: &[Preset] = &[
     p(REPTILE, "steps", I(5_000_000), "5e6 (§3.3)", "the paper's budget", "SPEC"),
     p(&[Imitate], "steps", I(8192), "-", "demonstration steps: 1–4 several times over", "results/imitation/"),
+    p(&[ProgramSearch], "steps", I(2048), "-",
+        "plan steps: every Hanoi state of 1–4, hundreds of Stacking and Hiking layouts; the LPs grow with them",
+        "results/study/program-search/"),
+    on(p(&[ProgramSearch], "program.cells", S("gru"), "linear or gru (§2.2)",
+        "the iterative rule's phase needs memory: a toggle, which the search finds", "results/study/program-search/"),
+        &[Family::Hanoi]),
+    on(p(&[ProgramSearch], "program.leaf", S("shared"), "standard (§2.2)",
+        "the smallest move-shared fit on 1–4 is the general rule; standard leaves' fits fail at 5",
+        "results/study/program-search/"), &[Family::Hanoi]),
+    on(p(&[ProgramSearch], "program.cond_features", L(&["top_A", "top_B", "top_C"]), "every feature",
+        "with every feature the smallest toggle resets at count_A > 0.875: optimal on 1–8 only; the tops mark the start for every n",
+        "results/study/program-search/"), &[Family::Hanoi]),
     with(p(&[Prl], "steps", I(1_000_000), "2e6 (§3.3, PPO's)",
         "500k steps make 5 of 5 seeds optimal on stacking:2 at actor_lr 2e-3; 1e6 for margin",
         "results/study/prl-stacking2/"), CellKind::Linear),

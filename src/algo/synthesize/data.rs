@@ -138,3 +138,42 @@ pub fn score(set: &TrainingSet, actor: &mut impl Actor) -> Result<Score> {
     }
     Ok(s)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::env::parse_variants;
+    use crate::policy::program::reference;
+
+    /// Every episode the score plays is a training episode of a training variant: its seed has
+    /// the training bit (which no evaluation seed has), its variant is one the set was given.
+    #[test]
+    fn the_score_plays_training_episodes_of_training_variants_only() {
+        let variants = parse_variants("hanoi:1-4").unwrap();
+        let set = TrainingSet::collect(&variants, 240, 7).unwrap();
+        let episodes: Vec<(EnvSpec, u64)> = set.episodes().map(|(v, s)| (*v, s)).collect();
+        assert!(episodes.len() >= 4 * 4, "{} episodes", episodes.len());
+        for (v, seed) in &episodes {
+            assert!(seed & TRAINING_SEED_BIT != 0, "seed {seed:#x} is not a training seed");
+            assert!(variants.contains(v), "{v} is not a training variant");
+        }
+        for v in &variants {
+            assert!(episodes.iter().any(|(e, _)| e == v), "{v} never played");
+        }
+        // The plans cover the states of variants 1–4 and nothing else: 1 + 3 + 7 + 15.
+        assert_eq!(set.len(), 26);
+    }
+
+    /// A set holding an evaluation seed (which `collect` cannot make) is refused by the score.
+    #[test]
+    fn the_score_refuses_an_evaluation_seed() {
+        let variants = parse_variants("hanoi:1-2").unwrap();
+        let mut set = TrainingSet::collect(&variants, 16, 0).unwrap();
+        let mut actor = reference::hanoi().unwrap();
+        let s = score(&set, &mut actor).unwrap();
+        assert!(s.all_optimal() && s.episodes > 0, "{s:?}");
+        set.episodes[0].1 &= !TRAINING_SEED_BIT;
+        let err = score(&set, &mut actor).unwrap_err();
+        assert!(err.to_string().contains("training episodes only"), "{err}");
+    }
+}

@@ -374,3 +374,38 @@ pub fn margin(set: &TrainingSet, ltf: &Ltf) -> f32 {
         .fold(f32::INFINITY, f32::min)
         .max(1e-6)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::env::parse_variants;
+
+    #[test]
+    fn sparse_vectors_are_smallest_first_and_reduced() {
+        let v = sparse_vectors(3, 2);
+        assert_eq!(v[0], vec![(0, 1.0)]);
+        assert_eq!(&v[..6].iter().map(|x| x.len()).collect::<Vec<_>>(), &[1; 6]);
+        assert!(v.iter().all(|x| x.len() <= 2));
+        // (2, 2) is (1, 1) scaled: left out; (2, 3) is kept.
+        assert!(!v.contains(&vec![(0, 2.0), (1, 2.0)]));
+        assert!(v.contains(&vec![(0, 2.0), (1, -3.0)]));
+        assert!(v.windows(2).all(|w| w[0].len() < w[1].len() || (w[0].len() == w[1].len() && l1(&w[0]) <= l1(&w[1]))));
+    }
+
+    /// The LP's leaf plays the plan's action on every row it was fitted on (Stacking 1–2,
+    /// standard leaves); a row asking two actions of one state has no leaf.
+    #[test]
+    fn standard_leaves_fit_exactly_or_not_at_all() {
+        let set = TrainingSet::collect(&parse_variants("stacking:1-2").unwrap(), 200, 0).unwrap();
+        let all: Vec<usize> = (0..set.len()).collect();
+        let leaf = fit_standard(&set, &all, false).expect("one leaf plays stacking 1–2");
+        assert!(right_on(&set, &leaf, &all));
+        let mut clash = set.clone();
+        clash.obs.extend_from_slice(&set.row(0).to_vec());
+        clash.actions.push((set.actions[0] + 1) % set.n_actions);
+        let rows = [0, clash.len() - 1];
+        assert!(fit_standard(&clash, &rows, false).is_none());
+        let soft = fit_standard(&clash, &rows, true).expect("a best effort");
+        assert!(right_on(&clash, &soft, &rows[..1]) || right_on(&clash, &soft, &rows[1..]));
+    }
+}

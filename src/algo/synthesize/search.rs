@@ -401,3 +401,56 @@ fn depth_two_conditions(set: &TrainingSet, space: &Space) -> Vec<Condition> {
     }
     out
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::env::parse_variants;
+    use crate::policy::{Actor, argmax};
+
+    /// The actor a condition compiles to reads, at every step of every plan chunk, what the
+    /// automaton reads: its then-leaf (action 0) exactly where the automaton's bit holds.
+    #[test]
+    fn compiled_conditions_play_as_their_automata() {
+        let set = TrainingSet::collect(&parse_variants("hanoi:1-4").unwrap(), 120, 1).unwrap();
+        let space = Space {
+            cells: CellKind::Gru,
+            leaf: LeafKind::Standard,
+            cond_features: (0..9).collect(),
+            cond_support: 2,
+            leaf_support: 1,
+            max_depth: 2,
+            max_conditions: 5000,
+            max_fits: 1,
+        };
+        let searcher = Searcher::new(&set, space);
+        let bias = |a: usize| {
+            let mut b = vec![0.0f32; 6];
+            b[a] = 1.0;
+            Leaf::Standard { w: vec![0.0; 54], b }
+        };
+        let mut kinds = HashSet::new();
+        for c in searcher.conditions.iter().step_by(7) {
+            let cand = Candidate {
+                conditions: vec![c.clone()],
+                then: vec![bias(0)],
+                els: bias(1),
+            };
+            let mut actor = searcher.build(&cand);
+            let want = searcher.trace(c);
+            let mut got = Vec::new();
+            let mut probs = [0.0f32; 6];
+            for seq in &set.sequences {
+                actor.reset_state();
+                for &r in seq {
+                    actor.probs(set.row(r as usize), &mut probs);
+                    got.push(argmax(&probs) == 0);
+                }
+            }
+            assert_eq!(got, want, "{c:?}");
+            kinds.insert((format!("{:?}", c.memory), c.negate, want.iter().any(|&b| b) && want.iter().any(|&b| !b)));
+        }
+        // Every automaton, both readings, and conditions that are true and false, were tested.
+        assert!(kinds.len() >= 5 && kinds.iter().any(|k| k.2), "{kinds:?}");
+    }
+}
