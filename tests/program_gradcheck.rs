@@ -96,7 +96,7 @@ fn gradient(pr: &Problem, group: Option<usize>) -> Vec<f64> {
 }
 
 fn check(cells: CellKind, extracted: Option<usize>, expected_params: usize) {
-    check_leaves(cells, LeafKind::Standard, (OBS, ACTIONS), extracted, expected_params);
+    check_leaves(cells, LeafKind::Standard, (OBS, ACTIONS), extracted, expected_params, ATOL);
 }
 
 fn check_leaves(
@@ -105,6 +105,7 @@ fn check_leaves(
     sizes: (usize, usize),
     extracted: Option<usize>,
     expected_params: usize,
+    atol: f64,
 ) {
     for seed in [1, 2] {
         let pr = problem_of(cells, leaf, sizes, seed, extracted);
@@ -113,7 +114,7 @@ fn check_leaves(
         let fd = central_differences(&pr.p, H, |p| loss_at(&pr, p));
         let names = scalar_names(pr.actor.params());
         let what = format!("{cells:?} {leaf:?} leaves, extracted {extracted:?} seed {seed}");
-        let worst = assert_close(&what, &names, &g, &fd, RTOL, ATOL);
+        let worst = assert_close(&what, &names, &g, &fd, RTOL, atol);
         eprintln!(
             "{what}: {} scalars, worst relative error vs finite differences {worst:.2e}",
             g.len()
@@ -167,15 +168,17 @@ fn extracted_program_gradients_match_finite_differences() {
 
 /// Move-shared leaves over Hanoi's 9 features and 6 moves (10 weights per leaf, the leaves'
 /// gradient the sum over the moves that share each weight): the search graph and an extracted
-/// depth-3 program, both cell kinds. Linear cells: θ 2×9 + 2, then 2×10, else 3×10, W 4.
+/// depth-3 program, both cell kinds. Linear cells: θ 2×9 + 2, then 2×10, else 3×10, W 4. The
+/// loss sums twice as many log-probabilities of larger size as the 4-feature problems', so the
+/// differences' own rounding (≈ 1e-16·|L|/h) allows an absolute 2e-8.
 #[test]
 fn move_shared_leaf_gradients_match_finite_differences() {
-    let hanoi = (9, 6);
-    check_leaves(CellKind::Linear, LeafKind::Shared, hanoi, None, 18 + 2 + 20 + 30 + 4);
-    check_leaves(CellKind::Linear, LeafKind::Shared, hanoi, Some(3), 18 + 2 + 20 + 10);
+    let (hanoi, atol) = ((9, 6), 2e-8);
+    check_leaves(CellKind::Linear, LeafKind::Shared, hanoi, None, 18 + 2 + 20 + 30 + 4, atol);
+    check_leaves(CellKind::Linear, LeafKind::Shared, hanoi, Some(3), 18 + 2 + 20 + 10, atol);
     let gru = 54 + 6 + 6 + 6 + 2 + 2;
-    check_leaves(CellKind::Gru, LeafKind::Shared, hanoi, None, gru + 20 + 30 + 4);
-    check_leaves(CellKind::Gru, LeafKind::Shared, hanoi, Some(3), gru + 20 + 10);
+    check_leaves(CellKind::Gru, LeafKind::Shared, hanoi, None, gru + 20 + 30 + 4, atol);
+    check_leaves(CellKind::Gru, LeafKind::Shared, hanoi, Some(3), gru + 20 + 10, atol);
 }
 
 /// The GRU's gradient really goes through the recurrence: the loss of the second chunk depends

@@ -279,6 +279,10 @@ fn program_search_killed_mid_search_resumes_to_the_same_program() {
         "shared",
         "--steps",
         "240",
+        // Every feature (the Hanoi presets' tops alone search in a blink): seconds, so the kill
+        // lands mid-search.
+        "--cond-features",
+        "count_A,top_A,bottom_A,count_B,top_B,bottom_B,count_C,top_C,bottom_C",
         "--max-conditions",
         "40000",
         "--checkpoint-every",

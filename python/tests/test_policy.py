@@ -21,6 +21,8 @@ ROOT = Path(__file__).resolve().parents[2]
 RUNS = {
     "ppo": ["--env", "hanoi:2"],
     "prl-gru": ["--method", "prl", "--cells", "gru", "--graph-depth", "3", "--uniform-depth-prior", "true", "--env", "hanoi:2"],
+    # The program search's Hanoi presets: a GRU toggle and move-shared leaves.
+    "search-shared": ["--method", "program-search", "--env", "hanoi:1-3"],
 }
 
 

@@ -26,8 +26,10 @@ pub struct Budgets {
     pub reptile_gru: u64,
     pub meta_iterations: usize,
     pub few_shot: u64,
-    /// Demonstration steps of imitation, plan steps of the program search.
+    /// Demonstration steps of imitation.
     pub imitate: u64,
+    /// Plan steps of the program search.
+    pub search: u64,
 }
 
 impl Budgets {
@@ -36,7 +38,8 @@ impl Budgets {
         match method {
             Method::Ppo | Method::Prl => self.ppo,
             Method::ReptilePrlGru => self.reptile_gru,
-            Method::Imitate | Method::ProgramSearch => self.imitate,
+            Method::Imitate => self.imitate,
+            Method::ProgramSearch => self.search,
             Method::ReptilePpo | Method::ReptilePrl => self.reptile,
         }
     }
@@ -69,6 +72,7 @@ impl Profile {
                 meta_iterations: 250,
                 few_shot: 40_000,
                 imitate: 8192,
+                search: 2048,
             },
             Profile::Smoke => Budgets {
                 ppo: 2048,
@@ -77,6 +81,7 @@ impl Profile {
                 meta_iterations: 2,
                 few_shot: 1000,
                 imitate: 512,
+                search: 256,
             },
             Profile::Quick => Budgets {
                 ppo: 100_000,
@@ -85,6 +90,7 @@ impl Profile {
                 meta_iterations: 40,
                 few_shot: 8_192,
                 imitate: 8192,
+                search: 2048,
             },
         }
     }

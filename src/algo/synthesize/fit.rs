@@ -332,7 +332,7 @@ pub fn best_threshold(set: &TrainingSet, w: &[(usize, f32)], rows: &[usize], no:
     let above = rows
         .iter()
         .map(|&r| u(r))
-        .filter(|&x| x > floor)
+        .filter(|&x| x > floor + SAME)
         .fold(f32::INFINITY, f32::min);
     if !above.is_finite() {
         return None;
@@ -351,6 +351,9 @@ pub fn best_threshold(set: &TrainingSet, w: &[(usize, f32)], rows: &[usize], no:
     (!yes.and(want).is_empty()).then_some((ltf, yes))
 }
 
+/// Projections closer than this are one value (1/3 computed two ways), not a gap to split.
+const SAME: f32 = 1e-4;
+
 /// Every threshold of weights `w` between two consecutive distinct projections of the rows
 /// (midway), as threshold functions.
 pub fn thresholds(set: &TrainingSet, w: &[(usize, f32)]) -> Vec<Ltf> {
@@ -358,7 +361,7 @@ pub fn thresholds(set: &TrainingSet, w: &[(usize, f32)]) -> Vec<Ltf> {
         .map(|r| w.iter().map(|&(i, x)| x * set.row(r)[i]).sum())
         .collect();
     u.sort_by(f32::total_cmp);
-    u.dedup();
+    u.dedup_by(|b, a| *b - *a < SAME);
     u.windows(2)
         .map(|p| Ltf {
             terms: w.to_vec(),
@@ -405,7 +408,11 @@ mod tests {
         clash.actions.push((set.actions[0] + 1) % set.n_actions);
         let rows = [0, clash.len() - 1];
         assert!(fit_standard(&clash, &rows, false).is_none());
-        let soft = fit_standard(&clash, &rows, true).expect("a best effort");
-        assert!(right_on(&clash, &soft, &rows[..1]) || right_on(&clash, &soft, &rows[1..]));
+        // With a cost per violated row there is always a leaf, right on most rows.
+        let mut with_clash: Vec<usize> = all.clone();
+        with_clash.push(clash.len() - 1);
+        let soft = fit_standard(&clash, &with_clash, true).expect("a best effort");
+        let right = with_clash.iter().filter(|&&r| right_on(&clash, &soft, &[r])).count();
+        assert!(right * 5 >= with_clash.len() * 4, "{right} of {} rows right", with_clash.len());
     }
 }

@@ -90,8 +90,7 @@ pub struct SearchState {
 /// The search as a [`Learner`]: unit 0 is depth 1, then the depth-2 batches, then the greedy
 /// positions; the policy is the best program so far.
 pub struct Synthesis {
-    set: TrainingSet,
-    space: Space,
+    searcher: Searcher,
     state: SearchState,
     actor: AnyActor,
     critic: Mlp,
@@ -125,7 +124,8 @@ impl Synthesis {
             max_conditions: cfg.max_conditions,
             max_fits: cfg.max_fits,
         };
-        let n_conditions = Searcher::new(&set, space.clone()).conditions.len();
+        let searcher = Searcher::new(set, space);
+        let n_conditions = searcher.conditions.len();
         let batches = if cfg.max_depth >= 2 { n_conditions.div_ceil(BATCH) } else { 0 };
         let greedy = cfg.max_depth.saturating_sub(2);
         let shape = crate::policy::program::ProgramShape {
@@ -135,8 +135,7 @@ impl Synthesis {
         };
         let (actor, critic) = build(&PolicySpec::Program(shape), &env, critic_hidden, seed)?;
         Ok(Synthesis {
-            set,
-            space,
+            searcher,
             state: SearchState {
                 done: 0,
                 found: Vec::new(),
@@ -152,10 +151,6 @@ impl Synthesis {
         })
     }
 
-    fn searcher(&self) -> Searcher<'_> {
-        Searcher::new(&self.set, self.space.clone())
-    }
-
     /// Score `c` and keep it (the list stays best first).
     fn keep(found: &mut Vec<Found>, f: Found) {
         let at = found.iter().position(|g| f.beats(g)).unwrap_or(found.len());
@@ -166,7 +161,7 @@ impl Synthesis {
     /// The best program so far as the policy.
     fn refresh_actor(&mut self) {
         if let Some(best) = self.state.found.first() {
-            let program = self.searcher().build(&best.candidate);
+            let program = self.searcher.build(&best.candidate);
             self.actor = AnyActor::Program(program);
         }
     }
@@ -177,7 +172,7 @@ impl Synthesis {
     }
 
     fn unit(&mut self, i: usize) -> Result<String> {
-        let searcher = Searcher::new(&self.set, self.space.clone());
+        let searcher = &self.searcher;
         let mut found = Vec::new();
         let what = if i == 0 {
             if let Some(c) = searcher.depth_one() {
@@ -210,7 +205,7 @@ impl Synthesis {
     }
 
     fn steps_at(&self, done: usize) -> u64 {
-        (self.set.steps as u64 * done as u64) / self.units as u64
+        (self.searcher.set.steps as u64 * done as u64) / self.units as u64
     }
 
     /// The best program's one-line description.
@@ -298,18 +293,19 @@ impl Learner for Synthesis {
     }
 
     fn trained(&self) -> Trained {
-        let mut seen = SeenFeatures::new(self.set.obs_dim);
-        (0..self.set.len()).for_each(|r| seen.observe(self.set.row(r)));
+        let set = &self.searcher.set;
+        let mut seen = SeenFeatures::new(set.obs_dim);
+        (0..set.len()).for_each(|r| seen.observe(set.row(r)));
         let _ = &self.spec;
         Trained {
-            steps: self.set.steps as u64,
+            steps: set.steps as u64,
             search_distribution: None,
             seen,
             obs_norm: None,
             summary: Some(format!(
                 "searched programs on {} plan steps ({} distinct states): {}",
-                self.set.steps,
-                self.set.len(),
+                set.steps,
+                set.len(),
                 self.describe()
             )),
         }

@@ -59,8 +59,8 @@ impl Found {
 }
 
 /// The search over one training set.
-pub struct Searcher<'a> {
-    pub set: &'a TrainingSet,
+pub struct Searcher {
+    pub set: TrainingSet,
     pub space: Space,
     pool: Option<SharedPool>,
     /// Depth 2's conditions, smallest first.
@@ -77,13 +77,13 @@ pub struct Greedy {
     pub done: bool,
 }
 
-impl<'a> Searcher<'a> {
-    pub fn new(set: &'a TrainingSet, space: Space) -> Self {
+impl Searcher {
+    pub fn new(set: TrainingSet, space: Space) -> Self {
         let moves = (space.leaf == LeafKind::Shared)
             .then(|| MoveFeatures::for_sizes(set.obs_dim, set.n_actions))
             .flatten();
-        let pool = moves.as_ref().map(|m| SharedPool::new(set, m, space.leaf_support));
-        let conditions = depth_two_conditions(set, &space);
+        let pool = moves.as_ref().map(|m| SharedPool::new(&set, m, space.leaf_support));
+        let conditions = depth_two_conditions(&set, &space);
         Searcher {
             set,
             space,
@@ -103,14 +103,14 @@ impl<'a> Searcher<'a> {
             None => {
                 *fits += 1;
                 let rows: Vec<usize> = rows.ones(self.set.len()).collect();
-                fit_standard(self.set, &rows, false)
+                fit_standard(&self.set, &rows, false)
             }
         }
     }
 
     /// The program as an actor, and its size.
     pub fn build(&self, c: &Candidate) -> ProgramActor {
-        let margins: Vec<f32> = c.conditions.iter().map(|c| margin(self.set, &c.input)).collect();
+        let margins: Vec<f32> = c.conditions.iter().map(|c| margin(&self.set, &c.input)).collect();
         c.build(
             self.space.cells,
             self.space.leaf,
@@ -145,13 +145,13 @@ impl<'a> Searcher<'a> {
                 continue;
             }
             let trace = self.trace(cond);
-            let mut best = (margin(self.set, &cond.input), cond.input.clone());
-            for ltf in thresholds(self.set, &cond.input.terms) {
+            let mut best = (margin(&self.set, &cond.input), cond.input.clone());
+            for ltf in thresholds(&self.set, &cond.input.terms) {
                 let trial = Condition {
                     input: ltf.clone(),
                     ..cond.clone()
                 };
-                let m = margin(self.set, &ltf);
+                let m = margin(&self.set, &ltf);
                 if m > best.0 && self.trace(&trial) == trace {
                     best = (m, ltf);
                 }
@@ -165,11 +165,11 @@ impl<'a> Searcher<'a> {
     pub fn judge(&self, c: Candidate, stage: &str) -> anyhow::Result<Found> {
         let c = self.widen(c);
         let mut actor = self.build(&c);
-        let score = score(self.set, &mut actor)?;
+        let score = score(&self.set, &mut actor)?;
         let margin = c
             .conditions
             .iter()
-            .map(|c| margin(self.set, &c.input) / c.input.terms.iter().map(|t| t.1.abs()).sum::<f32>().max(1.0))
+            .map(|c| margin(&self.set, &c.input) / c.input.terms.iter().map(|t| t.1.abs()).sum::<f32>().max(1.0))
             .fold(f32::INFINITY, f32::min);
         Ok(Found {
             terms: terms(&actor),
@@ -281,7 +281,7 @@ impl<'a> Searcher<'a> {
             Some(pool) => pool.best_on(rows).map(|(l, _)| l),
             None => {
                 let rows: Vec<usize> = rows.ones(self.set.len()).collect();
-                fit_standard(self.set, &rows, true)
+                fit_standard(&self.set, &rows, true)
             }
         }
     }
@@ -312,7 +312,7 @@ impl<'a> Searcher<'a> {
                     }
                     let wrong = rest.minus(&right);
                     for v in &vectors {
-                        if let Some((ltf, yes)) = best_threshold(self.set, v, &rows, &wrong, &right) {
+                        if let Some((ltf, yes)) = best_threshold(&self.set, v, &rows, &wrong, &right) {
                             let taken = yes.and(rest);
                             consider(taken.count(), ltf, Leaf::Shared(w.clone()), taken);
                         }
@@ -335,7 +335,7 @@ impl<'a> Searcher<'a> {
                     while lo < hi && fits < self.space.max_fits {
                         let mid = (lo + hi) / 2;
                         fits += 1;
-                        match fit_standard(self.set, &order[..cuts[mid]], false) {
+                        match fit_standard(&self.set, &order[..cuts[mid]], false) {
                             Some(leaf) => {
                                 got = Some((mid, leaf));
                                 lo = mid + 1;
@@ -423,7 +423,7 @@ mod tests {
             max_conditions: 5000,
             max_fits: 1,
         };
-        let searcher = Searcher::new(&set, space);
+        let searcher = Searcher::new(set.clone(), space);
         let bias = |a: usize| {
             let mut b = vec![0.0f32; 6];
             b[a] = 1.0;
@@ -437,7 +437,12 @@ mod tests {
                 els: bias(1),
             };
             let mut actor = searcher.build(&cand);
-            let want = searcher.trace(c);
+            let trace = searcher.trace(c);
+            // A memoryless condition's trace is per distinct state; the actor's, per step.
+            let want: Vec<bool> = match c.memory {
+                Memory::Feed => set.sequences.iter().flatten().map(|&r| trace[r as usize]).collect(),
+                _ => trace,
+            };
             let mut got = Vec::new();
             let mut probs = [0.0f32; 6];
             for seq in &set.sequences {
