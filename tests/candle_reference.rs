@@ -206,7 +206,12 @@ fn program_case(cells: CellKind, extracted: bool, seed: u64) {
 
 fn program_case_of(cells: CellKind, leaf: LeafKind, obs_dim: usize, extracted: bool, seed: u64) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let graph = ProgramActor::new(ProgramShape::search(cells, 6).with_leaf(leaf), obs_dim, ACTIONS, &mut rng);
+    let graph = ProgramActor::new(
+        ProgramShape::search(cells, 6).with_leaf(leaf),
+        obs_dim,
+        ACTIONS,
+        &mut rng,
+    );
     let actor = if extracted {
         graph.extract(Some(4), &mut rng).unwrap()
     } else {

@@ -18,7 +18,11 @@ fn setup(cells: CellKind, env: &str) -> (ProgramActor, Vec<Vec<f32>>, String) {
     let mut rng = ChaCha8Rng::seed_from_u64(11);
     let spec = EnvSpec::parse(env).unwrap();
     let mut e = spec.make();
-    let shape = ProgramShape { cells, depths: vec![4], leaf: Default::default() };
+    let shape = ProgramShape {
+        cells,
+        depths: vec![4],
+        leaf: Default::default(),
+    };
     let mut actor = ProgramActor::new(shape, e.obs_dim(), e.n_actions(), &mut rng);
     actor
         .params_mut()

@@ -96,7 +96,14 @@ fn gradient(pr: &Problem, group: Option<usize>) -> Vec<f64> {
 }
 
 fn check(cells: CellKind, extracted: Option<usize>, expected_params: usize) {
-    check_leaves(cells, LeafKind::Standard, (OBS, ACTIONS), extracted, expected_params, ATOL);
+    check_leaves(
+        cells,
+        LeafKind::Standard,
+        (OBS, ACTIONS),
+        extracted,
+        expected_params,
+        ATOL,
+    );
 }
 
 fn check_leaves(
@@ -174,8 +181,22 @@ fn extracted_program_gradients_match_finite_differences() {
 #[test]
 fn move_shared_leaf_gradients_match_finite_differences() {
     let (hanoi, atol) = ((9, 6), 2e-8);
-    check_leaves(CellKind::Linear, LeafKind::Shared, hanoi, None, 18 + 2 + 20 + 30 + 4, atol);
-    check_leaves(CellKind::Linear, LeafKind::Shared, hanoi, Some(3), 18 + 2 + 20 + 10, atol);
+    check_leaves(
+        CellKind::Linear,
+        LeafKind::Shared,
+        hanoi,
+        None,
+        18 + 2 + 20 + 30 + 4,
+        atol,
+    );
+    check_leaves(
+        CellKind::Linear,
+        LeafKind::Shared,
+        hanoi,
+        Some(3),
+        18 + 2 + 20 + 10,
+        atol,
+    );
     let gru = 54 + 6 + 6 + 6 + 2 + 2;
     check_leaves(CellKind::Gru, LeafKind::Shared, hanoi, None, gru + 20 + 30 + 4, atol);
     check_leaves(CellKind::Gru, LeafKind::Shared, hanoi, Some(3), gru + 20 + 10, atol);

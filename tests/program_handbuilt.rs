@@ -27,7 +27,16 @@ fn program(
     values: &[(&str, Vec<f32>)],
 ) -> ProgramActor {
     let mut rng = ChaCha8Rng::seed_from_u64(0);
-    let mut p = ProgramActor::new(ProgramShape { cells, depths, leaf: Default::default() }, obs, actions, &mut rng);
+    let mut p = ProgramActor::new(
+        ProgramShape {
+            cells,
+            depths,
+            leaf: Default::default(),
+        },
+        obs,
+        actions,
+        &mut rng,
+    );
     let mut flat = Vec::new();
     let params = p.params();
     let names: Vec<&str> = params.names().collect();

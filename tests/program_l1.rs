@@ -17,7 +17,11 @@ fn random_program(cells: CellKind, search: bool, seed: u64) -> ProgramActor {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let shape = match search {
         true => ProgramShape::search(cells, 4),
-        false => ProgramShape { cells, depths: vec![3], leaf: Default::default() },
+        false => ProgramShape {
+            cells,
+            depths: vec![3],
+            leaf: Default::default(),
+        },
     };
     let mut p = ProgramActor::new(shape, 5, 3, &mut rng);
     for w in p.params_mut().values_mut() {

@@ -52,13 +52,25 @@ fn search_on_hanoi_1_to_4_is_optimal_on_1_to_10_with_the_general_rule() {
         assert!(text.lines().any(|l| l.trim() == leaf), "no leaf {leaf} in\n{text}");
     }
     // The toggle's reset reads both other pegs' tops (empty at the start alone).
-    assert!(text.contains("top_B") && text.contains("top_C") && text.contains("h0"), "{text}");
+    assert!(
+        text.contains("top_B") && text.contains("top_C") && text.contains("h0"),
+        "{text}"
+    );
 }
 
 #[test]
 fn the_same_seed_gives_the_same_program() {
     let (a, b) = (TempDir::new("a"), TempDir::new("b"));
-    let args = ["--env", "stacking:1-2", "--steps", "256", "--seed", "3", "--search-depth", "2"];
+    let args = [
+        "--env",
+        "stacking:1-2",
+        "--steps",
+        "256",
+        "--seed",
+        "3",
+        "--search-depth",
+        "2",
+    ];
     synthesize(&args, a.path());
     synthesize(&args, b.path());
     for f in ["policy.safetensors", "policy.json", "metrics.csv", "config.toml"] {
@@ -70,7 +82,10 @@ fn the_same_seed_gives_the_same_program() {
 #[test]
 fn move_shared_leaves_elsewhere_and_an_init_are_user_errors() {
     let dir = TempDir::new("err");
-    let o = metaprl(&["synthesize", "--env", "stacking:1-4", "--leaf", "shared", "--out"], &[dir.path()]);
+    let o = metaprl(
+        &["synthesize", "--env", "stacking:1-4", "--leaf", "shared", "--out"],
+        &[dir.path()],
+    );
     let err = common::user_error(&o, "shared leaves on stacking");
     assert!(err.contains("program.leaf = shared is for Hanoi"), "{err}");
     let o = metaprl(

@@ -804,7 +804,11 @@ mod tests {
             cond_sharpen: sharpen,
             ..ReptileConfig::default()
         };
-        let policy = PolicySpec::Program(ProgramShape { cells, depths, leaf: Default::default() });
+        let policy = PolicySpec::Program(ProgramShape {
+            cells,
+            depths,
+            leaf: Default::default(),
+        });
         let (actor, critic) = build(&policy, &env.make(), &ppo.hidden, 3).unwrap();
         let mut r = Reptile::new(actor, critic, &[env], 4 * 64, 3, &ppo, &rcfg, &ProgramConfig::default()).unwrap();
         for _ in 0..steps {

@@ -130,7 +130,11 @@ fn run(args: Args, matches: &clap::ArgMatches) -> anyhow::Result<()> {
     let sub = |name: &str| matches.subcommand_matches(name).expect("the subcommand's matches");
     match args.command {
         Command::Imitate { args } | Command::Synthesize { args } => {
-            let method = if sub_name(matches) == "imitate" { "imitate" } else { "program-search" };
+            let method = if sub_name(matches) == "imitate" {
+                "imitate"
+            } else {
+                "program-search"
+            };
             let argv = ["metaprl", "train", "--method", method]
                 .into_iter()
                 .map(String::from)

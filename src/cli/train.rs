@@ -113,10 +113,9 @@ pub fn train(args: TrainArgs, matches: &ArgMatches) -> Result<()> {
 fn next_steps(cfg: &TrainConfig, dir: &Path) -> Result<()> {
     use crate::algo::ImitatePolicy;
     use crate::experiment::config::Method;
-    let program =
-        cfg.method.is_program()
-            || cfg.method == Method::ProgramSearch
-            || (cfg.method == Method::Imitate && cfg.imitate.policy != ImitatePolicy::Mlp);
+    let program = cfg.method.is_program()
+        || cfg.method == Method::ProgramSearch
+        || (cfg.method == Method::Imitate && cfg.imitate.policy != ImitatePolicy::Mlp);
     let d = dir.display();
     if program {
         outln!(

@@ -68,7 +68,7 @@ pub struct Preset {
     pub study: &'static str,
 }
 
-use Method::{Imitate, ProgramSearch, Prl, ReptilePpo, ReptilePrl, ReptilePrlGru};
+use Method::{Imitate, Prl, ProgramSearch, ReptilePpo, ReptilePrl, ReptilePrlGru};
 use Value::{B, F, I, L, S};
 
 const REPTILE: &[Method] = &[ReptilePpo, ReptilePrl, ReptilePrlGru];

@@ -36,9 +36,8 @@ pub fn ensure_fresh(out: &Path) -> Result<()> {
 
 /// The policy a method trains.
 pub fn policy_spec(cfg: &TrainConfig) -> PolicySpec {
-    let program = |cells| {
-        PolicySpec::Program(ProgramShape::search(cells, cfg.program.graph_depth).with_leaf(cfg.program.leaf))
-    };
+    let program =
+        |cells| PolicySpec::Program(ProgramShape::search(cells, cfg.program.graph_depth).with_leaf(cfg.program.leaf));
     let mlp = || PolicySpec::Mlp {
         hidden: cfg.ppo.hidden.clone(),
     };
@@ -108,7 +107,13 @@ fn initial_policy(cfg: &TrainConfig, env: &EnvSpec) -> Result<(AnyActor, Mlp)> {
 /// selects).
 fn learner(cfg: &TrainConfig, variants: &[EnvSpec]) -> Result<(Box<dyn Learner>, Option<Selection>)> {
     if cfg.method == Method::ProgramSearch {
-        let search = Synthesis::new(variants, (cfg.steps, cfg.seed), &cfg.search, &cfg.program, &cfg.ppo.hidden)?;
+        let search = Synthesis::new(
+            variants,
+            (cfg.steps, cfg.seed),
+            &cfg.search,
+            &cfg.program,
+            &cfg.ppo.hidden,
+        )?;
         return Ok((Box::new(search), None));
     }
     let (actor, critic) = initial_policy(cfg, &variants[0])?;

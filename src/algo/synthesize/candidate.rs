@@ -168,7 +168,11 @@ impl Candidate {
                     }
                     set(&mut p, "cond.gru.b_ih", row, sign * g * c.input.bias);
                     if c.memory != Memory::Feed {
-                        let bias = if c.memory == Memory::SetAt { TOGGLE_BIAS } else { -TOGGLE_BIAS };
+                        let bias = if c.memory == Memory::SetAt {
+                            TOGGLE_BIAS
+                        } else {
+                            -TOGGLE_BIAS
+                        };
                         set(&mut p, "cond.gru.b_ih", n, bias);
                         set(&mut p, "cond.gru.w_hh", n, TOGGLE_WEIGHT);
                     }

@@ -47,11 +47,15 @@ impl Bits {
     /// A 64-bit FNV-1a hash of the pair (a split's true and false rows): what a search keeps
     /// of the splits it has tried.
     pub fn split_hash(yes: &Bits, no: &Bits) -> u64 {
-        yes.0.iter().chain([&u64::MAX]).chain(&no.0).fold(0xcbf2_9ce4_8422_2325u64, |h, w| {
-            w.to_le_bytes()
-                .iter()
-                .fold(h, |h, &b| (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3))
-        })
+        yes.0
+            .iter()
+            .chain([&u64::MAX])
+            .chain(&no.0)
+            .fold(0xcbf2_9ce4_8422_2325u64, |h, w| {
+                w.to_le_bytes()
+                    .iter()
+                    .fold(h, |h, &b| (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3))
+            })
     }
     pub fn ones(&self, n: usize) -> impl Iterator<Item = usize> + '_ {
         (0..n).filter(|&i| self.has(i))
@@ -130,7 +134,10 @@ fn combinations(n: usize, k: usize) -> Vec<Vec<usize>> {
 
 /// Whether `scores` has `action` as its strict argmax.
 fn strict_argmax(scores: &[f32], action: usize) -> bool {
-    scores.iter().enumerate().all(|(a, &s)| a == action || s < scores[action])
+    scores
+        .iter()
+        .enumerate()
+        .all(|(a, &s)| a == action || s < scores[action])
 }
 
 /// Every move-shared leaf of support ≤ `max_support` over the grid, with the rows it plays
@@ -254,7 +261,10 @@ pub fn fit_standard(set: &TrainingSet, rows: &[usize], soft: bool) -> Option<Lea
         }
     };
     place(&mut w, &mut b, true);
-    let rounded = Leaf::Standard { w: w.clone(), b: b.clone() };
+    let rounded = Leaf::Standard {
+        w: w.clone(),
+        b: b.clone(),
+    };
     if soft || right_on(set, &rounded, rows) {
         return Some(rounded);
     }
@@ -284,7 +294,12 @@ fn solve_leaf(set: &TrainingSet, rows: &[usize], allowed: &[(usize, Option<usize
     let mut lp = Problem::new(OptimizationDirection::Minimize);
     let vars: Vec<_> = allowed
         .iter()
-        .map(|_| (lp.add_var(1.0, (0.0, f64::INFINITY)), lp.add_var(1.0, (0.0, f64::INFINITY))))
+        .map(|_| {
+            (
+                lp.add_var(1.0, (0.0, f64::INFINITY)),
+                lp.add_var(1.0, (0.0, f64::INFINITY)),
+            )
+        })
         .collect();
     for &r in rows {
         let (obs, target) = (set.row(r), set.actions[r]);
@@ -322,7 +337,13 @@ fn solve_leaf(set: &TrainingSet, rows: &[usize], allowed: &[(usize, Option<usize
 /// many rows of `want` as it can: its threshold midway between `no`'s largest projection and
 /// the next larger projection of any row in `rows`; with the rows it makes true (None if none
 /// of `want`).
-pub fn best_threshold(set: &TrainingSet, w: &[(usize, f32)], rows: &[usize], no: &Bits, want: &Bits) -> Option<(Ltf, Bits)> {
+pub fn best_threshold(
+    set: &TrainingSet,
+    w: &[(usize, f32)],
+    rows: &[usize],
+    no: &Bits,
+    want: &Bits,
+) -> Option<(Ltf, Bits)> {
     let u = |r: usize| w.iter().map(|&(i, x)| x * set.row(r)[i]).sum::<f32>();
     let floor = rows
         .iter()
@@ -337,7 +358,11 @@ pub fn best_threshold(set: &TrainingSet, w: &[(usize, f32)], rows: &[usize], no:
     if !above.is_finite() {
         return None;
     }
-    let theta = if floor.is_finite() { (floor + above) / 2.0 } else { above - 1.0 };
+    let theta = if floor.is_finite() {
+        (floor + above) / 2.0
+    } else {
+        above - 1.0
+    };
     let ltf = Ltf {
         terms: w.to_vec(),
         bias: -theta,
@@ -392,7 +417,10 @@ mod tests {
         // (2, 2) is (1, 1) scaled: left out; (2, 3) is kept.
         assert!(!v.contains(&vec![(0, 2.0), (1, 2.0)]));
         assert!(v.contains(&vec![(0, 2.0), (1, -3.0)]));
-        assert!(v.windows(2).all(|w| w[0].len() < w[1].len() || (w[0].len() == w[1].len() && l1(&w[0]) <= l1(&w[1]))));
+        assert!(
+            v.windows(2)
+                .all(|w| w[0].len() < w[1].len() || (w[0].len() == w[1].len() && l1(&w[0]) <= l1(&w[1])))
+        );
     }
 
     /// The LP's leaf plays the plan's action on every row it was fitted on (Stacking 1–2,
@@ -413,6 +441,10 @@ mod tests {
         with_clash.push(clash.len() - 1);
         let soft = fit_standard(&clash, &with_clash, true).expect("a best effort");
         let right = with_clash.iter().filter(|&&r| right_on(&clash, &soft, &[r])).count();
-        assert!(right * 5 >= with_clash.len() * 4, "{right} of {} rows right", with_clash.len());
+        assert!(
+            right * 5 >= with_clash.len() * 4,
+            "{right} of {} rows right",
+            with_clash.len()
+        );
     }
 }

@@ -126,7 +126,11 @@ impl Synthesis {
         };
         let searcher = Searcher::new(set, space);
         let n_conditions = searcher.conditions.len();
-        let batches = if cfg.max_depth >= 2 { n_conditions.div_ceil(BATCH) } else { 0 };
+        let batches = if cfg.max_depth >= 2 {
+            n_conditions.div_ceil(BATCH)
+        } else {
+            0
+        };
         let greedy = cfg.max_depth.saturating_sub(2);
         let shape = crate::policy::program::ProgramShape {
             cells: program.cells,
@@ -185,7 +189,11 @@ impl Synthesis {
             for c in searcher.depth_two(range, &mut self.state.seen, &mut self.state.fits) {
                 found.push(searcher.judge(c, "depth 2")?);
             }
-            format!("depth 2, conditions {} of {}", (b + 1) * BATCH, searcher.conditions.len())
+            format!(
+                "depth 2, conditions {} of {}",
+                (b + 1) * BATCH,
+                searcher.conditions.len()
+            )
         } else {
             // Greedy lists only while nothing plays every training episode optimally.
             if !self.solved() && !self.state.greedy.done {
@@ -257,7 +265,11 @@ impl Learner for Synthesis {
             timing: String::new(),
             message: format!("{what}: {}", self.describe()),
             notice,
-            mean_return: self.state.found.first().map(|f| f.score.total_return / f.score.episodes.max(1) as f64),
+            mean_return: self
+                .state
+                .found
+                .first()
+                .map(|f| f.score.total_return / f.score.episodes.max(1) as f64),
         })
     }
 

@@ -53,7 +53,14 @@ impl Found {
     /// larger margin (among thresholds that split the training states alike, the one midway
     /// in the widest gap, as a maximum-margin classifier).
     pub fn beats(&self, other: &Found) -> bool {
-        let key = |f: &Found| (f.score.optimal, f.score.total_return, -(f.terms as f64), f64::from(f.margin));
+        let key = |f: &Found| {
+            (
+                f.score.optimal,
+                f.score.total_return,
+                -(f.terms as f64),
+                f64::from(f.margin),
+            )
+        };
         key(self) > key(other)
     }
 }
@@ -123,7 +130,9 @@ impl Searcher {
     /// every step of every plan chunk.
     fn trace(&self, c: &Condition) -> Vec<bool> {
         if c.memory == Memory::Feed {
-            return (0..self.set.len()).map(|r| c.reads(c.next(0, self.set.row(r)))).collect();
+            return (0..self.set.len())
+                .map(|r| c.reads(c.next(0, self.set.row(r))))
+                .collect();
         }
         let mut out = Vec::new();
         for seq in &self.set.sequences {
@@ -218,7 +227,12 @@ impl Searcher {
     /// Depth 2 over the conditions `range` of [`conditions`](Self::conditions): every one that
     /// splits the plan's states into two sets a leaf each can play (`seen` holds the splits
     /// already tried; `fits` counts the linear programmes solved).
-    pub fn depth_two(&self, range: std::ops::Range<usize>, seen: &mut BTreeSet<u64>, fits: &mut usize) -> Vec<Candidate> {
+    pub fn depth_two(
+        &self,
+        range: std::ops::Range<usize>,
+        seen: &mut BTreeSet<u64>,
+        fits: &mut usize,
+    ) -> Vec<Candidate> {
         let mut out = Vec::new();
         for c in &self.conditions[range] {
             let (yes, no) = self.split(c);
@@ -228,7 +242,9 @@ impl Searcher {
             if self.pool.is_none() && *fits >= self.space.max_fits {
                 break;
             }
-            let Some(then) = self.fit_leaf(&yes, fits) else { continue };
+            let Some(then) = self.fit_leaf(&yes, fits) else {
+                continue;
+            };
             let Some(els) = self.fit_leaf(&no, fits) else { continue };
             out.push(Candidate {
                 conditions: vec![c.clone()],
@@ -453,7 +469,11 @@ mod tests {
                 }
             }
             assert_eq!(got, want, "{c:?}");
-            kinds.insert((format!("{:?}", c.memory), c.negate, want.iter().any(|&b| b) && want.iter().any(|&b| !b)));
+            kinds.insert((
+                format!("{:?}", c.memory),
+                c.negate,
+                want.iter().any(|&b| b) && want.iter().any(|&b| !b),
+            ));
         }
         // Every automaton, both readings, and conditions that are true and false, were tested.
         assert!(kinds.len() >= 5 && kinds.iter().any(|k| k.2), "{kinds:?}");

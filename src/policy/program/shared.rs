@@ -192,7 +192,10 @@ mod tests {
                 let expanded = bias[row] + (0..9).map(|j| weights[row * 9 + j] * obs[j]).sum::<f32>();
                 mf.features(&obs, m, &mut phi);
                 let direct: f32 = (0..f).map(|i| w[l * f + i] * phi[i]).sum();
-                assert!((expanded - direct).abs() < 1e-5, "leaf {l} move {m}: {expanded} vs {direct}");
+                assert!(
+                    (expanded - direct).abs() < 1e-5,
+                    "leaf {l} move {m}: {expanded} vs {direct}"
+                );
             }
         }
         // A→C (action 1): X = A, Y = C, Z = B; not cyclic.
