@@ -219,14 +219,13 @@ impl Synthesis {
     /// The best program's one-line description.
     fn describe(&self) -> String {
         match self.state.found.first() {
-            Some(f) => format!(
-                "best: depth {}, {} terms, {} of {} training episodes optimal ({})",
-                f.candidate.conditions.len() + 1,
-                f.terms,
-                f.score.optimal,
-                f.score.episodes,
-                f.stage
-            ),
+            Some(f) => {
+                let [depth, terms, optimal, episodes, _] = f.columns();
+                format!(
+                    "best: depth {depth}, {terms} terms, {optimal} of {episodes} training episodes optimal ({})",
+                    f.stage
+                )
+            }
             None => "no program yet".into(),
         }
     }
@@ -249,14 +248,7 @@ impl Learner for Synthesis {
         progress(self.steps_at(i + 1) - self.steps_at(i));
         self.refresh_actor();
         let metrics = match self.state.found.first() {
-            Some(f) => format!(
-                "{i},{what},{},{},{},{},{}",
-                f.candidate.conditions.len() + 1,
-                f.terms,
-                f.score.optimal,
-                f.score.episodes,
-                f.score.total_return
-            ),
+            Some(f) => format!("{i},{what},{}", f.columns().join(",")),
             None => format!("{i},{what},,,,,"),
         };
         let notice = self.finished().then(|| self.describe());

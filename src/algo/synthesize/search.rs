@@ -49,6 +49,17 @@ pub struct Found {
 }
 
 impl Found {
+    /// Depth, terms, optimal episodes, episodes and return, as text (a metrics row's columns).
+    pub fn columns(&self) -> [String; 5] {
+        [
+            (self.candidate.conditions.len() + 1).to_string(),
+            self.terms.to_string(),
+            self.score.optimal.to_string(),
+            self.score.episodes.to_string(),
+            self.score.total_return.to_string(),
+        ]
+    }
+
     /// Better: more optimal training episodes, then a higher return, then fewer terms, then a
     /// larger margin (among thresholds that split the training states alike, the one midway
     /// in the widest gap, as a maximum-margin classifier).
