@@ -432,7 +432,7 @@ mod tests {
         let leaf = fit_standard(&set, &all, false).expect("one leaf plays stacking 1–2");
         assert!(right_on(&set, &leaf, &all));
         let mut clash = set.clone();
-        clash.obs.extend_from_slice(&set.row(0).to_vec());
+        clash.obs.extend_from_slice(set.row(0));
         clash.actions.push((set.actions[0] + 1) % set.n_actions);
         let rows = [0, clash.len() - 1];
         assert!(fit_standard(&clash, &rows, false).is_none());
