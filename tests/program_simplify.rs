@@ -19,6 +19,7 @@ fn random_program(cells: CellKind, depth: usize, env: &str, sparsity: f64, seed:
     let shape = ProgramShape {
         cells,
         depths: vec![depth],
+        leaf: metaprl::policy::program::LeafKind::Standard,
     };
     let mut p = ProgramActor::new(shape, e.obs_dim(), e.n_actions(), &mut rng);
     p.params_mut().values_mut().iter_mut().for_each(|w| {

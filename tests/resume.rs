@@ -307,3 +307,27 @@ fn ppo_mix_killed_resumes_byte_identically() {
         None,
     );
 }
+
+#[test]
+fn program_search_killed_mid_search_resumes_to_the_same_program() {
+    let args = [
+        "synthesize",
+        "--env",
+        "hanoi:1-4",
+        "--cells",
+        "gru",
+        "--leaf",
+        "shared",
+        "--steps",
+        "240",
+        // Every feature (the Hanoi presets' tops alone search in a blink): seconds, so the kill
+        // lands mid-search.
+        "--cond-features",
+        "count_A,top_A,bottom_A,count_B,top_B,bottom_B,count_C,top_C,bottom_C",
+        "--max-conditions",
+        "40000",
+        "--checkpoint-every",
+        "1",
+    ];
+    interrupted_run_resumes_identically(&args, "-KILL", None);
+}

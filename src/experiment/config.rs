@@ -4,9 +4,9 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::algo::{ImitateConfig, PpoConfig, ReptileConfig};
+use crate::algo::{ImitateConfig, PpoConfig, ReptileConfig, SearchConfig};
 use crate::env::{Family, parse_variants};
-use crate::policy::program::ProgramConfig;
+use crate::policy::program::{LeafKind, ProgramConfig};
 
 /// The training methods (SPEC §3.3). Each trains with its presets (`metaprl presets` lists
 /// them; `metaprl config --method M --env E` prints a run's resolved settings).
@@ -37,6 +37,10 @@ pub enum Method {
     /// Not reinforcement learning: fit a policy ([imitate] policy) to the exact solver's
     /// actions on the training variants (steps: demonstration steps), the upper reference.
     Imitate,
+    /// Not learning by gradient: the smallest program of the class ([program] cells and leaf)
+    /// that plays the training variants optimally, by enumeration and exact fits on the
+    /// solver's plans ([search]; steps: plan steps), as `metaprl synthesize`.
+    ProgramSearch,
 }
 
 impl Method {
@@ -51,10 +55,11 @@ impl Method {
             Method::PpoMix => "ppo-mix",
             Method::RecurrentPpo => "recurrent-ppo",
             Method::Imitate => "imitate",
+            Method::ProgramSearch => "program-search",
         }
     }
 
-    pub const ALL: [Method; 9] = [
+    pub const ALL: [Method; 10] = [
         Method::Ppo,
         Method::Prl,
         Method::ReptilePpo,
@@ -64,6 +69,7 @@ impl Method {
         Method::PpoMix,
         Method::RecurrentPpo,
         Method::Imitate,
+        Method::ProgramSearch,
     ];
 
     /// Whether the method meta-learns over several variants.
@@ -145,6 +151,9 @@ pub struct TrainConfig {
     pub reptile: ReptileConfig,
     #[serde(default)]
     pub imitate: ImitateConfig,
+    /// The program search's settings (left out of other methods' config.toml).
+    #[serde(default, skip_serializing_if = "SearchConfig::is_default")]
+    pub search: SearchConfig,
 }
 
 /// Every setting `train` takes as a flag, as clap parsed them (defaults where not given).
@@ -160,6 +169,8 @@ pub struct TrainFlags {
     pub reptile: ReptileConfig,
     #[command(flatten)]
     pub imitate: ImitateConfig,
+    #[command(flatten)]
+    pub search: SearchConfig,
 }
 
 crate::clap_defaults!(TrainFlags);
@@ -183,6 +194,10 @@ impl TrainConfig {
         self.program.validate()?;
         self.reptile.validate()?;
         self.imitate.validate()?;
+        self.search.validate()?;
+        if self.method == Method::ProgramSearch && self.init.is_some() {
+            return Err("program-search builds its program from nothing: it takes no --init".into());
+        }
         if !(1..=MAX_STEPS).contains(&self.steps) {
             return Err(format!("steps must be between 1 and {MAX_STEPS}"));
         }
@@ -196,6 +211,22 @@ impl TrainConfig {
         if !self.program.cond_features.is_empty() {
             crate::policy::spec::cond_feature_mask(&self.program.cond_features, &variants[0].make())
                 .map_err(|e| format!("{e:#}"))?;
+        }
+        if self.program.leaf == LeafKind::Shared {
+            if variants[0].family != Family::Hanoi {
+                return Err(format!(
+                    "program.leaf = shared is for Hanoi, whose actions move a disc from one peg to another; \
+                     {}'s actions are not moves between objects (use program.leaf = standard)",
+                    variants[0].family.name()
+                ));
+            }
+            if self.ppo.normalize_obs {
+                return Err(
+                    "ppo.normalize_obs with program.leaf = shared is not supported: a shared weight reads a \
+                     feature of every peg, so per-feature statistics cannot be folded into it"
+                        .into(),
+                );
+            }
         }
         if self.ppo.normalize_obs {
             // The statistics start with the policy and are folded into it at the end, so a

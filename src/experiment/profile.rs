@@ -28,6 +28,8 @@ pub struct Budgets {
     pub few_shot: u64,
     /// Demonstration steps of imitation.
     pub imitate: u64,
+    /// Plan steps of the program search.
+    pub search: u64,
 }
 
 impl Budgets {
@@ -37,6 +39,7 @@ impl Budgets {
             Method::Ppo | Method::Prl => self.ppo,
             Method::ReptilePrlGru => self.reptile_gru,
             Method::Imitate => self.imitate,
+            Method::ProgramSearch => self.search,
             // The neural baselines on the mixture get Reptile's whole budget.
             Method::ReptilePpo | Method::ReptilePrl | Method::PpoMix | Method::RecurrentPpo => self.reptile,
             // Trained for the few-shot budget on each evaluated variant.
@@ -72,6 +75,7 @@ impl Profile {
                 meta_iterations: 250,
                 few_shot: 40_000,
                 imitate: 8192,
+                search: 2048,
             },
             Profile::Smoke => Budgets {
                 ppo: 2048,
@@ -80,6 +84,7 @@ impl Profile {
                 meta_iterations: 2,
                 few_shot: 1000,
                 imitate: 512,
+                search: 256,
             },
             Profile::Quick => Budgets {
                 ppo: 100_000,
@@ -88,6 +93,7 @@ impl Profile {
                 meta_iterations: 40,
                 few_shot: 8_192,
                 imitate: 8192,
+                search: 2048,
             },
         }
     }

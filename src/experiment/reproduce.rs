@@ -118,6 +118,7 @@ fn label(cfg: &TrainConfig, family: Family, size: usize) -> String {
             format!("PPO-Mix{lo}to{hi}")
         }
         Method::RecurrentPpo => "RecurrentPPO".into(),
+        Method::ProgramSearch => "ProgramSearch".into(),
         Method::Imitate => match cfg.imitate.policy {
             ImitatePolicy::Mlp => "Imitation-MLP".into(),
             ImitatePolicy::ProgramLinear => "Imitation-PRL".into(),

@@ -14,7 +14,7 @@ use super::resume;
 use super::run::{Run, TrainSummary};
 use super::select::Selection;
 use super::user_error;
-use crate::algo::{ImitatePolicy, Imitation, Learner, Prl, Reptile};
+use crate::algo::{ImitatePolicy, Imitation, Learner, Prl, Reptile, Synthesis};
 use crate::env::{EnvSpec, parse_variants};
 use crate::policy::Critic;
 use crate::policy::program::{CellKind, ProgramShape};
@@ -37,7 +37,8 @@ pub fn ensure_fresh(out: &Path) -> Result<()> {
 
 /// The policy a method trains.
 pub fn policy_spec(cfg: &TrainConfig) -> PolicySpec {
-    let program = |cells| PolicySpec::Program(ProgramShape::search(cells, cfg.program.graph_depth));
+    let program =
+        |cells| PolicySpec::Program(ProgramShape::search(cells, cfg.program.graph_depth).with_leaf(cfg.program.leaf));
     let mlp = || PolicySpec::mlp(&cfg.ppo.hidden);
     match (cfg.method, cfg.imitate.policy) {
         (Method::Imitate, ImitatePolicy::Mlp) => mlp(),
@@ -83,7 +84,7 @@ fn initial_policy(cfg: &TrainConfig, env: &EnvSpec) -> Result<(AnyActor, Critic)
         program.set_cond_features(mask);
     }
     let matches = match (&want, &meta.policy) {
-        (PolicySpec::Program(a), PolicySpec::Program(b)) => a.cells == b.cells,
+        (PolicySpec::Program(a), PolicySpec::Program(b)) => a.cells == b.cells && a.leaf == b.leaf,
         (a, b) => a == b,
     };
     let describe = |p: &PolicySpec| match p {
@@ -98,7 +99,7 @@ fn initial_policy(cfg: &TrainConfig, env: &EnvSpec) -> Result<(AnyActor, Critic)
                 ""
             }
         ),
-        PolicySpec::Program(s) => format!("a program with {:?} cells", s.cells).to_lowercase(),
+        PolicySpec::Program(s) => format!("a program with {:?} cells and {:?} leaves", s.cells, s.leaf).to_lowercase(),
         PolicySpec::Recurrent { gru, hidden } => {
             format!("a GRU of {gru} units then an MLP of hidden widths {hidden:?}")
         }
@@ -131,6 +132,16 @@ fn learner(cfg: &TrainConfig, variants: &[EnvSpec]) -> Result<(Box<dyn Learner>,
             "ppo-scratch is the few-shot reference of `metaprl reproduce` (PPO from a fresh policy for the \
              few-shot budget on each evaluated variant) and trains nothing on its own: to train PPO, use --method ppo",
         ));
+    }
+    if cfg.method == Method::ProgramSearch {
+        let search = Synthesis::new(
+            variants,
+            (cfg.steps, cfg.seed),
+            &cfg.search,
+            &cfg.program,
+            &cfg.ppo.hidden,
+        )?;
+        return Ok((Box::new(search), None));
     }
     let (actor, critic) = initial_policy(cfg, &variants[0])?;
     let (steps, seed) = (cfg.steps, cfg.seed);

@@ -156,9 +156,12 @@ impl Program {
                 Conditions::Gru((0..k).map(unit).collect())
             }
         };
-        let then = rows(&get("then.weight"), &get("then.bias"));
+        // Move-shared leaves as the standard leaves they expand to: the same actions.
+        let [then_w, then_b, else_w, else_b] = p.standard_leaves();
+        let zero = |v: Vec<f32>| -> Vec<f32> { v.into_iter().map(|x| x + 0.0).collect() };
+        let then = rows(&zero(then_w), &zero(then_b));
         let mut leaves: Vec<Vec<Affine>> = then.chunks(a).map(<[Affine]>::to_vec).collect();
-        leaves.push(rows(&get("else.weight"), &get("else.bias")));
+        leaves.push(rows(&zero(else_w), &zero(else_b)));
         Ok(Program {
             conditions,
             leaves,
@@ -173,6 +176,7 @@ impl Program {
         let shape = ProgramShape {
             cells: self.conditions.kind(),
             depths: vec![self.depth()],
+            leaf: super::LeafKind::Standard,
         };
         let mut p = program_from_values(shape, self.obs_dim(), self.n_actions(), &self.values())?;
         p.set_crisp(self.reading == Reading::Crisp);
@@ -328,7 +332,7 @@ mod tests {
 
     fn random(cells: CellKind, seed: u64) -> ProgramActor {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-        let mut p = ProgramActor::new(ProgramShape { cells, depths: vec![4] }, 7, 5, &mut rng);
+        let mut p = ProgramActor::new(ProgramShape { cells, depths: vec![4], leaf: crate::policy::program::LeafKind::Standard }, 7, 5, &mut rng);
         p.params_mut()
             .values_mut()
             .iter_mut()

@@ -291,15 +291,16 @@ struct Values {
 fn values_of(p: &ProgramActor) -> Values {
     let params = p.params();
     let get = |name: &str| params.get(name).to_vec();
+    let [then_w, then_b, else_w, else_b] = p.standard_leaves();
     Values {
         k: p.shape.conditions(),
         a: p.n_actions(),
         d: p.obs_dim(),
         cond: p.shape.cells.params().iter().map(|&(name, ..)| get(name)).collect(),
-        then_w: get("then.weight"),
-        then_b: get("then.bias"),
-        else_w: get("else.weight"),
-        else_b: get("else.bias"),
+        then_w,
+        then_b,
+        else_w,
+        else_b,
     }
 }
 
@@ -465,6 +466,7 @@ mod tests {
         let shape = ProgramShape {
             cells: CellKind::Gru,
             depths: vec![2],
+            leaf: Default::default(),
         };
         let values = [
             ("cond.gru.w_ih", vec![1.0, 0.0, 0.0, 2.0, 0.5, -0.5]),
