@@ -141,9 +141,15 @@ fn bad_config_files_are_clear_errors() {
             err.contains(&file.display().to_string()),
             "{name}: does not name the file: {err}"
         );
-        assert!(err.contains(key), "{name}: does not say {key}: {err}");
+        // A type error names the key as a path (`ppo.epochs`, or `ppo.epochs:` with the range
+        // its flag accepts).
+        let bare = key.trim_matches('`');
+        assert!(
+            err.contains(key) || (name.starts_with("type") && err.contains(&format!("{bare}: "))),
+            "{name}: does not say {key}: {err}"
+        );
         if name.starts_with("type") {
-            assert!(err.contains("invalid type"), "{name}: {err}");
+            assert!(err.contains("invalid type") || err.contains("invalid value"), "{name}: {err}");
         }
         assert!(!out.exists(), "{name}: created {}", out.display());
     }

@@ -60,17 +60,7 @@ fn a_run_with_learning_rates_zero_ends_on_its_init_weights() {
         ),
     ];
     // The tensors, names and bytes (the files' seals differ: each names its own sidecar).
-    let weights = |dir: &str| {
-        let bytes = std::fs::read(std::path::Path::new(dir).join("policy.safetensors")).unwrap();
-        let mut t: Vec<_> = safetensors::SafeTensors::deserialize(&bytes)
-            .unwrap()
-            .tensors()
-            .into_iter()
-            .map(|(n, v)| (n, v.shape().to_vec(), v.data().to_vec()))
-            .collect();
-        t.sort();
-        t
-    };
+    let weights = |dir: &str| common::tensors_of(&std::path::Path::new(dir).join("policy.safetensors"));
     for (name, args) in cases {
         let out = run.path().join(name).to_str().unwrap().to_string();
         let o = metaprl(&[&["train", "--init", &init, "--out", &out][..], args].concat(), &[]);

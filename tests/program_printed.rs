@@ -98,12 +98,13 @@ fn training_ends_with_the_simplified_program_and_keeps_the_trained_one() {
         let said = ok(&["simplify"], dir);
         assert!(said.contains("simplified the program from"), "{said}");
     }
-    for f in ["policy.json", "policy.safetensors", "trained.safetensors"] {
-        assert_eq!(
-            std::fs::read(a.join(f)).unwrap(),
-            std::fs::read(b.join(f)).unwrap(),
-            "{f}"
-        );
+    // The weights files' seals name their own run's config, which differs (`--simplify`).
+    assert_eq!(
+        std::fs::read(a.join("policy.json")).unwrap(),
+        std::fs::read(b.join("policy.json")).unwrap()
+    );
+    for f in ["policy.safetensors", "trained.safetensors"] {
+        assert!(common::tensors_of(&a.join(f)) == common::tensors_of(&b.join(f)), "{f}");
     }
 }
 

@@ -92,6 +92,13 @@ enum Command {
     /// eval.csv, the figures, programs/ and report.md (resumes an interrupted reproduction); with
     /// --set, a study over a grid of settings.
     Reproduce(reproduce::ReproduceArgs),
+    /// Print the goals table of a reproduction: per method, family and seed, whether its
+    /// policies generalise (optimal on every nested variant, and on the held-out layouts of the
+    /// unseen ones), judged from DIR/eval.csv.
+    Goals {
+        /// A reproduction's output directory (holding eval.csv), e.g. results/paper.
+        dir: PathBuf,
+    },
     /// Print the program a programmatic policy learned, or export it as a standalone function.
     Program {
         /// Run directory of a `--method prl` run.
@@ -160,6 +167,7 @@ fn run(args: Args, matches: &clap::ArgMatches) -> anyhow::Result<()> {
         Command::Config(a) => train::config(&a, sub("config")),
         Command::Presets => out::outln!("{}", crate::experiment::presets::markdown().trim_end()),
         Command::Reproduce(a) => reproduce::reproduce(a),
+        Command::Goals { dir } => reproduce::goals(&dir),
         Command::Program { dir, format } => program::program(&dir, format),
         Command::Simplify { dir, episodes } => program::simplify(&dir, episodes),
         Command::Reference { family, out, scale } => program::reference(&family, &out, scale),

@@ -165,3 +165,18 @@ pub fn reproduce(req: ReproduceArgs) -> Result<()> {
             .join(", ")
     )
 }
+
+/// `metaprl goals DIR`.
+pub fn goals(dir: &std::path::Path) -> anyhow::Result<()> {
+    let path = dir.join("eval.csv");
+    let csv = std::fs::read_to_string(&path).map_err(|e| {
+        crate::experiment::user_error(format!(
+            "{}: cannot read it ({e}): give the output directory of `metaprl reproduce`",
+            path.display()
+        ))
+    })?;
+    let table = crate::report::goals::table(&csv)
+        .map_err(|e| crate::experiment::user_error(format!("{}: {e:#}", path.display())))?;
+    crate::cli::out::out!("{table}")?;
+    Ok(())
+}

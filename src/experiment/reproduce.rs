@@ -84,6 +84,11 @@ pub struct RunResult {
     pub adapt_seconds: f64,
     pub zero_shot: Vec<VariantResult>,
     pub few_shot: Vec<VariantResult>,
+    /// The held-out zero-shot evaluation ([`held_out_specs`]): [`HELD_OUT_EPISODES`] fresh
+    /// layouts per unseen variant, from seeds no other evaluation uses. What `metaprl goals`
+    /// judges the random layouts on.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub held_out: Vec<VariantResult>,
     /// The learned program as text, for programmatic policies.
     pub program: Option<String>,
     /// For an extracted program: its size (weighted terms, `metaprl program`'s header).
@@ -319,6 +324,28 @@ pub fn eval_base(seed: u64) -> u64 {
     seed.wrapping_mul(1000)
 }
 
+/// Fresh layouts per unseen variant in the held-out evaluation: ten times the evaluation's, so
+/// that "every random layout" is judged on more than the 10 a figure shows (issue 37).
+pub const HELD_OUT_EPISODES: usize = 100;
+
+/// The base of a run's held-out evaluation seeds: bit 62 set, which neither training seeds
+/// (bit 63, [`crate::env::TRAINING_SEED_BIT`]) nor [`eval_base`]'s seeds (run seed × 1000 +
+/// variant + episode, far below 2⁶²) have, so no layout of it was seen or evaluated before.
+pub fn held_out_base(seed: u64) -> u64 {
+    (1 << 62) | seed.wrapping_mul(1_000_000) & ((1 << 62) - 1)
+}
+
+/// The held-out evaluation's variants: the unseen sizes (above the training range) on layouts
+/// drawn from the seed (route subsets, trail subsets); none for a family whose evaluation
+/// layouts are fixed (Hanoi, and a nested training layout), where 10 episodes are the layout.
+pub fn held_out_specs(train: &EnvSpec) -> Vec<EnvSpec> {
+    let (_, trained_up_to) = train.family.train_sizes();
+    eval_specs(train)
+        .into_iter()
+        .filter(|s| s.layout.from_seed() && s.size > trained_up_to)
+        .collect()
+}
+
 /// Evaluate on every variant of `specs` that has `size`.
 fn evaluate_size(
     actor: &mut impl crate::policy::Actor,
@@ -366,6 +393,10 @@ fn run_one(p: &RunPlan, dir: &Path, few_shot: u64, bar: &ProgressBar) -> Result<
     let base = eval_base(p.cfg.seed);
     let specs = eval_specs(&p.train);
     let zero_shot = specs.iter().map(|v| evaluate(&mut actor, v, EPISODES, base)).collect();
+    let held_out = held_out_specs(&p.train)
+        .iter()
+        .map(|v| evaluate(&mut actor, v, HELD_OUT_EPISODES, held_out_base(p.cfg.seed)))
+        .collect();
     if interrupted() {
         return Err(user_error("interrupted"));
     }
@@ -408,6 +439,7 @@ fn run_one(p: &RunPlan, dir: &Path, few_shot: u64, bar: &ProgressBar) -> Result<
         adapt_seconds: start.elapsed().as_secs_f64(),
         zero_shot,
         few_shot: few,
+        held_out,
         program,
         program_size,
         crisp_agreement,
@@ -460,6 +492,7 @@ fn run_scratch(p: &RunPlan, dir: &Path, few_shot: u64, bar: &ProgressBar) -> Res
         adapt_seconds: seconds,
         zero_shot: Vec::new(),
         few_shot: few,
+        held_out: Vec::new(),
         program: None,
         program_size: None,
         crisp_agreement: None,

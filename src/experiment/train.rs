@@ -99,7 +99,12 @@ fn initial_policy(cfg: &TrainConfig, env: &EnvSpec) -> Result<(AnyActor, Critic)
                 ""
             }
         ),
-        PolicySpec::Program(s) => format!("a program with {:?} cells and {:?} leaves", s.cells, s.leaf).to_lowercase(),
+        PolicySpec::Program(s) => format!(
+            "a program with {:?} cells{}",
+            s.cells,
+            if s.leaf.is_standard() { "" } else { " and move-shared leaves" }
+        )
+        .to_lowercase(),
         PolicySpec::Recurrent { gru, hidden } => {
             format!("a GRU of {gru} units then an MLP of hidden widths {hidden:?}")
         }

@@ -114,8 +114,8 @@ pub fn write_report(
     wall_seconds: Option<f64>,
 ) -> Result<()> {
     let rows = rows(plan, results);
-    std::fs::write(out.join("eval.csv"), eval_csv(spec, &rows))
-        .with_context(|| format!("writing {}/eval.csv", out.display()))?;
+    let csv = eval_csv(spec, &rows);
+    std::fs::write(out.join("eval.csv"), &csv).with_context(|| format!("writing {}/eval.csv", out.display()))?;
     let programs = out.join("programs");
     std::fs::create_dir_all(&programs)?;
     let mut md = String::from("# metaprl reproduction\n\n");
@@ -127,6 +127,12 @@ pub fn write_report(
         crate::experiment::reproduce::describe(spec),
         results.len()
     );
+    // The goals first: whether the policies generalise, as `metaprl goals` computes it.
+    if spec.settings.len() == 1 && !results.is_empty() {
+        md += "## Goals (`metaprl goals`)\n\n";
+        md += &super::goals::table(&csv)?;
+        md += "\n";
+    }
     md += "Cells give mean steps per episode over 10 greedy episodes, as the mean over seeds with the min–max \
            range over seeds in brackets, and the mean success rate; an episode that never finishes counts its \
            step limit. Zero-shot: the trained policy as it is. Few-shot: first adapted with PPO on the evaluated \

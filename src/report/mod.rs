@@ -2,6 +2,7 @@
 
 pub mod animation;
 pub mod comparison;
+pub mod goals;
 pub mod markdown;
 pub mod plot;
 pub mod summary;

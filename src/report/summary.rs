@@ -12,6 +12,8 @@ use crate::experiment::reproduce::{PlanSpec, RunPlan, RunResult};
 pub enum Mode {
     ZeroShot,
     FewShot,
+    /// Zero-shot on the held-out layouts (`reproduce::held_out_specs`).
+    HeldOut,
 }
 
 impl Mode {
@@ -19,6 +21,7 @@ impl Mode {
         match self {
             Mode::ZeroShot => "zero-shot",
             Mode::FewShot => "few-shot",
+            Mode::HeldOut => "held-out",
         }
     }
 }
@@ -59,7 +62,11 @@ pub fn rows(plan: &[RunPlan], results: &[RunResult]) -> Vec<EvalRow> {
     let mut out = Vec::new();
     for (p, r) in plan.iter().zip(results) {
         for &setting in &p.settings {
-            for (mode, variants) in [(Mode::ZeroShot, &r.zero_shot), (Mode::FewShot, &r.few_shot)] {
+            for (mode, variants) in [
+                (Mode::ZeroShot, &r.zero_shot),
+                (Mode::FewShot, &r.few_shot),
+                (Mode::HeldOut, &r.held_out),
+            ] {
                 out.extend(variants.iter().map(|v: &VariantResult| EvalRow {
                     setting,
                     method: r.method.clone(),

@@ -126,3 +126,18 @@ pub mod grad {
         worst
     }
 }
+
+/// A safetensors file's tensors (names, shapes and bytes), sorted by name: what two checkpoints
+/// share when their seals differ by design (each seal names its own sidecar and config).
+#[allow(dead_code)]
+pub fn tensors_of(path: &std::path::Path) -> Vec<(String, Vec<usize>, Vec<u8>)> {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut t: Vec<_> = safetensors::SafeTensors::deserialize(&bytes)
+        .unwrap()
+        .tensors()
+        .into_iter()
+        .map(|(n, v)| (n, v.shape().to_vec(), v.data().to_vec()))
+        .collect();
+    t.sort();
+    t
+}
