@@ -117,14 +117,14 @@ fn config_prints_what_train_writes() {
 }
 
 #[test]
-fn the_readmes_presets_table_is_what_metaprl_presets_prints() {
-    let readme = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/README.md")).unwrap();
+fn the_docs_presets_table_is_what_metaprl_presets_prints() {
+    let readme = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/defaults.md")).unwrap();
     let start = "<!-- presets: the output of `metaprl presets` -->\n";
     let table = readme
         .split_once(start)
         .and_then(|(_, rest)| rest.split_once("<!-- end of presets -->"))
         .map(|(table, _)| table)
-        .expect("the README's presets markers");
+        .expect("the presets markers of docs/defaults.md");
     assert_eq!(
         table,
         metaprl::experiment::presets::markdown(),

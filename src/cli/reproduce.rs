@@ -18,14 +18,15 @@ use anyhow::Result;
 /// `metaprl reproduce`.
 #[derive(Clone, Debug, clap::Args)]
 pub struct ReproduceArgs {
-    /// quick: budgets scaled to minutes; paper: the paper's budgets (hours).
+    /// quick: the main job, the paper's budgets on one seed of Hiking (minutes); paper: the
+    /// paper's budgets, every family, five seeds (hours).
     #[arg(long, value_enum, default_value = "quick")]
     pub profile: Profile,
-    /// Environment families.
-    #[arg(long, value_delimiter = ',', default_value = "hanoi,stacking,hiking")]
+    /// Environment families [default: hiking for the quick profile, else hanoi,stacking,hiking].
+    #[arg(long, value_delimiter = ',')]
     pub envs: Vec<String>,
-    /// Methods [default: ppo (one per training variant), reptile-ppo, reptile-prl, reptile-prl-gru,
-    /// ppo-scratch (few-shot only), ppo-mix, recurrent-ppo].
+    /// Methods [default: ppo (one per training variant), reptile-ppo, reptile-prl, reptile-prl-gru;
+    /// the paper and smoke profiles add ppo-scratch (few-shot only), ppo-mix, recurrent-ppo].
     #[arg(long, value_enum, value_delimiter = ',')]
     pub methods: Vec<Method>,
     /// Seeds per method: first-seed, first-seed + 1, … [default: 5 for the paper profile, 1
@@ -63,14 +64,22 @@ pub struct ReproduceArgs {
 
 pub fn reproduce(req: ReproduceArgs) -> Result<()> {
     let mut families: Vec<String> = Vec::new();
-    for name in &req.envs {
+    let envs: Vec<String> = if req.envs.is_empty() {
+        req.profile.default_families().iter().map(|s| s.to_string()).collect()
+    } else {
+        req.envs.clone()
+    };
+    for name in &envs {
         let name = family_named(name)?.name().to_string();
         // `--envs hanoi,hanoi` means hanoi once.
         if !families.contains(&name) {
             families.push(name);
         }
     }
-    let mut methods = if req.methods.is_empty() {
+    let mut methods = if req.methods.is_empty() && req.profile == Profile::Quick {
+        // The main job: the paper's four methods (the others would double its time).
+        DEFAULT_METHODS[..4].to_vec()
+    } else if req.methods.is_empty() {
         DEFAULT_METHODS.to_vec()
     } else {
         req.methods.clone()

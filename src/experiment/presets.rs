@@ -1,7 +1,7 @@
 //! Method presets as data: for each method (and, where a setting was chosen per family or per
 //! cell kind, for those), the settings it trains with unless a profile, a file, `--set` or a
 //! flag says otherwise. Each entry carries what SPEC.md says for it, a one-line reason and the
-//! study that chose it; `metaprl presets` prints the table, and the README's defaults table is
+//! study that chose it; `metaprl presets` prints the table, and docs/defaults.md's table is
 //! that output (checked by a test), so the two cannot drift.
 
 use crate::env::Family;
@@ -242,7 +242,7 @@ pub fn preset_cells(method: Method, family: Option<Family>) -> CellKind {
         .unwrap_or_default()
 }
 
-/// The presets as a Markdown table (what `metaprl presets` prints; the README's defaults
+/// The presets as a Markdown table (what `metaprl presets` prints; docs/defaults.md's
 /// table).
 pub fn markdown() -> String {
     let names = |ms: &[Method]| ms.iter().map(|m| m.name()).collect::<Vec<_>>().join(", ");

@@ -532,7 +532,7 @@ mod tests {
         .unwrap();
         assert_eq!(
             (cfg.ppo.actor_lr, cfg.ppo.critic_lr, cfg.ppo.lr_decay),
-            (0.001, 1e-5, false)
+            (0.001, 3e-4, false)
         );
         let cfg = resolve_with(&["--env", "hanoi:1-4", "--method", "reptile-prl"], None).unwrap();
         assert_eq!(
@@ -652,7 +652,7 @@ mod tests {
     }
 
     #[test]
-    fn mixture_inner_runs_are_preset_for_reptile_prl_and_the_gru_method() {
+    fn mixture_inner_runs_are_preset_for_every_reptile_method() {
         use crate::algo::{InnerTask, Outer};
         let reptile = |args: &[&str]| {
             let r = resolve_with(args, None).unwrap().reptile;
@@ -672,9 +672,10 @@ mod tests {
                 "{env}"
             );
         }
+        // ReptilePPO gets the programs' Reptile (results/study/reptile-ppo/).
         assert_eq!(
             reptile(&["--method", "reptile-ppo", "--env", "hanoi:1-4"]),
-            (InnerTask::One, Outer::Adam, 2e-2)
+            (InnerTask::Mixture, Outer::Sgd, 1.0)
         );
         assert_eq!(
             reptile(&["--method", "reptile-prl", "--env", "hiking:1-4", "--inner-task", "one"]).0,

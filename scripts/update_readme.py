@@ -1,0 +1,72 @@
+#!/usr/bin/env python3
+"""Fill the README's generated blocks from the commands that make them, so no number in it is
+typed by hand (tests/readme.rs checks the blocks against the same commands):
+
+    python3 scripts/update_readme.py [path/to/metaprl]   # default: target/release/metaprl
+
+- `<!-- goals: ... -->`: `metaprl goals results/paper`;
+- `<!-- program: RUN -->`: `metaprl program results/paper/runs/RUN`;
+- `<!-- program: reference FAMILY -->`: the printed `metaprl reference FAMILY`;
+- `<!-- main-job-time -->` / `<!-- paper-time -->`: the wall time results/quick/report.md and
+  results/paper/report.md record.
+"""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def run(binary: str, *args: str) -> str:
+    return subprocess.run([binary, *args], check=True, capture_output=True, text=True, cwd=ROOT).stdout
+
+
+def program(binary: str, what: str) -> str:
+    if what.startswith("reference "):
+        family = what.split()[1]
+        with tempfile.TemporaryDirectory() as tmp:
+            out = str(Path(tmp) / "ref")
+            run(binary, "reference", family, "--out", out)
+            return run(binary, "program", out)
+    return run(binary, "program", f"results/paper/runs/{what}")
+
+
+def wall(report: Path) -> float:
+    m = re.search(r"wall time (\d+) s", report.read_text())
+    if not m:
+        raise SystemExit(f"{report}: no wall time")
+    return float(m.group(1))
+
+
+def main() -> None:
+    binary = sys.argv[1] if len(sys.argv) > 1 else str(ROOT / "target/release/metaprl")
+    readme = ROOT / "README.md"
+    text = readme.read_text()
+    goals = run(binary, "goals", "results/paper")
+    text = re.sub(
+        r"(<!-- goals: the output of `metaprl goals results/paper` -->\n).*?(<!-- end of goals -->)",
+        lambda m: m.group(1) + goals + m.group(2),
+        text,
+        flags=re.S,
+    )
+    text = re.sub(
+        r"(<!-- program: (.*?) -->\n).*?(<!-- end of program -->)",
+        lambda m: m.group(1) + "```text\n" + program(binary, m.group(2)) + "```\n" + m.group(3),
+        text,
+        flags=re.S,
+    )
+    quick = wall(ROOT / "results/quick/report.md")
+    paper = wall(ROOT / "results/paper/report.md")
+    text = re.sub(r"(<!-- main-job-time -->).*?(<!-- end -->)", rf"\g<1>{quick:.0f} s\g<2>", text)
+    text = re.sub(r"(<!-- paper-time -->).*?(<!-- end -->)", rf"\g<1>{paper / 60:.0f} min\g<2>", text)
+    readme.write_text(text)
+    print(f"{readme}: goals, programs and times filled")
+
+
+if __name__ == "__main__":
+    main()
