@@ -149,7 +149,10 @@ fn bad_config_files_are_clear_errors() {
             "{name}: does not say {key}: {err}"
         );
         if name.starts_with("type") {
-            assert!(err.contains("invalid type") || err.contains("invalid value"), "{name}: {err}");
+            assert!(
+                err.contains("invalid type") || err.contains("invalid value"),
+                "{name}: {err}"
+            );
         }
         assert!(!out.exists(), "{name}: created {}", out.display());
     }

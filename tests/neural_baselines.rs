@@ -9,7 +9,12 @@ mod common;
 use common::{TempDir, metaprl, stderr, stdout, user_error};
 
 fn train(method: &str, env: &str, out: &Path, extra: &[&str]) {
-    let args = [&["train", "--method", method, "--env", env, "--steps", "4096"][..], extra, &["--out"]].concat();
+    let args = [
+        &["train", "--method", method, "--env", env, "--steps", "4096"][..],
+        extra,
+        &["--out"],
+    ]
+    .concat();
     let o = metaprl(&args, &[out]);
     assert!(o.status.success(), "train {method}: {}", stderr(&o));
 }
@@ -22,7 +27,10 @@ fn eval_json(dir: &Path, env: &str) -> String {
 
 #[test]
 fn the_baselines_train_save_load_and_play() {
-    for (method, kind) in [("ppo-mix", "\"previous_action\": true"), ("recurrent-ppo", "\"kind\": \"recurrent\"")] {
+    for (method, kind) in [
+        ("ppo-mix", "\"previous_action\": true"),
+        ("recurrent-ppo", "\"kind\": \"recurrent\""),
+    ] {
         let run = TempDir::new(method);
         train(method, "hanoi:1-3", run.path(), &[]);
         let sidecar = std::fs::read_to_string(run.join("policy.json")).unwrap();
@@ -30,7 +38,11 @@ fn the_baselines_train_save_load_and_play() {
         // The sidecar keeps the environment's sizes: the policy plays hanoi of any size.
         assert!(sidecar.contains("\"obs_dim\": 9"), "{method}: {sidecar}");
         let first = eval_json(run.path(), "hanoi:1-5");
-        assert_eq!(first, eval_json(run.path(), "hanoi:1-5"), "{method}: eval is deterministic");
+        assert_eq!(
+            first,
+            eval_json(run.path(), "hanoi:1-5"),
+            "{method}: eval is deterministic"
+        );
         assert_eq!(first.matches("\"variant\"").count(), 5, "{method}: {first}");
         // It continues from its own checkpoint, and refuses to start from another policy's.
         let again = TempDir::new("again");
@@ -41,11 +53,25 @@ fn the_baselines_train_save_load_and_play() {
         let mlp_dir = mlp.path().display().to_string();
         let other = TempDir::new("other");
         let o = metaprl(
-            &["train", "--method", method, "--env", "hanoi:1-3", "--steps", "4096", "--init", &mlp_dir, "--out"],
+            &[
+                "train",
+                "--method",
+                method,
+                "--env",
+                "hanoi:1-3",
+                "--steps",
+                "4096",
+                "--init",
+                &mlp_dir,
+                "--out",
+            ],
             &[other.path()],
         );
         let err = user_error(&o, "init from an MLP");
-        assert!(err.contains("an MLP of hidden widths [64, 64]") && err.contains(method), "{err}");
+        assert!(
+            err.contains("an MLP of hidden widths [64, 64]") && err.contains(method),
+            "{err}"
+        );
     }
 }
 
@@ -72,7 +98,15 @@ fn the_presets_give_the_budget_and_the_recurrent_chunks() {
     assert!(stdout(&o).lines().any(|l| l == "steps = 5000000"), "{}", stdout(&o));
     // A width of the GRU other than the default is written to config.toml; the default is not.
     let o = metaprl(
-        &["config", "--method", "recurrent-ppo", "--env", "hanoi:1-4", "--gru-hidden", "8"],
+        &[
+            "config",
+            "--method",
+            "recurrent-ppo",
+            "--env",
+            "hanoi:1-4",
+            "--gru-hidden",
+            "8",
+        ],
         &[],
     );
     assert!(stdout(&o).contains("gru_hidden = 8"), "{}", stdout(&o));

@@ -43,12 +43,18 @@ fn the_programs_shown_are_what_metaprl_program_prints() {
     let run = "hiking1to4-reptile-prl-gru-s1";
     let o = metaprl(&["program", &format!("{ROOT}/results/paper/runs/{run}")], &[]);
     assert!(o.status.success(), "{}", stderr(&o));
-    assert_eq!(block(&text, &format!("<!-- program: {run} -->")), format!("```text\n{}```\n", stdout(&o)));
+    assert_eq!(
+        block(&text, &format!("<!-- program: {run} -->")),
+        format!("```text\n{}```\n", stdout(&o))
+    );
     let dir = TempDir::new("readme-reference");
     let out = dir.join("ref");
     assert!(metaprl(&["reference", "hiking", "--out"], &[&out]).status.success());
     let o = metaprl(&["program"], &[&out]);
-    assert_eq!(block(&text, "<!-- program: reference hiking -->"), format!("```text\n{}```\n", stdout(&o)));
+    assert_eq!(
+        block(&text, "<!-- program: reference hiking -->"),
+        format!("```text\n{}```\n", stdout(&o))
+    );
 }
 
 #[test]

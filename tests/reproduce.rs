@@ -38,9 +38,11 @@ fn deterministic_across_jobs_and_resumable() {
         std::fs::read_to_string(b.join("eval.csv")).unwrap(),
         "eval.csv differs between --jobs 1 and 2"
     );
-    // 7 runs (PPO on 4 variants and 3 Reptile methods) × 8 variants × 2 layouts (nested, random
-    // subsets) × 2 modes, plus the header.
-    assert_eq!(csv.lines().count(), 1 + 7 * 8 * 2 * 2);
+    // 9 trained runs (PPO on 4 variants, 3 Reptile methods, PPO-Mix, RecurrentPPO) × 8 variants
+    // × 2 layouts (nested, random subsets) × 2 modes, PPO-Scratch's few-shot rows (8 × 2), the
+    // held-out rows of the 9 (random layouts of the 4 unseen variants), plus the header.
+    assert_eq!(csv.lines().count(), 1 + 9 * 8 * 2 * 2 + 8 * 2 + 9 * 4);
+    assert_eq!(csv.lines().filter(|l| l.contains(",held-out,")).count(), 9 * 4);
     assert!(
         csv.lines().next().unwrap()
             == "setting,method,env,variant,layout,seed,mode,mean_steps,success,return,optimal,program_size,crisp_agreement"

@@ -737,6 +737,37 @@ pub fn total_steps(plan: &[RunPlan], few_shot: u64) -> u64 {
 mod tests {
     use super::*;
 
+    #[test]
+    fn the_held_out_layouts_are_the_unseen_random_variants_on_seeds_of_their_own() {
+        let sizes = |train: &str| -> Vec<String> {
+            held_out_specs(&EnvSpec::parse(train).unwrap())
+                .iter()
+                .map(|s| s.to_string())
+                .collect()
+        };
+        assert_eq!(
+            sizes("stacking:1"),
+            ["stacking:5", "stacking:6", "stacking:7", "stacking:8"]
+        );
+        // Hanoi and the nested layouts have no layouts to draw.
+        assert_eq!(sizes("hiking:1"), ["hiking:5", "hiking:6", "hiking:7", "hiking:8"]);
+        assert!(sizes("hanoi:1").is_empty() && sizes("stacking:1:route-nested").is_empty());
+        for seed in [0, 1, 4, 999_999, crate::experiment::config::MAX_U64_SETTING] {
+            let held = held_out_base(seed);
+            let eval = eval_base(seed);
+            for v in 1..=8u64 {
+                for j in 0..HELD_OUT_EPISODES as u64 {
+                    let s = held.wrapping_add(v + j);
+                    assert!(s & crate::env::TRAINING_SEED_BIT == 0 && s & (1 << 62) != 0, "{seed}");
+                }
+                if seed < 1 << 40 {
+                    // The evaluation's seeds of the same run never reach bit 62.
+                    assert!(eval.wrapping_add(v + EPISODES as u64) < 1 << 62);
+                }
+            }
+        }
+    }
+
     fn spec(families: &[&str], sets: &[&str]) -> PlanSpec {
         PlanSpec {
             profile: Profile::Smoke,

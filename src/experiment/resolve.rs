@@ -116,7 +116,10 @@ fn with_range(e: &toml::de::Error, table: &toml::Table) -> String {
     let Some(long) = arg.get_long().map(str::to_string) else {
         return msg;
     };
-    match cmd.clone().try_get_matches_from(["metaprl".to_string(), format!("--{long}={text}")]) {
+    match cmd
+        .clone()
+        .try_get_matches_from(["metaprl".to_string(), format!("--{long}={text}")])
+    {
         Err(err) => {
             let why = err.to_string();
             let first = why.lines().next().unwrap_or_default().trim_start_matches("error: ");

@@ -22,9 +22,9 @@ use super::select::{Selection, SelectionState};
 use super::user_error;
 use crate::algo::{Arrays, Learner, ObsNormalizer, SeenFeatures};
 use crate::env::EnvSpec;
+use crate::policy::Actor;
 use crate::policy::Critic;
 use crate::policy::spec::AnyActor;
-use crate::policy::Actor;
 
 /// What a finished run reports.
 #[derive(Clone, Debug)]

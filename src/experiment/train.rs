@@ -102,7 +102,11 @@ fn initial_policy(cfg: &TrainConfig, env: &EnvSpec) -> Result<(AnyActor, Critic)
         PolicySpec::Program(s) => format!(
             "a program with {:?} cells{}",
             s.cells,
-            if s.leaf.is_standard() { "" } else { " and move-shared leaves" }
+            if s.leaf.is_standard() {
+                ""
+            } else {
+                " and move-shared leaves"
+            }
         )
         .to_lowercase(),
         PolicySpec::Recurrent { gru, hidden } => {

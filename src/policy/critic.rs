@@ -9,6 +9,7 @@ use crate::nn::ParamSet;
 
 /// Any critic (dispatch by `match`).
 #[derive(Clone, Debug)]
+#[allow(clippy::large_enum_variant)] // one critic per run, never in a collection: boxing buys nothing
 pub enum Critic {
     Mlp(Mlp),
     Gru(GruCritic),

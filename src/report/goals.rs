@@ -60,8 +60,18 @@ fn parse(csv: &str) -> Result<Vec<Row>> {
             .position(|h| h == name)
             .with_context(|| format!("eval.csv has no column `{name}`"))
     };
-    let [m, e, v, l, s, mo, st, su, op] =
-        ["method", "env", "variant", "layout", "seed", "mode", "mean_steps", "success", "optimal"].map(col);
+    let [m, e, v, l, s, mo, st, su, op] = [
+        "method",
+        "env",
+        "variant",
+        "layout",
+        "seed",
+        "mode",
+        "mean_steps",
+        "success",
+        "optimal",
+    ]
+    .map(col);
     let (m, e, v, l, s, mo, st, su, op) = (m?, e?, v?, l?, s?, mo?, st?, su?, op?);
     lines
         .enumerate()
@@ -104,7 +114,11 @@ fn ranges(sizes: &[usize]) -> String {
         });
         i = j + 1;
     }
-    if parts.is_empty() { "none".into() } else { parts.join(", ") }
+    if parts.is_empty() {
+        "none".into()
+    } else {
+        parts.join(", ")
+    }
 }
 
 fn optimal(r: &Row) -> bool {

@@ -58,7 +58,7 @@ def main() -> None:
         family = meta["env"].split(":")[0]
         seed = meta["seed"]
         nested = "hanoi:1-10" if family == "hanoi" else f"{family}:1-8:{'route' if family == 'stacking' else 'trail'}-nested"
-        held = f"{family}:5-8" if family == "stacking" else f"{family}:5-7"
+        held = f"{family}:5-8"
         rec = meta.get("simplification") or {}
         info = {
             "run": run.name,
@@ -117,7 +117,7 @@ def write_readme(runs: list[dict], repro: Path) -> None:
         "plays, whether the printed text read back plays the same episodes (as-printed = eval, on",
         "every variant below), whether the crisp reading does, and its generalisation as trained",
         "and as simplified: the nested variants played optimally (10 episodes each) and the worst",
-        "unseen variant's success on 100 held-out layouts (Stacking 5–8, Hiking 5–7; Hanoi has none).",
+        "unseen variant's success on 100 held-out layouts (5–8; Hanoi has none).",
         f"Terms of the hand-built references: {REFERENCE_TERMS} (2× is the issue's bound).",
         "",
         "| run | terms before → after | reading | as-printed = eval | crisp = eval | nested, trained → simplified | held-out worst, trained → simplified |",

@@ -332,7 +332,16 @@ mod tests {
 
     fn random(cells: CellKind, seed: u64) -> ProgramActor {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-        let mut p = ProgramActor::new(ProgramShape { cells, depths: vec![4], leaf: crate::policy::program::LeafKind::Standard }, 7, 5, &mut rng);
+        let mut p = ProgramActor::new(
+            ProgramShape {
+                cells,
+                depths: vec![4],
+                leaf: crate::policy::program::LeafKind::Standard,
+            },
+            7,
+            5,
+            &mut rng,
+        );
         p.params_mut()
             .values_mut()
             .iter_mut()

@@ -14,8 +14,8 @@ pub mod ir;
 pub mod parse;
 pub mod print;
 pub mod reference;
-pub mod simplify;
 pub mod shared;
+pub mod simplify;
 
 pub use cells::{CellKind, Cells, CellsTape};
 pub use graph::{Graph, GraphTape, MAX_ACTIONS};

@@ -12,7 +12,6 @@
 //! exports all run on the expanded leaf, unchanged. A constant feature would be the same for
 //! every move and change no probability (softmax is shift-invariant), so there is none.
 
-
 use serde::{Deserialize, Serialize};
 
 use crate::nn::Float;
@@ -51,7 +50,6 @@ pub struct MoveFeatures {
 pub const HANOI_FEATURES: [&str; 10] = [
     "top_X", "top_Y", "top_Z", "count_X", "count_Y", "count_Z", "bottom_X", "bottom_Y", "bottom_Z", "cyclic",
 ];
-
 
 /// Hanoi's actions as (from, to) pegs (SPEC §1.1: 0 A→B, 1 A→C, 2 B→A, 3 B→C, 4 C→A, 5 C→B).
 const HANOI_MOVES: [(usize, usize); 6] = [(0, 1), (0, 2), (1, 0), (1, 2), (2, 0), (2, 1)];
