@@ -6,7 +6,7 @@
 use metaprl::env::{Env, EnvSpec};
 use metaprl::policy::Actor;
 use metaprl::policy::program::ir::{Program, Reading};
-use metaprl::policy::program::simplify::{Recorded, Sequence, actions, simplify};
+use metaprl::policy::program::simplify::{Recorded, Sequence, actions, margins, simplify, simplify_keeping};
 use metaprl::policy::program::{CellKind, ProgramActor, ProgramShape, reference};
 use proptest::prelude::*;
 use rand::{Rng, SeedableRng};
@@ -91,6 +91,34 @@ proptest! {
         let reading = if differ == 0 { Reading::Crisp } else { Reading::Soft };
         prop_assert_eq!(out.program.reading, reading);
         prop_assert_eq!(simplified.is_crisp(), differ == 0);
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(24))]
+
+    #[test]
+    fn a_kept_margin_is_kept_on_every_state_checked(
+        gru in any::<bool>(),
+        depth in 1usize..4,
+        env in prop::sample::select(vec!["hanoi:3", "stacking:2"]),
+        seed in 0u64..10_000,
+        keep in 0.1f32..0.9,
+    ) {
+        let cells = if gru { CellKind::Gru } else { CellKind::Linear };
+        let trained = random_program(cells, depth, env, 0.3, seed);
+        let rec = record(&trained, env, 2, 50, seed);
+        let ir = Program::from_actor(&trained).unwrap();
+        let out = simplify_keeping(&ir, &rec, keep).unwrap();
+        let mut start = Program { reading: out.program.reading, ..ir.clone() }.to_actor().unwrap();
+        let before = margins(&mut start, &rec);
+        let mut simplified = out.program.to_actor().unwrap();
+        let want: Vec<usize> = rec.sequences.iter().flat_map(|s| s.actions.clone()).collect();
+        prop_assert_eq!(actions(&mut simplified, &rec), want);
+        for (after, before) in margins(&mut simplified, &rec).iter().zip(&before) {
+            prop_assert!(*after >= keep * before, "margin {} < {} × {}", after, keep, before);
+        }
+        prop_assert!(out.size_after <= out.size_before);
     }
 }
 

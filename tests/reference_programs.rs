@@ -203,7 +203,7 @@ fn simplified_references_stay_optimal() {
     ] {
         let p = reference::for_family(family).unwrap();
         let variants = metaprl::env::parse_variants(variants).unwrap();
-        let s = simplify::simplify_program(&p, &variants, 0, 20).unwrap();
+        let s = simplify::simplify_program(&p, &variants, 0, (20, 0.0)).unwrap();
         assert_eq!(s.reading, Reading::Crisp, "{family:?}: the references are crisp");
         assert_eq!(s.record.crisp_disagreement, 0.0);
         assert_eq!(s.record.size_before, size);

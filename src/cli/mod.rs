@@ -118,6 +118,10 @@ enum Command {
         /// Greedy episodes per training variant the program is checked on.
         #[arg(long, default_value_t = crate::policy::program::SIMPLIFY_EPISODES)]
         episodes: usize,
+        /// The share of the trained program's margin every checked state keeps
+        /// (`program.simplify_margin`; default: the run's config.toml).
+        #[arg(long)]
+        margin: Option<f64>,
     },
     /// Write a family's hand-built reference program (optimal on every evaluation variant of
     /// the default layout) as a checkpoint, for `metaprl program` and `metaprl eval`.
@@ -169,7 +173,7 @@ fn run(args: Args, matches: &clap::ArgMatches) -> anyhow::Result<()> {
         Command::Reproduce(a) => reproduce::reproduce(a),
         Command::Goals { dir } => reproduce::goals(&dir),
         Command::Program { dir, format } => program::program(&dir, format),
-        Command::Simplify { dir, episodes } => program::simplify(&dir, episodes),
+        Command::Simplify { dir, episodes, margin } => program::simplify(&dir, episodes, margin),
         Command::Reference { family, out, scale } => program::reference(&family, &out, scale),
         Command::Eval(a) => eval::eval(&a),
         Command::Envs => envs::list(),

@@ -33,8 +33,8 @@ pub fn program(dir: &Path, format: Format) -> Result<()> {
 }
 
 /// `metaprl simplify DIR`.
-pub fn simplify(dir: &Path, episodes: usize) -> Result<()> {
-    let s = crate::experiment::simplify::simplify_checkpoint(dir, episodes)?;
+pub fn simplify(dir: &Path, episodes: usize, margin: Option<f64>) -> Result<()> {
+    let s = crate::experiment::simplify::simplify_checkpoint(dir, episodes, margin)?;
     outln!("{}: {}", dir.display(), s.summary())
 }
 

@@ -99,12 +99,12 @@ pub fn simplify_program(
     trained: &ProgramActor,
     variants: &[EnvSpec],
     seed: u64,
-    episodes: usize,
+    (episodes, keep_margin): (usize, f64),
 ) -> Result<Simplified> {
     let start = Instant::now();
     let mut playing = trained.clone();
     let rec = record(&mut playing, variants, seed, episodes);
-    let out = simplify::simplify(&Program::from_actor(trained)?, &rec)?;
+    let out = simplify::simplify_keeping(&Program::from_actor(trained)?, &rec, keep_margin as f32)?;
     let actor = out.program.to_actor()?;
     let record = SimplifyRecord {
         size_before: out.size_before,
@@ -148,17 +148,30 @@ pub fn after_training(
     let Some(program) = actor.program().filter(|p| cfg.simplify && p.shape().depths.len() == 1) else {
         return Ok(());
     };
-    let s = simplify_program(program, variants, seed, cfg.simplify_episodes)?;
+    let s = simplify_program(program, variants, seed, (cfg.simplify_episodes, cfg.simplify_margin))?;
     say(bar, s.summary());
     apply(dir, s, meta, actor)
 }
 
 /// `metaprl simplify DIR`: simplify the program of a finished run in place, from its weights as
 /// trained (`trained.safetensors` if an earlier simplification left it, else the checkpoint's),
-/// on its training variants and seed.
-pub fn simplify_checkpoint(dir: &Path, episodes: usize) -> Result<Simplified> {
+/// on its training variants and seed, keeping `margin` of its margins (default: its
+/// `config.toml`'s `program.simplify_margin`, else the default's).
+pub fn simplify_checkpoint(dir: &Path, episodes: usize, margin: Option<f64>) -> Result<Simplified> {
     if !(1..=10_000).contains(&episodes) {
         return Err(user_error("--episodes must be between 1 and 10000"));
+    }
+    let margin = match margin {
+        Some(m) => m,
+        None => std::fs::read_to_string(dir.join("config.toml"))
+            .ok()
+            .and_then(|t| toml::from_str::<super::config::TrainConfig>(&t).ok())
+            .map_or(crate::policy::program::ProgramConfig::default().simplify_margin, |c| {
+                c.program.simplify_margin
+            }),
+    };
+    if !(margin.is_finite() && (0.0..1.0).contains(&margin)) {
+        return Err(user_error("--margin must be in [0, 1)"));
     }
     let (mut meta, _, critic) = checkpoint::load(dir)?;
     let (_, mut trained) = checkpoint::load_trained(dir)?;
@@ -176,7 +189,7 @@ pub fn simplify_checkpoint(dir: &Path, episodes: usize) -> Result<Simplified> {
         )));
     }
     let variants = crate::env::parse_variants(&meta.env).map_err(|e| user_error(e.to_string()))?;
-    let s = simplify_program(program, &variants, meta.seed, episodes)?;
+    let s = simplify_program(program, &variants, meta.seed, (episodes, margin))?;
     apply(dir, s.clone(), &mut meta, &mut trained)?;
     checkpoint::save(dir, &meta, &trained, &critic)?;
     Ok(s)

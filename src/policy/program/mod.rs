@@ -106,6 +106,13 @@ pub struct ProgramConfig {
     #[arg(long, default_value_t = SIMPLIFY_EPISODES)]
     #[serde(skip_serializing_if = "is_simplify_episodes")]
     pub simplify_episodes: usize,
+    /// The share of the trained program's margin (its action's log-probability over the next
+    /// best) a simplification must keep on every checked state, besides the action itself: 0
+    /// accepts any change that keeps the actions; higher keeps decisions away from the edge
+    /// on the training states, which the unseen variants' states are not. In [0, 1).
+    #[arg(long, default_value_t = SIMPLIFY_MARGIN)]
+    #[serde(skip_serializing_if = "is_simplify_margin")]
+    pub simplify_margin: f64,
     /// The leaves: standard (an affine map of the observation per action, the paper's) or
     /// shared (Hanoi only, beyond the paper: one weight vector scores every move X→Y over that
     /// move's features top_X, top_Y, top_Z, count_X/Y/Z, bottom_X/Y/Z and cyclic(X→Y), SPEC §2.2).
@@ -152,6 +159,16 @@ impl ProgramConfig {
 /// programs; on 100, 9 over 6, at 0.3–5 s a program.
 pub const SIMPLIFY_EPISODES: usize = 100;
 
+/// The default of [`ProgramConfig::simplify_margin`]: on the 25 screening programs of
+/// `results/study/simplify-margin/`, keeping half the margin is the least share at which no
+/// program loses a nested variant or held-out success (3 of 25, all Stacking, lose at 0, 0.1
+/// and 0.25; 2 at 0.4), at 78 terms (median) against 48 with none kept.
+pub const SIMPLIFY_MARGIN: f64 = 0.5;
+
+fn is_simplify_margin(x: &f64) -> bool {
+    *x == SIMPLIFY_MARGIN
+}
+
 fn is_true(b: &bool) -> bool {
     *b
 }
@@ -197,6 +214,9 @@ impl ProgramConfig {
         }
         if !(self.crisp_ramp.is_finite() && (0.0..=1.0).contains(&self.crisp_ramp)) {
             return Err("crisp_ramp must be in [0, 1]".into());
+        }
+        if !(self.simplify_margin.is_finite() && (0.0..1.0).contains(&self.simplify_margin)) {
+            return Err("simplify_margin must be in [0, 1)".into());
         }
         if !(1..=10_000).contains(&self.simplify_episodes) {
             return Err("simplify_episodes must be between 1 and 10000".into());

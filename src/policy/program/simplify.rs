@@ -108,6 +108,39 @@ pub fn crisp_disagreements(trained: &Program, rec: &Recorded) -> Result<usize> {
 
 /// Simplify `trained` (its soft reading acts as `rec` recorded) on the recorded states.
 pub fn simplify(trained: &Program, rec: &Recorded) -> Result<Outcome> {
+    simplify_keeping(trained, rec, 0.0)
+}
+
+/// The greedy action's margin on every recorded state: its log-probability over the next
+/// best action's (∞ with one action).
+pub fn margins(actor: &mut ProgramActor, rec: &Recorded) -> Vec<f32> {
+    let (d, a) = (actor.obs_dim(), actor.n_actions());
+    let mut probs = [0.0f32; MAX_ACTIONS];
+    let mut out = Vec::with_capacity(rec.states());
+    for seq in &rec.sequences {
+        actor.reset_state();
+        for obs in seq.obs.chunks_exact(d) {
+            actor.probs(obs, &mut probs[..a]);
+            out.push(margin(&probs[..a]));
+        }
+    }
+    out
+}
+
+fn margin(probs: &[f32]) -> f32 {
+    let best = argmax(probs);
+    let next = (0..probs.len())
+        .filter(|&i| i != best)
+        .map(|i| probs[i])
+        .fold(0.0f32, f32::max);
+    probs[best].max(f32::MIN_POSITIVE).ln() - next.max(f32::MIN_POSITIVE).ln()
+}
+
+/// [`simplify`], a change kept only if on every recorded state the program also keeps at least
+/// `keep` (in [0, 1]) of its margin before the pass (in its reading) for its action (log-probability over the
+/// next best): a change that brings a decision to the edge on the training states is refused,
+/// though it does not flip it there (`program.simplify_margin`).
+pub fn simplify_keeping(trained: &Program, rec: &Recorded, keep: f32) -> Result<Outcome> {
     let disagreements = crisp_disagreements(trained, rec)?;
     let reading = if disagreements == 0 {
         Reading::Crisp
@@ -127,7 +160,12 @@ pub fn simplify(trained: &Program, rec: &Recorded) -> Result<Outcome> {
         rec,
         ranges: Ranges::of(trained, rec)?,
         checks: 0,
+        floor: Vec::new(),
     };
+    if keep > 0.0 {
+        // The margins of the program as it will play before any change: in its reading.
+        pass.floor = margins(&mut pass.actor, rec).into_iter().map(|m| keep * m).collect();
+    }
     pass.drop_terms()?;
     pass.remove_constant_conditions()?;
     for digits in [2, 1] {
@@ -352,6 +390,8 @@ struct Pass<'a> {
     rec: &'a Recorded,
     ranges: Ranges,
     checks: usize,
+    /// The least margin each recorded state must keep (empty: none).
+    floor: Vec<f32>,
 }
 
 impl Pass<'_> {
@@ -371,7 +411,12 @@ impl Pass<'_> {
         }
         trial.write_into(&mut self.actor);
         self.checks += 1;
-        let ok = agrees(&mut self.actor, self.rec);
+        let ok = agrees(&mut self.actor, self.rec)
+            && (self.floor.is_empty()
+                || margins(&mut self.actor, self.rec)
+                    .iter()
+                    .zip(&self.floor)
+                    .all(|(m, f)| m >= f));
         if ok {
             self.program = trial;
         } else {
