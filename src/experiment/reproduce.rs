@@ -325,7 +325,7 @@ pub fn eval_base(seed: u64) -> u64 {
 }
 
 /// Fresh layouts per unseen variant in the held-out evaluation: ten times the evaluation's, so
-/// that "every random layout" is judged on more than the 10 a figure shows (issue 37).
+/// that "every random layout" is judged on more than the 10 a figure shows.
 pub const HELD_OUT_EPISODES: usize = 100;
 
 /// The base of a run's held-out evaluation seeds: bit 62 set, which neither training seeds

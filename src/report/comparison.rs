@@ -45,8 +45,8 @@ fn per_seed(rows: &[&EvalRow], label: &str) -> PerSeed {
         .collect()
 }
 
-/// "5–8", "5,7", "none".
-fn sizes_text(sizes: &[usize]) -> String {
+/// "5–8", "5,7", "none" (`sep` between the parts: "," here, ", " in the goals table).
+pub(super) fn sizes_text(sizes: &[usize], sep: &str) -> String {
     let mut parts: Vec<String> = Vec::new();
     let mut i = 0;
     while i < sizes.len() {
@@ -56,7 +56,7 @@ fn sizes_text(sizes: &[usize]) -> String {
         }
         parts.push(match j - i {
             0 => sizes[i].to_string(),
-            1 => format!("{},{}", sizes[i], sizes[j]),
+            1 => format!("{}{sep}{}", sizes[i], sizes[j]),
             _ => format!("{}–{}", sizes[i], sizes[j]),
         });
         i = j + 1;
@@ -64,7 +64,7 @@ fn sizes_text(sizes: &[usize]) -> String {
     if parts.is_empty() {
         "none".into()
     } else {
-        parts.join(",")
+        parts.join(sep)
     }
 }
 
@@ -124,8 +124,8 @@ pub fn comparison(rows: &[EvalRow], setting: usize, families: &[Family]) -> Stri
                 family.name(),
                 unseen.0,
                 unseen.1,
-                sizes_text(nv),
-                sizes_text(pv)
+                sizes_text(nv, ","),
+                sizes_text(pv, ",")
             );
         }
         let _ = writeln!(

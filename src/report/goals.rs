@@ -100,25 +100,7 @@ fn parse(csv: &str) -> Result<Vec<Row>> {
 
 /// "1–4, 6, 8" for a sorted list of sizes; "none" for none.
 fn ranges(sizes: &[usize]) -> String {
-    let mut parts: Vec<String> = Vec::new();
-    let mut i = 0;
-    while i < sizes.len() {
-        let mut j = i;
-        while j + 1 < sizes.len() && sizes[j + 1] == sizes[j] + 1 {
-            j += 1;
-        }
-        parts.push(match j - i {
-            0 => sizes[i].to_string(),
-            1 => format!("{}, {}", sizes[i], sizes[j]),
-            _ => format!("{}–{}", sizes[i], sizes[j]),
-        });
-        i = j + 1;
-    }
-    if parts.is_empty() {
-        "none".into()
-    } else {
-        parts.join(", ")
-    }
+    super::comparison::sizes_text(sizes, ", ")
 }
 
 fn optimal(r: &Row) -> bool {

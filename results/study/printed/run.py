@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Issue 34's measurements on the meta-learned programs of a reproduction: for every
+"""Measurements of the meta-learned programs of a reproduction: for every
 ReptilePRL and GRU-method run, the program as trained (`eval --trained`), as simplified (what
 the checkpoint plays), as printed (`eval --as-printed`, the text read back) and in the crisp
 reading (`eval --crisp`), on the nested variants (10 episodes, Hanoi 1–10, else 1–8) and on 100
@@ -21,7 +21,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent.parent.parent
 MODES = {"trained": ["--trained"], "simplified": [], "as-printed": ["--as-printed"], "crisp": ["--crisp"]}
-REFERENCE_TERMS = {"hanoi": 37, "stacking": 24, "hiking": 18}  # issue 34's count (`·` in the text)
+REFERENCE_TERMS = {"hanoi": 37, "stacking": 24, "hiking": 18}  # the references' weighted terms, counted as `·` in their text
 
 
 def held_out_base(seed: int) -> int:
@@ -109,7 +109,7 @@ def summary(results: list[dict]) -> tuple[str, str]:
 
 def write_readme(runs: list[dict], repro: Path) -> None:
     lines = [
-        "# results/study/printed: the programs as printed (issue 34)",
+        "# results/study/printed: the programs as printed",
         "",
         f"Made by `python3 results/study/printed/run.py target/release/metaprl {repro.relative_to(ROOT) if repro.is_relative_to(ROOT) else repro}`",
         "(`printed.csv`: every run, reading and variant). For each meta-learned program: its size",
@@ -118,7 +118,7 @@ def write_readme(runs: list[dict], repro: Path) -> None:
         "every variant below), whether the crisp reading does, and its generalisation as trained",
         "and as simplified: the nested variants played optimally (10 episodes each) and the worst",
         "unseen variant's success on 100 held-out layouts (5–8; Hanoi has none).",
-        f"Terms of the hand-built references: {REFERENCE_TERMS} (2× is the issue's bound).",
+        f"Terms of the hand-built references: {REFERENCE_TERMS} (twice that is the size asked for).",
         "",
         "| run | terms before → after | reading | as-printed = eval | crisp = eval | nested, trained → simplified | held-out worst, trained → simplified |",
         "|---|---|---|---|---|---|---|",

@@ -59,8 +59,9 @@ pub struct Outcome {
     pub checks: usize,
 }
 
-/// The actions of `actor` on every recorded state, in order.
-pub fn actions(actor: &mut ProgramActor, rec: &Recorded) -> Vec<usize> {
+/// `f` of `actor`'s action probabilities on every recorded state, in order (each sequence
+/// replayed from a zero recurrent state).
+fn replay<T>(actor: &mut ProgramActor, rec: &Recorded, f: impl Fn(&[f32]) -> T) -> Vec<T> {
     let (d, a) = (actor.obs_dim(), actor.n_actions());
     let mut probs = [0.0f32; MAX_ACTIONS];
     let mut out = Vec::with_capacity(rec.states());
@@ -68,10 +69,15 @@ pub fn actions(actor: &mut ProgramActor, rec: &Recorded) -> Vec<usize> {
         actor.reset_state();
         for obs in seq.obs.chunks_exact(d) {
             actor.probs(obs, &mut probs[..a]);
-            out.push(argmax(&probs[..a]));
+            out.push(f(&probs[..a]));
         }
     }
     out
+}
+
+/// The actions of `actor` on every recorded state, in order.
+pub fn actions(actor: &mut ProgramActor, rec: &Recorded) -> Vec<usize> {
+    replay(actor, rec, argmax)
 }
 
 /// Whether `actor` takes the recorded action on every recorded state (stops at the first that
@@ -114,17 +120,7 @@ pub fn simplify(trained: &Program, rec: &Recorded) -> Result<Outcome> {
 /// The greedy action's margin on every recorded state: its log-probability over the next
 /// best action's (∞ with one action).
 pub fn margins(actor: &mut ProgramActor, rec: &Recorded) -> Vec<f32> {
-    let (d, a) = (actor.obs_dim(), actor.n_actions());
-    let mut probs = [0.0f32; MAX_ACTIONS];
-    let mut out = Vec::with_capacity(rec.states());
-    for seq in &rec.sequences {
-        actor.reset_state();
-        for obs in seq.obs.chunks_exact(d) {
-            actor.probs(obs, &mut probs[..a]);
-            out.push(margin(&probs[..a]));
-        }
-    }
-    out
+    replay(actor, rec, margin)
 }
 
 fn margin(probs: &[f32]) -> f32 {
