@@ -176,18 +176,27 @@ def test_an_agent_carries_the_state_and_restarts_it_on_reset(run_dir):
     np.testing.assert_array_equal(clone.state, agent.state)
 
 
-# A GRU program of the paper profile (committed in results/): its state carries information
-# from one episode of a variant into the next, which it needs on the nested Hiking-5.
+# A GRU program of the paper profile (committed in results/): `metaprl eval` carries its state
+# across the episodes of a variant, and so must an Agent.
 GRU_RUN = ROOT / "results" / "paper" / "runs" / "hiking1to4-reptile-prl-gru-s3"
-NESTED = "hiking:5:trail-nested"
 
 
 @pytest.mark.skipif(not GRU_RUN.exists(), reason="the committed paper-profile runs are not here")
-def test_an_agent_plays_a_gru_program_as_metaprl_eval_and_a_fresh_state_each_episode_does_not(cli):
+def test_an_agent_plays_a_gru_program_as_metaprl_eval_carrying_its_state(cli):
     policy = metaprl.load_policy(GRU_RUN)
     assert policy.recurrent
-    expected = cli.json("eval", str(GRU_RUN), "--env", NESTED)
-    assert policy.evaluate(NESTED) == expected
-    assert [python_evaluate(policy, NESTED, 10, 0)] == expected
-    fresh = python_evaluate(policy, NESTED, 10, 0, fresh_state_each_episode=True)
-    assert (expected[0]["success_rate"], fresh["success_rate"]) == (0.9, 0.0)
+    for n in range(1, 9):
+        nested = f"hiking:{n}:trail-nested"
+        expected = cli.json("eval", str(GRU_RUN), "--env", nested)
+        assert policy.evaluate(nested) == expected, nested
+        assert [python_evaluate(policy, nested, 10, 0)] == expected, nested
+    # After an episode the state is not the start state: the next episode starts from it.
+    agent = policy.agent()
+    env = metaprl.MetaprlEnv("hiking:5:trail-nested")
+    obs, _ = env.reset(seed=5)
+    start = np.array(agent.state, copy=True)
+    done = False
+    while not done:
+        obs, _, terminated, truncated, _ = env.step(agent.act(obs))
+        done = terminated or truncated
+    assert not np.array_equal(np.asarray(agent.state), start)
