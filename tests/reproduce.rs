@@ -38,11 +38,12 @@ fn deterministic_across_jobs_and_resumable() {
         std::fs::read_to_string(b.join("eval.csv")).unwrap(),
         "eval.csv differs between --jobs 1 and 2"
     );
-    // 9 trained runs (PPO on 4 variants, 3 Reptile methods, PPO-Mix, RecurrentPPO) × 8 variants
-    // × 2 layouts (nested, random subsets) × 2 modes, PPO-Scratch's few-shot rows (8 × 2), the
-    // held-out rows of the 9 (random layouts of the 4 unseen variants), plus the header.
-    assert_eq!(csv.lines().count(), 1 + 9 * 8 * 2 * 2 + 8 * 2 + 9 * 4);
-    assert_eq!(csv.lines().filter(|l| l.contains(",held-out,")).count(), 9 * 4);
+    // 10 trained runs (PPO on 4 variants, 3 Reptile methods, PPO-Mix, RecurrentPPO, the program
+    // search) × 8 variants × 2 layouts (nested, random subsets) × 2 modes, PPO-Scratch's
+    // few-shot rows (8 × 2), the held-out rows of the 10 (random layouts of the 4 unseen
+    // variants), plus the header.
+    assert_eq!(csv.lines().count(), 1 + 10 * 8 * 2 * 2 + 8 * 2 + 10 * 4);
+    assert_eq!(csv.lines().filter(|l| l.contains(",held-out,")).count(), 10 * 4);
     assert!(
         csv.lines().next().unwrap()
             == "setting,method,env,variant,layout,seed,mode,mean_steps,success,return,optimal,program_size,crisp_agreement"
@@ -61,7 +62,8 @@ fn deterministic_across_jobs_and_resumable() {
     let (size, agree) = (fields[fields.len() - 2], fields[fields.len() - 1]);
     assert!(size.parse::<usize>().is_ok(), "{prl}");
     assert!(agree.parse::<f64>().is_ok_and(|a| (0.0..=1.0).contains(&a)), "{prl}");
-    assert_eq!(csv.lines().filter(|l| l.contains(",random,")).count(), 7 * 8 * 2);
+    // Random layouts: the 10 trained runs' two modes, PPO-Scratch's few-shot, the held-out rows.
+    assert_eq!(csv.lines().filter(|l| l.contains(",random,")).count(), 10 * 8 * 2 + 8 + 10 * 4);
     for f in ["report.md", "stacking.svg", "stacking-few-shot.svg", "plan.json"] {
         assert!(a.join(f).exists(), "{f} missing");
     }
@@ -74,11 +76,11 @@ fn deterministic_across_jobs_and_resumable() {
     // Run by run, as a cluster would: the same eval.csv byte for byte.
     let ids = reproduce(c, &["--envs", "stacking", "--plan-only"]);
     let ids: Vec<&str> = ids.lines().collect();
-    assert_eq!(ids.len(), 7);
+    assert_eq!(ids.len(), 11);
     assert!(ids.contains(&"stacking1to4-reptile-prl-s0"), "{ids:?}");
     let o = metaprl(&["--envs", "stacking", "--collect"], c);
     assert_eq!(o.status.code(), Some(2), "collecting unfinished runs is an error");
-    assert!(String::from_utf8_lossy(&o.stderr).contains("7 of 7 runs are not finished"));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("11 of 11 runs are not finished"));
     for id in &ids {
         reproduce(c, &["--envs", "stacking", "--run", id]);
     }

@@ -26,7 +26,8 @@ pub struct ReproduceArgs {
     #[arg(long, value_delimiter = ',')]
     pub envs: Vec<String>,
     /// Methods [default: ppo (one per training variant), reptile-ppo, reptile-prl, reptile-prl-gru;
-    /// the paper and smoke profiles add ppo-scratch (few-shot only), ppo-mix, recurrent-ppo].
+    /// the paper and smoke profiles add ppo-scratch (few-shot only), ppo-mix, recurrent-ppo,
+    /// program-search].
     #[arg(long, value_enum, value_delimiter = ',')]
     pub methods: Vec<Method>,
     /// Seeds per method: first-seed, first-seed + 1, … [default: 5 for the paper profile, 1

@@ -149,9 +149,9 @@ pub const PAPER_METHODS: [Method; 4] = [
     Method::ReptilePrlGru,
 ];
 
-/// What `reproduce` trains unless told: the paper's methods, the few-shot reference and the
-/// two neural baselines on the mixture of the training variants (SPEC §3.3).
-pub const DEFAULT_METHODS: [Method; 7] = [
+/// What `reproduce` trains unless told: the paper's methods, the few-shot reference, the two
+/// neural baselines on the mixture of the training variants (SPEC §3.3) and the program search.
+pub const DEFAULT_METHODS: [Method; 8] = [
     Method::Ppo,
     Method::ReptilePpo,
     Method::ReptilePrl,
@@ -159,6 +159,7 @@ pub const DEFAULT_METHODS: [Method; 7] = [
     Method::PpoScratch,
     Method::PpoMix,
     Method::RecurrentPpo,
+    Method::ProgramSearch,
 ];
 
 /// A family by name (`hanoi`, `stacking`, `hiking`).
