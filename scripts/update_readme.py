@@ -7,12 +7,14 @@ typed by hand (tests/readme.rs checks the blocks against the same commands):
 - `<!-- goals: ... -->`: `metaprl goals results/paper`;
 - `<!-- program: RUN -->`: `metaprl program results/paper/runs/RUN`;
 - `<!-- program: reference FAMILY -->`: the printed `metaprl reference FAMILY`;
-- `<!-- main-job-time -->` / `<!-- paper-time -->`: the wall time results/quick/report.md and
-  results/paper/report.md record.
+- `<!-- main-job-time -->`: the wall time results/quick/report.md records;
+- `<!-- paper-time -->`: the training and evaluation seconds results/paper's runs record, over
+  2 jobs (what the profile takes from scratch on 2 cores).
 """
 
 from __future__ import annotations
 
+import json
 import re
 import subprocess
 import sys
@@ -61,7 +63,10 @@ def main() -> None:
         flags=re.S,
     )
     quick = wall(ROOT / "results/quick/report.md")
-    paper = wall(ROOT / "results/paper/report.md")
+    paper = sum(
+        d["train_seconds"] + d["adapt_seconds"]
+        for d in (json.loads(p.read_text()) for p in (ROOT / "results/paper/runs").glob("*/eval.json"))
+    ) / 2
     text = re.sub(r"(<!-- main-job-time -->).*?(<!-- end -->)", rf"\g<1>{quick:.0f} s\g<2>", text)
     text = re.sub(r"(<!-- paper-time -->).*?(<!-- end -->)", rf"\g<1>{paper / 60:.0f} min\g<2>", text)
     readme.write_text(text)

@@ -103,6 +103,16 @@ fn ranges(sizes: &[usize]) -> String {
     super::comparison::sizes_text(sizes, ", ")
 }
 
+/// Where a method's row goes: the paper's method, the other program methods, the neural
+/// baselines, PPO on one variant; a stable sort keeps eval.csv's order within each.
+fn rank(label: &str) -> usize {
+    const ORDER: [&str; 6] = ["ReptilePRL-GRU", "ReptilePRL", "ProgramSearch", "ReptilePPO", "PPO-Mix", "RecurrentPPO"];
+    ORDER
+        .iter()
+        .position(|p| label == *p || label.starts_with(&format!("{p} ")) || (p.ends_with("Mix") && label.starts_with(p)))
+        .unwrap_or(ORDER.len())
+}
+
 fn optimal(r: &Row) -> bool {
     r.success >= 1.0 && r.optimal.is_some_and(|o| r.mean_steps <= o + 1e-9)
 }
@@ -140,13 +150,14 @@ pub fn table(csv: &str) -> Result<String> {
     if rows.is_empty() {
         bail!("eval.csv holds no evaluation");
     }
-    // Methods in the order eval.csv first names them; families in the paper's order.
+    // The program methods first, then the neural ones; families in the paper's order.
     let mut methods: Vec<&str> = Vec::new();
     for r in rows.iter().filter(|r| r.mode == "zero-shot") {
         if !methods.contains(&r.method.as_str()) {
             methods.push(&r.method);
         }
     }
+    methods.sort_by_key(|m| rank(m));
     let mut out = String::new();
     let _ = writeln!(
         out,
