@@ -49,7 +49,11 @@ fn search_on_hanoi_1_to_4_is_optimal_on_1_to_10_with_the_general_rule() {
     // else-leaf makes the move onto the larger top (the move-shared leaves print as the
     // standard leaves they expand to: one row per move X→Y).
     assert!(text.contains("program of depth 2: 1 GRU condition"), "{text}");
-    for row in ["A_to_B: −1·top_A + 1,", "B_to_C: −1·top_B + 1,", "A_to_B: 1·top_B − 1·top_C,"] {
+    for row in [
+        "A_to_B: −1·top_A + 1,",
+        "B_to_C: −1·top_B + 1,",
+        "A_to_B: 1·top_B − 1·top_C,",
+    ] {
         assert!(text.lines().any(|l| l.trim() == row), "no row {row} in\n{text}");
     }
     // The toggle's reset reads both other pegs' tops (empty at the start alone).

@@ -63,7 +63,10 @@ fn deterministic_across_jobs_and_resumable() {
     assert!(size.parse::<usize>().is_ok(), "{prl}");
     assert!(agree.parse::<f64>().is_ok_and(|a| (0.0..=1.0).contains(&a)), "{prl}");
     // Random layouts: the 10 trained runs' two modes, PPO-Scratch's few-shot, the held-out rows.
-    assert_eq!(csv.lines().filter(|l| l.contains(",random,")).count(), 10 * 8 * 2 + 8 + 10 * 4);
+    assert_eq!(
+        csv.lines().filter(|l| l.contains(",random,")).count(),
+        10 * 8 * 2 + 8 + 10 * 4
+    );
     for f in ["report.md", "stacking.svg", "stacking-few-shot.svg", "plan.json"] {
         assert!(a.join(f).exists(), "{f} missing");
     }

@@ -106,10 +106,19 @@ fn ranges(sizes: &[usize]) -> String {
 /// Where a method's row goes: the paper's method, the other program methods, the neural
 /// baselines, PPO on one variant; a stable sort keeps eval.csv's order within each.
 fn rank(label: &str) -> usize {
-    const ORDER: [&str; 6] = ["ReptilePRL-GRU", "ReptilePRL", "ProgramSearch", "ReptilePPO", "PPO-Mix", "RecurrentPPO"];
+    const ORDER: [&str; 6] = [
+        "ReptilePRL-GRU",
+        "ReptilePRL",
+        "ProgramSearch",
+        "ReptilePPO",
+        "PPO-Mix",
+        "RecurrentPPO",
+    ];
     ORDER
         .iter()
-        .position(|p| label == *p || label.starts_with(&format!("{p} ")) || (p.ends_with("Mix") && label.starts_with(p)))
+        .position(|p| {
+            label == *p || label.starts_with(&format!("{p} ")) || (p.ends_with("Mix") && label.starts_with(p))
+        })
         .unwrap_or(ORDER.len())
 }
 
