@@ -86,7 +86,7 @@ def test_program_text_equals_metaprl_program(cli, run_dir):
         assert policy.program is None
     else:
         assert policy.program == cli("program", str(run_dir))
-        assert "if " in policy.program
+        assert "program of depth" in policy.program
 
 
 def test_recurrent_state_is_explicit(run_dir):

@@ -15,7 +15,8 @@ import pytest
 
 from metaprl import sweep
 
-ARGS = ["--profile", "smoke", "--envs", "hanoi"]
+# The paper's four methods (7 runs on Hanoi): the sweep machinery, not every baseline.
+ARGS = ["--profile", "smoke", "--envs", "hanoi", "--methods", "ppo,reptile-ppo,reptile-prl,reptile-prl-gru"]
 
 # A stand-in for `metaprl` that, on the first attempt of the runs it is told about, stops the
 # real process as soon as the run has begun (its config.toml is written): SIGKILL (as the
