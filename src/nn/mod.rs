@@ -23,8 +23,8 @@ pub use sgemm::sgemm;
 pub use simd::tanh_in_place;
 pub(crate) use simd::with_avx2;
 pub use softmax::{
-    log_softmax, log_softmax_backward, log_softmax_backward_lanes, log_softmax_backward_rows, log_softmax_lanes,
-    log_softmax_rows,
+    SoftmaxTape, log_softmax, log_softmax_backward, log_softmax_backward_lanes, log_softmax_backward_rows,
+    log_softmax_lanes, log_softmax_rows,
 };
 pub use tanh::fast_tanh;
 

@@ -106,6 +106,32 @@ pub fn log_softmax_backward_rows<F: Float>(probs: &[F], dy: &[F], cols: usize, d
     }
 }
 
+/// An action head's tape: each row's log-probabilities, the softmax the backward pass reads,
+/// and the gradient on the logits. The MLP and recurrent actors end in the same head.
+#[derive(Clone, Debug, Default)]
+pub struct SoftmaxTape<F> {
+    log_probs: Vec<F>,
+    probs: Vec<F>,
+    d_logits: Vec<F>,
+}
+
+impl<F: Float> SoftmaxTape<F> {
+    /// The log-probabilities of `logits`, rows of `cols` actions (kept for [`Self::backward`]).
+    pub fn forward(&mut self, logits: &[F], cols: usize) -> &[F] {
+        self.log_probs.resize(logits.len(), F::ZERO);
+        self.probs.resize(logits.len(), F::ZERO);
+        log_softmax_rows(logits, cols, &mut self.log_probs, &mut self.probs);
+        &self.log_probs
+    }
+
+    /// The gradient on the logits of the last [`Self::forward`], given `d_lp` on its output.
+    pub fn backward(&mut self, d_lp: &[F], cols: usize) -> &[F] {
+        self.d_logits.resize(d_lp.len(), F::ZERO);
+        log_softmax_backward_rows(&self.probs, d_lp, cols, &mut self.d_logits);
+        &self.d_logits
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

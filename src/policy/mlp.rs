@@ -9,10 +9,7 @@
 use rand::Rng;
 
 use super::{Actor, ActorPass, Sequences, softmax_in_place};
-use crate::nn::{
-    Float, ParamSet, affine, affine_backward, fast_tanh, log_softmax_backward_rows, log_softmax_rows, orthogonal,
-    with_avx2,
-};
+use crate::nn::{Float, ParamSet, SoftmaxTape, affine, affine_backward, fast_tanh, orthogonal, with_avx2};
 
 /// The layer sizes `[in, hidden…, out]` of an MLP: enough to run it on any parameter vector
 /// laid out as [`Mlp::params`].
@@ -262,9 +259,7 @@ pub struct MlpActor {
 #[derive(Clone, Debug, Default)]
 pub struct MlpActorTape<F> {
     net: MlpTape<F>,
-    log_probs: Vec<F>,
-    probs: Vec<F>,
-    d_logits: Vec<F>,
+    head: SoftmaxTape<F>,
 }
 
 impl ActorPass for MlpShape {
@@ -281,10 +276,7 @@ impl ActorPass for MlpShape {
     ) -> &'t [F] {
         let n = obs.len() / self.inputs();
         let logits = self.forward(p, obs, n, &mut tape.net);
-        tape.log_probs.resize(logits.len(), F::ZERO);
-        tape.probs.resize(logits.len(), F::ZERO);
-        log_softmax_rows(logits, self.outputs(), &mut tape.log_probs, &mut tape.probs);
-        &tape.log_probs
+        tape.head.forward(logits, self.outputs())
     }
     fn backward<F: Float>(
         &self,
@@ -294,9 +286,8 @@ impl ActorPass for MlpShape {
         grad: &mut [F],
         _group: Option<usize>,
     ) {
-        tape.d_logits.resize(d_lp.len(), F::ZERO);
-        log_softmax_backward_rows(&tape.probs, d_lp, self.outputs(), &mut tape.d_logits);
-        MlpShape::backward(self, p, &mut tape.net, &tape.d_logits, grad);
+        let d_logits = tape.head.backward(d_lp, self.outputs());
+        MlpShape::backward(self, p, &mut tape.net, d_logits, grad);
     }
 }
 

@@ -17,10 +17,7 @@ use rand::Rng;
 
 use super::mlp::{MlpShape, MlpTape};
 use super::{Actor, ActorPass, Mlp, Sequences, softmax_in_place};
-use crate::nn::{
-    Float, ParamSet, affine, affine_backward, affine_one, fast_tanh, log_softmax_backward_rows, log_softmax_rows,
-    uniform_like,
-};
+use crate::nn::{Float, ParamSet, SoftmaxTape, affine, affine_backward, affine_one, fast_tanh, uniform_like};
 
 /// GRU units of `recurrent-ppo`'s actor and critic unless `ppo.gru_hidden` says otherwise
 /// (sb3-contrib's LSTM has 256): the tasks need a few bits of memory (Hanoi's parity), and 32
@@ -340,9 +337,7 @@ pub struct StepScratch {
 #[derive(Clone, Debug, Default)]
 pub struct RecurrentActorTape<F> {
     net: RecurrentTape<F>,
-    log_probs: Vec<F>,
-    probs: Vec<F>,
-    d_logits: Vec<F>,
+    head: SoftmaxTape<F>,
 }
 
 impl ActorPass for RecurrentShape {
@@ -358,10 +353,7 @@ impl ActorPass for RecurrentShape {
         tape: &'t mut RecurrentActorTape<F>,
     ) -> &'t [F] {
         let logits = self.forward(p, obs, seq, &mut tape.net);
-        tape.log_probs.resize(logits.len(), F::ZERO);
-        tape.probs.resize(logits.len(), F::ZERO);
-        log_softmax_rows(logits, self.outputs(), &mut tape.log_probs, &mut tape.probs);
-        &tape.log_probs
+        tape.head.forward(logits, self.outputs())
     }
     fn backward<F: Float>(
         &self,
@@ -371,9 +363,8 @@ impl ActorPass for RecurrentShape {
         grad: &mut [F],
         _group: Option<usize>,
     ) {
-        tape.d_logits.resize(d_lp.len(), F::ZERO);
-        log_softmax_backward_rows(&tape.probs, d_lp, self.outputs(), &mut tape.d_logits);
-        RecurrentShape::backward(self, p, &mut tape.net, &tape.d_logits, grad);
+        let d_logits = tape.head.backward(d_lp, self.outputs());
+        RecurrentShape::backward(self, p, &mut tape.net, d_logits, grad);
     }
 }
 
