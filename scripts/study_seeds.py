@@ -1,0 +1,35 @@
+"""Per setting, method and seed: the nested variants played optimally (zero-shot and few-shot),
+the training variants 1–4 solved, and the program's printed size, from a reproduction's eval.csv.
+    python3 scripts/study_seeds.py EVAL.CSV [EVAL.CSV ...] > table.md"""
+import csv
+import sys
+from collections import defaultdict
+
+
+def ranges(xs):
+    xs, out = sorted(xs), []
+    for x in xs:
+        if out and x == out[-1][1] + 1:
+            out[-1][1] = x
+        else:
+            out.append([x, x])
+    return ", ".join(f"{a}" if a == b else f"{a}–{b}" for a, b in out) or "none"
+
+
+rows = [r for f in sys.argv[1:] for r in csv.DictReader(open(f))]
+runs = defaultdict(dict)
+for r in rows:
+    if r["layout"] != "nested":
+        continue
+    key = (r["setting"], r["method"], int(r["seed"]))
+    runs[key].setdefault(r["mode"], []).append(r)
+print("| setting | method | seed | zero-shot optimal | few-shot optimal | 1–4 solved zero-shot / few-shot | terms |")
+print("|---|---|---|---|---|---|---|")
+for (setting, method, seed), modes in sorted(runs.items()):
+    opt = {m: [int(r["variant"]) for r in rs if r["success"] == "1" and float(r["mean_steps"]) <= float(r["optimal"])]
+           for m, rs in modes.items()}
+    solved = {m: all(float(r["success"]) >= 0.9 for r in rs if int(r["variant"]) <= 4) for m, rs in modes.items()}
+    size = next((r["program_size"] for rs in modes.values() for r in rs if r["program_size"]), "–")
+    yn = lambda m: "yes" if solved.get(m) else "no"
+    print(f"| {setting} | {method} | {seed} | {ranges(opt.get('zero-shot', []))} | {ranges(opt.get('few-shot', []))} "
+          f"| {yn('zero-shot')} / {yn('few-shot')} | {size} |")
