@@ -1,8 +1,9 @@
 """Per setting, method and seed: the nested variants played optimally (zero-shot and few-shot),
 the training variants 1–4 solved, and the program's printed size, from a reproduction's eval.csv.
-    python3 scripts/study_seeds.py EVAL.CSV [EVAL.CSV ...] > table.md"""
+    python3 scripts/study_seeds.py EVAL.CSV [EVAL.CSV ...] [--env hanoi] [--methods A,B] [--label TEXT]
+(--label replaces the setting column, e.g. to name results/paper's runs in a study's table)."""
+import argparse
 import csv
-import sys
 from collections import defaultdict
 
 
@@ -16,7 +17,17 @@ def ranges(xs):
     return ", ".join(f"{a}" if a == b else f"{a}–{b}" for a, b in out) or "none"
 
 
-rows = [r for f in sys.argv[1:] for r in csv.DictReader(open(f))]
+ap = argparse.ArgumentParser()
+ap.add_argument("csvs", nargs="+")
+ap.add_argument("--env")
+ap.add_argument("--methods")
+ap.add_argument("--label")
+args = ap.parse_args()
+methods = args.methods.split(",") if args.methods else None
+rows = [r for f in args.csvs for r in csv.DictReader(open(f))
+        if (args.env is None or r["env"] == args.env) and (methods is None or r["method"] in methods)]
+if args.label:
+    rows = [{**r, "setting": args.label} for r in rows]
 runs = defaultdict(dict)
 for r in rows:
     if r["layout"] != "nested":
