@@ -31,8 +31,10 @@ pub enum Method {
     /// A strong neural baseline: PPO with the MLP actor-critic reading the previous action's
     /// one-hot after the observation, on the mixture of the training variants.
     PpoMix,
-    /// A strong neural baseline with memory: PPO with a GRU actor-critic trained on sequences,
-    /// as sb3-contrib's RecurrentPPO, on the mixture of the training variants.
+    /// A strong neural baseline with memory: PPO with a GRU actor-critic whose state is carried
+    /// through each episode, as sb3-contrib's RecurrentPPO, on the mixture of the training
+    /// variants (replayed in 32-step pieces on Hanoi, one-step pieces from the stored states
+    /// elsewhere: `metaprl presets`).
     RecurrentPpo,
     /// Not reinforcement learning: fit a policy ([imitate] policy) to the exact solver's
     /// actions on the training variants (steps: demonstration steps), the upper reference.
