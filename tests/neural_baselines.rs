@@ -88,14 +88,26 @@ fn the_few_shot_reference_is_refused_by_train() {
 
 #[test]
 fn the_presets_give_the_budget_and_the_recurrent_chunks() {
-    let o = metaprl(&["config", "--method", "recurrent-ppo", "--env", "stacking:1-4"], &[]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let cfg = stdout(&o);
-    for line in ["steps = 5000000", "buffer_size = 2048", "chunks_per_minibatch = 2"] {
-        assert!(cfg.lines().any(|l| l == line), "{line} in:\n{cfg}");
+    // One-step pieces on Stacking (and Hiking), 32-step chunks on Hanoi: the screened presets.
+    for (env, chunks, per_minibatch) in [("stacking:1-4", "2048", "64"), ("hanoi:1-4", "64", "2")] {
+        let o = metaprl(&["config", "--method", "recurrent-ppo", "--env", env], &[]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let cfg = stdout(&o);
+        let want = [
+            "steps = 5000000".to_string(),
+            "buffer_size = 2048".to_string(),
+            format!("chunks = {chunks}"),
+            format!("chunks_per_minibatch = {per_minibatch}"),
+        ];
+        for line in want {
+            assert!(cfg.lines().any(|l| l == line), "{line} in:\n{cfg}");
+        }
     }
     let o = metaprl(&["config", "--method", "ppo-mix", "--env", "hiking:1-4"], &[]);
-    assert!(stdout(&o).lines().any(|l| l == "steps = 5000000"), "{}", stdout(&o));
+    let cfg = stdout(&o);
+    for line in ["steps = 5000000", "actor_lr = 0.001", "critic_lr = 0.001"] {
+        assert!(cfg.lines().any(|l| l == line), "{line} in:\n{cfg}");
+    }
     // A width of the GRU other than the default is written to config.toml; the default is not.
     let o = metaprl(
         &[
