@@ -8,12 +8,14 @@ use super::summary::{EvalRow, Mode};
 use crate::env::Family;
 use crate::experiment::config::Method;
 
-/// Which side of the comparison a row's method is on (`None`: neither — imitation of the
-/// solver, the upper reference, and PPO from scratch, which has no zero-shot rows).
+/// Which side of the comparison a row's method is on (`Some(true)`: a program, learned or
+/// searched; `None`: neither — imitation of the solver, the upper reference, and PPO from
+/// scratch, which has no zero-shot rows).
 fn side(row: &EvalRow) -> Option<bool> {
     let method = Method::ALL.into_iter().find(|m| m.name() == row.method)?;
     match method {
         Method::Imitate | Method::PpoScratch => None,
+        Method::ProgramSearch => Some(true),
         m => Some(m.is_program()),
     }
 }
@@ -207,5 +209,20 @@ mod tests {
         assert!(text.contains("programs win in 1, tie in 1, lose in 0"), "{text}");
         assert!(!text.contains("PPO-Mix") && !text.contains("Imitation"), "{text}");
         assert_eq!(comparison(&rows, 0, &[Family::Hanoi]), "", "no rows, no table");
+    }
+
+    #[test]
+    fn the_program_search_is_on_the_programs_side() {
+        let mut rows = Vec::new();
+        for size in 5..=8 {
+            rows.push(row("program-search", "ProgramSearch", 0, size, "nested", 1.0));
+            rows.push(row("reptile-prl", "ReptilePRL", 0, size, "nested", 0.0));
+            rows.push(row("ppo-mix", "PPO-Mix1to4", 0, size, "nested", 0.0));
+        }
+        let text = comparison(&rows, 0, &[Family::Hiking]);
+        assert!(
+            text.contains("| hiking 5–8 | s0 | PPO-Mix1to4: none (0.00) | ProgramSearch: 5–8 (1.00) | **win** |"),
+            "{text}"
+        );
     }
 }
