@@ -8,6 +8,7 @@ from collections import defaultdict
 
 
 def ranges(xs):
+    """Sorted integers as "1–3, 5" ("none" for none)."""
     xs, out = sorted(xs), []
     for x in xs:
         if out and x == out[-1][1] + 1:
@@ -17,30 +18,35 @@ def ranges(xs):
     return ", ".join(f"{a}" if a == b else f"{a}–{b}" for a, b in out) or "none"
 
 
-ap = argparse.ArgumentParser()
-ap.add_argument("csvs", nargs="+")
-ap.add_argument("--env")
-ap.add_argument("--methods")
-ap.add_argument("--label")
-args = ap.parse_args()
-methods = args.methods.split(",") if args.methods else None
-rows = [r for f in args.csvs for r in csv.DictReader(open(f))
-        if (args.env is None or r["env"] == args.env) and (methods is None or r["method"] in methods)]
-if args.label:
-    rows = [{**r, "setting": args.label} for r in rows]
-runs = defaultdict(dict)
-for r in rows:
-    if r["layout"] != "nested":
-        continue
-    key = (r["setting"], r["method"], int(r["seed"]))
-    runs[key].setdefault(r["mode"], []).append(r)
-print("| setting | method | seed | zero-shot optimal | few-shot optimal | 1–4 solved zero-shot / few-shot | terms |")
-print("|---|---|---|---|---|---|---|")
-for (setting, method, seed), modes in sorted(runs.items()):
-    opt = {m: [int(r["variant"]) for r in rs if r["success"] == "1" and float(r["mean_steps"]) <= float(r["optimal"])]
-           for m, rs in modes.items()}
-    solved = {m: all(float(r["success"]) >= 0.9 for r in rs if int(r["variant"]) <= 4) for m, rs in modes.items()}
-    size = next((r["program_size"] for rs in modes.values() for r in rs if r["program_size"]), "–")
-    yn = lambda m: "yes" if solved.get(m) else "no"
-    print(f"| {setting} | {method} | {seed} | {ranges(opt.get('zero-shot', []))} | {ranges(opt.get('few-shot', []))} "
-          f"| {yn('zero-shot')} / {yn('few-shot')} | {size} |")
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("csvs", nargs="+")
+    ap.add_argument("--env")
+    ap.add_argument("--methods")
+    ap.add_argument("--label")
+    args = ap.parse_args()
+    methods = args.methods.split(",") if args.methods else None
+    rows = [r for f in args.csvs for r in csv.DictReader(open(f))
+            if (args.env is None or r["env"] == args.env) and (methods is None or r["method"] in methods)]
+    if args.label:
+        rows = [{**r, "setting": args.label} for r in rows]
+    runs = defaultdict(dict)
+    for r in rows:
+        if r["layout"] != "nested":
+            continue
+        key = (r["setting"], r["method"], int(r["seed"]))
+        runs[key].setdefault(r["mode"], []).append(r)
+    print("| setting | method | seed | zero-shot optimal | few-shot optimal | 1–4 solved zero-shot / few-shot | terms |")
+    print("|---|---|---|---|---|---|---|")
+    for (setting, method, seed), modes in sorted(runs.items()):
+        opt = {m: [int(r["variant"]) for r in rs if r["success"] == "1" and float(r["mean_steps"]) <= float(r["optimal"])]
+               for m, rs in modes.items()}
+        solved = {m: all(float(r["success"]) >= 0.9 for r in rs if int(r["variant"]) <= 4) for m, rs in modes.items()}
+        size = next((r["program_size"] for rs in modes.values() for r in rs if r["program_size"]), "–")
+        yn = lambda m: "yes" if solved.get(m) else "no"
+        print(f"| {setting} | {method} | {seed} | {ranges(opt.get('zero-shot', []))} | {ranges(opt.get('few-shot', []))} "
+              f"| {yn('zero-shot')} / {yn('few-shot')} | {size} |")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,9 +1,12 @@
 """Write README.md beside this script from results.csv (run.sh) and probes.csv (probes.sh)."""
 import csv
+import sys
 from collections import defaultdict
 from pathlib import Path
 
 here = Path(__file__).resolve().parent
+sys.path.insert(0, str(here.parents[2] / "scripts"))
+from study_seeds import ranges  # noqa: E402
 rows = list(csv.DictReader(open(here / "results.csv")))
 probes = list(csv.DictReader(open(here / "probes.csv"))) if (here / "probes.csv").exists() else []
 unseen = {"hanoi": set(range(5, 11)), "stacking": set(range(5, 9)), "hiking": set(range(5, 9))}
@@ -22,14 +25,7 @@ def goal(r):
 
 
 def span(r):
-    xs = sorted(int(x) for x in r["nested_optimal"].split())
-    out = []
-    for x in xs:
-        if out and x == out[-1][1] + 1:
-            out[-1][1] = x
-        else:
-            out.append([x, x])
-    return ", ".join(f"{a}" if a == b else f"{a}–{b}" for a, b in out) or "none"
+    return ranges(int(x) for x in r["nested_optimal"].split())
 
 
 groups = defaultdict(list)
