@@ -83,6 +83,11 @@ impl Method {
     pub fn is_program(self) -> bool {
         matches!(self, Method::Prl | Method::ReptilePrl | Method::ReptilePrlGru)
     }
+
+    /// Whether its policy is a program, learned or searched: the programs' side of a comparison.
+    pub fn plays_program(self) -> bool {
+        self.is_program() || self == Method::ProgramSearch
+    }
 }
 
 /// What every run names: method, environment, budget, seed.

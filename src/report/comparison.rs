@@ -15,8 +15,7 @@ fn side(row: &EvalRow) -> Option<bool> {
     let method = Method::ALL.into_iter().find(|m| m.name() == row.method)?;
     match method {
         Method::Imitate | Method::PpoScratch => None,
-        Method::ProgramSearch => Some(true),
-        m => Some(m.is_program()),
+        m => Some(m.plays_program()),
     }
 }
 

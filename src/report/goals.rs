@@ -116,9 +116,8 @@ fn rank(label: &str) -> usize {
     ];
     ORDER
         .iter()
-        .position(|p| {
-            label == *p || label.starts_with(&format!("{p} ")) || (p.ends_with("Mix") && label.starts_with(p))
-        })
+        // The first prefix that fits: "ReptilePRL-GRU (ours)" before "ReptilePRL", "PPO-Mix1to4".
+        .position(|p| label.starts_with(p))
         .unwrap_or(ORDER.len())
 }
 
