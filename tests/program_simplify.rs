@@ -6,7 +6,9 @@
 use metaprl::env::{Env, EnvSpec};
 use metaprl::policy::Actor;
 use metaprl::policy::program::ir::{Program, Reading};
-use metaprl::policy::program::simplify::{Recorded, Sequence, actions, margins, simplify, simplify_keeping};
+use metaprl::policy::program::simplify::{
+    Options, Recorded, Sequence, actions, margins, simplify, simplify_keeping, simplify_with,
+};
 use metaprl::policy::program::{CellKind, ProgramActor, ProgramShape, reference};
 use proptest::prelude::*;
 use rand::{Rng, SeedableRng};
@@ -119,6 +121,64 @@ proptest! {
             prop_assert!(*after >= keep * before, "margin {} < {} × {}", after, keep, before);
         }
         prop_assert!(out.size_after <= out.size_before);
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(16))]
+
+    /// The refit between rounds of dropping passes the same check: every recorded action and the
+    /// kept margin, in either reading.
+    #[test]
+    fn a_refitted_program_keeps_every_action_and_margin_and_is_no_larger(
+        gru in any::<bool>(),
+        depth in 1usize..4,
+        env in prop::sample::select(vec!["hanoi:3", "stacking:2", "hiking:2"]),
+        seed in 0u64..10_000,
+        keep in prop::sample::select(vec![0.0f32, 0.5]),
+        l1 in prop::sample::select(vec![0.01f32, 0.3]),
+    ) {
+        let cells = if gru { CellKind::Gru } else { CellKind::Linear };
+        let trained = random_program(cells, depth, env, 0.3, seed);
+        let rec = record(&trained, env, 2, 50, seed);
+        let ir = Program::from_actor(&trained).unwrap();
+        let out = simplify_with(&ir, &rec, Options { keep, refit_l1: l1 }).unwrap();
+        let mut start = Program { reading: out.program.reading, ..ir.clone() }.to_actor().unwrap();
+        let before = margins(&mut start, &rec);
+        let mut simplified = out.program.to_actor().unwrap();
+        let want: Vec<usize> = rec.sequences.iter().flat_map(|s| s.actions.clone()).collect();
+        prop_assert_eq!(actions(&mut simplified, &rec), want);
+        for (after, before) in margins(&mut simplified, &rec).iter().zip(&before) {
+            prop_assert!(*after >= keep * before, "margin {} < {} × {}", after, keep, before);
+        }
+        prop_assert!(out.size_after <= out.size_before);
+    }
+}
+
+/// On a dense random program the refit finds a smaller program than dropping alone (the same
+/// recorded actions): the weights it moves let more terms go.
+#[test]
+fn the_refit_shrinks_a_dense_program_further_than_dropping_alone() {
+    for (cells, env) in [(CellKind::Linear, "hiking:2"), (CellKind::Gru, "stacking:2")] {
+        let trained = random_program(cells, 3, env, 0.0, 11);
+        let rec = record(&trained, env, 3, 80, 11);
+        let ir = Program::from_actor(&trained).unwrap();
+        let plain = simplify_keeping(&ir, &rec, 0.5).unwrap();
+        let refit = simplify_with(
+            &ir,
+            &rec,
+            Options {
+                keep: 0.5,
+                refit_l1: 0.1,
+            },
+        )
+        .unwrap();
+        assert!(
+            refit.size_after * 4 <= plain.size_after * 3,
+            "{cells:?} {env}: {} terms with the refit, {} without",
+            refit.size_after,
+            plain.size_after
+        );
     }
 }
 

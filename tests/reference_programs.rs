@@ -203,7 +203,17 @@ fn simplified_references_stay_optimal() {
     ] {
         let p = reference::for_family(family).unwrap();
         let variants = metaprl::env::parse_variants(variants).unwrap();
-        let s = simplify::simplify_program(&p, &variants, 0, (20, 0.0)).unwrap();
+        let s = simplify::simplify_program(
+            &p,
+            &variants,
+            0,
+            simplify::Settings {
+                episodes: 20,
+                margin: 0.0,
+                refit_l1: 0.0,
+            },
+        )
+        .unwrap();
         assert_eq!(s.reading, Reading::Crisp, "{family:?}: the references are crisp");
         assert_eq!(s.record.crisp_disagreement, 0.0);
         assert_eq!(s.record.size_before, size);

@@ -122,6 +122,10 @@ enum Command {
         /// (`program.simplify_margin`; default: the run's config.toml).
         #[arg(long)]
         margin: Option<f64>,
+        /// The L1 penalty of the refit between rounds of dropping, 0 for none
+        /// (`program.simplify_refit_l1`; default: the run's config.toml).
+        #[arg(long)]
+        refit_l1: Option<f64>,
     },
     /// Write a family's hand-built reference program (optimal on every evaluation variant of
     /// the default layout) as a checkpoint, for `metaprl program` and `metaprl eval`.
@@ -173,7 +177,12 @@ fn run(args: Args, matches: &clap::ArgMatches) -> anyhow::Result<()> {
         Command::Reproduce(a) => reproduce::reproduce(a),
         Command::Goals { dir } => reproduce::goals(&dir),
         Command::Program { dir, format } => program::program(&dir, format),
-        Command::Simplify { dir, episodes, margin } => program::simplify(&dir, episodes, margin),
+        Command::Simplify {
+            dir,
+            episodes,
+            margin,
+            refit_l1,
+        } => program::simplify(&dir, episodes, margin, refit_l1),
         Command::Reference { family, out, scale } => program::reference(&family, &out, scale),
         Command::Eval(a) => eval::eval(&a),
         Command::Envs => envs::list(),

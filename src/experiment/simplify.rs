@@ -93,18 +93,36 @@ pub fn record(actor: &mut ProgramActor, variants: &[EnvSpec], seed: u64, episode
     Recorded { sequences }
 }
 
-/// Simplify `trained`, an extracted program, on `episodes` greedy episodes per training variant,
-/// as it plays (soft, or crisp if it was trained crisp).
-pub fn simplify_program(
-    trained: &ProgramActor,
-    variants: &[EnvSpec],
-    seed: u64,
-    (episodes, keep_margin): (usize, f64),
-) -> Result<Simplified> {
+/// How a program is simplified: `program.simplify_episodes`, `simplify_margin`,
+/// `simplify_refit_l1`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Settings {
+    pub episodes: usize,
+    pub margin: f64,
+    pub refit_l1: f64,
+}
+
+impl Settings {
+    pub fn of(cfg: &crate::policy::program::ProgramConfig) -> Settings {
+        Settings {
+            episodes: cfg.simplify_episodes,
+            margin: cfg.simplify_margin,
+            refit_l1: cfg.simplify_refit_l1,
+        }
+    }
+}
+
+/// Simplify `trained`, an extracted program, on `s.episodes` greedy episodes per training
+/// variant, as it plays (soft, or crisp if it was trained crisp).
+pub fn simplify_program(trained: &ProgramActor, variants: &[EnvSpec], seed: u64, s: Settings) -> Result<Simplified> {
     let start = Instant::now();
     let mut playing = trained.clone();
-    let rec = record(&mut playing, variants, seed, episodes);
-    let out = simplify::simplify_keeping(&Program::from_actor(trained)?, &rec, keep_margin as f32)?;
+    let rec = record(&mut playing, variants, seed, s.episodes);
+    let opts = simplify::Options {
+        keep: s.margin as f32,
+        refit_l1: s.refit_l1 as f32,
+    };
+    let out = simplify::simplify_with(&Program::from_actor(trained)?, &rec, opts)?;
     let actor = out.program.to_actor()?;
     let record = SimplifyRecord {
         size_before: out.size_before,
@@ -148,30 +166,36 @@ pub fn after_training(
     let Some(program) = actor.program().filter(|p| cfg.simplify && p.shape().depths.len() == 1) else {
         return Ok(());
     };
-    let s = simplify_program(program, variants, seed, (cfg.simplify_episodes, cfg.simplify_margin))?;
+    let s = simplify_program(program, variants, seed, Settings::of(cfg))?;
     say(bar, s.summary());
     apply(dir, s, meta, actor)
 }
 
 /// `metaprl simplify DIR`: simplify the program of a finished run in place, from its weights as
 /// trained (`trained.safetensors` if an earlier simplification left it, else the checkpoint's),
-/// on its training variants and seed, keeping `margin` of its margins (default: its
-/// `config.toml`'s `program.simplify_margin`, else the default's).
-pub fn simplify_checkpoint(dir: &Path, episodes: usize, margin: Option<f64>) -> Result<Simplified> {
+/// on its training variants and seed, keeping `margin` of its margins and refitting at
+/// `refit_l1` (defaults: its `config.toml`'s `program.simplify_margin` and
+/// `program.simplify_refit_l1`, else the defaults').
+pub fn simplify_checkpoint(
+    dir: &Path,
+    episodes: usize,
+    margin: Option<f64>,
+    refit_l1: Option<f64>,
+) -> Result<Simplified> {
     if !(1..=10_000).contains(&episodes) {
         return Err(user_error("--episodes must be between 1 and 10000"));
     }
-    let margin = match margin {
-        Some(m) => m,
-        None => std::fs::read_to_string(dir.join("config.toml"))
-            .ok()
-            .and_then(|t| toml::from_str::<super::config::TrainConfig>(&t).ok())
-            .map_or(crate::policy::program::ProgramConfig::default().simplify_margin, |c| {
-                c.program.simplify_margin
-            }),
-    };
+    let run = std::fs::read_to_string(dir.join("config.toml"))
+        .ok()
+        .and_then(|t| toml::from_str::<super::config::TrainConfig>(&t).ok())
+        .map_or_else(crate::policy::program::ProgramConfig::default, |c| c.program);
+    let margin = margin.unwrap_or(run.simplify_margin);
     if !(margin.is_finite() && (0.0..1.0).contains(&margin)) {
         return Err(user_error("--margin must be in [0, 1)"));
+    }
+    let refit_l1 = refit_l1.unwrap_or(run.simplify_refit_l1);
+    if !(refit_l1.is_finite() && (0.0..=1.0).contains(&refit_l1)) {
+        return Err(user_error("--refit-l1 must be in [0, 1]"));
     }
     let (mut meta, _, critic) = checkpoint::load(dir)?;
     let (_, mut trained) = checkpoint::load_trained(dir)?;
@@ -189,7 +213,12 @@ pub fn simplify_checkpoint(dir: &Path, episodes: usize, margin: Option<f64>) -> 
         )));
     }
     let variants = crate::env::parse_variants(&meta.env).map_err(|e| user_error(e.to_string()))?;
-    let s = simplify_program(program, &variants, meta.seed, (episodes, margin))?;
+    let settings = Settings {
+        episodes,
+        margin,
+        refit_l1,
+    };
+    let s = simplify_program(program, &variants, meta.seed, settings)?;
     apply(dir, s.clone(), &mut meta, &mut trained)?;
     checkpoint::save(dir, &meta, &trained, &critic)?;
     Ok(s)

@@ -113,6 +113,14 @@ pub struct ProgramConfig {
     #[arg(long, default_value_t = SIMPLIFY_MARGIN)]
     #[serde(skip_serializing_if = "is_simplify_margin")]
     pub simplify_margin: f64,
+    /// Refit between rounds of the simplification (not in the paper; prune and retrain, as in
+    /// network pruning): the terms left are refitted to the recorded actions by full-batch Adam
+    /// on their cross-entropy plus this L1 penalty on the weights, the dropped ones held at 0,
+    /// and kept only if the check still passes; then terms are dropped again, until a round
+    /// drops none. 0: no refit. In [0, 1].
+    #[arg(long, default_value_t = 0.0)]
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub simplify_refit_l1: f64,
     /// The leaves: standard (an affine map of the observation per action, the paper's) or
     /// shared (Hanoi only, beyond the paper: one weight vector scores every move X→Y over that
     /// move's features top_X, top_Y, top_Z, count_X/Y/Z, bottom_X/Y/Z and cyclic(X→Y), SPEC §2.2).
@@ -217,6 +225,9 @@ impl ProgramConfig {
         }
         if !(self.simplify_margin.is_finite() && (0.0..1.0).contains(&self.simplify_margin)) {
             return Err("simplify_margin must be in [0, 1)".into());
+        }
+        if !(self.simplify_refit_l1.is_finite() && (0.0..=1.0).contains(&self.simplify_refit_l1)) {
+            return Err("simplify_refit_l1 must be in [0, 1]".into());
         }
         if !(1..=10_000).contains(&self.simplify_episodes) {
             return Err("simplify_episodes must be between 1 and 10000".into());

@@ -16,12 +16,42 @@
 //! (w·x → the bias plus w·value), the others dropped (w → 0). Then conditions left without a
 //! term are removed (crisp reading: such a condition always or never holds), and the weights
 //! rounded to 2 significant digits, then 1.
+//!
+//! With a refit ([`Options::refit_l1`], not in the paper; the prune-and-retrain of network
+//! pruning, Han et al., 2015), each round of dropping is followed by refitting the terms left:
+//! full-batch Adam on a hinge loss that asks each recorded action for its margin (the floor
+//! plus a slack) plus an L1 penalty on the weights, the dropped ones held at 0; the refitted program is kept only if it passes the same
+//! check (every action, the margin kept), and a round that then drops no term more is undone.
 
 use anyhow::Result;
 
 use super::ir::{Affine, Conditions, Gate, Program, Reading};
 use super::{MAX_ACTIONS, ProgramActor};
-use crate::policy::{Actor, argmax};
+use crate::nn::{Adam, AdamConfig, clip_grad_norm};
+use crate::policy::{Actor, Sequences, argmax};
+
+/// How the pass simplifies (`program.simplify_margin`, `program.simplify_refit_l1`).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Options {
+    /// The share in [0, 1) of each recorded state's margin a change must keep
+    /// ([`simplify_keeping`]).
+    pub keep: f32,
+    /// The L1 penalty of the refit between rounds of dropping (0: no refit).
+    pub refit_l1: f32,
+}
+
+/// Full-batch Adam steps of one refit, at [`REFIT_LR`]: enough to move a weight by a few
+/// units, as far as the trained programs' weights go.
+pub const REFIT_STEPS: usize = 300;
+/// The refit's Adam learning rate (imitation's default, `imitate.lr`), decayed linearly to 0
+/// so that the fitted weights settle.
+pub const REFIT_LR: f64 = 1e-2;
+/// The margin (nats) the refit asks of every state beyond its floor.
+pub const REFIT_SLACK: f32 = 0.5;
+/// The refit's gradient-norm clip, imitation's.
+const REFIT_MAX_GRAD_NORM: f64 = 1.0;
+/// At most this many rounds of refit and dropping.
+pub const REFIT_ROUNDS: usize = 40;
 
 /// The states a program is checked on: observation sequences, each replayed from a zero
 /// recurrent state, and the action the trained policy took at each state.
@@ -137,6 +167,13 @@ fn margin(probs: &[f32]) -> f32 {
 /// next best): a change that brings a decision to the edge on the training states is refused,
 /// though it does not flip it there (`program.simplify_margin`).
 pub fn simplify_keeping(trained: &Program, rec: &Recorded, keep: f32) -> Result<Outcome> {
+    simplify_with(trained, rec, Options { keep, refit_l1: 0.0 })
+}
+
+/// The pass with every option: [`simplify_keeping`] at `opts.keep`, with rounds of refitting
+/// between rounds of dropping when `opts.refit_l1 > 0`.
+pub fn simplify_with(trained: &Program, rec: &Recorded, opts: Options) -> Result<Outcome> {
+    let keep = opts.keep;
     let disagreements = crisp_disagreements(trained, rec)?;
     let reading = if disagreements == 0 {
         Reading::Crisp
@@ -163,6 +200,22 @@ pub fn simplify_keeping(trained: &Program, rec: &Recorded, keep: f32) -> Result<
         pass.floor = margins(&mut pass.actor, rec).into_iter().map(|m| keep * m).collect();
     }
     pass.drop_terms()?;
+    if opts.refit_l1 > 0.0 {
+        for _ in 0..REFIT_ROUNDS {
+            let (before, size) = (pass.program.clone(), pass.program.size());
+            if !pass.refit(opts.refit_l1)? {
+                break;
+            }
+            pass.drop_terms()?;
+            if pass.program.size() >= size {
+                // Nothing more went: keep the program the last round left, weights and all.
+                pass.program = before;
+                pass.program.write_into(&mut pass.actor);
+                break;
+            }
+        }
+        pass.ranges = Ranges::of(&pass.program, rec)?;
+    }
     pass.remove_constant_conditions()?;
     for digits in [2, 1] {
         pass.round(digits)?;
@@ -406,13 +459,7 @@ impl Pass<'_> {
             change.apply(&mut trial);
         }
         trial.write_into(&mut self.actor);
-        self.checks += 1;
-        let ok = agrees(&mut self.actor, self.rec)
-            && (self.floor.is_empty()
-                || margins(&mut self.actor, self.rec)
-                    .iter()
-                    .zip(&self.floor)
-                    .all(|(m, f)| m >= f));
+        let ok = self.passes();
         if ok {
             self.program = trial;
         } else {
@@ -439,6 +486,41 @@ impl Pass<'_> {
                 run /= 2;
             }
         }
+    }
+
+    /// Whether the program passes the check: every recorded action, and the margin floor.
+    fn passes(&mut self) -> bool {
+        self.checks += 1;
+        agrees(&mut self.actor, self.rec)
+            && (self.floor.is_empty()
+                || margins(&mut self.actor, self.rec)
+                    .iter()
+                    .zip(&self.floor)
+                    .all(|(m, f)| m >= f))
+    }
+
+    /// Refit the program's nonzero values (its zeros held at 0) to the recorded actions
+    /// ([`Fit`]) at the penalty `l1`; if the refitted program fails the check, fit it again from
+    /// where it was at a quarter of the penalty, then at a sixteenth, before giving up. Kept, and the ranges
+    /// updated, if it passes the check.
+    fn refit(&mut self, l1: f32) -> Result<bool> {
+        for penalty in [l1, l1 / 4.0, l1 / 16.0] {
+            let mut fit = Fit::new(&self.program, self.rec, &self.floor)?;
+            fit.run(penalty);
+            let fitted = Program {
+                reading: self.program.reading,
+                clip: self.program.clip.clone(),
+                ..Program::from_actor(&fit.actor)?
+            };
+            fitted.write_into(&mut self.actor);
+            if self.passes() {
+                self.program = fitted;
+                self.ranges = Ranges::of(&self.program, self.rec)?;
+                return Ok(true);
+            }
+        }
+        self.program.write_into(&mut self.actor);
+        Ok(false)
     }
 
     /// Drop every term that can go: a constant feature's term folded into its bias, any other
@@ -522,6 +604,92 @@ impl Pass<'_> {
             .collect();
         self.greedy(changes);
         Ok(())
+    }
+}
+
+/// The refit's problem: the recorded states as the program reads them (clipped), the recorded
+/// actions, and the margin each must reach. Its loss is the sum over the states of the squared
+/// hinge ½·max(0, want − margin)² (the margin the log-probability of the recorded action over the next best,
+/// as the check measures it; want the state's floor, or 0, plus [`REFIT_SLACK`]) plus
+/// `l1`·Σ|w| over the terms' weights ([`Actor::add_l1_grad`]), as the program plays (in its
+/// reading; crisp conditions pass the straight-through gradient); its values that are 0 stay 0.
+struct Fit {
+    actor: ProgramActor,
+    obs: Vec<f32>,
+    targets: Vec<usize>,
+    want: Vec<f32>,
+    seq: Option<Sequences>,
+    held: Vec<bool>,
+}
+
+impl Fit {
+    fn new(program: &Program, rec: &Recorded, floor: &[f32]) -> Result<Fit> {
+        let mut actor = program.to_actor()?;
+        actor.set_input_clip(None);
+        let d = actor.obs_dim();
+        let mut obs: Vec<f32> = rec.sequences.iter().flat_map(|s| s.obs.iter().copied()).collect();
+        if let Some(c) = &program.clip {
+            for row in obs.chunks_exact_mut(d) {
+                for ((x, &lo), &hi) in row.iter_mut().zip(&c.lo).zip(&c.hi) {
+                    *x = x.max(lo).min(hi);
+                }
+            }
+        }
+        let targets: Vec<usize> = rec.sequences.iter().flat_map(|s| s.actions.iter().copied()).collect();
+        let state = actor.state().len();
+        let seq = (state > 0).then(|| Sequences {
+            lengths: rec.sequences.iter().map(|s| s.actions.len()).collect(),
+            h0: vec![0.0; rec.sequences.len() * state],
+        });
+        // Slack beyond the floor, so that the terms the penalty shrinks can then be dropped
+        // without crossing it.
+        let want = (0..targets.len())
+            .map(|i| floor.get(i).copied().unwrap_or(0.0) + REFIT_SLACK)
+            .collect();
+        let held = actor.params().values().iter().map(|&w| w == 0.0).collect();
+        Ok(Fit {
+            actor,
+            obs,
+            targets,
+            want,
+            seq,
+            held,
+        })
+    }
+
+    /// [`REFIT_STEPS`] full-batch Adam steps (a fresh Adam), the rate decayed linearly to 0.
+    fn run(&mut self, l1: f32) {
+        let n = self.targets.len();
+        let mut adam = Adam::new(self.held.len(), AdamConfig::default());
+        let (mut grad, mut d_log_probs) = (vec![0.0f32; self.held.len()], Vec::new());
+        for step in 0..REFIT_STEPS {
+            let lp = self.actor.forward(&self.obs, self.seq.as_ref());
+            let a = lp.len() / n.max(1);
+            d_log_probs.clear();
+            d_log_probs.resize(lp.len(), 0.0);
+            for (i, &t) in self.targets.iter().enumerate() {
+                let row = &lp[i * a..(i + 1) * a];
+                let next = (0..a).filter(|&j| j != t).max_by(|&x, &y| row[x].total_cmp(&row[y]));
+                if let Some(next) = next {
+                    // Squared hinge: a state further below its margin pulls harder.
+                    let short = self.want[i] - (row[t] - row[next]);
+                    if short > 0.0 {
+                        d_log_probs[i * a + t] = -short;
+                        d_log_probs[i * a + next] = short;
+                    }
+                }
+            }
+            self.actor.backward(&d_log_probs, &mut grad);
+            self.actor.add_l1_grad(l1, l1, &mut grad);
+            for (g, &h) in grad.iter_mut().zip(&self.held) {
+                if h {
+                    *g = 0.0;
+                }
+            }
+            clip_grad_norm(&mut grad, REFIT_MAX_GRAD_NORM);
+            let lr = REFIT_LR * (1.0 - step as f64 / REFIT_STEPS as f64);
+            adam.step(self.actor.params_mut().values_mut(), &grad, lr);
+        }
     }
 }
 

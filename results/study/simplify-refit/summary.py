@@ -1,0 +1,42 @@
+#!/usr/bin/env python3
+"""Tables of the refit screen from screen.csv (screen.py makes it), printed as Markdown.
+
+    python3 results/study/simplify-refit/summary.py screen.csv
+
+A program *loses* at a setting when, simplified, it plays fewer nested variants optimally than as
+trained, or succeeds less on the held-out layouts of its worst unseen variant (Hanoi: nested only).
+"Within 2×" counts the programs of at most twice their family's reference terms
+(`metaprl reference FAMILY`: Hanoi 37, Stacking 24, Hiking 18).
+"""
+import csv
+import statistics
+import sys
+from collections import defaultdict
+
+LIMIT = {"hanoi": 74, "stacking": 48, "hiking": 36}
+
+
+def main():
+    rows = list(csv.DictReader(open(sys.argv[1])))
+    trained = {r["run"]: r for r in rows if r["mode"] == "trained"}
+    by = defaultdict(list)
+    for r in rows:
+        if r["mode"] == "simplified":
+            by[(r["margin"], r["refit_l1"])].append(r)
+
+    def worst(r):
+        return float(r["held_out_worst"]) if r["held_out_worst"] else 1.0
+
+    print("| margin kept | refit L1 | programs that lose | within 2× the reference (Hanoi / Stacking / Hiking) | median terms (Hanoi / Stacking / Hiking) |")
+    print("|---|---|---|---|---|")
+    for (m, l1), rs in sorted(by.items(), key=lambda kv: (float(kv[0][0]), float(kv[0][1]))):
+        lose = [r for r in rs if int(r["n_optimal"]) < int(trained[r["run"]]["n_optimal"]) or worst(r) < worst(trained[r["run"]]) - 1e-9]
+        fams = ["hanoi", "stacking", "hiking"]
+        within = " / ".join(f"{sum(int(r['terms']) <= LIMIT[f] for r in rs if r['family'] == f)} of {sum(r['family'] == f for r in rs)}" for f in fams)
+        med = " / ".join(f"{statistics.median(int(r['terms']) for r in rs if r['family'] == f):.0f}" for f in fams)
+        names = ", ".join(r["run"].replace("1to4-reptile-prl", "").replace("-gru", " GRU") for r in lose)
+        print(f"| {m} | {l1} | {len(lose)} of {len(rs)}{' (' + names + ')' if names else ''} | {within} | {med} |")
+
+
+if __name__ == "__main__":
+    main()
