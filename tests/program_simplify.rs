@@ -128,7 +128,7 @@ proptest! {
     #![proptest_config(ProptestConfig::with_cases(16))]
 
     /// The refit between rounds of dropping passes the same check: every recorded action and the
-    /// kept margin, in either reading.
+    /// kept margin, in either reading, and with the crisp reading tried.
     #[test]
     fn a_refitted_program_keeps_every_action_and_margin_and_is_no_larger(
         gru in any::<bool>(),
@@ -137,13 +137,19 @@ proptest! {
         seed in 0u64..10_000,
         keep in prop::sample::select(vec![0.0f32, 0.5]),
         l1 in prop::sample::select(vec![0.01f32, 0.3]),
+        crisp in any::<bool>(),
     ) {
         let cells = if gru { CellKind::Gru } else { CellKind::Linear };
         let trained = random_program(cells, depth, env, 0.3, seed);
         let rec = record(&trained, env, 2, 50, seed);
         let ir = Program::from_actor(&trained).unwrap();
-        let out = simplify_with(&ir, &rec, Options { keep, refit_l1: l1 }).unwrap();
-        let mut start = Program { reading: out.program.reading, ..ir.clone() }.to_actor().unwrap();
+        let out = simplify_with(&ir, &rec, Options { keep, refit_l1: l1, crisp }).unwrap();
+        // The margins kept are those of the reading the pass chose first (the crisp one only
+        // where it acts as the soft one); the refit may then move a soft program to the crisp
+        // reading, which prints as a decision list.
+        let first = if out.crisp_disagreements == 0 { Reading::Crisp } else { Reading::Soft };
+        prop_assert!(crisp || out.program.reading == first);
+        let mut start = Program { reading: first, ..ir.clone() }.to_actor().unwrap();
         let before = margins(&mut start, &rec);
         let mut simplified = out.program.to_actor().unwrap();
         let want: Vec<usize> = rec.sequences.iter().flat_map(|s| s.actions.clone()).collect();
@@ -170,6 +176,7 @@ fn the_refit_shrinks_a_dense_program_further_than_dropping_alone() {
             Options {
                 keep: 0.5,
                 refit_l1: 0.1,
+                crisp: false,
             },
         )
         .unwrap();

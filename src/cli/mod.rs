@@ -126,6 +126,10 @@ enum Command {
         /// (`program.simplify_refit_l1`; default: the run's config.toml).
         #[arg(long)]
         refit_l1: Option<f64>,
+        /// With the refit, try the crisp reading where the soft one was chosen
+        /// (`program.simplify_crisp`; default: the run's config.toml).
+        #[arg(long)]
+        crisp: Option<bool>,
     },
     /// Write a family's hand-built reference program (optimal on every evaluation variant of
     /// the default layout) as a checkpoint, for `metaprl program` and `metaprl eval`.
@@ -182,7 +186,8 @@ fn run(args: Args, matches: &clap::ArgMatches) -> anyhow::Result<()> {
             episodes,
             margin,
             refit_l1,
-        } => program::simplify(&dir, episodes, margin, refit_l1),
+            crisp,
+        } => program::simplify(&dir, episodes, margin, refit_l1, crisp),
         Command::Reference { family, out, scale } => program::reference(&family, &out, scale),
         Command::Eval(a) => eval::eval(&a),
         Command::Envs => envs::list(),

@@ -100,6 +100,7 @@ pub struct Settings {
     pub episodes: usize,
     pub margin: f64,
     pub refit_l1: f64,
+    pub crisp: bool,
 }
 
 impl Settings {
@@ -108,6 +109,7 @@ impl Settings {
             episodes: cfg.simplify_episodes,
             margin: cfg.simplify_margin,
             refit_l1: cfg.simplify_refit_l1,
+            crisp: cfg.simplify_crisp,
         }
     }
 }
@@ -121,6 +123,7 @@ pub fn simplify_program(trained: &ProgramActor, variants: &[EnvSpec], seed: u64,
     let opts = simplify::Options {
         keep: s.margin as f32,
         refit_l1: s.refit_l1 as f32,
+        crisp: s.crisp,
     };
     let out = simplify::simplify_with(&Program::from_actor(trained)?, &rec, opts)?;
     let actor = out.program.to_actor()?;
@@ -173,14 +176,15 @@ pub fn after_training(
 
 /// `metaprl simplify DIR`: simplify the program of a finished run in place, from its weights as
 /// trained (`trained.safetensors` if an earlier simplification left it, else the checkpoint's),
-/// on its training variants and seed, keeping `margin` of its margins and refitting at
-/// `refit_l1` (defaults: its `config.toml`'s `program.simplify_margin` and
-/// `program.simplify_refit_l1`, else the defaults').
+/// on its training variants and seed, keeping `margin` of its margins, refitting at `refit_l1`
+/// and trying the crisp reading if `crisp` (defaults: its `config.toml`'s
+/// `program.simplify_margin`, `simplify_refit_l1` and `simplify_crisp`, else the defaults').
 pub fn simplify_checkpoint(
     dir: &Path,
     episodes: usize,
     margin: Option<f64>,
     refit_l1: Option<f64>,
+    crisp: Option<bool>,
 ) -> Result<Simplified> {
     if !(1..=10_000).contains(&episodes) {
         return Err(user_error("--episodes must be between 1 and 10000"));
@@ -217,6 +221,7 @@ pub fn simplify_checkpoint(
         episodes,
         margin,
         refit_l1,
+        crisp: crisp.unwrap_or(run.simplify_crisp),
     };
     let s = simplify_program(program, &variants, meta.seed, settings)?;
     apply(dir, s.clone(), &mut meta, &mut trained)?;

@@ -2,10 +2,11 @@
 """Simplify every screening program at each (margin, refit L1) setting and measure it.
 
     python3 results/study/simplify-refit/screen.py BINARY RUNS_DIR OUT_CSV SETTING...
-    # SETTING: MARGIN:REFIT_L1, e.g. 0.5:0 (the default before the refit) 0.5:0.03
+    # SETTING: MARGIN:REFIT_L1[:crisp], e.g. 0.5:0 (the default before the refit) 0.5:0.03
+    # (a third part `crisp` adds --crisp true: try the crisp reading by refit)
 
 Each run directory under RUNS_DIR is copied, simplified with `metaprl simplify --margin M
---refit-l1 L`, and played as trained (`eval --trained`, once per run) and as simplified: the
+--refit-l1 L [--crisp true]`, and played as trained (`eval --trained`, once per run) and as simplified: the
 nested variants (10 episodes; Hanoi 1–10, else 1–8) and 100 held-out layouts per unseen variant
 5–8 (the seeds `reproduce` holds out for the run's seed, bit 62). One CSV row per run, setting
 and mode. Two jobs at a time.
@@ -56,12 +57,13 @@ def measure(binary, run, extra):
 
 
 def one(binary, src, setting, tmp):
-    margin, l1 = setting.split(":")
+    margin, l1, *crisp = setting.split(":")
     dst = Path(tmp) / setting / src.name
     shutil.copytree(src, dst)
-    subprocess.run([binary, "simplify", str(dst), "--margin", margin, "--refit-l1", l1], check=True, capture_output=True)
+    extra = ["--crisp", "true"] if crisp == ["crisp"] else []
+    subprocess.run([binary, "simplify", str(dst), "--margin", margin, "--refit-l1", l1, *extra], check=True, capture_output=True)
     row = measure(binary, dst, [])
-    return {"run": src.name.split("-x")[0], "margin": margin, "refit_l1": l1, "mode": "simplified", **row}
+    return {"run": src.name.split("-x")[0], "margin": margin, "refit_l1": l1 + (" crisp" if extra else ""), "mode": "simplified", **row}
 
 
 def main():

@@ -5,7 +5,7 @@
 
 A program *loses* at a setting when, simplified, it plays fewer nested variants optimally than as
 trained, or succeeds less on the held-out layouts of its worst unseen variant (Hanoi: nested only).
-"Within 2×" counts the programs of at most twice their family's reference terms
+"crisp": programs that print (and play) as a decision list. "Within 2×" counts the programs of at most twice their family's reference terms
 (`metaprl reference FAMILY`: Hanoi 37, Stacking 24, Hiking 18).
 """
 import csv
@@ -14,6 +14,18 @@ import sys
 from collections import defaultdict
 
 LIMIT = {"hanoi": 74, "stacking": 48, "hiking": 36}
+
+
+def ranges(xs):
+    """1,2,3,5 → "1–3, 5"."""
+    parts, i = [], 0
+    while i < len(xs):
+        j = i
+        while j + 1 < len(xs) and xs[j + 1] == xs[j] + 1:
+            j += 1
+        parts.append(str(xs[i]) if i == j else f"{xs[i]}–{xs[j]}")
+        i = j + 1
+    return ", ".join(parts) or "none"
 
 
 def main():
@@ -27,15 +39,33 @@ def main():
     def worst(r):
         return float(r["held_out_worst"]) if r["held_out_worst"] else 1.0
 
-    print("| margin kept | refit L1 | programs that lose | within 2× the reference (Hanoi / Stacking / Hiking) | median terms (Hanoi / Stacking / Hiking) |")
-    print("|---|---|---|---|---|")
-    for (m, l1), rs in sorted(by.items(), key=lambda kv: (float(kv[0][0]), float(kv[0][1]))):
+    print("| margin kept | refit L1 | programs that lose | within 2× the reference (Hanoi / Stacking / Hiking) | median terms (Hanoi / Stacking / Hiking) | crisp (Hanoi / Stacking / Hiking) |")
+    print("|---|---|---|---|---|---|")
+    for (m, l1), rs in sorted(by.items(), key=lambda kv: (float(kv[0][0]), float(kv[0][1].split()[0]), kv[0][1])):
         lose = [r for r in rs if int(r["n_optimal"]) < int(trained[r["run"]]["n_optimal"]) or worst(r) < worst(trained[r["run"]]) - 1e-9]
         fams = ["hanoi", "stacking", "hiking"]
         within = " / ".join(f"{sum(int(r['terms']) <= LIMIT[f] for r in rs if r['family'] == f)} of {sum(r['family'] == f for r in rs)}" for f in fams)
         med = " / ".join(f"{statistics.median(int(r['terms']) for r in rs if r['family'] == f):.0f}" for f in fams)
+        crisp = " / ".join(str(sum(r["reading"] == "crisp" for r in rs if r["family"] == f)) for f in fams)
         names = ", ".join(r["run"].replace("1to4-reptile-prl", "").replace("-gru", " GRU") for r in lose)
-        print(f"| {m} | {l1} | {len(lose)} of {len(rs)}{' (' + names + ')' if names else ''} | {within} | {med} |")
+        print(f"| {m} | {l1} | {len(lose)} of {len(rs)}{' (' + names + ')' if names else ''} | {within} | {med} | {crisp} |")
+    # Per program: nested variants optimal, the worst held-out success, terms.
+    settings = sorted(by, key=lambda k: (-float(k[0]), float(k[1].split()[0]), k[1]))
+    print()
+    print("Per program (nested variants played optimally; Stacking and Hiking: the worst unseen variant's held-out success; terms):")
+    print()
+    print("| run | trained | " + " | ".join(f"{m} : {l1}" for m, l1 in settings) + " |")
+    print("|---|---|" + "---|" * len(settings))
+    cell = {(r["run"], r["margin"], r["refit_l1"]): r for r in rows if r["mode"] == "simplified"}
+
+    def show(r):
+        opt = [int(x) for x in r["nested_optimal"].split()]
+        nested = ranges(opt)
+        held = f" {float(r['held_out_worst']):.2f}" if r["held_out_worst"] else ""
+        return f"{nested}{held} ({r['terms']}{', crisp' if r['reading'] == 'crisp' else ''})"
+
+    for run in sorted(trained):
+        print(f"| {run} | {show(trained[run])} | " + " | ".join(show(cell[(run, m, l1)]) for m, l1 in settings) + " |")
 
 
 if __name__ == "__main__":

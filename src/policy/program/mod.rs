@@ -121,6 +121,13 @@ pub struct ProgramConfig {
     #[arg(long, default_value_t = 0.0)]
     #[serde(default, skip_serializing_if = "is_zero")]
     pub simplify_refit_l1: f64,
+    /// With the refit: where the soft reading was chosen, refit the program in the crisp reading
+    /// (straight-through conditions) and keep it if it passes the same check, then refit and
+    /// drop again in that reading: a decision list where one fits the training states (not in
+    /// the paper).
+    #[arg(long, default_value_t = false, action = clap::ArgAction::Set)]
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub simplify_crisp: bool,
     /// The leaves: standard (an affine map of the observation per action, the paper's) or
     /// shared (Hanoi only, beyond the paper: one weight vector scores every move X→Y over that
     /// move's features top_X, top_Y, top_Z, count_X/Y/Z, bottom_X/Y/Z and cyclic(X→Y), SPEC §2.2).
@@ -175,6 +182,10 @@ pub const SIMPLIFY_MARGIN: f64 = 0.5;
 
 fn is_simplify_margin(x: &f64) -> bool {
     *x == SIMPLIFY_MARGIN
+}
+
+fn is_false(b: &bool) -> bool {
+    !*b
 }
 
 fn is_true(b: &bool) -> bool {

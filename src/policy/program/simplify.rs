@@ -38,6 +38,9 @@ pub struct Options {
     pub keep: f32,
     /// The L1 penalty of the refit between rounds of dropping (0: no refit).
     pub refit_l1: f32,
+    /// With a refit: when the soft reading was chosen, try refitting the program in the crisp
+    /// reading (straight-through), kept if it passes the check.
+    pub crisp: bool,
 }
 
 /// Full-batch Adam steps of one refit, at [`REFIT_LR`]: enough to move a weight by a few
@@ -167,7 +170,14 @@ fn margin(probs: &[f32]) -> f32 {
 /// next best): a change that brings a decision to the edge on the training states is refused,
 /// though it does not flip it there (`program.simplify_margin`).
 pub fn simplify_keeping(trained: &Program, rec: &Recorded, keep: f32) -> Result<Outcome> {
-    simplify_with(trained, rec, Options { keep, refit_l1: 0.0 })
+    simplify_with(
+        trained,
+        rec,
+        Options {
+            keep,
+            ..Options::default()
+        },
+    )
 }
 
 /// The pass with every option: [`simplify_keeping`] at `opts.keep`, with rounds of refitting
@@ -201,20 +211,10 @@ pub fn simplify_with(trained: &Program, rec: &Recorded, opts: Options) -> Result
     }
     pass.drop_terms()?;
     if opts.refit_l1 > 0.0 {
-        for _ in 0..REFIT_ROUNDS {
-            let (before, size) = (pass.program.clone(), pass.program.size());
-            if !pass.refit(opts.refit_l1)? {
-                break;
-            }
-            pass.drop_terms()?;
-            if pass.program.size() >= size {
-                // Nothing more went: keep the program the last round left, weights and all.
-                pass.program = before;
-                pass.program.write_into(&mut pass.actor);
-                break;
-            }
+        pass.refit_rounds(opts.refit_l1)?;
+        if opts.crisp && pass.program.reading == Reading::Soft && pass.to_crisp(opts.refit_l1)? {
+            pass.refit_rounds(opts.refit_l1)?;
         }
-        pass.ranges = Ranges::of(&pass.program, rec)?;
     }
     pass.remove_constant_conditions()?;
     for digits in [2, 1] {
@@ -486,6 +486,53 @@ impl Pass<'_> {
                 run /= 2;
             }
         }
+    }
+
+    /// Rounds of refit and dropping until a round drops nothing more (that round undone).
+    fn refit_rounds(&mut self, l1: f32) -> Result<()> {
+        for _ in 0..REFIT_ROUNDS {
+            let (before, size) = (self.program.clone(), self.program.size());
+            if !self.refit(l1)? {
+                break;
+            }
+            self.drop_terms()?;
+            if self.program.size() >= size {
+                // Nothing more went: keep the program the last round left, weights and all.
+                self.program = before;
+                self.program.write_into(&mut self.actor);
+                break;
+            }
+        }
+        self.ranges = Ranges::of(&self.program, self.rec)?;
+        Ok(())
+    }
+
+    /// Refit the (soft) program in the crisp reading, straight through its conditions, at the
+    /// penalty `l1`, then `l1`/4, then `l1`/16 (each from the soft program); the first crisp
+    /// program that passes the check replaces it, and its terms that can go are dropped.
+    fn to_crisp(&mut self, l1: f32) -> Result<bool> {
+        let crisp = Program {
+            reading: Reading::Crisp,
+            ..self.program.clone()
+        };
+        for penalty in [l1, l1 / 4.0, l1 / 16.0] {
+            let mut fit = Fit::new(&crisp, self.rec, &self.floor)?;
+            fit.run(penalty);
+            let fitted = Program {
+                reading: Reading::Crisp,
+                clip: crisp.clip.clone(),
+                ..Program::from_actor(&fit.actor)?
+            };
+            let soft = std::mem::replace(&mut self.actor, fitted.to_actor()?);
+            if self.passes() {
+                self.program = fitted;
+                self.ranges = Ranges::of(&self.program, self.rec)?;
+                self.drop_terms()?;
+                return Ok(true);
+            }
+            self.actor = soft;
+        }
+        Ok(false)
     }
 
     /// Whether the program passes the check: every recorded action, and the margin floor.
