@@ -97,58 +97,30 @@ proptest! {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(24))]
+    #![proptest_config(ProptestConfig::with_cases(32))]
 
+    /// Every change the pass keeps, the refit between rounds of dropping and the crisp reading
+    /// it may try included, passes the check: every recorded action and the kept share of each
+    /// state's margin in the reading the pass chose first.
     #[test]
     fn a_kept_margin_is_kept_on_every_state_checked(
         gru in any::<bool>(),
         depth in 1usize..4,
-        env in prop::sample::select(vec!["hanoi:3", "stacking:2"]),
-        seed in 0u64..10_000,
-        keep in 0.1f32..0.9,
-    ) {
-        let cells = if gru { CellKind::Gru } else { CellKind::Linear };
-        let trained = random_program(cells, depth, env, 0.3, seed);
-        let rec = record(&trained, env, 2, 50, seed);
-        let ir = Program::from_actor(&trained).unwrap();
-        let out = simplify_keeping(&ir, &rec, keep).unwrap();
-        let mut start = Program { reading: out.program.reading, ..ir.clone() }.to_actor().unwrap();
-        let before = margins(&mut start, &rec);
-        let mut simplified = out.program.to_actor().unwrap();
-        let want: Vec<usize> = rec.sequences.iter().flat_map(|s| s.actions.clone()).collect();
-        prop_assert_eq!(actions(&mut simplified, &rec), want);
-        for (after, before) in margins(&mut simplified, &rec).iter().zip(&before) {
-            prop_assert!(*after >= keep * before, "margin {} < {} × {}", after, keep, before);
-        }
-        prop_assert!(out.size_after <= out.size_before);
-    }
-}
-
-proptest! {
-    #![proptest_config(ProptestConfig::with_cases(16))]
-
-    /// The refit between rounds of dropping passes the same check: every recorded action and the
-    /// kept margin, in either reading, and with the crisp reading tried.
-    #[test]
-    fn a_refitted_program_keeps_every_action_and_margin_and_is_no_larger(
-        gru in any::<bool>(),
-        depth in 1usize..4,
         env in prop::sample::select(vec!["hanoi:3", "stacking:2", "hiking:2"]),
         seed in 0u64..10_000,
-        keep in prop::sample::select(vec![0.0f32, 0.5]),
-        l1 in prop::sample::select(vec![0.01f32, 0.3]),
+        keep in 0.0f32..0.9,
+        refit_l1 in prop::sample::select(vec![0.0f32, 0.01, 0.3]),
         crisp in any::<bool>(),
     ) {
         let cells = if gru { CellKind::Gru } else { CellKind::Linear };
         let trained = random_program(cells, depth, env, 0.3, seed);
         let rec = record(&trained, env, 2, 50, seed);
         let ir = Program::from_actor(&trained).unwrap();
-        let out = simplify_with(&ir, &rec, Options { keep, refit_l1: l1, crisp }).unwrap();
-        // The margins kept are those of the reading the pass chose first (the crisp one only
-        // where it acts as the soft one); the refit may then move a soft program to the crisp
-        // reading, which prints as a decision list.
+        let out = simplify_with(&ir, &rec, Options { keep, refit_l1, crisp }).unwrap();
+        // The crisp reading first where it acts as the soft one; the refit may then move a
+        // soft program to the crisp reading (a decision list).
         let first = if out.crisp_disagreements == 0 { Reading::Crisp } else { Reading::Soft };
-        prop_assert!(crisp || out.program.reading == first);
+        prop_assert!((crisp && refit_l1 > 0.0) || out.program.reading == first);
         let mut start = Program { reading: first, ..ir.clone() }.to_actor().unwrap();
         let before = margins(&mut start, &rec);
         let mut simplified = out.program.to_actor().unwrap();

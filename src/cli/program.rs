@@ -33,7 +33,13 @@ pub fn program(dir: &Path, format: Format) -> Result<()> {
 }
 
 /// `metaprl simplify DIR`.
-pub fn simplify(dir: &Path, episodes: usize, margin: Option<f64>, refit_l1: Option<f64>, crisp: Option<bool>) -> Result<()> {
+pub fn simplify(
+    dir: &Path,
+    episodes: usize,
+    margin: Option<f64>,
+    refit_l1: Option<f64>,
+    crisp: Option<bool>,
+) -> Result<()> {
     let s = crate::experiment::simplify::simplify_checkpoint(dir, episodes, margin, refit_l1, crisp)?;
     outln!("{}: {}", dir.display(), s.summary())
 }

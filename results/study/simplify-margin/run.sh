@@ -7,9 +7,7 @@ root=$(cd "$here/../../.." && pwd)
 bin=${1:-$root/target/release/metaprl}
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
-git -C "$root" archive a7bd3d7^ results/study/clip/hanoi-hiking/runs results/study/clip/gru-stacking-110-114/runs | tar -x -C "$tmp"
-mkdir -p "$tmp/repro/runs"
-mv "$tmp"/results/study/clip/*/runs/* "$tmp/repro/runs/"
+bash "$here/screening-runs.sh" "$tmp/repro/runs"
 cp "$root/results/study/printed/run.py" "$tmp/run.py"
 for m in 0 0.1 0.25 0.4 0.5; do
   for d in "$tmp"/repro/runs/*; do "$bin" simplify "$d" --margin "$m" > /dev/null; done

@@ -8,9 +8,7 @@ bin=${1:-$root/target/release/metaprl}
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 # The 25 programs of results/study/simplify-margin/ (results/study/clip/'s checkpoints) ...
-git -C "$root" archive a7bd3d7^ results/study/clip/hanoi-hiking/runs results/study/clip/gru-stacking-110-114/runs | tar -x -C "$tmp"
-mkdir -p "$tmp/runs"
-mv "$tmp"/results/study/clip/*/runs/* "$tmp/runs/"
+bash "$here/../simplify-margin/screening-runs.sh" "$tmp/runs"
 # ... and ReptilePRL on Stacking, seeds 100-104, at its preset (which the refit does not change).
 "$bin" reproduce --profile paper --envs stacking --methods reptile-prl --first-seed 100 --seeds 5 --out "$tmp/prl" --jobs 2
 mv "$tmp"/prl/runs/* "$tmp/runs/"

@@ -12,20 +12,12 @@ import csv
 import statistics
 import sys
 from collections import defaultdict
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[3] / "scripts"))
+from study_seeds import ranges  # noqa: E402
 
 LIMIT = {"hanoi": 74, "stacking": 48, "hiking": 36}
-
-
-def ranges(xs):
-    """1,2,3,5 → "1–3, 5"."""
-    parts, i = [], 0
-    while i < len(xs):
-        j = i
-        while j + 1 < len(xs) and xs[j + 1] == xs[j] + 1:
-            j += 1
-        parts.append(str(xs[i]) if i == j else f"{xs[i]}–{xs[j]}")
-        i = j + 1
-    return ", ".join(parts) or "none"
 
 
 def main():
