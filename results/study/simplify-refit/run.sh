@@ -13,4 +13,7 @@ bash "$here/../simplify-margin/screening-runs.sh" "$tmp/runs"
 "$bin" reproduce --profile paper --envs stacking --methods reptile-prl --first-seed 100 --seeds 5 --out "$tmp/prl" --jobs 2
 mv "$tmp"/prl/runs/* "$tmp/runs/"
 python3 "$here/screen.py" "$bin" "$tmp/runs" "$here/screen.csv" 0.5:0 0.5:0.01 0.5:0.03 0.5:0.1 0.5:0.3 0.25:0.1 0:0.03 0.5:0.03:crisp
-python3 "$here/summary.py" "$here/screen.csv" > "$here/summary.md"
+# More screening seeds for Hiking, where the crisp reading is tried most: 105-109, at the presets.
+"$bin" reproduce --profile paper --envs hiking --methods reptile-prl,reptile-prl-gru --first-seed 105 --seeds 5 --out "$tmp/hiking" --jobs 2
+python3 "$here/screen.py" "$bin" "$tmp/hiking/runs" "$here/screen-hiking-105.csv" 0.5:0 0.5:0.03 0.5:0.03:crisp
+python3 "$here/summary.py" "$here/screen.csv" "$here/screen-hiking-105.csv" > "$here/summary.md"

@@ -6,7 +6,7 @@
     # (a third part `crisp` adds --crisp true: try the crisp reading by refit)
 
 Each run directory under RUNS_DIR is copied, simplified with `metaprl simplify --margin M
---refit-l1 L [--crisp true]`, and played as trained (`eval --trained`, once per run) and as simplified: the
+--refit-l1 L --crisp true|false`, and played as trained (`eval --trained`, once per run) and as simplified: the
 nested variants (10 episodes; Hanoi 1–10, else 1–8) and 100 held-out layouts per unseen variant
 5–8 (the seeds `reproduce` holds out for the run's seed, bit 62). One CSV row per run, setting
 and mode. Two jobs at a time.
@@ -60,10 +60,10 @@ def one(binary, src, setting, tmp):
     margin, l1, *crisp = setting.split(":")
     dst = Path(tmp) / setting / src.name
     shutil.copytree(src, dst)
-    extra = ["--crisp", "true"] if crisp == ["crisp"] else []
+    extra = ["--crisp", "true" if crisp == ["crisp"] else "false"]
     subprocess.run([binary, "simplify", str(dst), "--margin", margin, "--refit-l1", l1, *extra], check=True, capture_output=True)
     row = measure(binary, dst, [])
-    return {"run": src.name.split("-x")[0], "margin": margin, "refit_l1": l1 + (" crisp" if extra else ""), "mode": "simplified", **row}
+    return {"run": src.name.split("-x")[0], "margin": margin, "refit_l1": l1 + (" crisp" if crisp else ""), "mode": "simplified", **row}
 
 
 def main():

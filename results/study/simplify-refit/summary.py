@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Tables of the refit screen from screen.csv (screen.py makes it), printed as Markdown.
 
-    python3 results/study/simplify-refit/summary.py screen.csv
+    python3 results/study/simplify-refit/summary.py screen.csv [more.csv ...]
 
 A program *loses* at a setting when, simplified, it plays fewer nested variants optimally than as
 trained, or succeeds less on the held-out layouts of its worst unseen variant (Hanoi: nested only).
@@ -21,7 +21,7 @@ LIMIT = {"hanoi": 74, "stacking": 48, "hiking": 36}
 
 
 def main():
-    rows = list(csv.DictReader(open(sys.argv[1])))
+    rows = [r for path in sys.argv[1:] for r in csv.DictReader(open(path))]
     trained = {r["run"]: r for r in rows if r["mode"] == "trained"}
     by = defaultdict(list)
     for r in rows:
@@ -37,7 +37,9 @@ def main():
         lose = [r for r in rs if int(r["n_optimal"]) < int(trained[r["run"]]["n_optimal"]) or worst(r) < worst(trained[r["run"]]) - 1e-9]
         fams = ["hanoi", "stacking", "hiking"]
         within = " / ".join(f"{sum(int(r['terms']) <= LIMIT[f] for r in rs if r['family'] == f)} of {sum(r['family'] == f for r in rs)}" for f in fams)
-        med = " / ".join(f"{statistics.median(int(r['terms']) for r in rs if r['family'] == f):.0f}" for f in fams)
+        med = " / ".join(
+            f"{statistics.median(ts):.0f}" if (ts := [int(r["terms"]) for r in rs if r["family"] == f]) else "–" for f in fams
+        )
         crisp = " / ".join(str(sum(r["reading"] == "crisp" for r in rs if r["family"] == f)) for f in fams)
         names = ", ".join(r["run"].replace("1to4-reptile-prl", "").replace("-gru", " GRU") for r in lose)
         print(f"| {m} | {l1} | {len(lose)} of {len(rs)}{' (' + names + ')' if names else ''} | {within} | {med} | {crisp} |")
@@ -54,10 +56,10 @@ def main():
         opt = [int(x) for x in r["nested_optimal"].split()]
         nested = ranges(opt)
         held = f" {float(r['held_out_worst']):.2f}" if r["held_out_worst"] else ""
-        return f"{nested}{held} ({r['terms']}{', crisp' if r['reading'] == 'crisp' else ''})"
+        return f"{nested}{held} ({r['terms']}{', crisp' if r['reading'] == 'crisp' and r['mode'] == 'simplified' else ''})"
 
     for run in sorted(trained):
-        print(f"| {run} | {show(trained[run])} | " + " | ".join(show(cell[(run, m, l1)]) for m, l1 in settings) + " |")
+        print(f"| {run} | {show(trained[run])} | " + " | ".join(show(cell[(run, m, l1)]) if (run, m, l1) in cell else "–" for m, l1 in settings) + " |")
 
 
 if __name__ == "__main__":
