@@ -5,7 +5,8 @@ typed by hand (tests/readme.rs checks the blocks against the same commands):
     python3 scripts/update_readme.py [path/to/metaprl]   # default: target/release/metaprl
 
 - `<!-- goals: ... -->`: `metaprl goals results/paper`;
-- `<!-- program: RUN -->`: `metaprl program results/paper/runs/RUN`;
+- `<!-- program: RUN -->`: `metaprl program results/paper/runs/RUN` (in README.md and
+  docs/programs.md);
 - `<!-- program: reference FAMILY -->`: the printed `metaprl reference FAMILY`;
 - `<!-- main-job-time -->`: the wall time results/quick/report.md records;
 - `<!-- paper-time -->`: the training and evaluation seconds results/paper's runs record, over
@@ -38,6 +39,16 @@ def program(binary: str, what: str) -> str:
     return run(binary, "program", f"results/paper/runs/{what}")
 
 
+def programs(binary: str, text: str) -> str:
+    """Every `<!-- program: … -->` block of `text` filled."""
+    return re.sub(
+        r"(<!-- program: (.*?) -->\n).*?(<!-- end of program -->)",
+        lambda m: m.group(1) + "```text\n" + program(binary, m.group(2)) + "```\n" + m.group(3),
+        text,
+        flags=re.S,
+    )
+
+
 def wall(report: Path) -> float:
     m = re.search(r"wall time (\d+) s", report.read_text())
     if not m:
@@ -56,12 +67,9 @@ def main() -> None:
         text,
         flags=re.S,
     )
-    text = re.sub(
-        r"(<!-- program: (.*?) -->\n).*?(<!-- end of program -->)",
-        lambda m: m.group(1) + "```text\n" + program(binary, m.group(2)) + "```\n" + m.group(3),
-        text,
-        flags=re.S,
-    )
+    text = programs(binary, text)
+    docs = ROOT / "docs/programs.md"
+    docs.write_text(programs(binary, docs.read_text()))
     quick = wall(ROOT / "results/quick/report.md")
     paper = sum(
         d["train_seconds"] + d["adapt_seconds"]

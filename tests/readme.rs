@@ -1,5 +1,6 @@
 //! The README's generated blocks are what the commands print (`scripts/update_readme.py` fills
-//! them): the goals table of `results/paper`, the programs it shows; and it stays short.
+//! them): the goals table of `results/paper`, the programs it and docs/programs.md show; and it
+//! stays short.
 
 use std::path::Path;
 
@@ -37,24 +38,39 @@ fn the_goals_table_is_metaprl_goals_of_results_paper() {
     assert!(report.contains(&table), "results/paper/report.md lacks the goals table");
 }
 
+/// What `metaprl program` prints for a block's subject: a run of `results/paper/runs/`, or
+/// `reference FAMILY` (the reference written to a checkpoint first).
+fn printed(what: &str) -> String {
+    let o = match what.strip_prefix("reference ") {
+        Some(family) => {
+            let dir = TempDir::new("readme-reference");
+            let out = dir.join("ref");
+            assert!(metaprl(&["reference", family, "--out"], &[&out]).status.success());
+            metaprl(&["program"], &[&out])
+        }
+        None => metaprl(&["program", &format!("{ROOT}/results/paper/runs/{what}")], &[]),
+    };
+    assert!(o.status.success(), "{what}: {}", stderr(&o));
+    format!("```text\n{}```\n", stdout(&o))
+}
+
 #[test]
 fn the_programs_shown_are_what_metaprl_program_prints() {
-    let text = readme();
-    let run = "hiking1to4-reptile-prl-gru-s1";
-    let o = metaprl(&["program", &format!("{ROOT}/results/paper/runs/{run}")], &[]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    assert_eq!(
-        block(&text, &format!("<!-- program: {run} -->")),
-        format!("```text\n{}```\n", stdout(&o))
-    );
-    let dir = TempDir::new("readme-reference");
-    let out = dir.join("ref");
-    assert!(metaprl(&["reference", "hiking", "--out"], &[&out]).status.success());
-    let o = metaprl(&["program"], &[&out]);
-    assert_eq!(
-        block(&text, "<!-- program: reference hiking -->"),
-        format!("```text\n{}```\n", stdout(&o))
-    );
+    for file in ["README.md", "docs/programs.md"] {
+        let text = std::fs::read_to_string(Path::new(ROOT).join(file)).unwrap();
+        let subjects: Vec<&str> = text
+            .lines()
+            .filter_map(|l| l.strip_prefix("<!-- program: ")?.strip_suffix(" -->"))
+            .collect();
+        assert!(!subjects.is_empty(), "{file} shows no program");
+        for what in subjects {
+            assert_eq!(
+                block(&text, &format!("<!-- program: {what} -->")),
+                printed(what),
+                "{file}, {what}: regenerate with python3 scripts/update_readme.py"
+            );
+        }
+    }
 }
 
 #[test]

@@ -211,6 +211,7 @@ fn simplified_references_stay_optimal() {
                 episodes: 20,
                 margin: 0.0,
                 refit_l1: 0.0,
+                crisp: false,
             },
         )
         .unwrap();

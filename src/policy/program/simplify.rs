@@ -212,7 +212,7 @@ pub fn simplify_with(trained: &Program, rec: &Recorded, opts: Options) -> Result
     pass.drop_terms()?;
     if opts.refit_l1 > 0.0 {
         pass.refit_rounds(opts.refit_l1)?;
-        if opts.crisp && pass.program.reading == Reading::Soft && pass.to_crisp(opts.refit_l1)? {
+        if opts.crisp && pass.program.reading == Reading::Soft && pass.try_crisp(opts.refit_l1)? {
             pass.refit_rounds(opts.refit_l1)?;
         }
     }
@@ -510,7 +510,7 @@ impl Pass<'_> {
     /// Refit the (soft) program in the crisp reading, straight through its conditions, at the
     /// penalty `l1`, then `l1`/4, then `l1`/16 (each from the soft program); the first crisp
     /// program that passes the check replaces it, and its terms that can go are dropped.
-    fn to_crisp(&mut self, l1: f32) -> Result<bool> {
+    fn try_crisp(&mut self, l1: f32) -> Result<bool> {
         let crisp = Program {
             reading: Reading::Crisp,
             ..self.program.clone()
