@@ -16,4 +16,6 @@ python3 "$here/screen.py" "$bin" "$tmp/runs" "$here/screen.csv" 0.5:0 0.5:0.01 0
 # More screening seeds for Hiking, where the crisp reading is tried most: 105-109, at the presets.
 "$bin" reproduce --profile paper --envs hiking --methods reptile-prl,reptile-prl-gru --first-seed 105 --seeds 5 --out "$tmp/hiking" --jobs 2
 python3 "$here/screen.py" "$bin" "$tmp/hiking/runs" "$here/screen-hiking-105.csv" 0.5:0 0.5:0.03 0.5:0.03:crisp
-python3 "$here/summary.py" "$here/screen.csv" "$here/screen-hiking-105.csv" > "$here/summary.md"
+# The README's tables, after its marker line.
+{ sed '/^<!-- tables:/q' "$here/README.md"; python3 "$here/summary.py" "$here/screen.csv" "$here/screen-hiking-105.csv"; } > "$tmp/README.md"
+mv "$tmp/README.md" "$here/README.md"
