@@ -209,9 +209,7 @@ fn simplified_references_stay_optimal() {
             0,
             simplify::Settings {
                 episodes: 20,
-                margin: 0.0,
-                refit_l1: 0.0,
-                crisp: false,
+                pass: Default::default(),
             },
         )
         .unwrap();

@@ -93,23 +93,24 @@ pub fn record(actor: &mut ProgramActor, variants: &[EnvSpec], seed: u64, episode
     Recorded { sequences }
 }
 
-/// How a program is simplified: `program.simplify_episodes`, `simplify_margin`,
-/// `simplify_refit_l1`.
+/// How a program is simplified: on `episodes` greedy episodes per training variant
+/// (`program.simplify_episodes`), by the pass `pass` (`simplify_margin`, `simplify_refit_l1`,
+/// `simplify_crisp`).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Settings {
     pub episodes: usize,
-    pub margin: f64,
-    pub refit_l1: f64,
-    pub crisp: bool,
+    pub pass: simplify::Options,
 }
 
 impl Settings {
     pub fn of(cfg: &crate::policy::program::ProgramConfig) -> Settings {
         Settings {
             episodes: cfg.simplify_episodes,
-            margin: cfg.simplify_margin,
-            refit_l1: cfg.simplify_refit_l1,
-            crisp: cfg.simplify_crisp,
+            pass: simplify::Options {
+                keep: cfg.simplify_margin as f32,
+                refit_l1: cfg.simplify_refit_l1 as f32,
+                crisp: cfg.simplify_crisp,
+            },
         }
     }
 }
@@ -120,12 +121,7 @@ pub fn simplify_program(trained: &ProgramActor, variants: &[EnvSpec], seed: u64,
     let start = Instant::now();
     let mut playing = trained.clone();
     let rec = record(&mut playing, variants, seed, s.episodes);
-    let opts = simplify::Options {
-        keep: s.margin as f32,
-        refit_l1: s.refit_l1 as f32,
-        crisp: s.crisp,
-    };
-    let out = simplify::simplify_with(&Program::from_actor(trained)?, &rec, opts)?;
+    let out = simplify::simplify_with(&Program::from_actor(trained)?, &rec, s.pass)?;
     let actor = out.program.to_actor()?;
     let record = SimplifyRecord {
         size_before: out.size_before,
@@ -219,9 +215,11 @@ pub fn simplify_checkpoint(
     let variants = crate::env::parse_variants(&meta.env).map_err(|e| user_error(e.to_string()))?;
     let settings = Settings {
         episodes,
-        margin,
-        refit_l1,
-        crisp: crisp.unwrap_or(run.simplify_crisp),
+        pass: simplify::Options {
+            keep: margin as f32,
+            refit_l1: refit_l1 as f32,
+            crisp: crisp.unwrap_or(run.simplify_crisp),
+        },
     };
     let s = simplify_program(program, &variants, meta.seed, settings)?;
     apply(dir, s.clone(), &mut meta, &mut trained)?;

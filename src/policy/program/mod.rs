@@ -115,7 +115,8 @@ pub struct ProgramConfig {
     pub simplify_margin: f64,
     /// Refit between rounds of the simplification (not in the paper; prune and retrain, as in
     /// network pruning): the terms left are refitted to the recorded actions by full-batch Adam
-    /// on their cross-entropy plus this L1 penalty on the weights, the dropped ones held at 0,
+    /// on a squared hinge that asks each state for its margin plus this L1 penalty on the
+    /// weights, the dropped ones held at 0,
     /// and kept only if the check still passes; then terms are dropped again, until a round
     /// drops none. 0: no refit. In [0, 1].
     #[arg(long, default_value_t = 0.0)]
@@ -204,6 +205,16 @@ crate::clap_defaults!(ProgramConfig);
 pub struct InputClip {
     pub lo: Vec<f32>,
     pub hi: Vec<f32>,
+}
+
+impl InputClip {
+    /// `x` clipped feature by feature into `out`.
+    pub fn clip_into(&self, x: &[f32], out: &mut [f32]) {
+        for (((c, &x), &l), &h) in out.iter_mut().zip(x).zip(&self.lo).zip(&self.hi) {
+            // max then min, not `clamp`: a feature never seen (lo > hi) must not panic.
+            *c = x.max(l).min(h);
+        }
+    }
 }
 
 /// Initial values of the leaves' weights (their biases start at 0).
@@ -748,11 +759,8 @@ impl Actor for ProgramActor {
     fn probs(&mut self, obs: &[f32], out: &mut [f32]) {
         self.refresh_log_v();
         let obs = match &self.clip {
-            Some(InputClip { lo, hi }) => {
-                for (((c, &x), &l), &h) in self.clipped.iter_mut().zip(obs).zip(lo).zip(hi) {
-                    // max then min, not `clamp`: a feature never seen (lo > hi) must not panic.
-                    *c = x.max(l).min(h);
-                }
+            Some(clip) => {
+                clip.clip_into(obs, &mut self.clipped);
                 &self.clipped[..]
             }
             None => obs,

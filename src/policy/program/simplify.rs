@@ -20,8 +20,9 @@
 //! With a refit ([`Options::refit_l1`], not in the paper; the prune-and-retrain of network
 //! pruning, Han et al., 2015), each round of dropping is followed by refitting the terms left:
 //! full-batch Adam on a hinge loss that asks each recorded action for its margin (the floor
-//! plus a slack) plus an L1 penalty on the weights, the dropped ones held at 0; the refitted program is kept only if it passes the same
-//! check (every action, the margin kept), and a round that then drops no term more is undone.
+//! plus a slack) plus an L1 penalty on the weights, the dropped ones held at 0; the refitted
+//! program is kept only if it passes the same check (every action, the margin kept), and a
+//! round that then drops no term more is undone.
 
 use anyhow::Result;
 
@@ -238,19 +239,27 @@ struct Ranges {
     state: Vec<f32>,
 }
 
+/// Every recorded observation in order, as `p` reads it (clipped to its input clip).
+fn as_read(p: &Program, rec: &Recorded) -> Vec<f32> {
+    let mut obs: Vec<f32> = rec.sequences.iter().flat_map(|s| s.obs.iter().copied()).collect();
+    if let Some(clip) = &p.clip {
+        let d = p.obs_dim();
+        let mut row = vec![0.0; d];
+        for x in obs.chunks_exact_mut(d) {
+            clip.clip_into(x, &mut row);
+            x.copy_from_slice(&row);
+        }
+    }
+    obs
+}
+
 impl Ranges {
     fn of(p: &Program, rec: &Recorded) -> Result<Ranges> {
         let d = p.obs_dim();
         let (mut lo, mut hi) = (vec![f32::INFINITY; d], vec![f32::NEG_INFINITY; d]);
-        for seq in &rec.sequences {
-            for obs in seq.obs.chunks_exact(d) {
-                for i in 0..d {
-                    let x = match &p.clip {
-                        Some(c) => obs[i].max(c.lo[i]).min(c.hi[i]),
-                        None => obs[i],
-                    };
-                    (lo[i], hi[i]) = (lo[i].min(x), hi[i].max(x));
-                }
+        for obs in as_read(p, rec).chunks_exact(d) {
+            for i in 0..d {
+                (lo[i], hi[i]) = (lo[i].min(obs[i]), hi[i].max(obs[i]));
             }
         }
         let k = p.conditions.len();
@@ -507,30 +516,40 @@ impl Pass<'_> {
         Ok(())
     }
 
-    /// Refit the (soft) program in the crisp reading, straight through its conditions, at the
-    /// penalty `l1`, then `l1`/4, then `l1`/16 (each from the soft program); the first crisp
-    /// program that passes the check replaces it, and its terms that can go are dropped.
+    /// Refit the (soft) program in the crisp reading, straight through its conditions
+    /// ([`fit_passing`](Self::fit_passing)); if a crisp program passes the check it replaces
+    /// it, and its terms that can go are dropped.
     fn try_crisp(&mut self, l1: f32) -> Result<bool> {
         let crisp = Program {
             reading: Reading::Crisp,
             ..self.program.clone()
         };
+        if !self.fit_passing(&crisp, l1)? {
+            return Ok(false);
+        }
+        self.drop_terms()?;
+        Ok(true)
+    }
+
+    /// Fit `start` (the program, or it in another reading) to the recorded actions ([`Fit`]) at
+    /// the penalty `l1`, then, if that fails the check, again from `start` at `l1`/4, then
+    /// `l1`/16; the first fit that passes becomes the program (its ranges updated).
+    fn fit_passing(&mut self, start: &Program, l1: f32) -> Result<bool> {
         for penalty in [l1, l1 / 4.0, l1 / 16.0] {
-            let mut fit = Fit::new(&crisp, self.rec, &self.floor)?;
+            let mut fit = Fit::new(start, self.rec, &self.floor)?;
             fit.run(penalty);
             let fitted = Program {
-                reading: Reading::Crisp,
-                clip: crisp.clip.clone(),
+                reading: start.reading,
+                clip: start.clip.clone(),
                 ..Program::from_actor(&fit.actor)?
             };
-            let soft = std::mem::replace(&mut self.actor, fitted.to_actor()?);
+            let before = std::mem::replace(&mut self.actor, fitted.to_actor()?);
             if self.passes() {
                 self.program = fitted;
                 self.ranges = Ranges::of(&self.program, self.rec)?;
-                self.drop_terms()?;
                 return Ok(true);
             }
-            self.actor = soft;
+            self.actor = before;
         }
         Ok(false)
     }
@@ -547,27 +566,10 @@ impl Pass<'_> {
     }
 
     /// Refit the program's nonzero values (its zeros held at 0) to the recorded actions
-    /// ([`Fit`]) at the penalty `l1`; if the refitted program fails the check, fit it again from
-    /// where it was at a quarter of the penalty, then at a sixteenth, before giving up. Kept, and the ranges
-    /// updated, if it passes the check.
+    /// ([`fit_passing`](Self::fit_passing)).
     fn refit(&mut self, l1: f32) -> Result<bool> {
-        for penalty in [l1, l1 / 4.0, l1 / 16.0] {
-            let mut fit = Fit::new(&self.program, self.rec, &self.floor)?;
-            fit.run(penalty);
-            let fitted = Program {
-                reading: self.program.reading,
-                clip: self.program.clip.clone(),
-                ..Program::from_actor(&fit.actor)?
-            };
-            fitted.write_into(&mut self.actor);
-            if self.passes() {
-                self.program = fitted;
-                self.ranges = Ranges::of(&self.program, self.rec)?;
-                return Ok(true);
-            }
-        }
-        self.program.write_into(&mut self.actor);
-        Ok(false)
+        let start = self.program.clone();
+        self.fit_passing(&start, l1)
     }
 
     /// Drop every term that can go: a constant feature's term folded into its bias, any other
@@ -656,8 +658,8 @@ impl Pass<'_> {
 
 /// The refit's problem: the recorded states as the program reads them (clipped), the recorded
 /// actions, and the margin each must reach. Its loss is the sum over the states of the squared
-/// hinge ½·max(0, want − margin)² (the margin the log-probability of the recorded action over the next best,
-/// as the check measures it; want the state's floor, or 0, plus [`REFIT_SLACK`]) plus
+/// hinge ½·max(0, want − margin)² (the margin the log-probability of the recorded action over
+/// the next best, as the check measures it; want the state's floor, or 0, plus [`REFIT_SLACK`]) plus
 /// `l1`·Σ|w| over the terms' weights ([`Actor::add_l1_grad`]), as the program plays (in its
 /// reading; crisp conditions pass the straight-through gradient); its values that are 0 stay 0.
 struct Fit {
@@ -671,17 +673,10 @@ struct Fit {
 
 impl Fit {
     fn new(program: &Program, rec: &Recorded, floor: &[f32]) -> Result<Fit> {
+        // The training pass reads its inputs unclipped: give it them as the program reads them.
         let mut actor = program.to_actor()?;
         actor.set_input_clip(None);
-        let d = actor.obs_dim();
-        let mut obs: Vec<f32> = rec.sequences.iter().flat_map(|s| s.obs.iter().copied()).collect();
-        if let Some(c) = &program.clip {
-            for row in obs.chunks_exact_mut(d) {
-                for ((x, &lo), &hi) in row.iter_mut().zip(&c.lo).zip(&c.hi) {
-                    *x = x.max(lo).min(hi);
-                }
-            }
-        }
+        let obs = as_read(program, rec);
         let targets: Vec<usize> = rec.sequences.iter().flat_map(|s| s.actions.iter().copied()).collect();
         let state = actor.state().len();
         let seq = (state > 0).then(|| Sequences {
