@@ -7,7 +7,7 @@ use metaprl::env::{Env, EnvSpec};
 use metaprl::policy::Actor;
 use metaprl::policy::program::ir::{Program, Reading};
 use metaprl::policy::program::simplify::{
-    Options, Recorded, Sequence, actions, margins, simplify, simplify_keeping, simplify_with,
+    Options, Recorded, Sequence, actions, least_condition_margin, margins, simplify, simplify_keeping, simplify_with,
 };
 use metaprl::policy::program::{CellKind, ProgramActor, ProgramShape, reference};
 use proptest::prelude::*;
@@ -101,7 +101,8 @@ proptest! {
 
     /// Every change the pass keeps, the refit between rounds of dropping and the crisp reading
     /// it may try included, passes the check: every recorded action and the kept share of each
-    /// state's margin in the reading the pass chose first.
+    /// state's margin in the reading the pass chose first; a program the crisp try made crisp
+    /// reads every condition at least the crisp margin from its threshold.
     #[test]
     fn a_kept_margin_is_kept_on_every_state_checked(
         gru in any::<bool>(),
@@ -111,12 +112,13 @@ proptest! {
         keep in 0.0f32..0.9,
         refit_l1 in prop::sample::select(vec![0.0f32, 0.01, 0.3]),
         crisp in any::<bool>(),
+        crisp_margin in prop::sample::select(vec![0.0f32, 1.0]),
     ) {
         let cells = if gru { CellKind::Gru } else { CellKind::Linear };
         let trained = random_program(cells, depth, env, 0.3, seed);
         let rec = record(&trained, env, 2, 50, seed);
         let ir = Program::from_actor(&trained).unwrap();
-        let out = simplify_with(&ir, &rec, Options { keep, refit_l1, crisp }).unwrap();
+        let out = simplify_with(&ir, &rec, Options { keep, refit_l1, crisp, crisp_margin }).unwrap();
         // The crisp reading first where it acts as the soft one; the refit may then move a
         // soft program to the crisp reading (a decision list).
         let first = if out.crisp_disagreements == 0 { Reading::Crisp } else { Reading::Soft };
@@ -128,6 +130,10 @@ proptest! {
         prop_assert_eq!(actions(&mut simplified, &rec), want);
         for (after, before) in margins(&mut simplified, &rec).iter().zip(&before) {
             prop_assert!(*after >= keep * before, "margin {} < {} × {}", after, keep, before);
+        }
+        if first == Reading::Soft && out.program.reading == Reading::Crisp {
+            let least = least_condition_margin(&out.program, &rec).unwrap();
+            prop_assert!(least >= crisp_margin, "a condition read at |logit| {} < {}", least, crisp_margin);
         }
         prop_assert!(out.size_after <= out.size_before);
     }
@@ -149,6 +155,7 @@ fn the_refit_shrinks_a_dense_program_further_than_dropping_alone() {
                 keep: 0.5,
                 refit_l1: 0.1,
                 crisp: false,
+                crisp_margin: 0.0,
             },
         )
         .unwrap();
@@ -217,4 +224,33 @@ fn features_that_never_varied_are_folded_and_the_pass_is_deterministic() {
         let again = simplify(&Program::from_actor(&trained).unwrap(), &rec).unwrap();
         assert_eq!(again.program, out.program, "{cells:?}: not deterministic");
     }
+}
+
+/// The crisp try's condition margin: a random soft program (Hanoi-3, seed 7, whose crisp try
+/// succeeds either way) refitted crisp with a margin of 2 reads every condition at least that
+/// far from its threshold on the recorded states; without it, one condition sits within 0.5.
+#[test]
+fn the_crisp_try_keeps_its_conditions_off_their_thresholds() {
+    let soft = random_program(CellKind::Linear, 2, "hanoi:3", 0.3, 7);
+    let rec = record(&soft, "hanoi:3", 2, 50, 7);
+    let ir = Program::from_actor(&soft).unwrap();
+    let least = |crisp_margin: f32| {
+        let opts = Options {
+            keep: 0.5,
+            refit_l1: 0.03,
+            crisp: true,
+            crisp_margin,
+        };
+        let out = simplify_with(&ir, &rec, opts).unwrap();
+        assert!(out.crisp_disagreements > 0, "the soft reading is chosen first");
+        assert_eq!(
+            out.program.reading,
+            Reading::Crisp,
+            "the crisp try fails at {crisp_margin}"
+        );
+        least_condition_margin(&out.program, &rec).unwrap()
+    };
+    let (without, with) = (least(0.0), least(2.0));
+    assert!(without < 0.5, "without the margin: {without}");
+    assert!((2.0..f32::INFINITY).contains(&with), "with the margin: {with}");
 }

@@ -209,6 +209,7 @@ fn simplified_references_stay_optimal() {
             0,
             simplify::Settings {
                 episodes: 20,
+                explore: 0.0,
                 pass: Default::default(),
             },
         )

@@ -115,9 +115,14 @@ enum Command {
     Simplify {
         /// Run directory holding an extracted program.
         dir: PathBuf,
-        /// Greedy episodes per training variant the program is checked on.
-        #[arg(long, default_value_t = crate::policy::program::SIMPLIFY_EPISODES)]
-        episodes: usize,
+        /// Greedy episodes per training variant the program is checked on
+        /// (`program.simplify_episodes`; default: the run's config.toml).
+        #[arg(long)]
+        episodes: Option<usize>,
+        /// With as many episodes again per variant in which each step plays a random action
+        /// with this probability (`program.simplify_explore`; default: the run's config.toml).
+        #[arg(long)]
+        explore: Option<f64>,
         /// The share of the trained program's margin every checked state keeps
         /// (`program.simplify_margin`; default: the run's config.toml).
         #[arg(long)]
@@ -130,6 +135,10 @@ enum Command {
         /// (`program.simplify_crisp`; default: the run's config.toml).
         #[arg(long)]
         crisp: Option<bool>,
+        /// With the crisp try, the least |logit| every condition read keeps on every checked
+        /// state (`program.simplify_crisp_margin`; default: the run's config.toml).
+        #[arg(long)]
+        crisp_margin: Option<f64>,
     },
     /// Write a family's hand-built reference program (optimal on every evaluation variant of
     /// the default layout) as a checkpoint, for `metaprl program` and `metaprl eval`.
@@ -184,10 +193,22 @@ fn run(args: Args, matches: &clap::ArgMatches) -> anyhow::Result<()> {
         Command::Simplify {
             dir,
             episodes,
+            explore,
             margin,
             refit_l1,
             crisp,
-        } => program::simplify(&dir, episodes, margin, refit_l1, crisp),
+            crisp_margin,
+        } => program::simplify(
+            &dir,
+            crate::experiment::simplify::Overrides {
+                episodes,
+                explore,
+                margin,
+                refit_l1,
+                crisp,
+                crisp_margin,
+            },
+        ),
         Command::Reference { family, out, scale } => program::reference(&family, &out, scale),
         Command::Eval(a) => eval::eval(&a),
         Command::Envs => envs::list(),

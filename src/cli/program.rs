@@ -33,14 +33,8 @@ pub fn program(dir: &Path, format: Format) -> Result<()> {
 }
 
 /// `metaprl simplify DIR`.
-pub fn simplify(
-    dir: &Path,
-    episodes: usize,
-    margin: Option<f64>,
-    refit_l1: Option<f64>,
-    crisp: Option<bool>,
-) -> Result<()> {
-    let s = crate::experiment::simplify::simplify_checkpoint(dir, episodes, margin, refit_l1, crisp)?;
+pub fn simplify(dir: &Path, set: crate::experiment::simplify::Overrides) -> Result<()> {
+    let s = crate::experiment::simplify::simplify_checkpoint(dir, set)?;
     outln!("{}: {}", dir.display(), s.summary())
 }
 

@@ -104,16 +104,17 @@ pub fn evaluate_seeds(
     seeds: impl IntoIterator<Item = u64>,
     on_episode: impl FnMut(Episode),
 ) -> VariantResult {
-    evaluate_observed(actor, spec, seeds, |_, _| {}, on_episode)
+    evaluate_observed(actor, spec, seeds, |_, a| a, on_episode)
 }
 
-/// [`evaluate_seeds`], with every observation acted on and the action taken handed to `on_step`
-/// (what the simplification after training checks a program on).
+/// [`evaluate_seeds`], with every observation acted on and the greedy action handed to
+/// `on_step`, which returns the action played (what the simplification after training records
+/// a program's states with, greedy or perturbed).
 pub fn evaluate_observed(
     actor: &mut impl Actor,
     spec: &EnvSpec,
     seeds: impl IntoIterator<Item = u64>,
-    mut on_step: impl FnMut(&[f32], usize),
+    mut on_step: impl FnMut(&[f32], usize) -> usize,
     mut on_episode: impl FnMut(Episode),
 ) -> VariantResult {
     let mut env = crate::env::for_policy(spec.make(), actor.reads_previous_action());
@@ -140,8 +141,7 @@ pub fn evaluate_observed(
                 break;
             }
             actor.probs(&obs, &mut probs);
-            let action = argmax(&probs);
-            on_step(&obs, action);
+            let action = on_step(&obs, argmax(&probs));
             let s = env.step(action, &mut obs);
             steps += 1;
             returns += f64::from(s.reward);

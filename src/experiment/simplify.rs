@@ -12,6 +12,8 @@ use std::time::Instant;
 
 use anyhow::Result;
 use indicatif::ProgressBar;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::checkpoint::{self, CheckpointMeta, Reading};
@@ -27,6 +29,8 @@ use crate::policy::spec::{AnyActor, PolicySpec};
 /// The salt of the simplification's episode seeds: training seeds (top bit set) from a stream
 /// of their own, apart from training's and model selection's.
 const SALT: u64 = 0x5151_3B1F_1ED5_0000;
+/// The salt of the perturbed episodes' seeds and random actions ([`record`]).
+const EXPLORE_SALT: u64 = 0x5151_E7B1_0E5E_0000;
 
 /// What `policy.json` records of the simplification after training.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -74,31 +78,46 @@ impl Simplified {
 }
 
 /// The greedy episodes of `actor` on `variants` (`episodes` each, training seeds of their own
-/// under `seed`), one sequence per variant, its recurrent state carried across the episodes.
-pub fn record(actor: &mut ProgramActor, variants: &[EnvSpec], seed: u64, episodes: usize) -> Recorded {
-    let sequences = variants
-        .iter()
-        .enumerate()
-        .map(|(v, spec)| {
+/// under `seed`), one sequence per variant, its recurrent state carried across the episodes;
+/// with `explore` > 0, as many again per variant in a sequence of their own in which each step
+/// plays a uniformly random action with probability `explore` (the greedy action is what is
+/// recorded): states off the greedy path, as DAgger visits (Ross et al., 2011).
+pub fn record(actor: &mut ProgramActor, variants: &[EnvSpec], seed: u64, episodes: usize, explore: f64) -> Recorded {
+    let n_actions = actor.n_actions();
+    let mut sequences = Vec::new();
+    for (v, spec) in variants.iter().enumerate() {
+        for perturbed in [false, true] {
+            if perturbed && explore <= 0.0 {
+                continue;
+            }
+            let salt = if perturbed { EXPLORE_SALT } else { SALT };
+            let mut rng = ChaCha8Rng::seed_from_u64(episode_seed(seed ^ salt, v, u64::MAX >> 2));
             let mut seq = Sequence::default();
-            let seeds = (0..episodes as u64).map(|j| episode_seed(seed ^ SALT, v, j));
-            let on_step = |obs: &[f32], a: usize| {
+            let seeds = (0..episodes as u64).map(|j| episode_seed(seed ^ salt, v, j));
+            let on_step = |obs: &[f32], greedy: usize| {
                 seq.obs.extend_from_slice(obs);
-                seq.actions.push(a);
+                seq.actions.push(greedy);
+                if perturbed && rng.random_bool(explore) {
+                    rng.random_range(0..n_actions)
+                } else {
+                    greedy
+                }
             };
             evaluate_observed(actor, spec, seeds, on_step, |_| {});
-            seq
-        })
-        .collect();
+            sequences.push(seq);
+        }
+    }
     Recorded { sequences }
 }
 
 /// How a program is simplified: on `episodes` greedy episodes per training variant
-/// (`program.simplify_episodes`), by the pass `pass` (`simplify_margin`, `simplify_refit_l1`,
-/// `simplify_crisp`).
+/// (`program.simplify_episodes`), and as many perturbed at `explore` (`simplify_explore`), by
+/// the pass `pass` (`simplify_margin`, `simplify_refit_l1`, `simplify_crisp`,
+/// `simplify_crisp_margin`).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Settings {
     pub episodes: usize,
+    pub explore: f64,
     pub pass: simplify::Options,
 }
 
@@ -106,10 +125,12 @@ impl Settings {
     pub fn of(cfg: &crate::policy::program::ProgramConfig) -> Settings {
         Settings {
             episodes: cfg.simplify_episodes,
+            explore: cfg.simplify_explore,
             pass: simplify::Options {
                 keep: cfg.simplify_margin as f32,
                 refit_l1: cfg.simplify_refit_l1 as f32,
                 crisp: cfg.simplify_crisp,
+                crisp_margin: cfg.simplify_crisp_margin as f32,
             },
         }
     }
@@ -120,7 +141,7 @@ impl Settings {
 pub fn simplify_program(trained: &ProgramActor, variants: &[EnvSpec], seed: u64, s: Settings) -> Result<Simplified> {
     let start = Instant::now();
     let mut playing = trained.clone();
-    let rec = record(&mut playing, variants, seed, s.episodes);
+    let rec = record(&mut playing, variants, seed, s.episodes, s.explore);
     let out = simplify::simplify_with(&Program::from_actor(trained)?, &rec, s.pass)?;
     let actor = out.program.to_actor()?;
     let record = SimplifyRecord {
@@ -170,33 +191,37 @@ pub fn after_training(
     apply(dir, s, meta, actor)
 }
 
+/// What `metaprl simplify` sets, each left at the run's `config.toml` (else the default) where
+/// `None`.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Overrides {
+    pub episodes: Option<usize>,
+    pub explore: Option<f64>,
+    pub margin: Option<f64>,
+    pub refit_l1: Option<f64>,
+    pub crisp: Option<bool>,
+    pub crisp_margin: Option<f64>,
+}
+
 /// `metaprl simplify DIR`: simplify the program of a finished run in place, from its weights as
 /// trained (`trained.safetensors` if an earlier simplification left it, else the checkpoint's),
-/// on its training variants and seed, keeping `margin` of its margins, refitting at `refit_l1`
-/// and trying the crisp reading if `crisp` (defaults: its `config.toml`'s
-/// `program.simplify_margin`, `simplify_refit_l1` and `simplify_crisp`, else the defaults').
-pub fn simplify_checkpoint(
-    dir: &Path,
-    episodes: usize,
-    margin: Option<f64>,
-    refit_l1: Option<f64>,
-    crisp: Option<bool>,
-) -> Result<Simplified> {
-    if !(1..=10_000).contains(&episodes) {
-        return Err(user_error("--episodes must be between 1 and 10000"));
-    }
+/// on its training variants and seed, at its `config.toml`'s `program.simplify_*` settings
+/// (else the defaults) but where `set` says otherwise.
+pub fn simplify_checkpoint(dir: &Path, set: Overrides) -> Result<Simplified> {
     let run = std::fs::read_to_string(dir.join("config.toml"))
         .ok()
         .and_then(|t| toml::from_str::<super::config::TrainConfig>(&t).ok())
         .map_or_else(crate::policy::program::ProgramConfig::default, |c| c.program);
-    let margin = margin.unwrap_or(run.simplify_margin);
-    if !(margin.is_finite() && (0.0..1.0).contains(&margin)) {
-        return Err(user_error("--margin must be in [0, 1)"));
-    }
-    let refit_l1 = refit_l1.unwrap_or(run.simplify_refit_l1);
-    if !(refit_l1.is_finite() && (0.0..=1.0).contains(&refit_l1)) {
-        return Err(user_error("--refit-l1 must be in [0, 1]"));
-    }
+    let cfg = crate::policy::program::ProgramConfig {
+        simplify_episodes: set.episodes.unwrap_or(run.simplify_episodes),
+        simplify_explore: set.explore.unwrap_or(run.simplify_explore),
+        simplify_margin: set.margin.unwrap_or(run.simplify_margin),
+        simplify_refit_l1: set.refit_l1.unwrap_or(run.simplify_refit_l1),
+        simplify_crisp: set.crisp.unwrap_or(run.simplify_crisp),
+        simplify_crisp_margin: set.crisp_margin.unwrap_or(run.simplify_crisp_margin),
+        ..run
+    };
+    cfg.validate_simplify().map_err(user_error)?;
     let (mut meta, _, critic) = checkpoint::load(dir)?;
     let (_, mut trained) = checkpoint::load_trained(dir)?;
     let Some(program) = trained.program() else {
@@ -213,15 +238,7 @@ pub fn simplify_checkpoint(
         )));
     }
     let variants = crate::env::parse_variants(&meta.env).map_err(|e| user_error(e.to_string()))?;
-    let settings = Settings {
-        episodes,
-        pass: simplify::Options {
-            keep: margin as f32,
-            refit_l1: refit_l1 as f32,
-            crisp: crisp.unwrap_or(run.simplify_crisp),
-        },
-    };
-    let s = simplify_program(program, &variants, meta.seed, settings)?;
+    let s = simplify_program(program, &variants, meta.seed, Settings::of(&cfg))?;
     apply(dir, s.clone(), &mut meta, &mut trained)?;
     checkpoint::save(dir, &meta, &trained, &critic)?;
     Ok(s)

@@ -2,11 +2,13 @@
 """Simplify every screening program at each (margin, refit L1) setting and measure it.
 
     python3 results/study/simplify-refit/screen.py BINARY RUNS_DIR OUT_CSV SETTING...
-    # SETTING: MARGIN:REFIT_L1[:crisp], e.g. 0.5:0 (the default before the refit) 0.5:0.03
-    # (a third part `crisp` adds --crisp true: try the crisp reading by refit)
+    # SETTING: MARGIN:REFIT_L1[:crisp][:eEXPLORE][:mCRISP_MARGIN], e.g. 0.5:0 (the default before the refit)
+    # 0.5:0.03 (a part `crisp` adds --crisp true: try the crisp reading by refit; a part eE,
+    # e.g. e0.2, adds --explore E: check perturbed episodes too; a part mC, e.g. m1, adds
+    # --crisp-margin C: the crisp try's conditions keep |logit| >= C)
 
 Each run directory under RUNS_DIR is copied, simplified with `metaprl simplify --margin M
---refit-l1 L --crisp true|false`, and played as trained (`eval --trained`, once per run) and as simplified: the
+--refit-l1 L --crisp true|false --explore E`, and played as trained (`eval --trained`, once per run) and as simplified: the
 nested variants (10 episodes; Hanoi 1–10, else 1–8) and 100 held-out layouts per unseen variant
 5–8 (the seeds `reproduce` holds out for the run's seed, bit 62). One CSV row per run, setting
 and mode. Two jobs at a time.
@@ -57,13 +59,18 @@ def measure(binary, run, extra):
 
 
 def one(binary, src, setting, tmp):
-    margin, l1, *crisp = setting.split(":")
+    margin, l1, *flags = setting.split(":")
+    crisp = "crisp" in flags
+    explore = next((f[1:] for f in flags if f.startswith("e")), "0")
+    cmargin = next((f[1:] for f in flags if f.startswith("m")), "0")
     dst = Path(tmp) / setting / src.name
     shutil.copytree(src, dst)
-    extra = ["--crisp", "true" if crisp == ["crisp"] else "false"]
+    extra = ["--crisp", "true" if crisp else "false", "--explore", explore, "--crisp-margin", cmargin]
     subprocess.run([binary, "simplify", str(dst), "--margin", margin, "--refit-l1", l1, *extra], check=True, capture_output=True)
     row = measure(binary, dst, [])
-    return {"run": src.name.split("-x")[0], "margin": margin, "refit_l1": l1 + (" crisp" if crisp else ""), "mode": "simplified", **row}
+    label = l1 + (" crisp" if crisp else "") + (f" margin {cmargin}" if cmargin != "0" else "")
+    label += f" explore {explore}" if explore != "0" else ""
+    return {"run": src.name.split("-x")[0], "margin": margin, "refit_l1": label, "mode": "simplified", **row}
 
 
 def main():

@@ -509,6 +509,45 @@ impl Graph {
     }
 }
 
+impl Graph {
+    /// The condition values B `[N, K]` of the last training pass on `tape`.
+    pub fn conditions_of<'t, F: Float>(tape: &'t GraphTape<F>) -> &'t [F] {
+        &tape.cells.b
+    }
+
+    /// After a training pass on `tape` (an extracted program): add to `grad` the gradient of
+    /// Σ over its rows of Σ ½·max(0, want − |zᵢ|)² over the conditions the crisp program reads
+    /// there (each up to the first that holds), zᵢ = logit Bᵢ, and return that loss: a hinge
+    /// that moves each read condition a logit `want` away from flipping (the simplification's
+    /// crisp try, [`super::simplify`]).
+    pub fn add_condition_hinge_grad<F: Float>(&self, p: &[F], tape: &mut GraphTape<F>, want: F, grad: &mut [F]) -> F {
+        let (k, n) = (self.k(), tape.n);
+        if k == 0 {
+            return F::ZERO;
+        }
+        let mut d_b = vec![F::ZERO; n * k];
+        let mut loss = F::ZERO;
+        for (b, d) in tape.cells.b[..n * k].chunks_exact(k).zip(d_b.chunks_exact_mut(k)) {
+            for (&bi, di) in b.iter().zip(d.iter_mut()) {
+                let z = bi.ln() - (F::ONE - bi).ln();
+                let short = want - if z >= F::ZERO { z } else { -z };
+                if short > F::ZERO {
+                    loss += F::from_f32(0.5) * short * short;
+                    // d/dz of ½·short² is −sign(z)·short; the cells' backward takes d/dB.
+                    let dz = if z >= F::ZERO { -short } else { short };
+                    *di = dz / (bi * (F::ONE - bi));
+                }
+                if bi > F::from_f32(0.5) {
+                    break;
+                }
+            }
+        }
+        self.cells
+            .backward(p, &tape.obs, n, &tape.lengths, &mut tape.cells, &d_b, grad);
+        loss
+    }
+}
+
 /// A condition's crisp value: 1 where it holds (B > 0.5), else 0.
 #[inline]
 pub fn crisp_value<F: Float>(b: F) -> F {
@@ -842,6 +881,65 @@ mod tests {
                 assert!(
                     (grad[i] - fd).abs() <= 1e-6 * grad[i].abs().max(fd.abs()) + 1e-8,
                     "{cells:?} at hardness {hardness}, parameter {i}: straight-through {} against {fd}",
+                    grad[i]
+                );
+            }
+        }
+    }
+
+    /// The condition hinge's gradient is that of its loss (a function of the soft B alone),
+    /// by central differences in f64 for every parameter, both cells, over chunks of a GRU's
+    /// sequence; the loss is positive (some read condition is within `want` of flipping) and
+    /// counts only the conditions read up to the first that holds.
+    #[test]
+    fn condition_hinge_gradient_matches_finite_differences() {
+        let want = 1.5;
+        let hinge = |b: &[f64], k: usize| -> f64 {
+            let mut loss = 0.0;
+            for row in b.chunks_exact(k) {
+                for &bi in row {
+                    let short = want - (bi.ln() - (1.0 - bi).ln()).abs();
+                    loss += 0.5 * short.max(0.0).powi(2);
+                    if bi > 0.5 {
+                        break;
+                    }
+                }
+            }
+            loss
+        };
+        for cells in [CellKind::Linear, CellKind::Gru] {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(23);
+            let graph = ProgramActor::new(ProgramShape::search(cells, 5), 4, 3, &mut rng);
+            let actor = graph.extract(Some(4), &mut rng).unwrap();
+            let mut g = actor.graph().clone();
+            g.hardness = 1.0;
+            let k = g.k();
+            let p: Vec<f64> = (0..actor.params().len()).map(|_| rng.random_range(-1.0..1.0)).collect();
+            let n = 12;
+            let obs: Vec<f64> = (0..n * 4).map(|_| rng.random_range(-1.0..1.0)).collect();
+            let seq = (cells == CellKind::Gru).then(|| Sequences {
+                lengths: vec![5, 7],
+                h0: vec![0.0; 2 * k],
+            });
+            let mut tape = GraphTape::<f64>::default();
+            g.log_probs(&p, &obs, seq.as_ref(), &mut tape);
+            let mut grad = vec![0.0; p.len()];
+            let loss = g.add_condition_hinge_grad(&p, &mut tape, want, &mut grad);
+            assert!(loss > 0.0, "{cells:?}: no condition within the margin");
+            assert!((loss - hinge(&tape.cells.b, k)).abs() < 1e-12);
+            let h = 1e-6;
+            for i in 0..p.len() {
+                let at = |x: f64| {
+                    let mut q = p.clone();
+                    q[i] = x;
+                    let mut t = GraphTape::<f64>::default();
+                    g.log_probs(&q, &obs, seq.as_ref(), &mut t);
+                    hinge(&t.cells.b, k)
+                };
+                let fd = (at(p[i] + h) - at(p[i] - h)) / (2.0 * h);
+                assert!(
+                    (grad[i] - fd).abs() <= 1e-6 * grad[i].abs().max(fd.abs()) + 1e-8,
+                    "{cells:?}, parameter {i}: hinge gradient {} against {fd}",
                     grad[i]
                 );
             }

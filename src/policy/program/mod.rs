@@ -106,6 +106,14 @@ pub struct ProgramConfig {
     #[arg(long, default_value_t = SIMPLIFY_EPISODES)]
     #[serde(skip_serializing_if = "is_simplify_episodes")]
     pub simplify_episodes: usize,
+    /// As many episodes again per training variant, checked too, in which each step plays a
+    /// uniformly random action with this probability (the trained policy's greedy action is
+    /// what each state must keep): states off the greedy path, as DAgger visits (Ross et al.,
+    /// 2011), which the unseen variants' states are more like than the greedy path's (not in
+    /// the paper). 0: greedy episodes only. In [0, 1).
+    #[arg(long, default_value_t = 0.0)]
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub simplify_explore: f64,
     /// The share of the trained program's margin (its action's log-probability over the next
     /// best) a simplification must keep on every checked state, besides the action itself: 0
     /// accepts any change that keeps the actions; higher keeps decisions away from the edge
@@ -129,6 +137,13 @@ pub struct ProgramConfig {
     #[arg(long, default_value_t = false, action = clap::ArgAction::Set)]
     #[serde(default, skip_serializing_if = "is_false")]
     pub simplify_crisp: bool,
+    /// With the crisp try: the least |logit B| each condition the crisp program reads (up to
+    /// the first that holds) must keep on every checked state, asked of the try's refit by a
+    /// hinge on the conditions and checked from then on: a printed condition that holds or
+    /// fails on a training state by a hair is refused (not in the paper). 0: none. In [0, 10].
+    #[arg(long, default_value_t = 0.0)]
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub simplify_crisp_margin: f64,
     /// The leaves: standard (an affine map of the observation per action, the paper's) or
     /// shared (Hanoi only, beyond the paper: one weight vector scores every move X→Y over that
     /// move's features top_X, top_Y, top_Z, count_X/Y/Z, bottom_X/Y/Z and cyclic(X→Y), SPEC §2.2).
@@ -245,14 +260,25 @@ impl ProgramConfig {
         if !(self.crisp_ramp.is_finite() && (0.0..=1.0).contains(&self.crisp_ramp)) {
             return Err("crisp_ramp must be in [0, 1]".into());
         }
+        self.validate_simplify()
+    }
+
+    /// The simplification's settings (`program.simplify_*`, `metaprl simplify`'s options).
+    pub fn validate_simplify(&self) -> std::result::Result<(), String> {
         if !(self.simplify_margin.is_finite() && (0.0..1.0).contains(&self.simplify_margin)) {
-            return Err("simplify_margin must be in [0, 1)".into());
+            return Err("simplify_margin (--margin) must be in [0, 1)".into());
         }
         if !(self.simplify_refit_l1.is_finite() && (0.0..=1.0).contains(&self.simplify_refit_l1)) {
-            return Err("simplify_refit_l1 must be in [0, 1]".into());
+            return Err("simplify_refit_l1 (--refit-l1) must be in [0, 1]".into());
+        }
+        if !(self.simplify_crisp_margin.is_finite() && (0.0..=10.0).contains(&self.simplify_crisp_margin)) {
+            return Err("simplify_crisp_margin (--crisp-margin) must be in [0, 10]".into());
+        }
+        if !(self.simplify_explore.is_finite() && (0.0..1.0).contains(&self.simplify_explore)) {
+            return Err("simplify_explore (--explore) must be in [0, 1)".into());
         }
         if !(1..=10_000).contains(&self.simplify_episodes) {
-            return Err("simplify_episodes must be between 1 and 10000".into());
+            return Err("simplify_episodes (--episodes) must be between 1 and 10000".into());
         }
         Ok(())
     }
@@ -460,6 +486,17 @@ impl ProgramActor {
     /// The conditions' values at the last rollout step (as the chain read them).
     pub fn last_conditions(&self) -> &[f32] {
         &self.cond
+    }
+    /// The condition values B `[N, K]` of the last training pass ([`Actor::forward`]): soft,
+    /// whatever the reading.
+    pub fn forward_conditions(&self) -> &[f32] {
+        Graph::conditions_of(&self.tape)
+    }
+    /// [`Graph::add_condition_hinge_grad`] after the last training pass: add the hinge's
+    /// gradient to `grad`, return its loss.
+    pub fn add_condition_hinge_grad(&mut self, want: f32, grad: &mut [f32]) -> f32 {
+        self.graph
+            .add_condition_hinge_grad(self.params.values(), &mut self.tape, want, grad)
     }
     /// The branch the last rollout step took as the program prints: the first condition that
     /// held (B > 0.5), or the number of conditions for the final else leaf.

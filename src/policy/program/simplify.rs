@@ -42,6 +42,11 @@ pub struct Options {
     /// With a refit: when the soft reading was chosen, try refitting the program in the crisp
     /// reading (straight-through), kept if it passes the check.
     pub crisp: bool,
+    /// With the crisp try: the least |logit B| every condition the crisp program reads (up to
+    /// the first that holds) keeps on every recorded state, asked by the try's fit (a hinge)
+    /// and checked from then on, so that no condition of the printed program sits at its
+    /// threshold on the training states (0: none).
+    pub crisp_margin: f32,
 }
 
 /// Full-batch Adam steps of one refit, at [`REFIT_LR`]: enough to move a weight by a few
@@ -146,6 +151,13 @@ pub fn crisp_disagreements(trained: &Program, rec: &Recorded) -> Result<usize> {
         .count())
 }
 
+/// The least |logit B| over the recorded states of the conditions `program` reads there (each
+/// up to the first that holds; ∞ without conditions): how far its crisp reading is from
+/// flipping a branch on them ([`Options::crisp_margin`]).
+pub fn least_condition_margin(program: &Program, rec: &Recorded) -> Result<f32> {
+    Ok(Batch::of(program, rec).least_condition_margin(&mut program.to_actor()?))
+}
+
 /// Simplify `trained` (its soft reading acts as `rec` recorded) on the recorded states.
 pub fn simplify(trained: &Program, rec: &Recorded) -> Result<Outcome> {
     simplify_keeping(trained, rec, 0.0)
@@ -205,6 +217,8 @@ pub fn simplify_with(trained: &Program, rec: &Recorded, opts: Options) -> Result
         ranges: Ranges::of(trained, rec)?,
         checks: 0,
         floor: Vec::new(),
+        cond_floor: 0.0,
+        batch: Batch::of(trained, rec),
     };
     if keep > 0.0 {
         // The margins of the program as it will play before any change: in its reading.
@@ -213,7 +227,7 @@ pub fn simplify_with(trained: &Program, rec: &Recorded, opts: Options) -> Result
     pass.drop_terms()?;
     if opts.refit_l1 > 0.0 {
         pass.refit_rounds(opts.refit_l1)?;
-        if opts.crisp && pass.program.reading == Reading::Soft && pass.try_crisp(opts.refit_l1)? {
+        if opts.crisp && pass.program.reading == Reading::Soft && pass.try_crisp(opts.refit_l1, opts.crisp_margin)? {
             pass.refit_rounds(opts.refit_l1)?;
         }
     }
@@ -450,6 +464,10 @@ struct Pass<'a> {
     checks: usize,
     /// The least margin each recorded state must keep (empty: none).
     floor: Vec<f32>,
+    /// After the crisp try: the least |logit B| of every condition read ([`Options::crisp_margin`];
+    /// 0: none), and the recorded states as the training pass reads them.
+    cond_floor: f32,
+    batch: Batch,
 }
 
 impl Pass<'_> {
@@ -519,12 +537,14 @@ impl Pass<'_> {
     /// Refit the (soft) program in the crisp reading, straight through its conditions
     /// ([`fit_passing`](Self::fit_passing)); if a crisp program passes the check it replaces
     /// it, and its terms that can go are dropped.
-    fn try_crisp(&mut self, l1: f32) -> Result<bool> {
+    fn try_crisp(&mut self, l1: f32, margin: f32) -> Result<bool> {
         let crisp = Program {
             reading: Reading::Crisp,
             ..self.program.clone()
         };
+        self.cond_floor = margin;
         if !self.fit_passing(&crisp, l1)? {
+            self.cond_floor = 0.0;
             return Ok(false);
         }
         self.drop_terms()?;
@@ -536,7 +556,7 @@ impl Pass<'_> {
     /// `l1`/16; the first fit that passes becomes the program (its ranges updated).
     fn fit_passing(&mut self, start: &Program, l1: f32) -> Result<bool> {
         for penalty in [l1, l1 / 4.0, l1 / 16.0] {
-            let mut fit = Fit::new(start, self.rec, &self.floor)?;
+            let mut fit = Fit::new(start, self.rec, &self.floor, self.cond_floor)?;
             fit.run(penalty);
             let fitted = Program {
                 reading: start.reading,
@@ -554,7 +574,8 @@ impl Pass<'_> {
         Ok(false)
     }
 
-    /// Whether the program passes the check: every recorded action, and the margin floor.
+    /// Whether the program passes the check: every recorded action, the margin floor, and
+    /// after the crisp try the conditions' floor.
     fn passes(&mut self) -> bool {
         self.checks += 1;
         agrees(&mut self.actor, self.rec)
@@ -563,6 +584,7 @@ impl Pass<'_> {
                     .iter()
                     .zip(&self.floor)
                     .all(|(m, f)| m >= f))
+            && (self.cond_floor == 0.0 || self.batch.least_condition_margin(&mut self.actor) >= self.cond_floor)
     }
 
     /// Refit the program's nonzero values (its zeros held at 0) to the recorded actions
@@ -664,25 +686,63 @@ impl Pass<'_> {
 /// reading; crisp conditions pass the straight-through gradient); its values that are 0 stay 0.
 struct Fit {
     actor: ProgramActor,
-    obs: Vec<f32>,
+    batch: Batch,
     targets: Vec<usize>,
     want: Vec<f32>,
-    seq: Option<Sequences>,
+    /// The conditions' hinge target (0: none): the conditions' floor plus [`REFIT_SLACK`].
+    cond_want: f32,
     held: Vec<bool>,
 }
 
+/// The recorded states as the training pass reads them: the observations clipped as the
+/// program reads them, one chunk per sequence from a zero state (GRU).
+struct Batch {
+    obs: Vec<f32>,
+    seq: Option<Sequences>,
+}
+
+impl Batch {
+    fn of(program: &Program, rec: &Recorded) -> Batch {
+        let state = match &program.conditions {
+            Conditions::Gru(u) => u.len(),
+            Conditions::Linear(_) => 0,
+        };
+        Batch {
+            obs: as_read(program, rec),
+            seq: (state > 0).then(|| Sequences {
+                lengths: rec.sequences.iter().map(|s| s.actions.len()).collect(),
+                h0: vec![0.0; rec.sequences.len() * state],
+            }),
+        }
+    }
+
+    /// The least |logit B| over the recorded states of the conditions `actor` reads there
+    /// (each up to the first that holds), by its training pass (∞ without conditions).
+    fn least_condition_margin(&self, actor: &mut ProgramActor) -> f32 {
+        actor.forward(&self.obs, self.seq.as_ref());
+        let k = actor.shape().conditions();
+        let mut least = f32::INFINITY;
+        if k == 0 {
+            return least;
+        }
+        for row in actor.forward_conditions().chunks_exact(k) {
+            for &b in row {
+                least = least.min((b.ln() - (1.0 - b).ln()).abs());
+                if b > 0.5 {
+                    break;
+                }
+            }
+        }
+        least
+    }
+}
+
 impl Fit {
-    fn new(program: &Program, rec: &Recorded, floor: &[f32]) -> Result<Fit> {
+    fn new(program: &Program, rec: &Recorded, floor: &[f32], cond_floor: f32) -> Result<Fit> {
         // The training pass reads its inputs unclipped: give it them as the program reads them.
         let mut actor = program.to_actor()?;
         actor.set_input_clip(None);
-        let obs = as_read(program, rec);
         let targets: Vec<usize> = rec.sequences.iter().flat_map(|s| s.actions.iter().copied()).collect();
-        let state = actor.state().len();
-        let seq = (state > 0).then(|| Sequences {
-            lengths: rec.sequences.iter().map(|s| s.actions.len()).collect(),
-            h0: vec![0.0; rec.sequences.len() * state],
-        });
         // Slack beyond the floor, so that the terms the penalty shrinks can then be dropped
         // without crossing it.
         let want = (0..targets.len())
@@ -691,10 +751,14 @@ impl Fit {
         let held = actor.params().values().iter().map(|&w| w == 0.0).collect();
         Ok(Fit {
             actor,
-            obs,
+            batch: Batch::of(program, rec),
             targets,
             want,
-            seq,
+            cond_want: if cond_floor > 0.0 {
+                cond_floor + REFIT_SLACK
+            } else {
+                0.0
+            },
             held,
         })
     }
@@ -705,7 +769,7 @@ impl Fit {
         let mut adam = Adam::new(self.held.len(), AdamConfig::default());
         let (mut grad, mut d_log_probs) = (vec![0.0f32; self.held.len()], Vec::new());
         for step in 0..REFIT_STEPS {
-            let lp = self.actor.forward(&self.obs, self.seq.as_ref());
+            let lp = self.actor.forward(&self.batch.obs, self.batch.seq.as_ref());
             let a = lp.len() / n.max(1);
             d_log_probs.clear();
             d_log_probs.resize(lp.len(), 0.0);
@@ -722,6 +786,9 @@ impl Fit {
                 }
             }
             self.actor.backward(&d_log_probs, &mut grad);
+            if self.cond_want > 0.0 {
+                self.actor.add_condition_hinge_grad(self.cond_want, &mut grad);
+            }
             self.actor.add_l1_grad(l1, l1, &mut grad);
             for (g, &h) in grad.iter_mut().zip(&self.held) {
                 if h {
