@@ -511,7 +511,7 @@ impl Graph {
 
 impl Graph {
     /// The condition values B `[N, K]` of the last training pass on `tape`.
-    pub fn conditions_of<'t, F: Float>(tape: &'t GraphTape<F>) -> &'t [F] {
+    pub fn conditions_of<F: Float>(tape: &GraphTape<F>) -> &[F] {
         &tape.cells.b
     }
 
