@@ -98,6 +98,16 @@ fn training_ends_with_the_simplified_program_and_keeps_the_trained_one() {
         let said = ok(&["simplify"], dir);
         assert!(said.contains("simplified the program from"), "{said}");
     }
+    // A setting out of range is refused, naming its flag, before anything is touched.
+    for (flag, value) in [
+        ("--explore", "1"),
+        ("--crisp-margin", "11"),
+        ("--margin", "1"),
+        ("--episodes", "0"),
+    ] {
+        let err = user_error(&metaprl(&["simplify", flag, value], &[a]), flag);
+        assert!(err.contains(flag), "{flag}: {err}");
+    }
     // The weights files' seals name their own run's config, which differs (`--simplify`).
     assert_eq!(
         std::fs::read(a.join("policy.json")).unwrap(),

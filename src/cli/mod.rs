@@ -115,30 +115,8 @@ enum Command {
     Simplify {
         /// Run directory holding an extracted program.
         dir: PathBuf,
-        /// Greedy episodes per training variant the program is checked on
-        /// (`program.simplify_episodes`; default: the run's config.toml).
-        #[arg(long)]
-        episodes: Option<usize>,
-        /// With as many episodes again per variant in which each step plays a random action
-        /// with this probability (`program.simplify_explore`; default: the run's config.toml).
-        #[arg(long)]
-        explore: Option<f64>,
-        /// The share of the trained program's margin every checked state keeps
-        /// (`program.simplify_margin`; default: the run's config.toml).
-        #[arg(long)]
-        margin: Option<f64>,
-        /// The L1 penalty of the refit between rounds of dropping, 0 for none
-        /// (`program.simplify_refit_l1`; default: the run's config.toml).
-        #[arg(long)]
-        refit_l1: Option<f64>,
-        /// With the refit, try the crisp reading where the soft one was chosen
-        /// (`program.simplify_crisp`; default: the run's config.toml).
-        #[arg(long)]
-        crisp: Option<bool>,
-        /// With the crisp try, the least |logit| every condition read keeps on every checked
-        /// state (`program.simplify_crisp_margin`; default: the run's config.toml).
-        #[arg(long)]
-        crisp_margin: Option<f64>,
+        #[command(flatten)]
+        set: crate::experiment::simplify::Overrides,
     },
     /// Write a family's hand-built reference program (optimal on every evaluation variant of
     /// the default layout) as a checkpoint, for `metaprl program` and `metaprl eval`.
@@ -190,25 +168,7 @@ fn run(args: Args, matches: &clap::ArgMatches) -> anyhow::Result<()> {
         Command::Reproduce(a) => reproduce::reproduce(a),
         Command::Goals { dir } => reproduce::goals(&dir),
         Command::Program { dir, format } => program::program(&dir, format),
-        Command::Simplify {
-            dir,
-            episodes,
-            explore,
-            margin,
-            refit_l1,
-            crisp,
-            crisp_margin,
-        } => program::simplify(
-            &dir,
-            crate::experiment::simplify::Overrides {
-                episodes,
-                explore,
-                margin,
-                refit_l1,
-                crisp,
-                crisp_margin,
-            },
-        ),
+        Command::Simplify { dir, set } => program::simplify(&dir, set),
         Command::Reference { family, out, scale } => program::reference(&family, &out, scale),
         Command::Eval(a) => eval::eval(&a),
         Command::Envs => envs::list(),

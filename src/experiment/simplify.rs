@@ -192,14 +192,32 @@ pub fn after_training(
 }
 
 /// What `metaprl simplify` sets, each left at the run's `config.toml` (else the default) where
-/// `None`.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+/// not given.
+#[derive(Clone, Copy, Debug, Default, PartialEq, clap::Args)]
 pub struct Overrides {
+    /// Greedy episodes per training variant the program is checked on
+    /// (`program.simplify_episodes`; default: the run's config.toml).
+    #[arg(long)]
     pub episodes: Option<usize>,
+    /// With as many episodes again per variant in which each step plays a random action
+    /// with this probability (`program.simplify_explore`; default: the run's config.toml).
+    #[arg(long)]
     pub explore: Option<f64>,
+    /// The share of the trained program's margin every checked state keeps
+    /// (`program.simplify_margin`; default: the run's config.toml).
+    #[arg(long)]
     pub margin: Option<f64>,
+    /// The L1 penalty of the refit between rounds of dropping, 0 for none
+    /// (`program.simplify_refit_l1`; default: the run's config.toml).
+    #[arg(long)]
     pub refit_l1: Option<f64>,
+    /// With the refit, try the crisp reading where the soft one was chosen
+    /// (`program.simplify_crisp`; default: the run's config.toml).
+    #[arg(long)]
     pub crisp: Option<bool>,
+    /// With the crisp try, the least |logit| every condition read keeps on every checked
+    /// state (`program.simplify_crisp_margin`; default: the run's config.toml).
+    #[arg(long)]
     pub crisp_margin: Option<f64>,
 }
 

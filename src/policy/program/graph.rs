@@ -804,6 +804,25 @@ mod tests {
     use crate::policy::program::{CellKind, ProgramActor};
     use rand::{Rng, SeedableRng};
 
+    /// `grad` is the gradient of `f` at `p`, by central differences (step 1e-6) in every
+    /// parameter, to a relative 1e-6.
+    fn assert_central_differences(p: &[f64], grad: &[f64], what: &str, f: impl Fn(&[f64]) -> f64) {
+        let h = 1e-6;
+        for i in 0..p.len() {
+            let at = |x: f64| {
+                let mut q = p.to_vec();
+                q[i] = x;
+                f(&q)
+            };
+            let fd = (at(p[i] + h) - at(p[i] - h)) / (2.0 * h);
+            assert!(
+                (grad[i] - fd).abs() <= 1e-6 * grad[i].abs().max(fd.abs()) + 1e-8,
+                "{what}, parameter {i}: gradient {} against {fd}",
+                grad[i]
+            );
+        }
+    }
+
     /// Σ w·log π over the rows, the chain fed the condition values `b` (`[N, K]`) instead of
     /// the cells' own, with the leaf logits of `tape` (from a forward at the same parameters).
     fn loss_with_b(g: &Graph, tape: &GraphTape<f64>, b: &[f64], w: &[f64]) -> f64 {
@@ -860,30 +879,19 @@ mod tests {
             g.backward(&p, &mut tape, &w, &mut grad, None);
             let mut soft = g.clone();
             soft.hardness = 0.0;
-            let h = 1e-6;
-            for i in 0..p.len() {
-                let at = |x: f64| {
-                    let mut q = p.clone();
-                    q[i] = x;
-                    let mut t = GraphTape::<f64>::default();
-                    soft.log_probs(&q, &obs, None, &mut t);
-                    let b: Vec<f64> = t
-                        .cells
-                        .b
-                        .iter()
-                        .zip(&b0)
-                        .zip(&hard)
-                        .map(|((b, b0), c)| c + b - b0)
-                        .collect();
-                    loss_with_b(&soft, &t, &b, &w)
-                };
-                let fd = (at(p[i] + h) - at(p[i] - h)) / (2.0 * h);
-                assert!(
-                    (grad[i] - fd).abs() <= 1e-6 * grad[i].abs().max(fd.abs()) + 1e-8,
-                    "{cells:?} at hardness {hardness}, parameter {i}: straight-through {} against {fd}",
-                    grad[i]
-                );
-            }
+            assert_central_differences(&p, &grad, &format!("{cells:?} at hardness {hardness}"), |q| {
+                let mut t = GraphTape::<f64>::default();
+                soft.log_probs(q, &obs, None, &mut t);
+                let b: Vec<f64> = t
+                    .cells
+                    .b
+                    .iter()
+                    .zip(&b0)
+                    .zip(&hard)
+                    .map(|((b, b0), c)| c + b - b0)
+                    .collect();
+                loss_with_b(&soft, &t, &b, &w)
+            });
         }
     }
 
@@ -927,22 +935,11 @@ mod tests {
             let loss = g.add_condition_hinge_grad(&p, &mut tape, want, &mut grad);
             assert!(loss > 0.0, "{cells:?}: no condition within the margin");
             assert!((loss - hinge(&tape.cells.b, k)).abs() < 1e-12);
-            let h = 1e-6;
-            for i in 0..p.len() {
-                let at = |x: f64| {
-                    let mut q = p.clone();
-                    q[i] = x;
-                    let mut t = GraphTape::<f64>::default();
-                    g.log_probs(&q, &obs, seq.as_ref(), &mut t);
-                    hinge(&t.cells.b, k)
-                };
-                let fd = (at(p[i] + h) - at(p[i] - h)) / (2.0 * h);
-                assert!(
-                    (grad[i] - fd).abs() <= 1e-6 * grad[i].abs().max(fd.abs()) + 1e-8,
-                    "{cells:?}, parameter {i}: hinge gradient {} against {fd}",
-                    grad[i]
-                );
-            }
+            assert_central_differences(&p, &grad, &format!("{cells:?}, the hinge"), |q| {
+                let mut t = GraphTape::<f64>::default();
+                g.log_probs(q, &obs, seq.as_ref(), &mut t);
+                hinge(&t.cells.b, k)
+            });
         }
     }
 
