@@ -529,7 +529,7 @@ impl Graph {
         let mut loss = F::ZERO;
         for (b, d) in tape.cells.b[..n * k].chunks_exact(k).zip(d_b.chunks_exact_mut(k)) {
             for (&bi, di) in b.iter().zip(d.iter_mut()) {
-                let z = bi.ln() - (F::ONE - bi).ln();
+                let z = logit(bi);
                 let short = want - if z >= F::ZERO { z } else { -z };
                 if short > F::ZERO {
                     loss += F::from_f32(0.5) * short * short;
@@ -546,6 +546,12 @@ impl Graph {
             .backward(p, &tape.obs, n, &tape.lengths, &mut tape.cells, &d_b, grad);
         loss
     }
+}
+
+/// A condition's logit z from its value B = σ(z).
+#[inline]
+pub fn logit<F: Float>(b: F) -> F {
+    b.ln() - (F::ONE - b).ln()
 }
 
 /// A condition's crisp value: 1 where it holds (B > 0.5), else 0.

@@ -556,7 +556,7 @@ impl Pass<'_> {
     /// `l1`/16; the first fit that passes becomes the program (its ranges updated).
     fn fit_passing(&mut self, start: &Program, l1: f32) -> Result<bool> {
         for penalty in [l1, l1 / 4.0, l1 / 16.0] {
-            let mut fit = Fit::new(start, self.rec, &self.floor, self.cond_floor)?;
+            let mut fit = Fit::new(start, self.rec, &self.batch, &self.floor, self.cond_floor)?;
             fit.run(penalty);
             let fitted = Program {
                 reading: start.reading,
@@ -684,9 +684,9 @@ impl Pass<'_> {
 /// the next best, as the check measures it; want the state's floor, or 0, plus [`REFIT_SLACK`]) plus
 /// `l1`·Σ|w| over the terms' weights ([`Actor::add_l1_grad`]), as the program plays (in its
 /// reading; crisp conditions pass the straight-through gradient); its values that are 0 stay 0.
-struct Fit {
+struct Fit<'a> {
     actor: ProgramActor,
-    batch: Batch,
+    batch: &'a Batch,
     targets: Vec<usize>,
     want: Vec<f32>,
     /// The conditions' hinge target (0: none): the conditions' floor plus [`REFIT_SLACK`].
@@ -727,7 +727,7 @@ impl Batch {
         }
         for row in actor.forward_conditions().chunks_exact(k) {
             for &b in row {
-                least = least.min((b.ln() - (1.0 - b).ln()).abs());
+                least = least.min(super::graph::logit(b).abs());
                 if b > 0.5 {
                     break;
                 }
@@ -737,8 +737,9 @@ impl Batch {
     }
 }
 
-impl Fit {
-    fn new(program: &Program, rec: &Recorded, floor: &[f32], cond_floor: f32) -> Result<Fit> {
+impl<'a> Fit<'a> {
+    /// `batch`: the recorded states as `program` reads them (its clip is the pass's).
+    fn new(program: &Program, rec: &Recorded, batch: &'a Batch, floor: &[f32], cond_floor: f32) -> Result<Fit<'a>> {
         // The training pass reads its inputs unclipped: give it them as the program reads them.
         let mut actor = program.to_actor()?;
         actor.set_input_clip(None);
@@ -751,7 +752,7 @@ impl Fit {
         let held = actor.params().values().iter().map(|&w| w == 0.0).collect();
         Ok(Fit {
             actor,
-            batch: Batch::of(program, rec),
+            batch,
             targets,
             want,
             cond_want: if cond_floor > 0.0 {
