@@ -272,12 +272,12 @@ pub fn adapt(
     mut on_update: impl FnMut(&RolloutStats, u64),
 ) -> Result<Adapted> {
     // A policy that learns again plays its features unclipped (`program.clip_to_seen`): its
-    // rollouts reach states beyond the range it was trained on. It plays the soft chain its
-    // training passes compute, whatever reading it was saved with.
+    // rollouts reach states beyond the range it was trained on. A program plays and learns at
+    // the hardness it comes with: Reptile's inner runs at their meta-iteration's share of
+    // `program.crisp_ramp`, few-shot adaptation as its run trained (`program.conditions`).
     let mut actor = actor.clone();
     if let Some(program) = actor.program_mut() {
         program.set_input_clip(None);
-        program.set_crisp(false);
     }
     let mut learner = Ppo::new(actor, critic.clone(), env, ppo.clone(), seed, steps)?;
     learner.set_obs_normalizer(obs_norm);
@@ -916,7 +916,7 @@ mod tests {
         };
         let policy = PolicySpec::Program(ProgramShape::search(CellKind::Linear, 4));
         let (actor, critic) = build(&policy, &env.make(), &ppo.hidden, 3).unwrap();
-        let mut r = Reptile::new(actor, critic, &[env], 6 * 64, 3, &ppo, &rcfg, &program).unwrap();
+        let mut r = Reptile::new(actor, critic, &[env.clone()], 6 * 64, 3, &ppo, &rcfg, &program).unwrap();
         let mut hardness = Vec::new();
         for _ in 0..6 {
             r.meta_iteration(|_, _| {}).unwrap();
@@ -924,6 +924,26 @@ mod tests {
         }
         assert_eq!(hardness, [0.0, 0.0, 0.0, 1.0 / 3.0, 2.0 / 3.0, 1.0]);
         assert!(r.actor.program().unwrap().is_crisp());
+        // The inner runs train at that hardness: a program of depth 3 (two conditions; the
+        // search above extracts depth 1) meta-trained crisp ends on other weights than soft (it
+        // did not, when `adapt` made every program soft).
+        let fixed = PolicySpec::Program(ProgramShape {
+            cells: CellKind::Linear,
+            depths: vec![3],
+            leaf: Default::default(),
+        });
+        let trained = |program: &ProgramConfig| {
+            let (actor, critic) = build(&fixed, &env.make(), &ppo.hidden, 3).unwrap();
+            let mut run = Reptile::new(actor, critic, &[env.clone()], 2 * 64, 3, &ppo, &rcfg, program).unwrap();
+            run.meta_iteration(|_, _| {}).unwrap();
+            run.actor.params().to_flat()
+        };
+        assert_ne!(trained(&ProgramConfig::default()), trained(&program));
+        // And `adapt` keeps the hardness it is given.
+        let mut half = r.actor.clone();
+        half.set_hardness(0.5);
+        let fast = adapt(&half, &r.critic, env.make(), &ppo, 7, 64, None, |_, _| {}).unwrap();
+        assert_eq!(fast.actor.program().unwrap().hardness(), 0.5);
         let soft = ProgramConfig::default();
         assert_eq!((soft.hardness(0.0), soft.hardness(1.0)), (0.0, 0.0));
         let at_once = ProgramConfig {

@@ -403,9 +403,13 @@ fn run_one(p: &RunPlan, dir: &Path, few_shot: u64, bar: &ProgressBar) -> Result<
     }
     let start = Instant::now();
     let mut few = Vec::new();
+    // Few-shot adaptation learns as the run trained: a program trained crisp keeps training
+    // crisp, one trained soft learns the soft chain whatever reading its simplification chose.
+    let mut learner = actor.clone();
+    learner.set_conditions(p.cfg.program.conditions);
     for v in adapt_specs(&p.train) {
         let mut adapted = adapt(
-            &actor,
+            &learner,
             &critic,
             v.make(),
             &p.cfg.ppo,
