@@ -916,7 +916,7 @@ mod tests {
         };
         let policy = PolicySpec::Program(ProgramShape::search(CellKind::Linear, 4));
         let (actor, critic) = build(&policy, &env.make(), &ppo.hidden, 3).unwrap();
-        let mut r = Reptile::new(actor, critic, &[env.clone()], 6 * 64, 3, &ppo, &rcfg, &program).unwrap();
+        let mut r = Reptile::new(actor, critic, &[env], 6 * 64, 3, &ppo, &rcfg, &program).unwrap();
         let mut hardness = Vec::new();
         for _ in 0..6 {
             r.meta_iteration(|_, _| {}).unwrap();
@@ -934,7 +934,7 @@ mod tests {
         });
         let trained = |program: &ProgramConfig| {
             let (actor, critic) = build(&fixed, &env.make(), &ppo.hidden, 3).unwrap();
-            let mut run = Reptile::new(actor, critic, &[env.clone()], 2 * 64, 3, &ppo, &rcfg, program).unwrap();
+            let mut run = Reptile::new(actor, critic, &[env], 2 * 64, 3, &ppo, &rcfg, program).unwrap();
             run.meta_iteration(|_, _| {}).unwrap();
             run.actor.params().to_flat()
         };
