@@ -80,7 +80,8 @@ pub struct ProgramConfig {
     /// How an extracted program's conditions act, in play and in training: soft (the paper's
     /// chain, leaf i weighted by Bᵢ·Π_{j<i}(1−Bⱼ)) or crisp (each condition true or false, the
     /// first true one's leaf acting alone, as the program prints; trained with the
-    /// straight-through gradient, the soft B's). The search graph is always soft.
+    /// straight-through gradient, the soft B's). The search graph is always soft. Crisp cost
+    /// generalising seeds on Stacking and Hiking (`results/study/crisp-train/`).
     #[arg(long, value_enum, default_value = "soft")]
     #[serde(default, skip_serializing_if = "Conditions::is_soft")]
     pub conditions: Conditions,
