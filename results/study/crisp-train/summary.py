@@ -14,18 +14,10 @@ from __future__ import annotations
 import csv
 import sys
 from collections import defaultdict
+from pathlib import Path
 
-
-def spans(variants: list[int]) -> str:
-    """1,2,3,5 → 1–3,5 (none for an empty list)."""
-    out, vs, i = [], sorted(variants), 0
-    while i < len(vs):
-        j = i
-        while j + 1 < len(vs) and vs[j + 1] == vs[j] + 1:
-            j += 1
-        out.append(str(vs[i]) if i == j else f"{vs[i]}–{vs[j]}")
-        i = j + 1
-    return ",".join(out) or "none"
+sys.path.insert(0, str(Path(__file__).resolve().parents[3] / "scripts"))
+from study_seeds import ranges  # noqa: E402
 
 
 def runs(path: str) -> dict[tuple[str, str], dict[int, dict]]:
@@ -66,7 +58,7 @@ def main(args: list[str]) -> None:
         for (setting, method), seeds in sorted(runs(path).items(), key=lambda kv: (kv[0][1], kv[0][0])):
             order = sorted(seeds)
             cells = [
-                " / ".join(spans(seeds[s]["nested"]) for s in order),
+                " / ".join(ranges(seeds[s]["nested"]) for s in order),
                 " / ".join(f"{seeds[s]['success']:.2f}" for s in order),
                 " / ".join(str(seeds[s]["size"]) for s in order),
                 f"{sum(seeds[s]['crisp'] for s in order)} of {len(order)}",
