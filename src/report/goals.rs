@@ -22,7 +22,10 @@ pub const MAX_STEPS_RATIO: f64 = 1.05;
 /// One line of `eval.csv`, the fields the goals read.
 #[derive(Clone, Debug)]
 struct Row {
+    /// The method, and the study's setting where eval.csv holds more than one
+    /// (`metaprl reproduce --set`): each setting's runs are judged apart.
     method: String,
+    setting: String,
     family: String,
     variant: usize,
     layout: String,
@@ -60,6 +63,8 @@ fn parse(csv: &str) -> Result<Vec<Row>> {
             .position(|h| h == name)
             .with_context(|| format!("eval.csv has no column `{name}`"))
     };
+    // Older files have no setting column: one setting.
+    let set = header.iter().position(|h| h == "setting");
     let [m, e, v, l, s, mo, st, su, op] = [
         "method",
         "env",
@@ -82,6 +87,7 @@ fn parse(csv: &str) -> Result<Vec<Row>> {
             let bad = || format!("eval.csv line {}: {line}", i + 2);
             Ok(Row {
                 method: get(m).to_string(),
+                setting: set.map(get).unwrap_or_default().to_string(),
                 family: get(e).to_string(),
                 variant: get(v).parse().with_context(bad)?,
                 layout: get(l).to_string(),
@@ -154,9 +160,14 @@ fn judge(family: &str, rows: &[&Row]) -> (String, bool) {
 /// The goals table of a reproduction's `eval.csv` (markdown): a row per method and family, a
 /// column per seed, and in how many seeds the goal is met.
 pub fn table(csv: &str) -> Result<String> {
-    let rows = parse(csv)?;
+    let mut rows = parse(csv)?;
     if rows.is_empty() {
         bail!("eval.csv holds no evaluation");
+    }
+    if rows.iter().any(|r| r.setting != rows[0].setting) {
+        for r in &mut rows {
+            r.method = format!("{} · {}", r.method, r.setting);
+        }
     }
     // The program methods first, then the neural ones; families in the paper's order.
     let mut methods: Vec<&str> = Vec::new();
@@ -242,6 +253,21 @@ mod tests {
             row,
             "| A, b | **1–8 · 1.00 at 1.02×** | 1–6, 8 · 1.00 at 1.02× | 1–8 · 0.85 at 1.02× | 1 of 3 |"
         );
+    }
+
+    /// A study's eval.csv (`reproduce --set`): each setting's runs are a row of their own, not
+    /// one row whose seeds mix both settings' variants.
+    #[test]
+    fn a_study_judges_each_setting_apart() {
+        let mut csv = HEAD.to_string();
+        for (setting, success) in [("k=1", 1), ("k=2", 0)] {
+            for v in 1..=10 {
+                csv += &format!("{setting},M,hanoi,{v},nested,0,zero-shot,7,{success},0,7\n");
+            }
+        }
+        let t = table(&csv).unwrap();
+        assert!(t.contains("| M · k=1 | **1–10** | 1 of 1 |"), "{t}");
+        assert!(t.contains("| M · k=2 | none | 0 of 1 |"), "{t}");
     }
 
     #[test]
