@@ -18,6 +18,39 @@ def ranges(xs):
     return ", ".join(f"{a}" if a == b else f"{a}–{b}" for a, b in out) or "none"
 
 
+def runs(path):
+    """(setting, method) → seed → the run's summary, from a reproduction's eval.csv: the nested
+    variants played optimally zero-shot, the least held-out success over 5–8 and whether the
+    goals are met (1–8 nested, held-out success ≥ 0.9 at mean steps ≤ 1.05 × optimal), the
+    printed size, whether the crisp reading acts as the program plays."""
+    by_run = defaultdict(list)
+    with open(path) as f:
+        for row in csv.DictReader(f):
+            by_run[(row["setting"], row["method"], int(row["seed"]))].append(row)
+    out = defaultdict(dict)
+    for (setting, method, seed), rows in by_run.items():
+        nested = [
+            int(r["variant"])
+            for r in rows
+            if r["mode"] == "zero-shot"
+            and r["layout"] == "nested"
+            and float(r["success"]) == 1
+            and float(r["mean_steps"]) <= float(r["optimal"])
+        ]
+        held = [r for r in rows if r["mode"] == "held-out"]
+        success = min(float(r["success"]) for r in held)
+        ratio = max(float(r["mean_steps"]) / float(r["optimal"]) for r in held)
+        out[(setting, method)][seed] = {
+            "nested": nested,
+            "success": success,
+            "goal": set(range(1, 9)) <= set(nested) and success >= 0.9 and ratio <= 1.05,
+            "size": int(rows[0]["program_size"]),
+            # The share of evaluation states on which the crisp reading acts as the program plays.
+            "crisp": float(rows[0]["crisp_agreement"]) == 1.0,
+        }
+    return out
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("csvs", nargs="+")

@@ -85,7 +85,10 @@ pub fn resolve(sources: &Sources) -> Result<TrainConfig> {
             _ => table.remove(key.as_str()),
         };
     }
-    let cfg: TrainConfig = table.clone().try_into().map_err(|e| bad(&with_range(&e, &table)))?;
+    let mut cfg: TrainConfig = table.clone().try_into().map_err(|e| bad(&with_range(&e, &table)))?;
+    // `--cond-features ''` parses as one empty name: the command line's way to say every feature
+    // (the paper's class) where a preset restricts the conditions.
+    cfg.program.cond_features.retain(|name| !name.is_empty());
     cfg.validate().map_err(|e| bad(&e))?;
     Ok(cfg)
 }
@@ -580,18 +583,44 @@ mod tests {
     }
 
     #[test]
-    fn the_gru_method_has_a_smaller_entropy_bonus_on_stacking_only() {
-        let ent = |args: &[&str]| resolve_with(args, None).unwrap().ppo.ent_coef;
-        let gru = ["--method", "reptile-prl-gru", "--env"];
-        assert_eq!(ent(&[&gru[..], &["stacking:1-4"]].concat()), 0.005);
-        for env in ["hiking:1-4", "hanoi:1-4"] {
-            assert_eq!(ent(&[&gru[..], &[env]].concat()), 0.01, "{env}");
+    fn the_reptile_program_methods_branch_on_the_gripper_on_stacking_only() {
+        let cfg = |args: &[&str]| resolve_with(args, None).unwrap();
+        let gripper = vec!["gripper_row".to_string(), "gripper_col".into()];
+        for method in ["reptile-prl", "reptile-prl-gru"] {
+            let stacking = cfg(&["--method", method, "--env", "stacking:1-4"]);
+            assert_eq!(stacking.program.cond_features, gripper, "{method}");
+            assert_eq!(stacking.program.simplify_refit_l1, 0.1, "{method}");
+            // SPEC's entropy bonus, on Stacking too.
+            assert_eq!(stacking.ppo.ent_coef, 0.01, "{method}");
+            for env in ["hiking:1-4", "hanoi:1-4"] {
+                let other = cfg(&["--method", method, "--env", env]);
+                assert!(other.program.cond_features.is_empty(), "{method} {env}");
+                assert_eq!(other.program.simplify_refit_l1, 0.03, "{method} {env}");
+            }
+            // `--cond-features ''` and an empty list in a study's --set: the paper's class.
+            let paper = cfg(&["--method", method, "--env", "stacking:1-4", "--cond-features", ""]);
+            assert!(paper.program.cond_features.is_empty(), "{method}");
+            let file = format!("method = \"{method}\"\nenv = \"stacking:1-4\"\n[program]\ncond_features = []\n");
+            assert!(
+                resolve_with(&[], Some(&file)).unwrap().program.cond_features.is_empty(),
+                "{method}"
+            );
         }
-        for method in ["reptile-prl", "reptile-ppo", "ppo"] {
-            assert_eq!(ent(&["--method", method, "--env", "stacking:1-4"]), 0.01, "{method}");
+        for method in ["ppo", "reptile-ppo", "program-search"] {
+            assert!(
+                cfg(&["--method", method, "--env", "stacking:1-4"])
+                    .program
+                    .cond_features
+                    .is_empty(),
+                "{method}"
+            );
         }
-        let flag = [&gru[..], &["stacking:1-4", "--ent-coef", "0.01"]].concat();
-        assert_eq!(ent(&flag), 0.01, "a flag overrides the preset");
+        assert!(
+            cfg(&["--method", "prl", "--env", "stacking:2"])
+                .program
+                .cond_features
+                .is_empty()
+        );
     }
 
     #[test]

@@ -127,8 +127,9 @@ pub fn write_report(
         crate::experiment::reproduce::describe(spec),
         results.len()
     );
-    // The goals first: whether the policies generalise, as `metaprl goals` computes it.
-    if spec.settings.len() == 1 && !results.is_empty() {
+    // The goals first: whether the policies generalise, as `metaprl goals` computes it (a row
+    // per method and setting when a study sweeps settings).
+    if !results.is_empty() {
         md += "## Goals (`metaprl goals`)\n\n";
         md += &super::goals::table(&csv)?;
         md += "\n";

@@ -11,43 +11,11 @@ layouts each), the printed program's terms and reading; then how many seeds meet
 
 from __future__ import annotations
 
-import csv
 import sys
-from collections import defaultdict
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[3] / "scripts"))
-from study_seeds import ranges  # noqa: E402
-
-
-def runs(path: str) -> dict[tuple[str, str], dict[int, dict]]:
-    """(setting, method) → seed → the run's summary."""
-    by_run: dict[tuple[str, str, int], list[dict]] = defaultdict(list)
-    with open(path) as f:
-        for row in csv.DictReader(f):
-            by_run[(row["setting"], row["method"], int(row["seed"]))].append(row)
-    out: dict[tuple[str, str], dict[int, dict]] = defaultdict(dict)
-    for (setting, method, seed), rows in by_run.items():
-        nested = [
-            int(r["variant"])
-            for r in rows
-            if r["mode"] == "zero-shot"
-            and r["layout"] == "nested"
-            and float(r["success"]) == 1
-            and float(r["mean_steps"]) <= float(r["optimal"])
-        ]
-        held = [r for r in rows if r["mode"] == "held-out"]
-        success = min(float(r["success"]) for r in held)
-        ratio = max(float(r["mean_steps"]) / float(r["optimal"]) for r in held)
-        out[(setting, method)][seed] = {
-            "nested": nested,
-            "success": success,
-            "goal": set(range(1, 9)) <= set(nested) and success >= 0.9 and ratio <= 1.05,
-            "size": int(rows[0]["program_size"]),
-            # The share of evaluation states on which the crisp reading acts as the program plays.
-            "crisp": float(rows[0]["crisp_agreement"]) == 1.0,
-        }
-    return out
+from study_seeds import ranges, runs  # noqa: E402
 
 
 def main(args: list[str]) -> None:

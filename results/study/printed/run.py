@@ -77,12 +77,10 @@ def main() -> None:
                 got += evaluate(binary, run, held, 100, held_out_base(seed), mode)
             info["results"][mode] = got
             for v in got:
+                # The run's name holds its family, method and seed.
                 rows.append(
                     {
                         "run": run.name,
-                        "family": family,
-                        "method": meta["method"],
-                        "seed": seed,
                         "mode": mode,
                         "variant": v["variant"],
                         "episodes": v["episodes"],

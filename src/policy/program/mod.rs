@@ -67,12 +67,14 @@ pub struct ProgramConfig {
     #[arg(long, default_value_t = false, action = clap::ArgAction::Set)]
     pub clip_to_seen: bool,
     /// The features the conditions may read, by the names the printed programs use (an unknown
-    /// name's error lists the environment's; empty: every feature, as in the paper). A restriction of the paper's program class, not
-    /// in the paper: the conditions' weights on every other feature start at 0 and get no
-    /// gradient, so the conditions branch on these features alone while the leaves still read
-    /// every feature, as the DSL of a programmatic-policy method fixes what its conditions may
-    /// test. E.g. `gripper_row,gripper_col` on Stacking, where SPEC §1.2's reference program
-    /// branches on the gripper's position alone (`results/study/cond-features/`).
+    /// name's error lists the environment's; empty, `--cond-features ''`: every feature, as in
+    /// the paper). A restriction of the paper's program class, not in the paper: the conditions'
+    /// weights on every other feature start at 0 and get no gradient, so the conditions branch
+    /// on these features alone while the leaves still read every feature, as the DSL of a
+    /// programmatic-policy method fixes what its conditions may test. Preset
+    /// `gripper_row,gripper_col` for the Reptile program methods on Stacking, where SPEC §1.2's
+    /// reference program branches on the gripper's position alone (`results/study/cond-features/`,
+    /// `results/study/readable-stacking/`).
     #[arg(long, value_delimiter = ',')]
     // Left out of config.toml when empty: the runs written before it keep their names.
     #[serde(skip_serializing_if = "Vec::is_empty")]
