@@ -211,7 +211,9 @@ fn reptile_ppo_interrupted_resumes_byte_identically() {
 #[test]
 fn reptile_prl_selecting_killed_after_its_first_scores_resumes_byte_identically() {
     // 12 meta-iterations, scored from 6 on; the first checkpoint (after 8) holds two scores and
-    // the best θ so far, which the resumed run must carry on from.
+    // the best θ so far, which the resumed run must carry on from. Stacking's preset restricts
+    // the conditions to the gripper (`program.cond_features`): the program rebuilt after the
+    // extraction must keep the restriction (it once did not, and the runs diverged).
     interrupted_run_resumes_identically(
         &[
             "train",

@@ -19,7 +19,7 @@ use super::{Arrays, SeenFeatures, extract, searching};
 use crate::env::{Env, EnvSpec, episode_seed};
 use crate::nn::{Adam, AdamConfig, clip_grad_norm};
 use crate::policy::program::ProgramConfig;
-use crate::policy::spec::{AnyActor, PolicySpec, build};
+use crate::policy::spec::{AnyActor, PolicySpec, rebuild_extracted};
 use crate::policy::{Actor, Critic, Sequences, argmax};
 
 /// How a policy is fitted to the solver (the `[imitate]` section).
@@ -402,7 +402,7 @@ impl Learner for Imitation {
         );
         if state.policy != self.actor.spec() {
             // Saved after the extraction: continue with a program of the extracted shape.
-            let (program, _) = build(&state.policy, &self.spec.make(), &self.critic.hidden(), 0)?;
+            let (program, _) = rebuild_extracted(&state.policy, &self.spec.make(), &self.critic.hidden(), &self.actor)?;
             self.actor = program;
             self.fitter = Fitter::new(&self.actor, &self.data);
         }

@@ -16,7 +16,7 @@ use super::{Arrays, ObsNormalizer, Ppo, PpoConfig, RolloutStats, UpdateStats, bi
 use crate::env::{EnvSpec, make_training_env};
 use crate::policy::Critic;
 use crate::policy::program::ProgramConfig;
-use crate::policy::spec::{AnyActor, build};
+use crate::policy::spec::{AnyActor, rebuild_extracted};
 
 pub const METRICS_HEADER: &str = "update,steps,episodes,mean_return,mean_length,success_rate,policy_loss,value_loss,entropy,\
 approx_kl,clip_fraction,actor_lr,depth_distribution";
@@ -177,7 +177,7 @@ impl Learner for Prl {
         };
         if *policy != self.ppo.actor.spec() {
             // Saved after the extraction: continue with a program of the extracted shape.
-            let (program, _) = build(policy, &self.spec.make(), &self.hidden, 0)?;
+            let (program, _) = rebuild_extracted(policy, &self.spec.make(), &self.hidden, &self.ppo.actor)?;
             self.ppo.replace_actor(program)?;
         }
         self.ppo.restore(ppo, arrays)?;

@@ -20,7 +20,7 @@ use super::{Arrays, ObsNormalizer, Ppo, PpoConfig, RolloutStats, SeenFeatures, b
 use crate::env::{AnyEnv, EnvSpec, episode_seed, make_training_env};
 use crate::nn::{Adam, AdamConfig};
 use crate::policy::program::ProgramConfig;
-use crate::policy::spec::{AnyActor, PolicySpec, build};
+use crate::policy::spec::{AnyActor, PolicySpec, rebuild_extracted};
 use crate::policy::{Actor, Critic};
 
 /// Reptile's hyper-parameters (SPEC §3.2, §3.3).
@@ -581,7 +581,8 @@ impl Reptile {
         );
         if state.policy != self.actor.spec() {
             // Saved after the extraction: rebuild the extracted program's shape.
-            let (actor, critic) = build(&state.policy, &self.variants[0].make(), &self.ppo.hidden, 0)?;
+            let env = self.variants[0].make();
+            let (actor, critic) = rebuild_extracted(&state.policy, &env, &self.ppo.hidden, &self.actor)?;
             self.actor = actor;
             self.critic = critic;
         }
@@ -794,6 +795,7 @@ impl MetaOptimizer {
 mod tests {
     use super::*;
     use crate::policy::program::{CellKind, ProgramShape};
+    use crate::policy::spec::build;
     use rand::SeedableRng;
 
     #[test]

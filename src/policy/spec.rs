@@ -295,6 +295,24 @@ pub fn fresh(
     Ok((actor, critic))
 }
 
+/// A run resumed after its extraction: a fresh policy of the extracted shape `spec` (its
+/// parameters are restored next) that keeps `like`'s restriction of the conditions
+/// (`program.cond_features`), which no saved array carries; without it the resumed conditions
+/// would learn on every feature.
+pub fn rebuild_extracted(
+    spec: &PolicySpec,
+    env: &AnyEnv,
+    critic_hidden: &[usize],
+    like: &AnyActor,
+) -> Result<(AnyActor, Critic)> {
+    let (mut actor, critic) = build(spec, env, critic_hidden, 0)?;
+    let mask = like.program().and_then(|p| p.cond_features().map(<[bool]>::to_vec));
+    if let Some(p) = actor.program_mut() {
+        p.set_cond_features(mask);
+    }
+    Ok((actor, critic))
+}
+
 /// `program.cond_features` as one flag per feature of `env` (`None` when empty: every
 /// feature); an unknown or repeated name is an error that lists the environment's names.
 pub fn cond_feature_mask(names: &[String], env: &AnyEnv) -> Result<Option<Vec<bool>>> {
