@@ -200,7 +200,7 @@ pub const PRESETS: &[Preset] = &[
         "one to three more Stacking variants zero-shot in every seed; costs Hiking variants",
         "results/study/l1/"), &[Family::Stacking]),
     on(p(&[ReptilePrlGru], "ppo.l1", F(3e-4), "0",
-        "leaves that read every route cell stack on empty cells; 1–8 nested in 2 of 5 seeds against 0 (with the gripper conditions, 1e-3 loses a seed of 10, 3e-3 5 of 5)",
+        "leaves that read every route cell stack on empty cells; 1–8 nested in 2 of 5 seeds against 0 (with the gripper conditions 1e-3 loses 1 seed of 10, 3e-3 all 5)",
         "results/study/l1-mixture/"), &[Family::Stacking]),
     on(p(REPTILE_PROGRAMS, "program.cond_features", L(&["gripper_row", "gripper_col"]), "every feature (§2.2)",
         "conditions on the gripper's position, as the reference's (GRU at SPEC's entropy 0.01): every Stacking goal in 10 of 10 screening seeds (ReptilePRL, GRU) against 2 of 10 and 5 of 15",
