@@ -46,6 +46,7 @@ def runs(path):
             "goal": set(range(1, 9)) <= set(nested) and success >= 0.9 and ratio <= 1.05,
             "size": int(rows[0]["program_size"]),
             # The share of evaluation states on which the crisp reading acts as the program plays.
+            "agreement": float(rows[0]["crisp_agreement"]),
             "crisp": float(rows[0]["crisp_agreement"]) == 1.0,
         }
     return out

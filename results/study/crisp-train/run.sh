@@ -3,12 +3,7 @@
 # screening seeds 100-104, at the presets and trained crisp (straight-through conditions,
 # hardening over half or all of the meta-iterations after the search).
 #   bash results/study/crisp-train/run.sh [metaprl binary]   (default: target/release/metaprl)
-set -euo pipefail
-here=$(cd "$(dirname "$0")" && pwd)
-root=$(cd "$here/../../.." && pwd)
-bin=${1:-$root/target/release/metaprl}
-tmp=$(mktemp -d)
-trap 'rm -rf "$tmp"' EXIT
+. "$(dirname "$0")/../../../scripts/study_prelude.sh"
 common=(--profile paper --methods reptile-prl,reptile-prl-gru --seeds 5 --first-seed 100 --jobs 2)
 for family in stacking hiking; do
     "$bin" reproduce "${common[@]}" --envs "$family" --out "$tmp/$family-preset"

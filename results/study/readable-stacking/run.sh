@@ -5,12 +5,7 @@
 #   bash results/study/readable-stacking/run.sh [metaprl binary]   (default: target/release/metaprl)
 # About 1.5 h on 2 cores. At the presets of the commit that added it; the rows before it pin
 # the settings they ran at.
-set -euo pipefail
-here=$(cd "$(dirname "$0")" && pwd)
-root=$(cd "$here/../../.." && pwd)
-bin=${1:-$root/target/release/metaprl}
-tmp=$(mktemp -d)
-trap 'rm -rf "$tmp"' EXIT
+. "$(dirname "$0")/../../../scripts/study_prelude.sh"
 common=(--profile paper --envs stacking --jobs 2)
 # 1. The gripper conditions at the penalties preset before (ReptilePRL 1e-4, the GRU method 3e-4),
 #    simplified without the refit (the simplification before this study).

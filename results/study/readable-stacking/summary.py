@@ -33,10 +33,6 @@ def collect(args: list[str]) -> None:
     w.writeheader()
     for arg in args:
         label, path = arg.rsplit("=", 1)
-        agreement = {}
-        with open(path) as f:
-            for r in csv.DictReader(f):
-                agreement[(r["setting"], r["method"], int(r["seed"]))] = r["crisp_agreement"]
         for (setting, method), seeds in sorted(runs(path).items()):
             # A sweep's label names its value: "l1=" + the setting's last word's value.
             name = label.replace("{}", setting.split("=")[-1]) if "{}" in label else label
@@ -49,7 +45,7 @@ def collect(args: list[str]) -> None:
                     "held_out_least": f"{s['success']:.2f}",
                     "goal": int(s["goal"]),
                     "terms": s["size"],
-                    "crisp_agreement": f"{float(agreement[(setting, method, seed)]):.3f}",
+                    "crisp_agreement": f"{s['agreement']:.3f}",
                 })
 
 

@@ -1,12 +1,7 @@
 #!/bin/bash
 # Simplify the 25 screening programs at each margin and measure them (see README.md).
 #   bash results/study/simplify-margin/run.sh [metaprl binary]   (default: target/release/metaprl)
-set -euo pipefail
-here=$(cd "$(dirname "$0")" && pwd)
-root=$(cd "$here/../../.." && pwd)
-bin=${1:-$root/target/release/metaprl}
-tmp=$(mktemp -d)
-trap 'rm -rf "$tmp"' EXIT
+. "$(dirname "$0")/../../../scripts/study_prelude.sh"
 bash "$here/screening-runs.sh" "$tmp/repro/runs"
 cp "$root/results/study/printed/run.py" "$tmp/run.py"
 for m in 0 0.1 0.25 0.4 0.5; do

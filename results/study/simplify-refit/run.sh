@@ -1,12 +1,7 @@
 #!/bin/bash
 # The refit screen (see README.md): 30 screening programs simplified at each setting, measured.
 #   bash results/study/simplify-refit/run.sh [metaprl binary]   (default: target/release/metaprl)
-set -euo pipefail
-here=$(cd "$(dirname "$0")" && pwd)
-root=$(cd "$here/../../.." && pwd)
-bin=${1:-$root/target/release/metaprl}
-tmp=$(mktemp -d)
-trap 'rm -rf "$tmp"' EXIT
+. "$(dirname "$0")/../../../scripts/study_prelude.sh"
 # The 25 programs of results/study/simplify-margin/ (results/study/clip/'s checkpoints) ...
 bash "$here/../simplify-margin/screening-runs.sh" "$tmp/runs"
 # ... and ReptilePRL on Stacking, seeds 100-104, at its preset (which the refit does not change).
