@@ -30,6 +30,10 @@ screen=$root/results/study/simplify-refit/screen.py
 python3 "$screen" "$bin" "$tmp/prl" "$here/refit-prl.csv" 0.5:0 0.5:0.03 0.5:0.1 0.5:0.3
 python3 "$screen" "$bin" "$tmp/gru3e4" "$here/refit-gru-l1-3e-4.csv" 0.5:0 0.5:0.03 0.5:0.1
 python3 "$screen" "$bin" "$tmp/gru1e3" "$here/refit-gru-l1-1e-3.csv" 0.5:0.03 0.5:0.1
+# 5. Less of the margin kept, at the refit's preset, on the checkpoints of 1 (added after).
+mkdir -p "$tmp/both"
+ln -s "$tmp"/gripper/runs/stacking1to4-reptile-prl* "$tmp/both/"
+python3 "$screen" "$bin" "$tmp/both" "$here/refit-margin.csv" 0.25:0.1 0.4:0.1
 python3 "$here/summary.py" collect \
     "gripper conditions, ppo.l1 preset before, refit 0=$tmp/gripper/eval.csv" \
     "gripper conditions, ppo.l1={}, refit 0=$tmp/l1-prl/eval.csv" \
