@@ -583,13 +583,21 @@ mod tests {
     }
 
     #[test]
-    fn the_reptile_program_methods_branch_on_the_gripper_on_stacking_only() {
+    fn the_reptile_program_methods_branch_on_the_gripper_on_stacking_only_and_keep_less_margin_on_hiking() {
         let cfg = |args: &[&str]| resolve_with(args, None).unwrap();
         let gripper = vec!["gripper_row".to_string(), "gripper_col".into()];
         for method in ["reptile-prl", "reptile-prl-gru"] {
             let stacking = cfg(&["--method", method, "--env", "stacking:1-4"]);
             assert_eq!(stacking.program.cond_features, gripper, "{method}");
             assert_eq!(stacking.program.simplify_refit_l1, 0.1, "{method}");
+            // Less of the margin kept on Hiking alone.
+            assert_eq!(stacking.program.simplify_margin, 0.5, "{method}");
+            let hiking = cfg(&["--method", method, "--env", "hiking:1-4"]);
+            assert_eq!(hiking.program.simplify_margin, 0.25, "{method}");
+            assert_eq!(
+                cfg(&["--method", method, "--env", "hanoi:1-4"]).program.simplify_margin,
+                0.5
+            );
             // SPEC's entropy bonus, on Stacking too.
             assert_eq!(stacking.ppo.ent_coef, 0.01, "{method}");
             for env in ["hiking:1-4", "hanoi:1-4"] {

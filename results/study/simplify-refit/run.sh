@@ -25,7 +25,11 @@ python3 "$here/screen.py" "$bin" "$tmp/hiking110/runs" "$here/screen-hiking-110.
 mkdir -p "$tmp/all"
 ln -s "$tmp"/runs/* "$tmp"/hiking/runs/* "$tmp"/hiking110/runs/*reptile-prl* "$tmp/all/"
 python3 "$here/screen.py" "$bin" "$tmp/all" "$here/screen-keep-0.75.csv" 0.75:0.03:crisp
+# Keeping a quarter of the margin on Hiking (added after the readable-Stacking study), on the 30
+# Hiking programs of seeds 105-119.
+python3 "$here/screen.py" "$bin" "$tmp/hiking/runs" "$here/screen-hiking-105-margin.csv" 0.25:0.03:crisp
+python3 "$here/screen.py" "$bin" "$tmp/hiking110/runs" "$here/screen-hiking-110-margin.csv" 0.25:0.03:crisp 0.4:0.03:crisp
 # The README's tables, after its marker line.
-csvs=("$here/screen.csv" "$here/screen-hiking-105.csv" "$here/screen-explore-stacking.csv" "$here/screen-crisp-margin.csv" "$here/screen-hiking-110.csv" "$here/screen-keep-0.75.csv")
+csvs=("$here/screen.csv" "$here/screen-hiking-105.csv" "$here/screen-explore-stacking.csv" "$here/screen-crisp-margin.csv" "$here/screen-hiking-110.csv" "$here/screen-keep-0.75.csv" "$here/screen-hiking-105-margin.csv" "$here/screen-hiking-110-margin.csv")
 { sed '/^<!-- tables:/q' "$here/README.md"; python3 "$here/summary.py" "${csvs[@]}"; } > "$tmp/README.md"
 mv "$tmp/README.md" "$here/README.md"
