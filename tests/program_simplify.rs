@@ -254,3 +254,54 @@ fn the_crisp_try_keeps_its_conditions_off_their_thresholds() {
     assert!(without < 0.5, "without the margin: {without}");
     assert!((2.0..f32::INFINITY).contains(&with), "with the margin: {with}");
 }
+
+/// A condition without a term, in the soft reading (B = σ(b) weighs its leaf by a constant):
+/// one far below ½ goes with its leaf, one far above ends the chain there, each kept only
+/// because the check passes. The programs: random, with condition 1 made constant and the
+/// leaves it (nearly) silences zeroed, the first seed whose reading is soft.
+#[test]
+fn a_soft_condition_without_a_term_goes_with_its_branch() {
+    use metaprl::policy::program::ir::Conditions;
+    for (cells, b, left) in [
+        (CellKind::Linear, -10.0, 2),
+        (CellKind::Linear, 10.0, 1),
+        (CellKind::Gru, -10.0, 2),
+    ] {
+        let (ir, rec, out) = (0..50)
+            .map(|seed| {
+                let mut ir = Program::from_actor(&random_program(cells, 4, "hiking:2", 0.0, seed)).unwrap();
+                match &mut ir.conditions {
+                    Conditions::Linear(c) => {
+                        c[1].w.iter_mut().for_each(|w| *w = 0.0);
+                        c[1].b = b;
+                    }
+                    Conditions::Gru(u) => (u[1].read_a, u[1].read_b) = (0.0, b),
+                }
+                let silenced = if b < 0.0 { 1..2 } else { 2..ir.leaves.len() };
+                for leaf in &mut ir.leaves[silenced] {
+                    leaf.iter_mut().for_each(|a| {
+                        a.w.iter_mut().for_each(|w| *w = 0.0);
+                        a.b = 0.0;
+                    });
+                }
+                let rec = record(&ir.to_actor().unwrap(), "hiking:2", 3, 80, seed);
+                let out = simplify(&ir, &rec).unwrap();
+                (ir, rec, out)
+            })
+            .find(|(_, _, out)| out.crisp_disagreements > 0)
+            .expect("a soft program");
+        assert_eq!(out.program.reading, Reading::Soft);
+        assert_eq!(ir.conditions.len(), 3);
+        assert!(
+            out.program.conditions.len() <= left,
+            "{cells:?} {b}: {} conditions left",
+            out.program.conditions.len()
+        );
+        let want: Vec<usize> = rec.sequences.iter().flat_map(|s| s.actions.clone()).collect();
+        assert_eq!(
+            actions(&mut out.program.to_actor().unwrap(), &rec),
+            want,
+            "{cells:?} {b}"
+        );
+    }
+}

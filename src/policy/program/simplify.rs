@@ -14,8 +14,9 @@
 //! accepted and halve when one is not, so a program whose terms mostly go takes few checks.
 //! A feature that never varied over the recorded states has its term folded into the bias
 //! (w·x → the bias plus w·value), the others dropped (w → 0). Then conditions left without a
-//! term are removed (crisp reading: such a condition always or never holds), and the weights
-//! rounded to 2 significant digits, then 1.
+//! term are removed (one that never holds with its leaf; one that always holds ends the chain:
+//! exact in the crisp reading, checked in the soft one, where B = σ(b) weighs its leaf by a
+//! constant), and the weights rounded to 2 significant digits, then 1.
 //!
 //! With a refit ([`Options::refit_l1`], not in the paper; the prune-and-retrain of network
 //! pruning, Han et al., 2015), each round of dropping is followed by refitting the terms left:
@@ -613,13 +614,12 @@ impl Pass<'_> {
         Ok(())
     }
 
-    /// In the crisp reading, a condition without a term always holds or never does: one that
-    /// never holds goes with its leaf, one that always holds ends the chain (its leaf the last).
+    /// A condition without a term always holds or never does (crisp reading), or weighs its
+    /// leaf by a constant (soft): one that never holds (B < 0.5) goes with its leaf, one that
+    /// always holds ends the chain (its leaf the last). In the crisp reading this plays the
+    /// same; in the soft one it is kept only if it passes the check, as every change is.
     fn remove_constant_conditions(&mut self) -> Result<()> {
         let p = &self.program;
-        if p.reading != Reading::Crisp {
-            return Ok(());
-        }
         let k = p.conditions.len();
         let (mut conds, mut leaves) = (Vec::new(), Vec::new());
         for i in 0..=k {
@@ -653,6 +653,16 @@ impl Pass<'_> {
             leaves: leaves.iter().map(|&i| p.leaves[i].clone()).collect(),
             ..p.clone()
         };
+        if p.reading == Reading::Soft {
+            let before = std::mem::replace(&mut self.actor, trial.to_actor()?);
+            if self.passes() {
+                self.ranges.state = pick(&self.ranges.state);
+                self.program = trial;
+            } else {
+                self.actor = before;
+            }
+            return Ok(());
+        }
         let mut actor = trial.to_actor()?;
         self.checks += 1;
         if agrees(&mut actor, self.rec) {
