@@ -8,6 +8,8 @@ typed by hand (tests/readme.rs checks the blocks against the same commands):
 - `<!-- program: RUN -->`: `metaprl program results/paper/runs/RUN` (in README.md and
   docs/programs.md);
 - `<!-- program: reference FAMILY -->`: the printed `metaprl reference FAMILY`;
+- `<!-- readable -->`: how many meta-learned programs of results/paper/programs/ print within
+  twice their family's reference terms and how many read crisp (their `metaprl program` headers);
 - `<!-- main-job-time -->`: the wall time results/quick/report.md records;
 - `<!-- paper-time -->`: the training and evaluation seconds results/paper's runs record, over
   2 jobs (what the profile takes from scratch on 2 cores).
@@ -49,6 +51,34 @@ def programs(binary: str, text: str) -> str:
     )
 
 
+def header(text: str) -> tuple[int, bool]:
+    """A printed program's size and whether it reads crisp, from its header line."""
+    m = re.search(r"^program of depth \d+: .*, (crisp|soft) reading, (\d+) terms$", text, re.M)
+    if not m:
+        raise SystemExit(f"no program header in: {text[:200]}")
+    return int(m.group(2)), m.group(1) == "crisp"
+
+
+def readable(binary: str) -> str:
+    """The meta-learned programs' sizes against twice the references', per family."""
+    families = ["hanoi", "hiking", "stacking"]
+    within, others, crisp = [], [], []
+    for family in families:
+        limit = 2 * header(program(binary, f"reference {family}"))[0]
+        progs = [header(p.read_text()) for p in sorted((ROOT / "results/paper/programs").glob(f"{family}*-reptile-prl*.txt"))]
+        big = sorted(size for size, _ in progs if size > limit)
+        name = family.capitalize()
+        within.append(f"every {name}" if not big else f"{len(progs) - len(big)} of {len(progs)} {name}")
+        if big:
+            others.append(f"{name} {big[0]}–{big[-1]}" if len(big) > 1 else f"{name} {big[0]}")
+        if n := sum(c for _, c in progs):
+            crisp.append(f"{n} {name}")
+    join = lambda xs: ", ".join(xs[:-1]) + " and " + xs[-1] if len(xs) > 1 else "".join(xs)
+    text = f"{join(within)} programs within twice the reference's terms"
+    text += f" (the others: {', '.join(others)})" if others else ""
+    return text + (f", {join(crisp)} programs crisp decision lists" if crisp else ", none a crisp decision list")
+
+
 def wall(report: Path) -> float:
     m = re.search(r"wall time (\d+) s", report.read_text())
     if not m:
@@ -75,10 +105,11 @@ def main() -> None:
         d["train_seconds"] + d["adapt_seconds"]
         for d in (json.loads(p.read_text()) for p in (ROOT / "results/paper/runs").glob("*/eval.json"))
     ) / 2
+    text = re.sub(r"(<!-- readable -->).*?(<!-- end -->)", lambda m: m.group(1) + readable(binary) + m.group(2), text, flags=re.S)
     text = re.sub(r"(<!-- main-job-time -->).*?(<!-- end -->)", rf"\g<1>{quick:.0f} s\g<2>", text)
     text = re.sub(r"(<!-- paper-time -->).*?(<!-- end -->)", rf"\g<1>{paper / 60:.0f} min\g<2>", text)
     readme.write_text(text)
-    print(f"{readme}: goals, programs and times filled")
+    print(f"{readme}: goals, programs, sizes and times filled")
 
 
 if __name__ == "__main__":
