@@ -102,6 +102,8 @@ fn numbers_out_of_range_are_clear_errors_naming_the_setting() {
         (&["--search-fraction", "nan"], "search_fraction must be in [0, 1]"),
         (&["--cond-sharpen", "0.5"], "cond_sharpen must be between 1 and 10000"),
         (&["--cond-sharpen", "nan"], "cond_sharpen must be between 1 and 10000"),
+        (&["--prune-until", "0"], "prune_until must be in (0, 1]"),
+        (&["--prune-until", "nan"], "prune_until must be in (0, 1]"),
         (&["--steps", "0"], "--steps"),
         (&["--seed", "9223372036854775808"], "--seed"),
     ];

@@ -52,6 +52,19 @@ pub struct ReptileConfig {
     /// `results/study/sharpen/`).
     #[arg(long, default_value_t = 1.0)]
     pub cond_sharpen: f64,
+    /// Gradual magnitude pruning of the extracted program (Zhu & Gupta, 2017, "To prune, or not
+    /// to prune"; not in the paper): after each outer step from the search's end on, θ keeps
+    /// only its this many largest terms (input weights of the conditions and leaves, each
+    /// scored by |w| times the range its feature took in training), the others set to 0 and
+    /// kept there, so the inner runs retrain the program on the terms left instead of a
+    /// simplification dropping them after training. The count falls from every term to this
+    /// one on Zhu & Gupta's cubic schedule. 0: off (SPEC §3.2).
+    #[arg(long, default_value_t = 0)]
+    pub prune_terms: usize,
+    /// The share of the meta-iterations after the search by whose end `prune_terms` is
+    /// reached; the rest train the terms kept.
+    #[arg(long, default_value_t = 0.5)]
+    pub prune_until: f64,
     /// Fraction of meta-iterations that visit the variants in equal consecutive blocks (a
     /// curriculum) before drawing them uniformly *(authors' code: 0.7)*.
     #[arg(long, default_value_t = 0.7)]
@@ -151,6 +164,9 @@ impl ReptileConfig {
                 self.select_every
             ));
         }
+        if !(self.prune_until.is_finite() && self.prune_until > 0.0 && self.prune_until <= 1.0) {
+            return Err(format!("prune_until must be in (0, 1] (got {:?})", self.prune_until));
+        }
         if !(self.cond_sharpen.is_finite() && (1.0..=MAX_SHARPEN).contains(&self.cond_sharpen)) {
             return Err(format!(
                 "cond_sharpen must be between 1 and {MAX_SHARPEN} (got {:?})",
@@ -179,6 +195,16 @@ pub const MAX_META_ITERATIONS: usize = 1_000_000;
 pub enum Outer {
     Adam,
     Sgd,
+}
+
+/// How many of `slots` terms [`ReptileConfig::prune_terms`] keeps at `progress` (the share of
+/// its schedule done, ≥ 0): Zhu & Gupta's cubic decay from `slots` to `target`, reached at 1.
+pub fn pruned_count(slots: usize, target: usize, progress: f64) -> usize {
+    if target >= slots {
+        return slots;
+    }
+    let left = (1.0 - progress.clamp(0.0, 1.0)).powi(3);
+    target + ((slots - target) as f64 * left).round() as usize
 }
 
 /// Which training variant meta-iteration `it` of `total` uses: the first `curriculum` fraction
@@ -486,7 +512,9 @@ impl Reptile {
         let lr = self.rcfg.meta_lr * (1.0 - it as f64 / n as f64);
         self.meta.step(&mut self.theta, &fast, lr);
         self.sharpen(it);
+        self.prune(it);
         set_theta(&mut self.actor, &mut self.critic, &self.theta);
+        self.hold_pruned(it);
         self.next += 1;
         Ok(Iteration {
             index: it,
@@ -530,6 +558,63 @@ impl Reptile {
             .powf(1.0 / (self.rcfg.meta_iterations - first) as f64) as f32;
         for r in condition_readouts(&self.actor) {
             self.theta[r].iter_mut().for_each(|x| *x *= share);
+        }
+    }
+
+    /// [`ReptileConfig::prune_terms`] after meta-iteration `it`'s outer step: θ keeps the
+    /// schedule's count of the program's terms, the largest by |w| times the range of their
+    /// feature (observation-normalised units, which θ reads), the others set to 0. The count
+    /// only falls, and a pruned term stays pruned.
+    fn prune(&mut self, it: usize) {
+        let first = self.search_until.unwrap_or(0);
+        let Some(program) = self
+            .actor
+            .program()
+            .filter(|_| self.rcfg.prune_terms > 0 && it >= first)
+        else {
+            return;
+        };
+        let slots = program.term_slots();
+        let keep = pruned_count(
+            slots.len(),
+            self.rcfg.prune_terms,
+            (it + 1 - first) as f64 / ((self.rcfg.meta_iterations - first) as f64 * self.rcfg.prune_until),
+        );
+        let std: Vec<f64> = match &self.obs_norm {
+            Some(norm) => norm.std().collect(),
+            None => vec![1.0; program.obs_dim()],
+        };
+        let range = |f: usize| ((self.seen.hi[f] - self.seen.lo[f]).max(0.0) as f64 / std[f]) as f32;
+        let held = |j: usize| program.pruned().is_some_and(|p| p[j]);
+        let mut scored: Vec<(f32, usize)> = Vec::with_capacity(slots.len());
+        for &(j, f) in &slots {
+            if held(j) {
+                // Pruned before: back to 0, where an outer optimiser's momentum may have moved it.
+                self.theta[j] = 0.0;
+            } else {
+                scored.push((self.theta[j].abs() * range(f), j));
+            }
+        }
+        // Largest first; equal scores in parameter order, so the choice is deterministic.
+        scored.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+        for &(_, j) in scored.iter().skip(keep) {
+            self.theta[j] = 0.0;
+        }
+    }
+
+    /// Hold the terms [`prune`](Self::prune) set to 0 after meta-iteration `it` (those of θ at
+    /// 0) at 0 in the next inner runs.
+    fn hold_pruned(&mut self, it: usize) {
+        let first = self.search_until.unwrap_or(0);
+        if self.rcfg.prune_terms == 0 || it < first {
+            return;
+        }
+        if let Some(program) = self.actor.program_mut() {
+            let mut pruned = vec![false; program.params().len()];
+            for (j, _) in program.term_slots() {
+                pruned[j] = self.theta[j] == 0.0;
+            }
+            program.set_pruned(Some(pruned));
         }
     }
 
@@ -600,6 +685,10 @@ impl Reptile {
             .set_state(get("meta.m")?, get("meta.v")?, state.meta_steps);
         set_theta(&mut self.actor, &mut self.critic, &self.theta);
         self.next = state.next;
+        if let Some(last) = self.next.checked_sub(1) {
+            // As the outer step before the snapshot left them.
+            self.hold_pruned(last);
+        }
         self.done_steps = state.done_steps;
         self.rng = state.rng.clone();
         anyhow::ensure!(
@@ -626,10 +715,17 @@ pub const META_HEADER: &str = "meta_iteration,steps,variant,episodes,mean_return
 
 impl Reptile {
     /// The first meta-iteration after the search (for an MLP, which has none, the second
-    /// half's first): where model selection starts scoring θ.
+    /// half's first), or with [`ReptileConfig::prune_terms`] the one that completes the
+    /// pruning: where model selection starts scoring θ, so that it keeps a pruned program.
     pub fn after_search(&self) -> usize {
-        self.search_until
-            .unwrap_or_else(|| self.rcfg.meta_iterations.div_ceil(2))
+        let Some(first) = self.search_until else {
+            return self.rcfg.meta_iterations.div_ceil(2);
+        };
+        if self.rcfg.prune_terms == 0 {
+            return first;
+        }
+        let span = ((self.rcfg.meta_iterations - first) as f64 * self.rcfg.prune_until).ceil() as usize;
+        (first + span.max(1) - 1).min(self.rcfg.meta_iterations - 1)
     }
 }
 
@@ -867,6 +963,149 @@ mod tests {
             epochs: 1,
             ..PpoConfig::default()
         }
+    }
+
+    #[test]
+    fn the_pruning_schedule_falls_cubically_from_every_term_to_the_target() {
+        assert_eq!(pruned_count(100, 10, 0.0), 100);
+        // 10 + 90 · (1 − 0.5)³ = 21.25.
+        assert_eq!(pruned_count(100, 10, 0.5), 21);
+        assert_eq!(pruned_count(100, 10, 1.0), 10);
+        assert_eq!(pruned_count(100, 10, 7.0), 10);
+        assert_eq!(pruned_count(8, 10, 0.5), 8);
+    }
+
+    /// `reptile.prune_terms`: after each outer step the program keeps the schedule's count of
+    /// terms, the largest by |w| · range, a pruned term stays at 0 through the inner runs (their
+    /// Adam and the outer one), and a run resumed from a snapshot continues bit for bit.
+    #[test]
+    fn pruning_keeps_the_scheduled_count_of_the_largest_terms_and_resumes() {
+        let env = EnvSpec::parse("stacking:2").unwrap();
+        let ppo = tiny_ppo();
+        let rcfg = ReptileConfig {
+            meta_iterations: 6,
+            prune_terms: 12,
+            prune_until: 0.5,
+            ..ReptileConfig::default()
+        };
+        let policy = PolicySpec::Program(ProgramShape {
+            cells: CellKind::Linear,
+            depths: vec![3],
+            leaf: Default::default(),
+        });
+        let fresh = || {
+            let (actor, critic) = build(&policy, &env.make(), &ppo.hidden, 5).unwrap();
+            Reptile::new(actor, critic, &[env], 6 * 64, 5, &ppo, &rcfg, &ProgramConfig::default()).unwrap()
+        };
+        let mut r = fresh();
+        let slots = r.actor.program().unwrap().term_slots();
+        let nonzero = |r: &Reptile| -> Vec<usize> {
+            let p = r.actor.params().to_flat();
+            slots.iter().map(|&(j, _)| j).filter(|&j| p[j] != 0.0).collect()
+        };
+        let mut kept: Vec<Vec<usize>> = Vec::new();
+        let mut resumed = None;
+        for it in 0..6 {
+            r.meta_iteration(|_, _| {}).unwrap();
+            let now = nonzero(&r);
+            // Progress (it + 1) / 3 of the schedule: every later step keeps 12.
+            assert_eq!(
+                now.len(),
+                pruned_count(slots.len(), 12, (it + 1) as f64 / 3.0),
+                "after {it}"
+            );
+            if let Some(before) = kept.last() {
+                assert!(
+                    now.iter().all(|j| before.contains(j)),
+                    "a pruned term came back after {it}"
+                );
+            }
+            kept.push(now);
+            if it == 2 {
+                resumed = Some(r.snapshot());
+            }
+        }
+        // An inner run holds the pruned terms at 0 and trains the others.
+        let pruned = r.actor.program().unwrap().pruned().expect("pruned").to_vec();
+        assert_eq!(pruned.iter().filter(|&&x| x).count(), slots.len() - 12);
+        let fast = adapt(&r.actor, &r.critic, env.make(), &ppo, 9, 128, None, |_, _| {}).unwrap();
+        let (before, after) = (r.actor.params().to_flat(), fast.actor.params().to_flat());
+        for &(j, _) in &slots {
+            assert_eq!(after[j] == 0.0, pruned[j], "term {j}");
+        }
+        assert!(
+            slots.iter().any(|&(j, _)| !pruned[j] && after[j] != before[j]),
+            "the kept terms train"
+        );
+        let (state, arrays) = resumed.unwrap();
+        let mut again = fresh();
+        again.restore(&state, &arrays).unwrap();
+        for _ in 3..6 {
+            again.meta_iteration(|_, _| {}).unwrap();
+        }
+        assert_eq!(again.theta, r.theta, "resumed bit for bit");
+    }
+
+    /// Model selection scores θ from the meta-iteration that completes the pruning on.
+    #[test]
+    fn selection_starts_where_the_pruning_ends() {
+        let env = EnvSpec::parse("stacking:2").unwrap();
+        let ppo = tiny_ppo();
+        let policy = PolicySpec::Program(ProgramShape::search(CellKind::Linear, 4));
+        let from = |prune_terms: usize, prune_until: f64| {
+            let rcfg = ReptileConfig {
+                meta_iterations: 8,
+                prune_terms,
+                prune_until,
+                ..ReptileConfig::default()
+            };
+            let (actor, critic) = build(&policy, &env.make(), &ppo.hidden, 5).unwrap();
+            let r = Reptile::new(actor, critic, &[env], 8 * 64, 5, &ppo, &rcfg, &ProgramConfig::default()).unwrap();
+            r.after_search()
+        };
+        // The search takes meta-iterations 0–3; pruning over half of the 4 left ends after 5.
+        assert_eq!(from(0, 0.5), 4);
+        assert_eq!(from(10, 0.5), 5);
+        assert_eq!(from(10, 1.0), 7);
+    }
+
+    /// The terms kept are the largest by |w| times their feature's range in training: a large
+    /// weight on a feature that never varied goes first.
+    #[test]
+    fn pruning_scores_a_term_by_its_weight_times_its_features_range() {
+        let env = EnvSpec::parse("stacking:2").unwrap();
+        let ppo = tiny_ppo();
+        let rcfg = ReptileConfig {
+            meta_iterations: 2,
+            prune_terms: 3,
+            prune_until: 0.5,
+            ..ReptileConfig::default()
+        };
+        let policy = PolicySpec::Program(ProgramShape {
+            cells: CellKind::Linear,
+            depths: vec![2],
+            leaf: Default::default(),
+        });
+        let (actor, critic) = build(&policy, &env.make(), &ppo.hidden, 5).unwrap();
+        let mut r = Reptile::new(actor, critic, &[env], 2 * 64, 5, &ppo, &rcfg, &ProgramConfig::default()).unwrap();
+        let slots = r.actor.program().unwrap().term_slots();
+        let d = r.seen.lo.len();
+        // Feature f ranges over [0, f]: feature 0 never varied.
+        r.seen = SeenFeatures {
+            lo: vec![0.0; d],
+            hi: (0..d).map(|f| f as f32).collect(),
+        };
+        r.theta.iter_mut().for_each(|x| *x = 0.01);
+        let (big_on_constant, a, b, c) = (slots[0], slots[1], slots[2], slots[3]);
+        assert_eq!(big_on_constant.1, 0);
+        r.theta[big_on_constant.0] = 100.0;
+        // Scores: a 5 · range(a), b and c smaller weights on features of wider range.
+        r.theta[a.0] = 5.0;
+        r.theta[b.0] = -4.0;
+        r.theta[c.0] = 3.0;
+        r.prune(1);
+        let kept: Vec<usize> = slots.iter().map(|&(j, _)| j).filter(|&j| r.theta[j] != 0.0).collect();
+        assert_eq!(kept, vec![a.0, b.0, c.0]);
     }
 
     /// θ's condition read-outs and the rest of the actor's parameters after `steps` of a

@@ -366,6 +366,9 @@ pub struct ProgramActor {
     clipped: Vec<f32>,
     /// Per feature, whether the conditions may read it (`program.cond_features`); `None`: all.
     cond_mask: Option<Vec<bool>>,
+    /// Per parameter, whether it is a term pruned in training (`reptile.prune_terms`): held
+    /// at 0 by [`restrict_grad`](Actor::restrict_grad) as `cond_mask`'s weights are; `None`: none.
+    pruned: Option<Vec<bool>>,
 }
 
 impl ProgramActor {
@@ -414,6 +417,7 @@ impl ProgramActor {
             clip: None,
             clipped: vec![0.0; d],
             cond_mask: None,
+            pruned: None,
             shape,
             graph,
             params,
@@ -542,6 +546,39 @@ impl ProgramActor {
     }
     pub fn cond_features(&self) -> Option<&[bool]> {
         self.cond_mask.as_deref()
+    }
+    /// The program's terms free to train, as (parameter index, the feature it reads): the input
+    /// weights of its conditions and leaves (the `w·feature`s it prints), less those
+    /// `program.cond_features` holds at 0. Move-shared leaves have no such weight of their own.
+    pub fn term_slots(&self) -> Vec<(usize, usize)> {
+        let d = self.obs_dim();
+        let cond = self.params.range(self.cond_input());
+        let mut out = Vec::new();
+        for &(w, _) in self.input_maps() {
+            for (i, j) in self.params.range(w).enumerate() {
+                let free = !cond.contains(&j) || self.cond_mask.as_ref().is_none_or(|m| m[i % d]);
+                if free {
+                    out.push((j, i % d));
+                }
+            }
+        }
+        out
+    }
+    /// Prune the terms where `pruned` (one flag per parameter) is true: set to 0 here and kept
+    /// there by [`restrict_grad`](Actor::restrict_grad) (`reptile.prune_terms`; `None`: none).
+    pub fn set_pruned(&mut self, pruned: Option<Vec<bool>>) {
+        if let Some(mask) = &pruned {
+            assert_eq!(mask.len(), self.params.len(), "one flag per parameter");
+            for (w, &p) in self.params.values_mut().iter_mut().zip(mask) {
+                if p {
+                    *w = 0.0;
+                }
+            }
+        }
+        self.pruned = pruned;
+    }
+    pub fn pruned(&self) -> Option<&[bool]> {
+        self.pruned.as_deref()
     }
     /// The conditions' input weights: rows of `obs_dim` weights, one column per feature.
     fn cond_input(&self) -> &'static str {
@@ -774,6 +811,12 @@ impl Actor for ProgramActor {
                     *g = 0.0;
                 }
             }
+        }
+        if let Some(pruned) = &self.pruned {
+            grad.iter_mut()
+                .zip(pruned)
+                .filter(|(_, p)| **p)
+                .for_each(|(g, _)| *g = 0.0);
         }
     }
 
