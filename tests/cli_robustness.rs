@@ -104,6 +104,7 @@ fn numbers_out_of_range_are_clear_errors_naming_the_setting() {
         (&["--cond-sharpen", "nan"], "cond_sharpen must be between 1 and 10000"),
         (&["--prune-until", "0"], "prune_until must be in (0, 1]"),
         (&["--prune-until", "nan"], "prune_until must be in (0, 1]"),
+        (&["--prune-from", "0.5"], "prune_from must be in [0, prune_until)"),
         (&["--steps", "0"], "--steps"),
         (&["--seed", "9223372036854775808"], "--seed"),
     ];

@@ -58,13 +58,18 @@ pub struct ReptileConfig {
     /// scored by |w| times the range its feature took in training), the others set to 0 and
     /// kept there, so the inner runs retrain the program on the terms left instead of a
     /// simplification dropping them after training. The count falls from every term to this
-    /// one on Zhu & Gupta's cubic schedule. 0: off (SPEC §3.2).
+    /// one on Zhu & Gupta's cubic schedule, from `prune_from` to `prune_until`. 0: off (SPEC
+    /// §3.2; `results/study/prune/`).
     #[arg(long, default_value_t = 0)]
     pub prune_terms: usize,
     /// The share of the meta-iterations after the search by whose end `prune_terms` is
     /// reached; the rest train the terms kept.
     #[arg(long, default_value_t = 0.5)]
     pub prune_until: f64,
+    /// The share of the meta-iterations after the search that train every term before the
+    /// pruning starts (Zhu & Gupta's t₀), below `prune_until`.
+    #[arg(long, default_value_t = 0.0)]
+    pub prune_from: f64,
     /// Fraction of meta-iterations that visit the variants in equal consecutive blocks (a
     /// curriculum) before drawing them uniformly *(authors' code: 0.7)*.
     #[arg(long, default_value_t = 0.7)]
@@ -167,6 +172,12 @@ impl ReptileConfig {
         if !(self.prune_until.is_finite() && self.prune_until > 0.0 && self.prune_until <= 1.0) {
             return Err(format!("prune_until must be in (0, 1] (got {:?})", self.prune_until));
         }
+        if !(self.prune_from.is_finite() && self.prune_from >= 0.0 && self.prune_from < self.prune_until) {
+            return Err(format!(
+                "prune_from must be in [0, prune_until) (got {:?})",
+                self.prune_from
+            ));
+        }
         if !(self.cond_sharpen.is_finite() && (1.0..=MAX_SHARPEN).contains(&self.cond_sharpen)) {
             return Err(format!(
                 "cond_sharpen must be between 1 and {MAX_SHARPEN} (got {:?})",
@@ -198,7 +209,8 @@ pub enum Outer {
 }
 
 /// How many of `slots` terms [`ReptileConfig::prune_terms`] keeps at `progress` (the share of
-/// its schedule done, ≥ 0): Zhu & Gupta's cubic decay from `slots` to `target`, reached at 1.
+/// its schedule done; at most 0 before it starts): Zhu & Gupta's cubic decay from `slots` to
+/// `target`, reached at 1.
 pub fn pruned_count(slots: usize, target: usize, progress: f64) -> usize {
     if target >= slots {
         return slots;
@@ -575,10 +587,12 @@ impl Reptile {
             return;
         };
         let slots = program.term_slots();
+        let left = (self.rcfg.meta_iterations - first) as f64;
+        let (from, until) = (self.rcfg.prune_from * left, self.rcfg.prune_until * left);
         let keep = pruned_count(
             slots.len(),
             self.rcfg.prune_terms,
-            (it + 1 - first) as f64 / ((self.rcfg.meta_iterations - first) as f64 * self.rcfg.prune_until),
+            ((it + 1 - first) as f64 - from) / (until - from),
         );
         let std: Vec<f64> = match &self.obs_norm {
             Some(norm) => norm.std().collect(),
@@ -1044,6 +1058,42 @@ mod tests {
             again.meta_iteration(|_, _| {}).unwrap();
         }
         assert_eq!(again.theta, r.theta, "resumed bit for bit");
+    }
+
+    /// With `prune_from`, every term trains until the pruning starts there.
+    #[test]
+    fn pruning_waits_for_prune_from() {
+        let env = EnvSpec::parse("stacking:2").unwrap();
+        let ppo = tiny_ppo();
+        let rcfg = ReptileConfig {
+            meta_iterations: 6,
+            prune_terms: 12,
+            prune_from: 0.5,
+            prune_until: 1.0,
+            ..ReptileConfig::default()
+        };
+        let policy = PolicySpec::Program(ProgramShape {
+            cells: CellKind::Linear,
+            depths: vec![3],
+            leaf: Default::default(),
+        });
+        let (actor, critic) = build(&policy, &env.make(), &ppo.hidden, 5).unwrap();
+        let mut r = Reptile::new(actor, critic, &[env], 6 * 64, 5, &ppo, &rcfg, &ProgramConfig::default()).unwrap();
+        let slots = r.actor.program().unwrap().term_slots();
+        let mut counts = Vec::new();
+        for _ in 0..6 {
+            r.meta_iteration(|_, _| {}).unwrap();
+            let p = r.actor.params().to_flat();
+            counts.push(slots.iter().filter(|&&(j, _)| p[j] != 0.0).count());
+        }
+        let n = slots.len();
+        // Meta-iterations 0–2 keep every term; 3–5 are 1/3, 2/3 and all of the schedule.
+        let want: Vec<usize> = [0.0, 0.0, 0.0, 1.0 / 3.0, 2.0 / 3.0, 1.0]
+            .iter()
+            .map(|&p| pruned_count(n, 12, p))
+            .collect();
+        assert_eq!(counts, want);
+        assert_eq!(counts[2], n);
     }
 
     /// Model selection scores θ from the meta-iteration that completes the pruning on.
