@@ -61,14 +61,17 @@ pub struct ReptileConfig {
     /// one on Zhu & Gupta's cubic schedule, from `prune_from` to `prune_until`. 0: off (SPEC
     /// §3.2; `results/study/prune/`).
     #[arg(long, default_value_t = 0)]
+    #[serde(skip_serializing_if = "is_off")]
     pub prune_terms: usize,
     /// The share of the meta-iterations after the search by whose end `prune_terms` is
     /// reached; the rest train the terms kept.
     #[arg(long, default_value_t = 0.5)]
+    #[serde(skip_serializing_if = "is_prune_until")]
     pub prune_until: f64,
     /// The share of the meta-iterations after the search that train every term before the
     /// pruning starts (Zhu & Gupta's t₀), below `prune_until`.
     #[arg(long, default_value_t = 0.0)]
+    #[serde(skip_serializing_if = "is_prune_from")]
     pub prune_from: f64,
     /// Fraction of meta-iterations that visit the variants in equal consecutive blocks (a
     /// curriculum) before drawing them uniformly *(authors' code: 0.7)*.
@@ -104,6 +107,18 @@ pub struct ReptileConfig {
     /// (one failure costs 1/episodes, not most of the score).
     #[arg(long, value_enum, default_value = "steps")]
     pub select_score: SelectScore,
+}
+
+// The pruning's settings at their defaults are left out of a run's config.toml, so the
+// settings hash of every run trained before they existed stays the same.
+fn is_off(n: &usize) -> bool {
+    *n == 0
+}
+fn is_prune_until(x: &f64) -> bool {
+    *x == 0.5
+}
+fn is_prune_from(x: &f64) -> bool {
+    *x == 0.0
 }
 
 /// [`ReptileConfig::inner_task`].
@@ -1058,6 +1073,26 @@ mod tests {
             again.meta_iteration(|_, _| {}).unwrap();
         }
         assert_eq!(again.theta, r.theta, "resumed bit for bit");
+    }
+
+    /// The pruning's settings at their defaults stay out of config.toml, so a run trained
+    /// before they existed keeps its settings hash (`metaprl program` refuses a changed one).
+    #[test]
+    fn the_pruning_settings_at_their_defaults_stay_out_of_the_config() {
+        let text = toml::to_string(&ReptileConfig::default()).unwrap();
+        assert!(!text.contains("prune"), "{text}");
+        let on = ReptileConfig {
+            prune_terms: 40,
+            prune_from: 0.25,
+            prune_until: 0.75,
+            ..ReptileConfig::default()
+        };
+        let text = toml::to_string(&on).unwrap();
+        assert_eq!(toml::from_str::<ReptileConfig>(&text).unwrap(), on);
+        assert!(
+            text.contains("prune_terms = 40") && text.contains("prune_from = 0.25"),
+            "{text}"
+        );
     }
 
     /// With `prune_from`, every term trains until the pruning starts there.
