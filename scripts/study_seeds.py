@@ -52,6 +52,32 @@ def runs(path):
     return out
 
 
+def summary_rows(args):
+    """One row per run of each LABEL=EVAL.CSV in `args` (a study's CSV): the label ("{}" in it
+    replaced by the setting's last value, to name a sweep's), the family, method and seed, the
+    nested variants played optimally, the least held-out success over 5–8, whether every goal
+    is met, the printed terms and the share of evaluation states where the crisp reading acts
+    as the program plays."""
+    for arg in args:
+        label, path = arg.rsplit("=", 1)
+        with open(path) as f:
+            family = next(csv.DictReader(f))["env"]
+        for (setting, method), seeds in sorted(runs(path).items()):
+            name = label.replace("{}", setting.split("=")[-1]) if "{}" in label else label
+            for seed, s in sorted(seeds.items()):
+                yield {
+                    "label": name,
+                    "family": family,
+                    "method": method,
+                    "seed": seed,
+                    "nested": ranges(s["nested"]),
+                    "held_out_least": f"{s['success']:.2f}",
+                    "goal": int(s["goal"]),
+                    "terms": s["size"],
+                    "crisp_agreement": f"{s['agreement']:.3f}",
+                }
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("csvs", nargs="+")

@@ -1009,24 +1009,14 @@ mod tests {
     /// Adam and the outer one), and a run resumed from a snapshot continues bit for bit.
     #[test]
     fn pruning_keeps_the_scheduled_count_of_the_largest_terms_and_resumes() {
-        let env = EnvSpec::parse("stacking:2").unwrap();
-        let ppo = tiny_ppo();
         let rcfg = ReptileConfig {
             meta_iterations: 6,
             prune_terms: 12,
             prune_until: 0.5,
             ..ReptileConfig::default()
         };
-        let policy = PolicySpec::Program(ProgramShape {
-            cells: CellKind::Linear,
-            depths: vec![3],
-            leaf: Default::default(),
-        });
-        let fresh = || {
-            let (actor, critic) = build(&policy, &env.make(), &ppo.hidden, 5).unwrap();
-            Reptile::new(actor, critic, &[env], 6 * 64, 5, &ppo, &rcfg, &ProgramConfig::default()).unwrap()
-        };
-        let mut r = fresh();
+        let (env, ppo) = (EnvSpec::parse("stacking:2").unwrap(), tiny_ppo());
+        let mut r = pruned_run(3, &rcfg);
         let slots = r.actor.program().unwrap().term_slots();
         let nonzero = |r: &Reptile| -> Vec<usize> {
             let p = r.actor.params().to_flat();
@@ -1067,12 +1057,27 @@ mod tests {
             "the kept terms train"
         );
         let (state, arrays) = resumed.unwrap();
-        let mut again = fresh();
+        let mut again = pruned_run(3, &rcfg);
         again.restore(&state, &arrays).unwrap();
         for _ in 3..6 {
             again.meta_iteration(|_, _| {}).unwrap();
         }
         assert_eq!(again.theta, r.theta, "resumed bit for bit");
+    }
+
+    /// A linear program of fixed depth `depth` (no search: the pruning starts at once) on
+    /// Stacking-2 with tiny inner runs, one 64-step buffer per meta-iteration.
+    fn pruned_run(depth: usize, rcfg: &ReptileConfig) -> Reptile {
+        let env = EnvSpec::parse("stacking:2").unwrap();
+        let ppo = tiny_ppo();
+        let policy = PolicySpec::Program(ProgramShape {
+            cells: CellKind::Linear,
+            depths: vec![depth],
+            leaf: Default::default(),
+        });
+        let (actor, critic) = build(&policy, &env.make(), &ppo.hidden, 5).unwrap();
+        let steps = rcfg.meta_iterations as u64 * 64;
+        Reptile::new(actor, critic, &[env], steps, 5, &ppo, rcfg, &ProgramConfig::default()).unwrap()
     }
 
     /// The pruning's settings at their defaults stay out of config.toml, so a run trained
@@ -1098,8 +1103,6 @@ mod tests {
     /// With `prune_from`, every term trains until the pruning starts there.
     #[test]
     fn pruning_waits_for_prune_from() {
-        let env = EnvSpec::parse("stacking:2").unwrap();
-        let ppo = tiny_ppo();
         let rcfg = ReptileConfig {
             meta_iterations: 6,
             prune_terms: 12,
@@ -1107,13 +1110,7 @@ mod tests {
             prune_until: 1.0,
             ..ReptileConfig::default()
         };
-        let policy = PolicySpec::Program(ProgramShape {
-            cells: CellKind::Linear,
-            depths: vec![3],
-            leaf: Default::default(),
-        });
-        let (actor, critic) = build(&policy, &env.make(), &ppo.hidden, 5).unwrap();
-        let mut r = Reptile::new(actor, critic, &[env], 6 * 64, 5, &ppo, &rcfg, &ProgramConfig::default()).unwrap();
+        let mut r = pruned_run(3, &rcfg);
         let slots = r.actor.program().unwrap().term_slots();
         let mut counts = Vec::new();
         for _ in 0..6 {
@@ -1158,21 +1155,13 @@ mod tests {
     /// weight on a feature that never varied goes first.
     #[test]
     fn pruning_scores_a_term_by_its_weight_times_its_features_range() {
-        let env = EnvSpec::parse("stacking:2").unwrap();
-        let ppo = tiny_ppo();
         let rcfg = ReptileConfig {
             meta_iterations: 2,
             prune_terms: 3,
             prune_until: 0.5,
             ..ReptileConfig::default()
         };
-        let policy = PolicySpec::Program(ProgramShape {
-            cells: CellKind::Linear,
-            depths: vec![2],
-            leaf: Default::default(),
-        });
-        let (actor, critic) = build(&policy, &env.make(), &ppo.hidden, 5).unwrap();
-        let mut r = Reptile::new(actor, critic, &[env], 2 * 64, 5, &ppo, &rcfg, &ProgramConfig::default()).unwrap();
+        let mut r = pruned_run(2, &rcfg);
         let slots = r.actor.program().unwrap().term_slots();
         let d = r.seen.lo.len();
         // Feature f ranges over [0, f]: feature 0 never varied.

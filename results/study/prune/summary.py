@@ -22,7 +22,7 @@ from collections import defaultdict
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[3] / "scripts"))
-from study_seeds import ranges, runs  # noqa: E402
+from study_seeds import summary_rows  # noqa: E402
 
 # Twice the reference programs' terms (`metaprl reference FAMILY`): the size issue 34 asks for.
 WITHIN = {"hanoi": 74, "stacking": 48, "hiking": 36}
@@ -32,25 +32,7 @@ FIELDS = ["label", "family", "method", "seed", "nested", "held_out_least", "goal
 def collect(args: list[str]) -> None:
     w = csv.DictWriter(sys.stdout, fieldnames=FIELDS, lineterminator="\n")
     w.writeheader()
-    for arg in args:
-        label, path = arg.rsplit("=", 1)
-        with open(path) as f:
-            family = next(csv.DictReader(f))["env"]
-        for (setting, method), seeds in sorted(runs(path).items()):
-            # A sweep's label names its value: "{}" → the setting's last value.
-            name = label.replace("{}", setting.split("=")[-1]) if "{}" in label else label
-            for seed, s in sorted(seeds.items()):
-                w.writerow({
-                    "label": name,
-                    "family": family,
-                    "method": method,
-                    "seed": seed,
-                    "nested": ranges(s["nested"]),
-                    "held_out_least": f"{s['success']:.2f}",
-                    "goal": int(s["goal"]),
-                    "terms": s["size"],
-                    "crisp_agreement": f"{s['agreement']:.3f}",
-                })
+    w.writerows(summary_rows(args))
 
 
 def table(runs_csv: str, screens: list[str]) -> None:

@@ -21,7 +21,7 @@ from collections import defaultdict
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[3] / "scripts"))
-from study_seeds import ranges, runs  # noqa: E402
+from study_seeds import summary_rows  # noqa: E402
 
 # Twice the Stacking reference program's 24 terms: the size issue 34 asks for.
 WITHIN = 48
@@ -29,24 +29,9 @@ FIELDS = ["label", "method", "seed", "nested", "held_out_least", "goal", "terms"
 
 
 def collect(args: list[str]) -> None:
-    w = csv.DictWriter(sys.stdout, fieldnames=FIELDS, lineterminator="\n")
+    w = csv.DictWriter(sys.stdout, fieldnames=FIELDS, lineterminator="\n", extrasaction="ignore")
     w.writeheader()
-    for arg in args:
-        label, path = arg.rsplit("=", 1)
-        for (setting, method), seeds in sorted(runs(path).items()):
-            # A sweep's label names its value: "l1=" + the setting's last word's value.
-            name = label.replace("{}", setting.split("=")[-1]) if "{}" in label else label
-            for seed, s in sorted(seeds.items()):
-                w.writerow({
-                    "label": name,
-                    "method": method,
-                    "seed": seed,
-                    "nested": ranges(s["nested"]),
-                    "held_out_least": f"{s['success']:.2f}",
-                    "goal": int(s["goal"]),
-                    "terms": s["size"],
-                    "crisp_agreement": f"{s['agreement']:.3f}",
-                })
+    w.writerows(summary_rows(args))
 
 
 def table(runs_csv: str, simplified: list[str]) -> None:
