@@ -362,7 +362,9 @@ fn eval_stops_on_the_first_sigint_within_a_second() {
 
 #[test]
 fn a_signal_during_a_ppo_update_abandons_it_and_the_resumed_run_is_the_same() {
-    // Updates of 4096 steps × 10 epochs of a 128-128 network: long enough to land in one.
+    // Updates of 4096 steps × 60 epochs of a 128-128 network, about 0.75 s each on a quiet
+    // machine (10 epochs took 0.1 s: the 100 ms wait below then sometimes outlasted the
+    // second update, on a loaded machine), so that the signal lands in the second one.
     let args = [
         "train",
         "--env",
@@ -372,7 +374,7 @@ fn a_signal_during_a_ppo_update_abandons_it_and_the_resumed_run_is_the_same() {
         "--buffer-size",
         "4096",
         "--epochs",
-        "10",
+        "60",
         "--target-kl",
         "0",
         "--hidden",
