@@ -341,6 +341,32 @@ fn a_program_trained_with_clip_to_seen_keeps_its_training_range() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
 
+/// `program.leaf_features`: a pattern that matches no feature, and a restriction of
+/// move-shared leaves (which have no weight per feature), are refused before anything is
+/// written.
+#[test]
+fn bad_leaf_features_are_a_clear_error() {
+    let run = TempDir::new("leaffeat");
+    let train = |extra: &[&str]| {
+        let mut args = vec!["train", "--steps", "4096", "--method", "prl"];
+        args.extend_from_slice(extra);
+        args.push("--out");
+        metaprl(&args, &[&run.join("bad")])
+    };
+    let o = train(&["--env", "stacking:2", "--leaf-features", "deck_*"]);
+    let err = user_error(&o, "a pattern matching no feature");
+    assert!(
+        err.contains(
+            "program.leaf_features: \"deck_*\" is not a feature of this environment; its features are cell_0_0"
+        ),
+        "{err}"
+    );
+    let o = train(&["--env", "hanoi:2", "--leaf", "shared", "--leaf-features", "top_*"]);
+    let err = user_error(&o, "leaf features of move-shared leaves");
+    assert!(err.contains("program.leaf_features restricts standard leaves"), "{err}");
+    assert!(!run.join("bad").exists(), "no run directory for a refused run");
+}
+
 /// An unknown `program.cond_features` name is refused before anything is written, with
 /// the environment's feature names (what the features do is `algo::reptile`'s test).
 #[test]

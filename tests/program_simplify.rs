@@ -101,7 +101,7 @@ proptest! {
 
     /// Every change the pass keeps, the refit between rounds of dropping and the crisp reading
     /// it may try included, passes the check: every recorded action and the kept share of each
-    /// state's margin in the reading the pass chose first; a program the crisp try made crisp
+    /// state's margin in the reading the pass chose first (at most the cap); a program the crisp try made crisp
     /// reads every condition at least the crisp margin from its threshold.
     #[test]
     fn a_kept_margin_is_kept_on_every_state_checked(
@@ -113,12 +113,13 @@ proptest! {
         refit_l1 in prop::sample::select(vec![0.0f32, 0.01, 0.3]),
         crisp in any::<bool>(),
         crisp_margin in prop::sample::select(vec![0.0f32, 1.0]),
+        margin_cap in prop::sample::select(vec![0.0f32, 0.5, 2.0]),
     ) {
         let cells = if gru { CellKind::Gru } else { CellKind::Linear };
         let trained = random_program(cells, depth, env, 0.3, seed);
         let rec = record(&trained, env, 2, 50, seed);
         let ir = Program::from_actor(&trained).unwrap();
-        let out = simplify_with(&ir, &rec, Options { keep, refit_l1, crisp, crisp_margin }).unwrap();
+        let out = simplify_with(&ir, &rec, Options { keep, refit_l1, crisp, crisp_margin, margin_cap }).unwrap();
         // The crisp reading first where it acts as the soft one; the refit may then move a
         // soft program to the crisp reading (a decision list).
         let first = if out.crisp_disagreements == 0 { Reading::Crisp } else { Reading::Soft };
@@ -128,8 +129,9 @@ proptest! {
         let mut simplified = out.program.to_actor().unwrap();
         let want: Vec<usize> = rec.sequences.iter().flat_map(|s| s.actions.clone()).collect();
         prop_assert_eq!(actions(&mut simplified, &rec), want);
+        let cap = if margin_cap > 0.0 { margin_cap } else { f32::INFINITY };
         for (after, before) in margins(&mut simplified, &rec).iter().zip(&before) {
-            prop_assert!(*after >= keep * before, "margin {} < {} × {}", after, keep, before);
+            prop_assert!(*after >= (keep * before).min(cap), "margin {} < min({} × {}, {})", after, keep, before, cap);
         }
         if first == Reading::Soft && out.program.reading == Reading::Crisp {
             let least = least_condition_margin(&out.program, &rec).unwrap();
@@ -156,6 +158,7 @@ fn the_refit_shrinks_a_dense_program_further_than_dropping_alone() {
                 refit_l1: 0.1,
                 crisp: false,
                 crisp_margin: 0.0,
+                margin_cap: 0.0,
             },
         )
         .unwrap();
@@ -166,6 +169,36 @@ fn the_refit_shrinks_a_dense_program_further_than_dropping_alone() {
             plain.size_after
         );
     }
+}
+
+/// Capping the margin a state keeps lets terms go that half of a wide margin held: on dense
+/// random programs (whose margins are mostly below 1 nat) the pass at a cap of 0.3 nats is
+/// no larger than without one, and smaller on most.
+#[test]
+fn a_margin_cap_lets_more_terms_go() {
+    let mut smaller = 0;
+    for seed in 0..6 {
+        let (cells, env) = if seed % 2 == 0 {
+            (CellKind::Linear, "hiking:2")
+        } else {
+            (CellKind::Gru, "stacking:2")
+        };
+        let trained = random_program(cells, 3, env, 0.0, seed);
+        let rec = record(&trained, env, 3, 80, seed);
+        let ir = Program::from_actor(&trained).unwrap();
+        let at = |margin_cap| {
+            let opts = Options {
+                keep: 0.5,
+                margin_cap,
+                ..Options::default()
+            };
+            simplify_with(&ir, &rec, opts).unwrap().size_after
+        };
+        let (capped, uncapped) = (at(0.3), at(0.0));
+        assert!(capped <= uncapped, "seed {seed}: {capped} terms capped, {uncapped} not");
+        smaller += usize::from(capped < uncapped);
+    }
+    assert!(smaller >= 4, "smaller on {smaller} of 6");
 }
 
 /// A crisp program (the Stacking reference, conditions at gain 100) reads crisp; the same
@@ -240,6 +273,7 @@ fn the_crisp_try_keeps_its_conditions_off_their_thresholds() {
             refit_l1: 0.03,
             crisp: true,
             crisp_margin,
+            margin_cap: 0.0,
         };
         let out = simplify_with(&ir, &rec, opts).unwrap();
         assert!(out.crisp_disagreements > 0, "the soft reading is chosen first");

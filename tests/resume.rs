@@ -212,8 +212,9 @@ fn reptile_ppo_interrupted_resumes_byte_identically() {
 fn reptile_prl_selecting_killed_after_its_first_scores_resumes_byte_identically() {
     // 12 meta-iterations, scored from 6 on; the first checkpoint (after 8) holds two scores and
     // the best θ so far, which the resumed run must carry on from. Stacking's preset restricts
-    // the conditions to the gripper (`program.cond_features`): the program rebuilt after the
-    // extraction must keep the restriction (it once did not, and the runs diverged).
+    // the conditions to the gripper (`program.cond_features`), and here the leaves to the table
+    // and the gripper's row (`program.leaf_features`): the program rebuilt after the
+    // extraction must keep both restrictions (it once did not, and the runs diverged).
     interrupted_run_resumes_identically(
         &[
             "train",
@@ -231,6 +232,8 @@ fn reptile_prl_selecting_killed_after_its_first_scores_resumes_byte_identically(
             "1",
             "--select-episodes",
             "3",
+            "--leaf-features",
+            "cell_*,gripper_row",
         ],
         "-KILL",
         None,

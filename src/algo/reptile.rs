@@ -919,7 +919,7 @@ impl MetaOptimizer {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::policy::program::{CellKind, ProgramShape};
+    use crate::policy::program::{CellKind, FeatureMasks, ProgramShape};
     use crate::policy::spec::build;
     use rand::SeedableRng;
 
@@ -1268,11 +1268,12 @@ mod tests {
         assert_eq!((at_once.hardness(0.0), program.hardness(0.5)), (1.0, 0.5));
     }
 
-    /// `program.cond_features`: through the search, the extraction and the program's
-    /// meta-training, the conditions' input weights on the other features stay exactly 0 while
-    /// those on the listed features and the leaves' train.
+    /// `program.cond_features` and `leaf_features`: through the search, the extraction and the
+    /// program's meta-training, the conditions' input weights on features other than the
+    /// gripper's, and the leaves' on the piles and the gripper's column, stay exactly 0 while
+    /// the others train.
     #[test]
-    fn cond_features_keep_the_conditions_on_their_features() {
+    fn feature_masks_keep_conditions_and_leaves_on_their_features() {
         let env = EnvSpec::parse("stacking:2").unwrap();
         let ppo = tiny_ppo();
         let rcfg = ReptileConfig {
@@ -1281,12 +1282,16 @@ mod tests {
         };
         let d = 35;
         let gripper = |i: usize| i % d >= 33;
+        let leaf_reads = |i: usize| i % d < 25 || i % d == 33;
         for (cells, cond) in [(CellKind::Linear, "cond.theta"), (CellKind::Gru, "cond.gru.w_ih")] {
             let policy = PolicySpec::Program(ProgramShape::search(cells, 6));
             let (mut actor, critic) = build(&policy, &env.make(), &ppo.hidden, 3).unwrap();
             let mask: Vec<bool> = (0..d).map(gripper).collect();
             let program = actor.program_mut().unwrap();
-            program.set_cond_features(Some(mask));
+            program.set_features(FeatureMasks {
+                cond: Some(mask),
+                leaf: Some((0..d).map(leaf_reads).collect()),
+            });
             // Stop logits far below continue's: the search extracts the deepest program.
             program
                 .params_mut()
@@ -1300,6 +1305,11 @@ mod tests {
                 assert!(!w.is_empty() && w.len().is_multiple_of(d), "{cells:?} {what}");
                 for (i, &x) in w.iter().enumerate() {
                     assert_eq!(x == 0.0, !gripper(i), "{cells:?} {what}: {cond}[{i}] = {x}");
+                }
+                for leaves in ["then.weight", "else.weight"] {
+                    for (i, &x) in r.actor.params().get(leaves).iter().enumerate() {
+                        assert_eq!(x == 0.0, !leaf_reads(i), "{cells:?} {what}: {leaves}[{i}] = {x}");
+                    }
                 }
                 if let Some(s) = start {
                     assert!(

@@ -215,9 +215,13 @@ impl TrainConfig {
             return Err(format!("seed must be at most {MAX_U64_SETTING}"));
         }
         let variants = crate::env::parse_variants(&self.env).map_err(|e| e.to_string())?;
-        if !self.program.cond_features.is_empty() {
-            crate::policy::spec::cond_feature_mask(&self.program.cond_features, &variants[0].make())
-                .map_err(|e| format!("{e:#}"))?;
+        crate::policy::spec::feature_masks(&self.program, &variants[0].make()).map_err(|e| format!("{e:#}"))?;
+        if self.program.leaf == LeafKind::Shared && !self.program.leaf_features.is_empty() {
+            return Err(
+                "program.leaf_features restricts standard leaves; move-shared leaves (program.leaf = shared) \
+                        read their moves' features"
+                    .into(),
+            );
         }
         if self.program.leaf == LeafKind::Shared {
             if variants[0].family != Family::Hanoi {

@@ -131,6 +131,7 @@ impl Settings {
                 refit_l1: cfg.simplify_refit_l1 as f32,
                 crisp: cfg.simplify_crisp,
                 crisp_margin: cfg.simplify_crisp_margin as f32,
+                margin_cap: cfg.simplify_margin_cap as f32,
             },
         }
     }
@@ -219,6 +220,10 @@ pub struct Overrides {
     /// state (`program.simplify_crisp_margin`; default: the run's config.toml).
     #[arg(long)]
     pub crisp_margin: Option<f64>,
+    /// The most (nats) of its margin a checked state must keep, 0 for no cap
+    /// (`program.simplify_margin_cap`; default: the run's config.toml).
+    #[arg(long)]
+    pub margin_cap: Option<f64>,
 }
 
 /// `metaprl simplify DIR`: simplify the program of a finished run in place, from its weights as
@@ -237,6 +242,7 @@ pub fn simplify_checkpoint(dir: &Path, set: Overrides) -> Result<Simplified> {
         simplify_refit_l1: set.refit_l1.unwrap_or(run.simplify_refit_l1),
         simplify_crisp: set.crisp.unwrap_or(run.simplify_crisp),
         simplify_crisp_margin: set.crisp_margin.unwrap_or(run.simplify_crisp_margin),
+        simplify_margin_cap: set.margin_cap.unwrap_or(run.simplify_margin_cap),
         ..run
     };
     cfg.validate_simplify().map_err(user_error)?;

@@ -18,7 +18,7 @@ use crate::algo::{ImitatePolicy, Imitation, Learner, Prl, Reptile, Synthesis};
 use crate::env::{EnvSpec, parse_variants};
 use crate::policy::Critic;
 use crate::policy::program::{CellKind, ProgramShape};
-use crate::policy::spec::{AnyActor, PolicySpec, cond_feature_mask, fresh};
+use crate::policy::spec::{AnyActor, PolicySpec, feature_masks, fresh};
 
 /// Refuse to write into a directory that already holds results.
 pub fn ensure_fresh(out: &Path) -> Result<()> {
@@ -76,12 +76,12 @@ fn initial_policy(cfg: &TrainConfig, env: &EnvSpec) -> Result<(AnyActor, Critic)
     meta.check_env(env, dir)?;
     // Training starts again: the clip of `program.clip_to_seen` and the reading are for a
     // policy that stopped (it learns in the soft chain its training passes compute);
-    // `program.cond_features` restricts the conditions from here on.
-    let mask = cond_feature_mask(&cfg.program.cond_features, &env.make())?;
+    // `program.cond_features` and `leaf_features` restrict the program from here on.
+    let masks = feature_masks(&cfg.program, &env.make())?;
     if let Some(program) = actor.program_mut() {
         program.set_input_clip(None);
         program.set_crisp(false);
-        program.set_cond_features(mask);
+        program.set_features(masks);
     }
     let matches = match (&want, &meta.policy) {
         (PolicySpec::Program(a), PolicySpec::Program(b)) => a.cells == b.cells && a.leaf == b.leaf,

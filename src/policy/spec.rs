@@ -11,7 +11,9 @@ use serde::{Deserialize, Serialize};
 use crate::env::{AnyEnv, Env};
 use crate::nn::ParamSet;
 use crate::policy::program::MAX_ACTIONS;
-use crate::policy::program::{Conditions, LeafKind, MoveFeatures, ProgramActor, ProgramConfig, ProgramShape};
+use crate::policy::program::{
+    Conditions, FeatureMasks, LeafKind, MoveFeatures, ProgramActor, ProgramConfig, ProgramShape,
+};
 use crate::policy::recurrent::{GruCritic, RecurrentActor};
 use crate::policy::{Actor, Critic, MlpActor, Sequences, critic};
 
@@ -284,21 +286,21 @@ pub fn fresh(
     program: &ProgramConfig,
 ) -> Result<(AnyActor, Critic)> {
     let (mut actor, critic) = build(spec, env, critic_hidden, seed)?;
-    let mask = cond_feature_mask(&program.cond_features, env)?;
+    let masks = feature_masks(program, env)?;
     if let Some(p) = actor.program_mut() {
         p.initialise(program);
         if program.uniform_depth_prior {
             p.set_uniform_depth_prior();
         }
-        p.set_cond_features(mask);
+        p.set_features(masks);
     }
     Ok((actor, critic))
 }
 
 /// A run resumed after its extraction: a fresh policy of the extracted shape `spec` (its
-/// parameters are restored next) that keeps `like`'s restriction of the conditions
-/// (`program.cond_features`), which no saved array carries; without it the resumed conditions
-/// would learn on every feature.
+/// parameters are restored next) that keeps `like`'s restriction of the features
+/// (`program.cond_features`, `program.leaf_features`), which no saved array carries; without
+/// it the resumed program would learn on every feature.
 pub fn rebuild_extracted(
     spec: &PolicySpec,
     env: &AnyEnv,
@@ -306,30 +308,45 @@ pub fn rebuild_extracted(
     like: &AnyActor,
 ) -> Result<(AnyActor, Critic)> {
     let (mut actor, critic) = build(spec, env, critic_hidden, 0)?;
-    let mask = like.program().and_then(|p| p.cond_features().map(<[bool]>::to_vec));
+    let masks = like.program().map(|p| p.features().clone()).unwrap_or_default();
     if let Some(p) = actor.program_mut() {
-        p.set_cond_features(mask);
+        p.set_features(masks);
     }
     Ok((actor, critic))
 }
 
-/// `program.cond_features` as one flag per feature of `env` (`None` when empty: every
-/// feature); an unknown or repeated name is an error that lists the environment's names.
-pub fn cond_feature_mask(names: &[String], env: &AnyEnv) -> Result<Option<Vec<bool>>> {
+/// `program.cond_features` and `program.leaf_features` as flags per feature of `env`.
+pub fn feature_masks(program: &ProgramConfig, env: &AnyEnv) -> Result<FeatureMasks> {
+    Ok(FeatureMasks {
+        cond: feature_mask("program.cond_features", &program.cond_features, env)?,
+        leaf: feature_mask("program.leaf_features", &program.leaf_features, env)?,
+    })
+}
+
+/// The setting `key`'s feature names as one flag per feature of `env` (`None` when empty:
+/// every feature); a name ending in `*` stands for every feature it begins. An unknown name,
+/// a pattern that matches none, or a feature named twice is an error that lists the
+/// environment's names.
+pub fn feature_mask(key: &str, names: &[String], env: &AnyEnv) -> Result<Option<Vec<bool>>> {
     if names.is_empty() {
         return Ok(None);
     }
     let all = env.feature_names();
     let mut mask = vec![false; all.len()];
     for name in names {
-        let Some(i) = all.iter().position(|n| n == name) else {
-            anyhow::bail!(
-                "program.cond_features: {name:?} is not a feature of this environment; its features are {}",
-                all.join(", ")
-            );
+        let matches: Vec<usize> = match name.strip_suffix('*') {
+            Some(prefix) => (0..all.len()).filter(|&i| all[i].starts_with(prefix)).collect(),
+            None => all.iter().position(|n| n == name).into_iter().collect(),
         };
-        anyhow::ensure!(!mask[i], "program.cond_features: {name:?} is listed twice");
-        mask[i] = true;
+        anyhow::ensure!(
+            !matches.is_empty(),
+            "{key}: {name:?} is not a feature of this environment; its features are {}",
+            all.join(", ")
+        );
+        for i in matches {
+            anyhow::ensure!(!mask[i], "{key}: {:?} is listed twice", all[i]);
+            mask[i] = true;
+        }
     }
     Ok(Some(mask))
 }

@@ -27,7 +27,7 @@ use super::{Arrays, SeenFeatures};
 use crate::env::EnvSpec;
 use crate::policy::Critic;
 use crate::policy::program::ProgramConfig;
-use crate::policy::spec::{AnyActor, PolicySpec, build, cond_feature_mask};
+use crate::policy::spec::{AnyActor, PolicySpec, build, feature_mask};
 
 /// How the program search searches (the `[search]` section).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, clap::Args)]
@@ -110,7 +110,7 @@ impl Synthesis {
     ) -> Result<Self> {
         let set = TrainingSet::collect(variants, steps, seed)?;
         let env = variants[0].make();
-        let cond_features: Vec<usize> = match cond_feature_mask(&program.cond_features, &env)? {
+        let cond_features: Vec<usize> = match feature_mask("program.cond_features", &program.cond_features, &env)? {
             Some(mask) => (0..mask.len()).filter(|&i| mask[i]).collect(),
             None => (0..set.obs_dim).collect(),
         };

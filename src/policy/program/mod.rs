@@ -66,8 +66,9 @@ pub struct ProgramConfig {
     /// unclipped.
     #[arg(long, default_value_t = false, action = clap::ArgAction::Set)]
     pub clip_to_seen: bool,
-    /// The features the conditions may read, by the names the printed programs use (an unknown
-    /// name's error lists the environment's; empty, `--cond-features ''`: every feature, as in
+    /// The features the conditions may read, by the names the printed programs use (a name
+    /// ending in `*` stands for every feature it begins; an unknown name's error lists the
+    /// environment's; empty, `--cond-features ''`: every feature, as in
     /// the paper). A restriction of the paper's program class, not in the paper: the conditions'
     /// weights on every other feature start at 0 and get no gradient, so the conditions branch
     /// on these features alone while the leaves still read every feature, as the DSL of a
@@ -79,6 +80,14 @@ pub struct ProgramConfig {
     // Left out of config.toml when empty: the runs written before it keep their names.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub cond_features: Vec<String>,
+    /// The features the leaves may read, as `cond_features` names them (a name ending in `*`
+    /// stands for every feature it begins: `cell_*`; empty: every feature, as in the paper).
+    /// A restriction of the paper's program class, not in the paper: the leaves' weights on
+    /// every other feature start at 0 and get no gradient. Not for move-shared leaves, which
+    /// read their moves' features.
+    #[arg(long, value_delimiter = ',')]
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub leaf_features: Vec<String>,
     /// How an extracted program's conditions act, in play and in training: soft (the paper's
     /// chain, leaf i weighted by Bᵢ·Π_{j<i}(1−Bⱼ)) or crisp (each condition true or false, the
     /// first true one's leaf acting alone, as the program prints; trained with the
@@ -124,6 +133,12 @@ pub struct ProgramConfig {
     #[arg(long, default_value_t = SIMPLIFY_MARGIN)]
     #[serde(skip_serializing_if = "is_simplify_margin")]
     pub simplify_margin: f64,
+    /// The most (nats) of the trained margin a simplification must keep on a checked state:
+    /// its floor is min(simplify_margin × the margin, this), so that a decision taken by a
+    /// wide margin need not keep half of it (not in the paper). 0: no cap. In [0, 100].
+    #[arg(long, default_value_t = 0.0)]
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub simplify_margin_cap: f64,
     /// Refit between rounds of the simplification (not in the paper; prune and retrain, as in
     /// network pruning): the terms left are refitted to the recorded actions by full-batch Adam
     /// on a squared hinge that asks each state for its margin plus this L1 penalty on the
@@ -277,6 +292,9 @@ impl ProgramConfig {
         if !(self.simplify_crisp_margin.is_finite() && (0.0..=10.0).contains(&self.simplify_crisp_margin)) {
             return Err("simplify_crisp_margin (--crisp-margin) must be in [0, 10]".into());
         }
+        if !(self.simplify_margin_cap.is_finite() && (0.0..=100.0).contains(&self.simplify_margin_cap)) {
+            return Err("simplify_margin_cap (--margin-cap) must be in [0, 100]".into());
+        }
         if !(self.simplify_explore.is_finite() && (0.0..1.0).contains(&self.simplify_explore)) {
             return Err("simplify_explore (--explore) must be in [0, 1)".into());
         }
@@ -285,6 +303,15 @@ impl ProgramConfig {
         }
         Ok(())
     }
+}
+
+/// Which features the conditions and the leaves of a program may read, one flag per feature
+/// (`program.cond_features`, `program.leaf_features`; `None`: every feature). Move-shared
+/// leaves have no weight per feature, so the leaves' mask has nothing to hold there.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct FeatureMasks {
+    pub cond: Option<Vec<bool>>,
+    pub leaf: Option<Vec<bool>>,
 }
 
 /// The deepest program a graph can hold (graph depth at most 10, see [`ProgramConfig`]).
@@ -364,10 +391,12 @@ pub struct ProgramActor {
     /// ([`set_input_clip`](Self::set_input_clip)), into `clipped`.
     clip: Option<InputClip>,
     clipped: Vec<f32>,
-    /// Per feature, whether the conditions may read it (`program.cond_features`); `None`: all.
-    cond_mask: Option<Vec<bool>>,
+    /// Which features the conditions and the leaves may read (`program.cond_features`,
+    /// `program.leaf_features`).
+    features: FeatureMasks,
     /// Per parameter, whether it is a term pruned in training (`reptile.prune_terms`): held
-    /// at 0 by [`restrict_grad`](Actor::restrict_grad) as `cond_mask`'s weights are; `None`: none.
+    /// at 0 by [`restrict_grad`](Actor::restrict_grad) as the masked features' weights are;
+    /// `None`: none.
     pruned: Option<Vec<bool>>,
 }
 
@@ -416,7 +445,7 @@ impl ProgramActor {
             hardness: 0.0,
             clip: None,
             clipped: vec![0.0; d],
-            cond_mask: None,
+            features: FeatureMasks::default(),
             pruned: None,
             shape,
             graph,
@@ -526,38 +555,55 @@ impl ProgramActor {
     pub fn input_clip(&self) -> Option<&InputClip> {
         self.clip.as_ref()
     }
-    /// Let the conditions read only the features where `mask` is true (`program.cond_features`;
-    /// `None`: every feature): their input weights (linear θ, GRU input weights) on the others
-    /// are set to 0 here and kept there by [`restrict_grad`](Actor::restrict_grad), which zeroes
-    /// their gradient (so Adam never moves them and the gradient norm clipped is the one of
-    /// the weights that train).
-    pub fn set_cond_features(&mut self, mask: Option<Vec<bool>>) {
-        if let Some(mask) = &mask {
+    /// Let the conditions and the leaves read only the features their masks allow
+    /// (`program.cond_features`, `program.leaf_features`): their input weights (linear θ, GRU
+    /// input weights, the leaves' weights) on the others are set to 0 here and kept there by
+    /// [`restrict_grad`](Actor::restrict_grad), which zeroes their gradient (so Adam never moves
+    /// them and the gradient norm clipped is the one of the weights that train).
+    pub fn set_features(&mut self, features: FeatureMasks) {
+        for mask in [&features.cond, &features.leaf].into_iter().flatten() {
             assert_eq!(mask.len(), self.obs_dim(), "one flag per feature");
-            let r = self.params.range(self.cond_input());
-            let d = self.obs_dim();
-            for (i, w) in self.params.values_mut()[r].iter_mut().enumerate() {
-                if !mask[i % d] {
-                    *w = 0.0;
+        }
+        self.features = features;
+        let held = self.held_by_features();
+        for (w, &h) in self.params.values_mut().iter_mut().zip(&held) {
+            if h {
+                *w = 0.0;
+            }
+        }
+    }
+    pub fn features(&self) -> &FeatureMasks {
+        &self.features
+    }
+    /// Per parameter, whether a feature mask holds it at 0.
+    fn held_by_features(&self) -> Vec<bool> {
+        let mut held = vec![false; self.params.len()];
+        let d = self.obs_dim();
+        let cond = self.cond_input();
+        for &(w, _) in self.input_maps() {
+            let mask = if w == cond {
+                &self.features.cond
+            } else {
+                &self.features.leaf
+            };
+            if let Some(mask) = mask {
+                for (i, j) in self.params.range(w).enumerate() {
+                    held[j] = !mask[i % d];
                 }
             }
         }
-        self.cond_mask = mask;
-    }
-    pub fn cond_features(&self) -> Option<&[bool]> {
-        self.cond_mask.as_deref()
+        held
     }
     /// The program's terms free to train, as (parameter index, the feature it reads): the input
     /// weights of its conditions and leaves (the `w·feature`s it prints), less those
-    /// `program.cond_features` holds at 0. Move-shared leaves have no such weight of their own.
+    /// the feature masks hold at 0. Move-shared leaves have no such weight of their own.
     pub fn term_slots(&self) -> Vec<(usize, usize)> {
         let d = self.obs_dim();
-        let cond = self.params.range(self.cond_input());
+        let held = self.held_by_features();
         let mut out = Vec::new();
         for &(w, _) in self.input_maps() {
             for (i, j) in self.params.range(w).enumerate() {
-                let free = !cond.contains(&j) || self.cond_mask.as_ref().is_none_or(|m| m[i % d]);
-                if free {
+                if !held[j] {
                     out.push((j, i % d));
                 }
             }
@@ -716,7 +762,7 @@ impl ProgramActor {
             dst.get_mut(then).copy_from_slice(&src.get(then)[..keep * n]);
             dst.get_mut(els).copy_from_slice(&src.get(els)[pos * n..(pos + 1) * n]);
         }
-        out.cond_mask = self.cond_mask.clone();
+        out.features = self.features.clone();
         Ok(out)
     }
 
@@ -803,11 +849,9 @@ impl Actor for ProgramActor {
     }
 
     fn restrict_grad(&self, grad: &mut [f32]) {
-        if let Some(mask) = &self.cond_mask {
-            let d = self.obs_dim();
-            let r = self.params.range(self.cond_input());
-            for (i, g) in grad[r].iter_mut().enumerate() {
-                if !mask[i % d] {
+        if self.features != FeatureMasks::default() {
+            for (g, h) in grad.iter_mut().zip(self.held_by_features()) {
+                if h {
                     *g = 0.0;
                 }
             }

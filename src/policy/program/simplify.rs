@@ -48,6 +48,10 @@ pub struct Options {
     /// and checked from then on, so that no condition of the printed program sits at its
     /// threshold on the training states (0: none).
     pub crisp_margin: f32,
+    /// The most (nats) of its margin any recorded state must keep: the floor is
+    /// min(`keep` · margin, this), so a state decided by a wide margin need not keep half of
+    /// it (0: no cap).
+    pub margin_cap: f32,
 }
 
 /// Full-batch Adam steps of one refit, at [`REFIT_LR`]: enough to move a weight by a few
@@ -223,7 +227,15 @@ pub fn simplify_with(trained: &Program, rec: &Recorded, opts: Options) -> Result
     };
     if keep > 0.0 {
         // The margins of the program as it will play before any change: in its reading.
-        pass.floor = margins(&mut pass.actor, rec).into_iter().map(|m| keep * m).collect();
+        let cap = if opts.margin_cap > 0.0 {
+            opts.margin_cap
+        } else {
+            f32::INFINITY
+        };
+        pass.floor = margins(&mut pass.actor, rec)
+            .into_iter()
+            .map(|m| (keep * m).min(cap))
+            .collect();
     }
     pass.drop_terms()?;
     if opts.refit_l1 > 0.0 {
