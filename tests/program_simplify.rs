@@ -114,12 +114,13 @@ proptest! {
         crisp in any::<bool>(),
         crisp_margin in prop::sample::select(vec![0.0f32, 1.0]),
         margin_cap in prop::sample::select(vec![0.0f32, 0.5, 2.0]),
+        crisp_first in any::<bool>(),
     ) {
         let cells = if gru { CellKind::Gru } else { CellKind::Linear };
         let trained = random_program(cells, depth, env, 0.3, seed);
         let rec = record(&trained, env, 2, 50, seed);
         let ir = Program::from_actor(&trained).unwrap();
-        let out = simplify_with(&ir, &rec, Options { keep, refit_l1, crisp, crisp_margin, margin_cap }).unwrap();
+        let out = simplify_with(&ir, &rec, Options { keep, refit_l1, crisp, crisp_margin, margin_cap, crisp_first }).unwrap();
         // The crisp reading first where it acts as the soft one; the refit may then move a
         // soft program to the crisp reading (a decision list).
         let first = if out.crisp_disagreements == 0 { Reading::Crisp } else { Reading::Soft };
@@ -159,6 +160,7 @@ fn the_refit_shrinks_a_dense_program_further_than_dropping_alone() {
                 crisp: false,
                 crisp_margin: 0.0,
                 margin_cap: 0.0,
+                crisp_first: false,
             },
         )
         .unwrap();
@@ -199,6 +201,58 @@ fn a_margin_cap_lets_more_terms_go() {
         smaller += usize::from(capped < uncapped);
     }
     assert!(smaller >= 4, "smaller on {smaller} of 6");
+}
+
+/// The crisp try from the weights as trained (`crisp_first`) finds decision lists where the
+/// try after dropping, left with the soft program's few terms, mostly does not: on 12 dense
+/// random programs (soft, their readings acting otherwise on some recorded states), at least
+/// twice as many and 6 or more, each acting as recorded with every condition read at least
+/// the crisp margin from its threshold.
+#[test]
+fn the_crisp_try_first_makes_more_decision_lists() {
+    let (mut first, mut late) = (0, 0);
+    for (cells, env) in [
+        (CellKind::Linear, "stacking:2"),
+        (CellKind::Gru, "stacking:2"),
+        (CellKind::Linear, "hanoi:3"),
+    ] {
+        for seed in 0..4 {
+            let trained = random_program(cells, 3, env, 0.0, seed);
+            let rec = record(&trained, env, 3, 80, seed);
+            let ir = Program::from_actor(&trained).unwrap();
+            let at = |crisp_first| {
+                let opts = Options {
+                    keep: 0.5,
+                    refit_l1: 0.1,
+                    crisp: true,
+                    crisp_margin: 1.0,
+                    crisp_first,
+                    ..Options::default()
+                };
+                simplify_with(&ir, &rec, opts).unwrap()
+            };
+            let out = at(true);
+            assert!(out.crisp_disagreements > 0, "{cells:?} {env} {seed}: soft first");
+            if out.program.reading == Reading::Crisp {
+                first += 1;
+                let want: Vec<usize> = rec.sequences.iter().flat_map(|s| s.actions.clone()).collect();
+                assert_eq!(
+                    actions(&mut out.program.to_actor().unwrap(), &rec),
+                    want,
+                    "{cells:?} {env} {seed}"
+                );
+                assert!(
+                    least_condition_margin(&out.program, &rec).unwrap() >= 1.0,
+                    "{cells:?} {env} {seed}"
+                );
+            }
+            late += usize::from(at(false).program.reading == Reading::Crisp);
+        }
+    }
+    assert!(
+        first >= 2 * late && first >= 6,
+        "crisp: {first} trying first, {late} after dropping"
+    );
 }
 
 /// A crisp program (the Stacking reference, conditions at gain 100) reads crisp; the same
@@ -274,6 +328,7 @@ fn the_crisp_try_keeps_its_conditions_off_their_thresholds() {
             crisp: true,
             crisp_margin,
             margin_cap: 0.0,
+            crisp_first: false,
         };
         let out = simplify_with(&ir, &rec, opts).unwrap();
         assert!(out.crisp_disagreements > 0, "the soft reading is chosen first");

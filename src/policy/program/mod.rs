@@ -162,6 +162,13 @@ pub struct ProgramConfig {
     #[arg(long, default_value_t = 0.0)]
     #[serde(default, skip_serializing_if = "is_zero")]
     pub simplify_crisp_margin: f64,
+    /// With the crisp try: try the crisp reading first, from the weights as trained (every term
+    /// still there, so each leaf can be refitted to the states routed to it), before any term
+    /// is dropped, and again after the soft rounds if that fails; with a crisp margin its fits,
+    /// and the refits of a program it made crisp, take 10× a refit's steps (not in the paper).
+    #[arg(long, default_value_t = false, action = clap::ArgAction::Set)]
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub simplify_crisp_first: bool,
     /// The leaves: standard (an affine map of the observation per action, the paper's) or
     /// shared (Hanoi only, beyond the paper: one weight vector scores every move X→Y over that
     /// move's features top_X, top_Y, top_Z, count_X/Y/Z, bottom_X/Y/Z and cyclic(X→Y), SPEC §2.2).
@@ -291,6 +298,13 @@ impl ProgramConfig {
         }
         if !(self.simplify_crisp_margin.is_finite() && (0.0..=10.0).contains(&self.simplify_crisp_margin)) {
             return Err("simplify_crisp_margin (--crisp-margin) must be in [0, 10]".into());
+        }
+        if self.simplify_crisp_first && !(self.simplify_crisp && self.simplify_refit_l1 > 0.0) {
+            return Err(
+                "simplify_crisp_first (--crisp-first) tries the crisp reading of the refit: it needs \
+                        simplify_crisp = true and simplify_refit_l1 > 0"
+                    .into(),
+            );
         }
         if !(self.simplify_margin_cap.is_finite() && (0.0..=100.0).contains(&self.simplify_margin_cap)) {
             return Err("simplify_margin_cap (--margin-cap) must be in [0, 100]".into());

@@ -52,11 +52,20 @@ pub struct Options {
     /// min(`keep` · margin, this), so a state decided by a wide margin need not keep half of
     /// it (0: no cap).
     pub margin_cap: f32,
+    /// With the crisp try: try it first, from the weights as trained (every term still there)
+    /// before any is dropped, and again after the soft rounds if that fails; its fits, and the
+    /// refits of a program it made crisp, take [`CRISP_REFIT_STEPS`] with a crisp margin.
+    pub crisp_first: bool,
 }
 
 /// Full-batch Adam steps of one refit, at [`REFIT_LR`]: enough to move a weight by a few
 /// units, as far as the trained programs' weights go.
 pub const REFIT_STEPS: usize = 300;
+/// Full-batch Adam steps of a fit in the crisp reading with `crisp_first` and a crisp margin:
+/// from the weights as trained, routing every state to one leaf takes 10× a refit's steps (on
+/// the Stacking screening programs, 300 leave 15 % of the recorded actions unfitted, 3,000
+/// none).
+pub const CRISP_REFIT_STEPS: usize = 3_000;
 /// The refit's Adam learning rate (imitation's default, `imitate.lr`), decayed linearly to 0
 /// so that the fitted weights settle.
 pub const REFIT_LR: f64 = 1e-2;
@@ -223,6 +232,7 @@ pub fn simplify_with(trained: &Program, rec: &Recorded, opts: Options) -> Result
         checks: 0,
         floor: Vec::new(),
         cond_floor: 0.0,
+        crisp_steps: REFIT_STEPS,
         batch: Batch::of(trained, rec),
     };
     if keep > 0.0 {
@@ -236,6 +246,12 @@ pub fn simplify_with(trained: &Program, rec: &Recorded, opts: Options) -> Result
             .into_iter()
             .map(|m| (keep * m).min(cap))
             .collect();
+    }
+    if opts.crisp_first {
+        pass.crisp_steps = CRISP_REFIT_STEPS;
+        if opts.refit_l1 > 0.0 && opts.crisp && reading == Reading::Soft {
+            pass.try_crisp(opts.refit_l1, opts.crisp_margin)?;
+        }
     }
     pass.drop_terms()?;
     if opts.refit_l1 > 0.0 {
@@ -480,6 +496,8 @@ struct Pass<'a> {
     /// After the crisp try: the least |logit B| of every condition read ([`Options::crisp_margin`];
     /// 0: none), and the recorded states as the training pass reads them.
     cond_floor: f32,
+    /// The steps of a fit with the conditions' floor set ([`Options::crisp_first`]).
+    crisp_steps: usize,
     batch: Batch,
 }
 
@@ -570,7 +588,12 @@ impl Pass<'_> {
     fn fit_passing(&mut self, start: &Program, l1: f32) -> Result<bool> {
         for penalty in [l1, l1 / 4.0, l1 / 16.0] {
             let mut fit = Fit::new(start, self.rec, &self.batch, &self.floor, self.cond_floor)?;
-            fit.run(penalty);
+            let steps = if self.cond_floor > 0.0 {
+                self.crisp_steps
+            } else {
+                REFIT_STEPS
+            };
+            fit.run(penalty, steps);
             let fitted = Program {
                 reading: start.reading,
                 clip: start.clip.clone(),
@@ -786,12 +809,12 @@ impl<'a> Fit<'a> {
         })
     }
 
-    /// [`REFIT_STEPS`] full-batch Adam steps (a fresh Adam), the rate decayed linearly to 0.
-    fn run(&mut self, l1: f32) {
+    /// `steps` full-batch Adam steps (a fresh Adam), the rate decayed linearly to 0.
+    fn run(&mut self, l1: f32, steps: usize) {
         let n = self.targets.len();
         let mut adam = Adam::new(self.held.len(), AdamConfig::default());
         let (mut grad, mut d_log_probs) = (vec![0.0f32; self.held.len()], Vec::new());
-        for step in 0..REFIT_STEPS {
+        for step in 0..steps {
             let lp = self.actor.forward(&self.batch.obs, self.batch.seq.as_ref());
             let a = lp.len() / n.max(1);
             d_log_probs.clear();
@@ -819,7 +842,7 @@ impl<'a> Fit<'a> {
                 }
             }
             clip_grad_norm(&mut grad, REFIT_MAX_GRAD_NORM);
-            let lr = REFIT_LR * (1.0 - step as f64 / REFIT_STEPS as f64);
+            let lr = REFIT_LR * (1.0 - step as f64 / steps as f64);
             adam.step(self.actor.params_mut().values_mut(), &grad, lr);
         }
     }
