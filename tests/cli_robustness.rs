@@ -55,7 +55,7 @@ fn a_closed_pipe_ends_quietly_and_a_full_disk_is_an_error() {
 fn numbers_out_of_range_are_clear_errors_naming_the_setting() {
     let run = TempDir::new("never");
     let out = run.path().to_str().unwrap();
-    let cases: [(&[&str], &str); 24] = [
+    let cases: [(&[&str], &str); 26] = [
         (
             &["--actor-lr", "inf"],
             "actor_lr (the actor's learning rate) must be in [0, 1] (got inf)",
@@ -105,6 +105,14 @@ fn numbers_out_of_range_are_clear_errors_naming_the_setting() {
         (&["--prune-until", "0"], "prune_until must be in (0, 1]"),
         (&["--prune-until", "nan"], "prune_until must be in (0, 1]"),
         (&["--prune-from", "0.5"], "prune_from must be in [0, prune_until)"),
+        (
+            &["--simplify-margin-cap=-1"],
+            "simplify_margin_cap (--margin-cap) must be in [0, 100]",
+        ),
+        (
+            &["--simplify-crisp-first", "true"],
+            "simplify_crisp_first (--crisp-first) tries the crisp reading of the refit",
+        ),
         (&["--steps", "0"], "--steps"),
         (&["--seed", "9223372036854775808"], "--seed"),
     ];

@@ -590,6 +590,11 @@ mod tests {
             let stacking = cfg(&["--method", method, "--env", "stacking:1-4"]);
             assert_eq!(stacking.program.cond_features, gripper, "{method}");
             assert_eq!(stacking.program.simplify_refit_l1, 0.1, "{method}");
+            // The GRU method's Stacking programs try the crisp reading first, ReptilePRL's not.
+            let gru = method == "reptile-prl-gru";
+            let p = &stacking.program;
+            assert_eq!((p.simplify_crisp, p.simplify_crisp_first), (gru, gru), "{method}");
+            assert_eq!(p.simplify_crisp_margin, if gru { 1.0 } else { 0.0 }, "{method}");
             // Less of the margin kept on Hiking alone.
             assert_eq!(stacking.program.simplify_margin, 0.5, "{method}");
             let hiking = cfg(&["--method", method, "--env", "hiking:1-4"]);
