@@ -62,6 +62,13 @@ fn record(p: &ProgramActor, env: &str, n: usize, len: usize, seed: u64) -> Recor
     rec
 }
 
+/// A dense random program of depth 3 on `env` and 3 recorded random walks of 80 states.
+fn dense(cells: CellKind, env: &str, seed: u64) -> (Program, Recorded) {
+    let trained = random_program(cells, 3, env, 0.0, seed);
+    let rec = record(&trained, env, 3, 80, seed);
+    (Program::from_actor(&trained).unwrap(), rec)
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(48))]
 
@@ -185,9 +192,7 @@ fn a_margin_cap_lets_more_terms_go() {
         } else {
             (CellKind::Gru, "stacking:2")
         };
-        let trained = random_program(cells, 3, env, 0.0, seed);
-        let rec = record(&trained, env, 3, 80, seed);
-        let ir = Program::from_actor(&trained).unwrap();
+        let (ir, rec) = dense(cells, env, seed);
         let at = |margin_cap| {
             let opts = Options {
                 keep: 0.5,
@@ -217,9 +222,7 @@ fn the_crisp_try_first_makes_more_decision_lists() {
         (CellKind::Linear, "hanoi:3"),
     ] {
         for seed in 0..4 {
-            let trained = random_program(cells, 3, env, 0.0, seed);
-            let rec = record(&trained, env, 3, 80, seed);
-            let ir = Program::from_actor(&trained).unwrap();
+            let (ir, rec) = dense(cells, env, seed);
             let at = |crisp_first| {
                 let opts = Options {
                     keep: 0.5,
