@@ -408,6 +408,10 @@ pub struct ProgramActor {
     /// Which features the conditions and the leaves may read (`program.cond_features`,
     /// `program.leaf_features`).
     features: FeatureMasks,
+    /// Per parameter, whether `features` holds it at 0 (`None` without a mask): computed once
+    /// in [`set_features`](Self::set_features), read by every update's
+    /// [`restrict_grad`](Actor::restrict_grad).
+    held: Option<Vec<bool>>,
     /// Per parameter, whether it is a term pruned in training (`reptile.prune_terms`): held
     /// at 0 by [`restrict_grad`](Actor::restrict_grad) as the masked features' weights are;
     /// `None`: none.
@@ -460,6 +464,7 @@ impl ProgramActor {
             clip: None,
             clipped: vec![0.0; d],
             features: FeatureMasks::default(),
+            held: None,
             pruned: None,
             shape,
             graph,
@@ -579,10 +584,12 @@ impl ProgramActor {
             assert_eq!(mask.len(), self.obs_dim(), "one flag per feature");
         }
         self.features = features;
-        let held = self.held_by_features();
-        for (w, &h) in self.params.values_mut().iter_mut().zip(&held) {
-            if h {
-                *w = 0.0;
+        self.held = (self.features != FeatureMasks::default()).then(|| self.held_by_features());
+        if let Some(held) = &self.held {
+            for (w, &h) in self.params.values_mut().iter_mut().zip(held) {
+                if h {
+                    *w = 0.0;
+                }
             }
         }
     }
@@ -613,11 +620,10 @@ impl ProgramActor {
     /// the feature masks hold at 0. Move-shared leaves have no such weight of their own.
     pub fn term_slots(&self) -> Vec<(usize, usize)> {
         let d = self.obs_dim();
-        let held = self.held_by_features();
         let mut out = Vec::new();
         for &(w, _) in self.input_maps() {
             for (i, j) in self.params.range(w).enumerate() {
-                if !held[j] {
+                if !self.held.as_ref().is_some_and(|h| h[j]) {
                     out.push((j, i % d));
                 }
             }
@@ -776,7 +782,9 @@ impl ProgramActor {
             dst.get_mut(then).copy_from_slice(&src.get(then)[..keep * n]);
             dst.get_mut(els).copy_from_slice(&src.get(els)[pos * n..(pos + 1) * n]);
         }
-        out.features = self.features.clone();
+        // The copied weights the masks hold are 0 already: this records the masks for the
+        // extracted program's own layout.
+        out.set_features(self.features.clone());
         Ok(out)
     }
 
@@ -863,8 +871,8 @@ impl Actor for ProgramActor {
     }
 
     fn restrict_grad(&self, grad: &mut [f32]) {
-        if self.features != FeatureMasks::default() {
-            for (g, h) in grad.iter_mut().zip(self.held_by_features()) {
+        if let Some(held) = &self.held {
+            for (g, &h) in grad.iter_mut().zip(held) {
                 if h {
                     *g = 0.0;
                 }
