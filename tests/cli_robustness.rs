@@ -55,7 +55,7 @@ fn a_closed_pipe_ends_quietly_and_a_full_disk_is_an_error() {
 fn numbers_out_of_range_are_clear_errors_naming_the_setting() {
     let run = TempDir::new("never");
     let out = run.path().to_str().unwrap();
-    let cases: [(&[&str], &str); 26] = [
+    let cases: [(&[&str], &str); 27] = [
         (
             &["--actor-lr", "inf"],
             "actor_lr (the actor's learning rate) must be in [0, 1] (got inf)",
@@ -112,6 +112,10 @@ fn numbers_out_of_range_are_clear_errors_naming_the_setting() {
         (
             &["--simplify-crisp-first", "true"],
             "simplify_crisp_first (--crisp-first) tries the crisp reading of the refit",
+        ),
+        (
+            &["--simplify-eliminate", "true"],
+            "simplify_eliminate (--eliminate) refits the program without each term",
         ),
         (&["--steps", "0"], "--steps"),
         (&["--seed", "9223372036854775808"], "--seed"),

@@ -122,12 +122,13 @@ proptest! {
         crisp_margin in prop::sample::select(vec![0.0f32, 1.0]),
         margin_cap in prop::sample::select(vec![0.0f32, 0.5, 2.0]),
         crisp_first in any::<bool>(),
+        eliminate in any::<bool>(),
     ) {
         let cells = if gru { CellKind::Gru } else { CellKind::Linear };
         let trained = random_program(cells, depth, env, 0.3, seed);
         let rec = record(&trained, env, 2, 50, seed);
         let ir = Program::from_actor(&trained).unwrap();
-        let out = simplify_with(&ir, &rec, Options { keep, refit_l1, crisp, crisp_margin, margin_cap, crisp_first }).unwrap();
+        let out = simplify_with(&ir, &rec, Options { keep, refit_l1, crisp, crisp_margin, margin_cap, crisp_first, eliminate }).unwrap();
         // The crisp reading first where it acts as the soft one; the refit may then move a
         // soft program to the crisp reading (a decision list).
         let first = if out.crisp_disagreements == 0 { Reading::Crisp } else { Reading::Soft };
@@ -168,6 +169,7 @@ fn the_refit_shrinks_a_dense_program_further_than_dropping_alone() {
                 crisp_margin: 0.0,
                 margin_cap: 0.0,
                 crisp_first: false,
+                eliminate: false,
             },
         )
         .unwrap();
@@ -178,6 +180,46 @@ fn the_refit_shrinks_a_dense_program_further_than_dropping_alone() {
             plain.size_after
         );
     }
+}
+
+/// Backward elimination (each term held at 0 and the rest refitted) removes terms the rounds of
+/// refit and dropping leave: on 6 dense random programs it is never larger and smaller on
+/// most, every recorded action kept.
+#[test]
+fn backward_elimination_removes_terms_the_rounds_leave() {
+    let mut smaller = 0;
+    for seed in 0..6 {
+        let (cells, env) = if seed % 2 == 0 {
+            (CellKind::Linear, "hiking:2")
+        } else {
+            (CellKind::Gru, "stacking:2")
+        };
+        let (ir, rec) = dense(cells, env, seed);
+        let at = |eliminate| {
+            let opts = Options {
+                keep: 0.5,
+                refit_l1: 0.1,
+                eliminate,
+                ..Options::default()
+            };
+            simplify_with(&ir, &rec, opts).unwrap()
+        };
+        let (with, without) = (at(true), at(false));
+        let want: Vec<usize> = rec.sequences.iter().flat_map(|s| s.actions.clone()).collect();
+        assert_eq!(
+            actions(&mut with.program.to_actor().unwrap(), &rec),
+            want,
+            "seed {seed}"
+        );
+        assert!(
+            with.size_after <= without.size_after,
+            "seed {seed}: {} terms eliminating, {} not",
+            with.size_after,
+            without.size_after
+        );
+        smaller += usize::from(with.size_after < without.size_after);
+    }
+    assert!(smaller >= 4, "smaller on {smaller} of 6");
 }
 
 /// Capping the margin a state keeps lets terms go that half of a wide margin held: on dense
@@ -332,6 +374,7 @@ fn the_crisp_try_keeps_its_conditions_off_their_thresholds() {
             crisp_margin,
             margin_cap: 0.0,
             crisp_first: false,
+            eliminate: false,
         };
         let out = simplify_with(&ir, &rec, opts).unwrap();
         assert!(out.crisp_disagreements > 0, "the soft reading is chosen first");

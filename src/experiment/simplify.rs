@@ -113,7 +113,7 @@ pub fn record(actor: &mut ProgramActor, variants: &[EnvSpec], seed: u64, episode
 /// How a program is simplified: on `episodes` greedy episodes per training variant
 /// (`program.simplify_episodes`), and as many perturbed at `explore` (`simplify_explore`), by
 /// the pass `pass` (`simplify_margin`, `simplify_refit_l1`, `simplify_crisp`,
-/// `simplify_crisp_margin`, `simplify_margin_cap`, `simplify_crisp_first`).
+/// `simplify_crisp_margin`, `simplify_margin_cap`, `simplify_crisp_first`, `simplify_eliminate`).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Settings {
     pub episodes: usize,
@@ -133,6 +133,7 @@ impl Settings {
                 crisp_margin: cfg.simplify_crisp_margin as f32,
                 margin_cap: cfg.simplify_margin_cap as f32,
                 crisp_first: cfg.simplify_crisp_first,
+                eliminate: cfg.simplify_eliminate,
             },
         }
     }
@@ -229,6 +230,10 @@ pub struct Overrides {
     /// (`program.simplify_crisp_first`; default: the run's config.toml).
     #[arg(long)]
     pub crisp_first: Option<bool>,
+    /// With the refit, backward elimination after its rounds
+    /// (`program.simplify_eliminate`; default: the run's config.toml).
+    #[arg(long)]
+    pub eliminate: Option<bool>,
 }
 
 /// `metaprl simplify DIR`: simplify the program of a finished run in place, from its weights as
@@ -249,6 +254,7 @@ pub fn simplify_checkpoint(dir: &Path, set: Overrides) -> Result<Simplified> {
         simplify_crisp_margin: set.crisp_margin.unwrap_or(run.simplify_crisp_margin),
         simplify_margin_cap: set.margin_cap.unwrap_or(run.simplify_margin_cap),
         simplify_crisp_first: set.crisp_first.unwrap_or(run.simplify_crisp_first),
+        simplify_eliminate: set.eliminate.unwrap_or(run.simplify_eliminate),
         ..run
     };
     cfg.validate_simplify().map_err(user_error)?;

@@ -2,12 +2,14 @@
 """Simplify every screening program at each (margin, refit L1) setting and measure it.
 
     python3 results/study/simplify-refit/screen.py BINARY RUNS_DIR OUT_CSV SETTING...
-    # SETTING: MARGIN:REFIT_L1[:crisp][:first][:eEXPLORE][:mCRISP_MARGIN][:cCAP], e.g. 0.5:0 (the default before the refit)
+    # SETTING: MARGIN:REFIT_L1[:crisp][:first][:eEXPLORE][:mCRISP_MARGIN][:cCAP][:elim][:nEPISODES], e.g. 0.5:0 (the default before the refit)
     # 0.5:0.03 (a part `crisp` adds --crisp true: try the crisp reading by refit; a part eE,
     # e.g. e0.2, adds --explore E: check perturbed episodes too; a part mC, e.g. m1, adds
     # --crisp-margin C: the crisp try's conditions keep |logit| >= C; a part cC, e.g. c2, adds
     # --margin-cap C: no state keeps more than C nats of its margin; `first` adds --crisp-first
-    # true: the crisp try first, from the weights as trained)
+    # true: the crisp try first, from the weights as trained; `elim` adds --eliminate true: backward
+    # elimination after the refit's rounds; a part nN, e.g. n300, adds --episodes N: N greedy
+    # episodes per training variant checked instead of the run's)
 
 Each run directory under RUNS_DIR is copied, simplified with `metaprl simplify --margin M
 --refit-l1 L --crisp true|false --explore E`, and played as trained (`eval --trained`, once per run) and as simplified: the
@@ -64,17 +66,22 @@ def one(binary, src, setting, tmp):
     margin, l1, *flags = setting.split(":")
     crisp = "crisp" in flags
     first = "first" in flags
-    explore = next((f[1:] for f in flags if f.startswith("e")), "0")
+    elim = "elim" in flags
+    episodes = next((f[1:] for f in flags if f.startswith("n") and f[1:].isdigit()), None)
+    explore = next((f[1:] for f in flags if f.startswith("e") and f != "elim"), "0")
     cmargin = next((f[1:] for f in flags if f.startswith("m")), "0")
     cap = next((f[1:] for f in flags if f.startswith("c") and f != "crisp"), "0")
     dst = Path(tmp) / setting / src.name
     shutil.copytree(src, dst)
-    extra = ["--crisp", "true" if crisp else "false", "--crisp-first", "true" if first else "false", "--explore", explore, "--crisp-margin", cmargin, "--margin-cap", cap]
+    extra = ["--crisp", "true" if crisp else "false", "--crisp-first", "true" if first else "false", "--explore", explore, "--crisp-margin", cmargin, "--margin-cap", cap, "--eliminate", "true" if elim else "false"]
+    extra += ["--episodes", episodes] if episodes else []
     subprocess.run([binary, "simplify", str(dst), "--margin", margin, "--refit-l1", l1, *extra], check=True, capture_output=True)
     row = measure(binary, dst, [])
     label = l1 + (" crisp" if crisp else "") + (" first" if first else "") + (f" margin {cmargin}" if cmargin != "0" else "")
     label += f" explore {explore}" if explore != "0" else ""
     label += f" cap {cap}" if cap != "0" else ""
+    label += " elim" if elim else ""
+    label += f" {episodes} episodes" if episodes else ""
     return {"run": src.name.split("-x")[0], "margin": margin, "refit_l1": label, "mode": "simplified", **row}
 
 

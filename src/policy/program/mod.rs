@@ -169,6 +169,13 @@ pub struct ProgramConfig {
     #[arg(long, default_value_t = false, action = clap::ArgAction::Set)]
     #[serde(default, skip_serializing_if = "is_false")]
     pub simplify_crisp_first: bool,
+    /// With the refit: after its rounds, backward elimination (not in the paper): each term
+    /// left, smallest effect first, held at 0 and the others refitted from their values, kept
+    /// if the check passes; one refit a term, so the pass takes about as many refits as the
+    /// program has terms.
+    #[arg(long, default_value_t = false, action = clap::ArgAction::Set)]
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub simplify_eliminate: bool,
     /// The leaves: standard (an affine map of the observation per action, the paper's) or
     /// shared (Hanoi only, beyond the paper: one weight vector scores every move X→Y over that
     /// move's features top_X, top_Y, top_Z, count_X/Y/Z, bottom_X/Y/Z and cyclic(X→Y), SPEC §2.2).
@@ -303,6 +310,13 @@ impl ProgramConfig {
             return Err(
                 "simplify_crisp_first (--crisp-first) tries the crisp reading of the refit: it needs \
                         simplify_crisp = true and simplify_refit_l1 > 0"
+                    .into(),
+            );
+        }
+        if self.simplify_eliminate && self.simplify_refit_l1 <= 0.0 {
+            return Err(
+                "simplify_eliminate (--eliminate) refits the program without each term: it needs \
+                        simplify_refit_l1 > 0"
                     .into(),
             );
         }

@@ -56,6 +56,11 @@ pub struct Options {
     /// before any is dropped, and again after the soft rounds if that fails; its fits, and the
     /// refits of a program it made crisp, take [`CRISP_REFIT_STEPS`] with a crisp margin.
     pub crisp_first: bool,
+    /// With a refit: after the rounds, backward elimination (not in the paper; Hastie et al.,
+    /// 2009, §3.3): each term left, smallest effect first, is held at 0 and the rest refitted
+    /// from where they are, kept if the check passes — a term that no plain drop removes
+    /// because the states it decides sit at their floor, where the others can take its part.
+    pub eliminate: bool,
 }
 
 /// Full-batch Adam steps of one refit, at [`REFIT_LR`]: enough to move a weight by a few
@@ -259,6 +264,9 @@ pub fn simplify_with(trained: &Program, rec: &Recorded, opts: Options) -> Result
         if opts.crisp && pass.program.reading == Reading::Soft && pass.try_crisp(opts.refit_l1, opts.crisp_margin)? {
             pass.refit_rounds(opts.refit_l1)?;
         }
+    }
+    if opts.refit_l1 > 0.0 && opts.eliminate {
+        pass.eliminate(opts.refit_l1)?;
     }
     pass.remove_constant_conditions()?;
     for digits in [2, 1] {
@@ -586,13 +594,18 @@ impl Pass<'_> {
     /// the penalty `l1`, then, if that fails the check, again from `start` at `l1`/4, then
     /// `l1`/16; the first fit that passes becomes the program (its ranges updated).
     fn fit_passing(&mut self, start: &Program, l1: f32) -> Result<bool> {
-        for penalty in [l1, l1 / 4.0, l1 / 16.0] {
+        let steps = if self.cond_floor > 0.0 {
+            self.crisp_steps
+        } else {
+            REFIT_STEPS
+        };
+        self.fit_passing_at(start, &[l1, l1 / 4.0, l1 / 16.0], steps)
+    }
+
+    /// [`fit_passing`](Self::fit_passing) at these penalties, in order, each fit `steps` long.
+    fn fit_passing_at(&mut self, start: &Program, penalties: &[f32], steps: usize) -> Result<bool> {
+        for &penalty in penalties {
             let mut fit = Fit::new(start, self.rec, &self.batch, &self.floor, self.cond_floor)?;
-            let steps = if self.cond_floor > 0.0 {
-                self.crisp_steps
-            } else {
-                REFIT_STEPS
-            };
             fit.run(penalty, steps);
             let fitted = Program {
                 reading: start.reading,
@@ -630,11 +643,39 @@ impl Pass<'_> {
         self.fit_passing(&start, l1)
     }
 
-    /// Drop every term that can go: a constant feature's term folded into its bias, any other
-    /// set to 0.
-    fn drop_terms(&mut self) -> Result<()> {
+    /// Backward elimination ([`Options::eliminate`]): every term left, smallest effect first,
+    /// held at 0 (a constant feature's folded into its bias) and the others refitted from
+    /// their values ([`REFIT_STEPS`] at `l1`, one fit a term), kept if the refit passes the
+    /// check, each success followed by the plain drops it allows; until a sweep removes none.
+    fn eliminate(&mut self, l1: f32) -> Result<()> {
+        loop {
+            let size = self.program.size();
+            let mut order = self.drops();
+            order.sort_by(|a, b| a.0.total_cmp(&b.0));
+            for (_, change) in order {
+                let slot = match change {
+                    Change::Set(s, _) | Change::Fold(s, _) => s,
+                };
+                if value(&self.program, slot) == 0.0 {
+                    continue;
+                }
+                let mut start = self.program.clone();
+                change.apply(&mut start);
+                if self.fit_passing_at(&start, &[l1], REFIT_STEPS)? {
+                    self.drop_terms()?;
+                }
+            }
+            if self.program.size() >= size {
+                return Ok(());
+            }
+        }
+    }
+
+    /// Every term's drop ([`drop_terms`](Self::drop_terms)) with its effect: |weight| times
+    /// the range of what it multiplies over the recorded states.
+    fn drops(&self) -> Vec<(f64, Change)> {
         let p = &self.program;
-        let changes = slots(p)
+        slots(p)
             .into_iter()
             .filter(|&s| s.is_weight() && value(p, s) != 0.0)
             .map(|s| {
@@ -644,7 +685,13 @@ impl Pass<'_> {
                 };
                 (f64::from(value(p, s)).abs() * self.range(s), change)
             })
-            .collect();
+            .collect()
+    }
+
+    /// Drop every term that can go: a constant feature's term folded into its bias, any other
+    /// set to 0.
+    fn drop_terms(&mut self) -> Result<()> {
+        let changes = self.drops();
         self.greedy(changes);
         Ok(())
     }
