@@ -182,71 +182,70 @@ fn the_refit_shrinks_a_dense_program_further_than_dropping_alone() {
     }
 }
 
+/// On 6 dense random programs (linear conditions on hiking:2 and GRU ones on stacking:2 in
+/// turn) the pass at `with` keeps every recorded action and is never larger than at `without`:
+/// on how many it is smaller.
+fn smaller_than(with: Options, without: Options) -> usize {
+    (0..6)
+        .filter(|&seed| {
+            let (cells, env) = if seed % 2 == 0 {
+                (CellKind::Linear, "hiking:2")
+            } else {
+                (CellKind::Gru, "stacking:2")
+            };
+            let (ir, rec) = dense(cells, env, seed);
+            let (a, b) = (
+                simplify_with(&ir, &rec, with).unwrap(),
+                simplify_with(&ir, &rec, without).unwrap(),
+            );
+            let want: Vec<usize> = rec.sequences.iter().flat_map(|s| s.actions.clone()).collect();
+            assert_eq!(actions(&mut a.program.to_actor().unwrap(), &rec), want, "seed {seed}");
+            assert!(
+                a.size_after <= b.size_after,
+                "seed {seed}: {} terms, {} without",
+                a.size_after,
+                b.size_after
+            );
+            a.size_after < b.size_after
+        })
+        .count()
+}
+
 /// Backward elimination (each term held at 0 and the rest refitted) removes terms the rounds of
-/// refit and dropping leave: on 6 dense random programs it is never larger and smaller on
-/// most, every recorded action kept.
+/// refit and dropping leave: smaller on most dense random programs.
 #[test]
 fn backward_elimination_removes_terms_the_rounds_leave() {
-    let mut smaller = 0;
-    for seed in 0..6 {
-        let (cells, env) = if seed % 2 == 0 {
-            (CellKind::Linear, "hiking:2")
-        } else {
-            (CellKind::Gru, "stacking:2")
-        };
-        let (ir, rec) = dense(cells, env, seed);
-        let at = |eliminate| {
-            let opts = Options {
-                keep: 0.5,
-                refit_l1: 0.1,
-                eliminate,
-                ..Options::default()
-            };
-            simplify_with(&ir, &rec, opts).unwrap()
-        };
-        let (with, without) = (at(true), at(false));
-        let want: Vec<usize> = rec.sequences.iter().flat_map(|s| s.actions.clone()).collect();
-        assert_eq!(
-            actions(&mut with.program.to_actor().unwrap(), &rec),
-            want,
-            "seed {seed}"
-        );
-        assert!(
-            with.size_after <= without.size_after,
-            "seed {seed}: {} terms eliminating, {} not",
-            with.size_after,
-            without.size_after
-        );
-        smaller += usize::from(with.size_after < without.size_after);
-    }
+    let refit = Options {
+        keep: 0.5,
+        refit_l1: 0.1,
+        ..Options::default()
+    };
+    let smaller = smaller_than(
+        Options {
+            eliminate: true,
+            ..refit
+        },
+        refit,
+    );
     assert!(smaller >= 4, "smaller on {smaller} of 6");
 }
 
 /// Capping the margin a state keeps lets terms go that half of a wide margin held: on dense
 /// random programs (whose margins are mostly below 1 nat) the pass at a cap of 0.3 nats is
-/// no larger than without one, and smaller on most.
+/// smaller on most.
 #[test]
 fn a_margin_cap_lets_more_terms_go() {
-    let mut smaller = 0;
-    for seed in 0..6 {
-        let (cells, env) = if seed % 2 == 0 {
-            (CellKind::Linear, "hiking:2")
-        } else {
-            (CellKind::Gru, "stacking:2")
-        };
-        let (ir, rec) = dense(cells, env, seed);
-        let at = |margin_cap| {
-            let opts = Options {
-                keep: 0.5,
-                margin_cap,
-                ..Options::default()
-            };
-            simplify_with(&ir, &rec, opts).unwrap().size_after
-        };
-        let (capped, uncapped) = (at(0.3), at(0.0));
-        assert!(capped <= uncapped, "seed {seed}: {capped} terms capped, {uncapped} not");
-        smaller += usize::from(capped < uncapped);
-    }
+    let keep = Options {
+        keep: 0.5,
+        ..Options::default()
+    };
+    let smaller = smaller_than(
+        Options {
+            margin_cap: 0.3,
+            ..keep
+        },
+        keep,
+    );
     assert!(smaller >= 4, "smaller on {smaller} of 6");
 }
 
