@@ -170,9 +170,10 @@ pub struct ProgramConfig {
     #[serde(default, skip_serializing_if = "is_false")]
     pub simplify_crisp_first: bool,
     /// With the refit: after its rounds, backward elimination (not in the paper): each term
-    /// left, smallest effect first, held at 0 and the others refitted from their values, kept
-    /// if the check passes; one refit a term, so the pass takes about as many refits as the
-    /// program has terms.
+    /// left, smallest effect first, is held at 0 and the others refitted from their values; the
+    /// term stays out if the refit passes the check. One refit a term, so the pass takes about
+    /// as many refits as the program has terms; on the Stacking screening programs a third
+    /// fewer terms, but a goal lost in 1 of 10 per method (`results/study/eliminate/`).
     #[arg(long, default_value_t = false, action = clap::ArgAction::Set)]
     #[serde(default, skip_serializing_if = "is_false")]
     pub simplify_eliminate: bool,
