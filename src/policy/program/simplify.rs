@@ -58,8 +58,9 @@ pub struct Options {
     pub crisp_first: bool,
     /// With a refit: after the rounds, backward elimination (not in the paper; Hastie et al.,
     /// 2009, §3.3): each term left, smallest effect first, is held at 0 and the rest refitted
-    /// from where they are, kept if the check passes — a term that no plain drop removes
-    /// because the states it decides sit at their floor, where the others can take its part.
+    /// from where they are; the term stays out if the refit passes the check. It removes terms
+    /// no plain drop does because the states they decide sit at their floor, where the others
+    /// can take their part.
     pub eliminate: bool,
 }
 
@@ -645,8 +646,9 @@ impl Pass<'_> {
 
     /// Backward elimination ([`Options::eliminate`]): every term left, smallest effect first,
     /// held at 0 (a constant feature's folded into its bias) and the others refitted from
-    /// their values ([`REFIT_STEPS`] at `l1`, one fit a term), kept if the refit passes the
-    /// check, each success followed by the plain drops it allows; until a sweep removes none.
+    /// their values ([`REFIT_STEPS`] at `l1`, one fit a term), the term left out if the refit
+    /// passes the check, each success followed by the plain drops it allows; until a sweep
+    /// removes none.
     fn eliminate(&mut self, l1: f32) -> Result<()> {
         loop {
             let size = self.program.size();
